@@ -1,0 +1,59 @@
+"""One agent cycle: sensed pose + executed commands -> predicted pose -> desired twist.
+
+Time model (see README, "Where the delay lives"): a pose sensed (true) at ``t_sensed``
+is received later; a command computed ``now`` takes effect on the wheels at
+``now + actuation_delay`` (which includes the wait for HWcomm's next cycle). With the
+predictor on, the controller acts on the pose predicted for that instant from the
+executed commands (:mod:`cambada_motion.core.predictor`); with it off, on the sensed
+pose, as without the paper's §3.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .controller import PoseController
+from .geometry import Pose2D
+from .predictor import CommandHistory, ExecutedCommand, predict_pose
+
+
+@dataclass(frozen=True)
+class AgentOutput:
+    command: tuple[float, float, float]   # body twist for cmd_vel
+    predicted: Pose2D                     # pose the command was computed for
+    t_target: float                       # when that pose is expected (s)
+
+
+class AgentCycle:
+    def __init__(self, controller: PoseController, actuation_delay: float,
+                 use_predictor: bool = True, history_horizon: float = 2.0):
+        self.controller = controller
+        self.actuation_delay = actuation_delay
+        self.use_predictor = use_predictor
+        self.history = CommandHistory(history_horizon)
+        self.goal: Pose2D | None = None
+        self.sensed: Pose2D | None = None
+        self.t_sensed = 0.0
+
+    def set_goal(self, goal: Pose2D) -> None:
+        self.goal = goal
+        self.controller.reset()
+
+    def on_pose(self, pose: Pose2D, t_sensed: float) -> None:
+        self.sensed = pose
+        self.t_sensed = t_sensed
+
+    def on_executed(self, cmd: ExecutedCommand) -> bool:
+        return self.history.add(cmd)
+
+    def step(self, now: float, dt: float) -> AgentOutput | None:
+        """None until a pose and a goal are known."""
+        if self.sensed is None or self.goal is None:
+            return None
+        t_target = now + self.actuation_delay
+        if self.use_predictor:
+            pose = predict_pose(self.sensed, self.t_sensed, t_target, self.history,
+                                self.actuation_delay)
+        else:
+            pose = self.sensed
+        cmd = self.controller.compute(pose, self.goal, dt)
+        return AgentOutput(cmd, pose, t_target)

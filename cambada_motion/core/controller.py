@@ -1,0 +1,122 @@
+"""The pose controller (paper §2): PID on the pose error, and the baseline strategy.
+
+The goal is translated into an error relative to the (predicted) robot pose; PID
+controllers turn the position error into a linear velocity and the heading error into
+an angular velocity, which are then expressed in base_link for HWcomm.
+
+Each PID has an output limit and anti-windup (the integral stops growing while the
+output is saturated, and is bounded on its own). Two optional caps make the approach
+fast without overshoot under an acceleration limit: a speed no larger than the
+braking curve ``sqrt(2 * decel * distance)`` (and the same for the heading).
+
+Strategies:
+
+* ``predictive`` — the paper's developed solution: translate and rotate at once.
+* ``rotate_first`` — the paper's baseline: rotate on the spot until the heading error
+  is below ``rotate_first_tolerance``, then move (holding the heading).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .geometry import Pose2D, rotate, wrap_angle
+
+STRATEGIES = ('predictive', 'rotate_first')
+
+
+@dataclass
+class PidGains:
+    kp: float
+    ki: float = 0.0
+    kd: float = 0.0
+    integral_limit: float = 1.0   # |integral term| bound (output units)
+
+
+class Pid:
+    """A scalar PID with conditional-integration anti-windup."""
+
+    def __init__(self, gains: PidGains):
+        self.gains = gains
+        self.integral = 0.0
+        self._prev_error: float | None = None
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self._prev_error = None
+
+    def terms(self, error: float, dt: float) -> tuple[float, float]:
+        """(P + D output, candidate integral) for this error; state is not changed."""
+        g = self.gains
+        d = 0.0 if self._prev_error is None or dt <= 0.0 else (error - self._prev_error) / dt
+        lim = g.integral_limit
+        integral = max(-lim, min(lim, self.integral + g.ki * error * dt))
+        return g.kp * error + g.kd * d, integral
+
+    def commit(self, error: float, integral: float, saturated: bool) -> None:
+        """Keep the new integral unless the output saturated (anti-windup)."""
+        if not saturated:
+            self.integral = integral
+        self._prev_error = error
+
+
+@dataclass
+class ControllerConfig:
+    linear: PidGains
+    angular: PidGains
+    max_speed: float = 2.2             # m/s
+    max_angular_speed: float = 6.0     # rad/s
+    approach_decel: float = 2.4        # m/s^2 braking curve; 0 = off
+    approach_angular_decel: float = 12.0  # rad/s^2; 0 = off
+    strategy: str = 'predictive'
+    rotate_first_tolerance: float = math.radians(2.0)
+
+
+def _braking_cap(error: float, decel: float) -> float:
+    return math.inf if decel <= 0.0 else math.sqrt(2.0 * decel * abs(error))
+
+
+class PoseController:
+    """Goal pose + (predicted) pose -> body twist (vx, vy, w) in base_link."""
+
+    def __init__(self, config: ControllerConfig):
+        if config.strategy not in STRATEGIES:
+            raise ValueError(f'unknown strategy {config.strategy!r}; one of {STRATEGIES}')
+        self.config = config
+        self._pid_x = Pid(config.linear)
+        self._pid_y = Pid(config.linear)
+        self._pid_w = Pid(config.angular)
+
+    def reset(self) -> None:
+        for p in (self._pid_x, self._pid_y, self._pid_w):
+            p.reset()
+
+    def compute(self, pose: Pose2D, goal: Pose2D, dt: float) -> tuple[float, float, float]:
+        cfg = self.config
+        ex, ey = goal.x - pose.x, goal.y - pose.y
+        eth = wrap_angle(goal.theta - pose.theta)
+
+        # Angular: PID, then the output limit and the braking curve.
+        w_pd, w_int = self._pid_w.terms(eth, dt)
+        w_raw = w_pd + w_int
+        w_cap = min(cfg.max_angular_speed, _braking_cap(eth, cfg.approach_angular_decel))
+        w = max(-w_cap, min(w_cap, w_raw))
+        self._pid_w.commit(eth, w_int, saturated=abs(w_raw) > w_cap)
+
+        # Linear: a PID per world axis, limited as a vector so the direction is kept.
+        if cfg.strategy == 'rotate_first' and abs(eth) > cfg.rotate_first_tolerance:
+            self._pid_x.reset()
+            self._pid_y.reset()
+            return 0.0, 0.0, w
+        x_pd, x_int = self._pid_x.terms(ex, dt)
+        y_pd, y_int = self._pid_y.terms(ey, dt)
+        vx_w, vy_w = x_pd + x_int, y_pd + y_int
+        speed = math.hypot(vx_w, vy_w)
+        cap = min(cfg.max_speed, _braking_cap(math.hypot(ex, ey), cfg.approach_decel))
+        saturated = speed > cap
+        if saturated:
+            vx_w, vy_w = vx_w * cap / speed, vy_w * cap / speed
+        self._pid_x.commit(ex, x_int, saturated)
+        self._pid_y.commit(ey, y_int, saturated)
+        vx, vy = rotate(vx_w, vy_w, -pose.theta)
+        return vx, vy, w

@@ -1,0 +1,135 @@
+"""One HWcomm cycle: desired body twist -> wheel setpoints and the executed twist.
+
+The order, and why:
+
+1. **Hold the command's world direction.** ``cmd_vel`` is read in base_link at the
+   moment it arrives; while it is held over several HWcomm cycles the robot turns, so
+   the held linear velocity is turned back by the rotation executed since it arrived.
+   A command means "this straight line while rotating", as in the paper.
+2. **Acceleration limiter** (§2.2 classic or §3.1 direction-priority) against the
+   current velocity, the straight-line (chord) velocity of the previous cycle. With
+   ``limiter_frame = 'body'`` (the paper) it is compared as it was, in base_link: what
+   the wheels (and the motor currents) see, so holding a straight line while rotating
+   at w costs w*|v| of the acceleration budget — which is why the classic limiter bends
+   the path (Fig. 6) and the direction-priority one slows down to turn (Fig. 8). With
+   ``'world'`` it is first turned by the rotation of that cycle, so only the robot's
+   real acceleration over the floor is limited. Angular limit beside it.
+3. **Chord-arc compensation** (§2.1) of the limited twist.
+4. **Kinematics** to wheel setpoints, then **saturation** (§2.3): all velocities are
+   scaled by C/|S|. Scaling changes w, and with it the compensation's angle, so the
+   scale is found on the *uncompensated* twist (a fixed-point iteration, exact in a few
+   steps) and the compensation redone for the scaled w; a last C/|S| guard makes sure
+   no setpoint exceeds C. With ``saturation_scaling`` off each wheel clips on its own,
+   as bare motors would, and the direction is lost.
+5. **Executed twist** = forward kinematics of the final setpoints: the motion the wheels
+   really make (post-compensation), fed back to the agent's predictor.
+
+Nothing here knows about ROS; :mod:`cambada_motion.nodes.hwcomm` calls :meth:`step`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .compensation import chord_arc_compensate, chord_velocity
+from .geometry import rotate
+from .kinematics import OmniKinematics
+from .limiters import LIMITERS, angular_limit
+from .saturation import clip_setpoints, scale_setpoints
+
+
+LIMITER_FRAMES = ('body', 'world')
+
+
+@dataclass
+class HwcommConfig:
+    cycle_period: float = 0.01          # s
+    limiter: str = 'direction_priority'  # or 'classic'
+    limiter_frame: str = 'body'         # or 'world'
+    max_linear_accel: float = 3.0       # m/s^2 (a_max)
+    max_angular_accel: float = 30.0     # rad/s^2
+    chord_arc: bool = True
+    saturation_scaling: bool = True
+    max_wheel_speed: float = 44.0       # rad/s (C)
+    cmd_timeout: float = 0.5            # s without cmd_vel -> decelerate to zero
+
+
+@dataclass(frozen=True)
+class CycleOutput:
+    setpoints: tuple[float, float, float]   # wheel angular speeds, rad/s
+    executed: tuple[float, float, float]    # body twist the wheels make (vx, vy, w)
+    saturation_factor: float                # 1 = not saturated
+    stale: bool                             # no fresh cmd_vel: decelerating to zero
+
+
+class HwcommCycle:
+    def __init__(self, config: HwcommConfig, kinematics: OmniKinematics):
+        self.reconfigure(config, kinematics)
+        self._cmd: tuple[float, float, float] | None = None
+        self._cmd_time = -math.inf
+        self._turned_since_cmd = 0.0
+        self._line = (0.0, 0.0)     # chord velocity of the last cycle (its start frame)
+        self._w = 0.0               # executed angular velocity of the last cycle
+
+    def reconfigure(self, config: HwcommConfig, kinematics: OmniKinematics) -> None:
+        """New settings; the motion state (current velocity, held command) is kept."""
+        if config.limiter not in LIMITERS:
+            raise ValueError(f'unknown limiter {config.limiter!r}; one of {tuple(LIMITERS)}')
+        if config.limiter_frame not in LIMITER_FRAMES:
+            raise ValueError(f'unknown limiter_frame {config.limiter_frame!r}; '
+                             f'one of {LIMITER_FRAMES}')
+        self.config = config
+        self.kinematics = kinematics
+        self._limit = LIMITERS[config.limiter]
+
+    def set_command(self, vx: float, vy: float, w: float, now: float) -> None:
+        self._cmd = (vx, vy, w)
+        self._cmd_time = now
+        self._turned_since_cmd = 0.0
+
+    def is_stale(self, now: float) -> bool:
+        return self._cmd is None or now - self._cmd_time > self.config.cmd_timeout
+
+    def _wheels_for(self, vx: float, vy: float, w: float) -> tuple[float, float, float]:
+        dt = self.config.cycle_period
+        if self.config.chord_arc:
+            vx, vy = chord_arc_compensate(vx, vy, w, dt)
+        return self.kinematics.inverse(vx, vy, w)
+
+    def step(self, now: float) -> CycleOutput:
+        cfg = self.config
+        dt = cfg.cycle_period
+        stale = self.is_stale(now)
+        if stale:
+            des = (0.0, 0.0, 0.0)
+        else:
+            cx, cy = rotate(self._cmd[0], self._cmd[1], -self._turned_since_cmd)
+            des = (cx, cy, self._cmd[2])
+
+        v_cur = self._line
+        if cfg.limiter_frame == 'world':
+            v_cur = rotate(v_cur[0], v_cur[1], -self._w * dt)
+        vx, vy = self._limit(v_cur, (des[0], des[1]), cfg.max_linear_accel * dt)
+        w = angular_limit(self._w, des[2], cfg.max_angular_accel * dt)
+
+        wheels = self._wheels_for(vx, vy, w)
+        c = cfg.max_wheel_speed
+        k = 1.0
+        if cfg.saturation_scaling:
+            for _ in range(4):
+                s = max(abs(v) for v in wheels)
+                if s <= c:
+                    break
+                k *= c / s
+                wheels = self._wheels_for(k * vx, k * vy, k * w)
+            wheels, guard = scale_setpoints(wheels, c)
+            k *= guard
+        else:
+            wheels = clip_setpoints(wheels, c)
+
+        executed = self.kinematics.forward(wheels)
+        self._w = executed[2]
+        self._line = chord_velocity(executed[0], executed[1], executed[2], dt)
+        if not stale:
+            self._turned_since_cmd += executed[2] * dt
+        return CycleOutput(tuple(wheels), executed, k, stale)

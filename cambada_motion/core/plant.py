@@ -1,0 +1,104 @@
+"""The simulated robot: what fake_odometry runs instead of motors and a camera.
+
+Wheel setpoints applied at time t reach the wheels at ``t + actuation_delay``. The wheels
+follow their setpoints through an optional first-order lag (``motor_time_constant``) and
+are clipped to what the motors can do (``max_wheel_speed``). The body twist is the
+forward kinematics of the wheel speeds. Optionally the floor limits the linear
+acceleration the wheels can transmit (``traction_limit``, m/s^2; beyond it they slip),
+which is the paper's explanation for the degradation at high a_max (Fig. 6).
+
+Without lag and slip the motion is integrated exactly, piecewise constant twist; with
+either, in fixed sub-steps of ``step`` seconds.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+from .geometry import Pose2D, integrate_twist, rotate, wrap_angle
+from .kinematics import OmniKinematics
+
+
+@dataclass
+class PlantConfig:
+    actuation_delay: float = 0.045
+    motor_time_constant: float = 0.0
+    max_wheel_speed: float = 50.0       # rad/s, motors clip here
+    traction_limit: float = 0.0         # m/s^2, 0 = no slip
+    step: float = 0.001                 # s, sub-step when lag or slip is modelled
+
+
+class OmniPlant:
+    def __init__(self, config: PlantConfig, kinematics: OmniKinematics,
+                 pose: Pose2D = Pose2D(), t0: float = 0.0):
+        self.config = config
+        self.kinematics = kinematics
+        self.pose = pose
+        self.t = t0
+        self._effect_times: list[float] = []   # when each setpoint reaches the wheels
+        self._setpoints: list[tuple[float, float, float]] = []
+        self._target = (0.0, 0.0, 0.0)          # setpoint currently in effect
+        self._wheels = (0.0, 0.0, 0.0)          # actual wheel speeds
+        self._v_world = (0.0, 0.0)              # actual linear velocity (slip model)
+
+    @property
+    def body_twist(self) -> tuple[float, float, float]:
+        return self.kinematics.forward(self._wheels)
+
+    def command(self, t_applied: float, wheels) -> None:
+        """Setpoints put on the bus at ``t_applied`` (s)."""
+        c = self.config.max_wheel_speed
+        sp = tuple(max(-c, min(c, float(v))) for v in wheels)
+        te = t_applied + self.config.actuation_delay
+        i = bisect.bisect_right(self._effect_times, te)
+        self._effect_times.insert(i, te)
+        self._setpoints.insert(i, sp)
+
+    def advance_to(self, t: float) -> Pose2D:
+        while self.t < t:
+            if self._effect_times and self._effect_times[0] <= self.t:
+                self._effect_times.pop(0)
+                self._target = self._setpoints.pop(0)
+                if not self._substepping:
+                    self._wheels = self._target
+                continue
+            end = min(t, self._effect_times[0]) if self._effect_times else t
+            self._run(end - self.t)
+            self.t = end
+        return self.pose
+
+    @property
+    def _substepping(self) -> bool:
+        return self.config.motor_time_constant > 0.0 or self.config.traction_limit > 0.0
+
+    def _run(self, duration: float) -> None:
+        if not self._substepping:
+            vx, vy, w = self.kinematics.forward(self._wheels)
+            self.pose = integrate_twist(self.pose, vx, vy, w, duration)
+            return
+        cfg = self.config
+        n = max(1, math.ceil(duration / cfg.step - 1e-9))
+        h = duration / n
+        for _ in range(n):
+            if cfg.motor_time_constant > 0.0:
+                a = 1.0 - math.exp(-h / cfg.motor_time_constant)
+                self._wheels = tuple(c + a * (s - c) for c, s in zip(self._wheels, self._target))
+            else:
+                self._wheels = self._target
+            vx, vy, w = self.kinematics.forward(self._wheels)
+            if cfg.traction_limit > 0.0:
+                th_mid = self.pose.theta + 0.5 * w * h
+                cmd_wx, cmd_wy = rotate(vx, vy, th_mid)
+                dx, dy = cmd_wx - self._v_world[0], cmd_wy - self._v_world[1]
+                dv = math.hypot(dx, dy)
+                lim = cfg.traction_limit * h
+                if dv > lim:
+                    self._v_world = (self._v_world[0] + dx * lim / dv, self._v_world[1] + dy * lim / dv)
+                else:
+                    self._v_world = (cmd_wx, cmd_wy)
+                p = self.pose
+                self.pose = Pose2D(p.x + self._v_world[0] * h, p.y + self._v_world[1] * h,
+                                   wrap_angle(p.theta + w * h))
+            else:
+                self.pose = integrate_twist(self.pose, vx, vy, w, h)

@@ -1,0 +1,1 @@
+"""Thin ROS 2 adapters around :mod:`cambada_motion.core`: parameters, topics, one core call per cycle."""

@@ -1,0 +1,197 @@
+"""agent: the pose controller with the delay predictor (paper §2 and §3).
+
+Subscribes ``odom`` (the sensed pose), ``goal_pose`` (RViz "2D Goal Pose") and
+``cmd_vel_executed`` (HWcomm's feedback); every ``control_period`` it predicts the pose
+for the instant its command takes effect and publishes the controller's body twist on
+``cmd_vel`` and that pose on ``predicted_pose``.
+"""
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, Twist
+from rclpy.node import Node
+
+import msg_defs as T
+
+from ..core.agent_cycle import AgentCycle
+from ..core.controller import STRATEGIES, ControllerConfig, PidGains, PoseController
+from ..core.geometry import Pose2D, wrap_angle
+from ..core.predictor import ExecutedCommand
+from .common import (Param, ParamSet, diagnostic, main_for, quaternion_to_yaw, to_sec,
+                     to_stamp, yaw_to_quaternion)
+
+PARAMS = (
+    Param('control_period', 0.04, 'Agent control cycle, s (the paper: 25 Hz camera rate)',
+          lo=0.001, hi=1.0),
+    Param('use_predictor', True, 'Act on the pose predicted for when the command takes '
+          'effect (paper §3); false = on the sensed pose'),
+    Param('actuation_delay', 0.05, 'From publishing cmd_vel to the wheels moving, s: the '
+          'wait for HWcomm\'s next cycle plus the motor path', lo=0.0, hi=2.0),
+    Param('delay', 0.165, 'Total sensor-to-actuator delay, s (paper §4). Used only when '
+          'use_odom_stamps is false: the pose is then taken as true at receipt - '
+          '(delay - actuation_delay)', lo=0.0, hi=2.0),
+    Param('use_odom_stamps', True, 'Trust odom header stamps as the time the pose was true'),
+    Param('strategy', 'predictive', 'predictive = translate and rotate together (the '
+          'paper\'s solution); rotate_first = the paper\'s baseline', choices=STRATEGIES),
+    Param('rotate_first_tolerance', 0.035, 'rotate_first: heading error below which the '
+          'robot starts to translate, rad', lo=0.0, hi=math.pi),
+    Param('linear_kp', 4.0, 'Position PID proportional gain, 1/s', lo=0.0, hi=100.0),
+    Param('linear_ki', 0.0, 'Position PID integral gain, 1/s^2', lo=0.0, hi=100.0),
+    Param('linear_kd', 0.0, 'Position PID derivative gain (dimensionless)', lo=0.0, hi=10.0),
+    Param('linear_integral_limit', 0.2, 'Bound of the position integral term, m/s',
+          lo=0.0, hi=10.0),
+    Param('angular_kp', 6.0, 'Heading PID proportional gain, 1/s', lo=0.0, hi=100.0),
+    Param('angular_ki', 0.0, 'Heading PID integral gain, 1/s^2', lo=0.0, hi=100.0),
+    Param('angular_kd', 0.0, 'Heading PID derivative gain', lo=0.0, hi=10.0),
+    Param('angular_integral_limit', 0.5, 'Bound of the heading integral term, rad/s',
+          lo=0.0, hi=20.0),
+    Param('max_speed', 2.2, 'Output limit of the linear speed, m/s', lo=0.0, hi=10.0),
+    Param('max_angular_speed', 4.0, 'Output limit of the angular speed, rad/s',
+          lo=0.0, hi=30.0),
+    Param('approach_decel', 2.4, 'Braking curve: speed <= sqrt(2 a d), m/s^2 (0 = off)',
+          lo=0.0, hi=100.0),
+    Param('approach_angular_decel', 8.0, 'Braking curve of the rotation, rad/s^2 (0 = off)',
+          lo=0.0, hi=500.0),
+    Param('odom_timeout', 0.5, 'Without odom for this long the agent commands zero, s',
+          lo=0.01, hi=10.0),
+    Param('goal_tolerance_xy', 0.02, 'Goal reached within this distance (diagnostics), m',
+          lo=0.0, hi=10.0),
+    Param('goal_tolerance_yaw', 0.035, 'Goal reached within this heading error, rad',
+          lo=0.0, hi=math.pi),
+)
+
+
+class AgentNode(Node):
+    def __init__(self):
+        super().__init__('agent')
+        self.params = ParamSet(self, PARAMS, on_change=self._configure)
+        self.core: AgentCycle | None = None
+        self._configure(set())
+        self._cmd_pub = self.create_publisher(T.CMD_VEL.type, T.CMD_VEL.name, T.CMD_VEL.qos)
+        self._pred_pub = self.create_publisher(T.PREDICTED_POSE.type, T.PREDICTED_POSE.name,
+                                               T.PREDICTED_POSE.qos)
+        self._diag_pub = self.create_publisher(T.DIAGNOSTICS.type, T.DIAGNOSTICS.name,
+                                               T.DIAGNOSTICS.qos)
+        self.create_subscription(T.ODOM.type, T.ODOM.name, self._on_odom, T.ODOM.qos)
+        self.create_subscription(T.GOAL_POSE.type, T.GOAL_POSE.name, self._on_goal,
+                                 T.GOAL_POSE.qos)
+        self.create_subscription(T.CMD_VEL_EXECUTED.type, T.CMD_VEL_EXECUTED.name,
+                                 self._on_executed, T.CMD_VEL_EXECUTED.qos)
+        self._timer = self.create_timer(self.params['control_period'], self._cycle)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._odom_received_at: float | None = None
+        self._executed_count = 0
+        self._rejected = 0
+
+    def _configure(self, changed: set) -> None:
+        p = self.params
+        ctl = PoseController(ControllerConfig(
+            linear=PidGains(p['linear_kp'], p['linear_ki'], p['linear_kd'],
+                            p['linear_integral_limit']),
+            angular=PidGains(p['angular_kp'], p['angular_ki'], p['angular_kd'],
+                             p['angular_integral_limit']),
+            max_speed=p['max_speed'], max_angular_speed=p['max_angular_speed'],
+            approach_decel=p['approach_decel'],
+            approach_angular_decel=p['approach_angular_decel'],
+            strategy=p['strategy'], rotate_first_tolerance=p['rotate_first_tolerance']))
+        old = self.core
+        self.core = AgentCycle(ctl, p['actuation_delay'], p['use_predictor'])
+        if old is not None:   # keep what was learned across a reconfiguration
+            self.core.history = old.history
+            self.core.sensed, self.core.t_sensed = old.sensed, old.t_sensed
+            if old.goal is not None:
+                self.core.set_goal(old.goal)
+        if 'control_period' in changed:
+            self._timer.cancel()
+            self._timer = self.create_timer(p['control_period'], self._cycle)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_odom(self, msg) -> None:
+        pose = Pose2D(msg.pose.pose.position.x, msg.pose.pose.position.y,
+                      quaternion_to_yaw(msg.pose.pose.orientation))
+        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+            self._rejected += 1
+            self.get_logger().warning('odom with a non-finite pose ignored',
+                                      throttle_duration_sec=1.0)
+            return
+        now = self._now()
+        if self.params['use_odom_stamps']:
+            t_sensed = to_sec(msg.header.stamp)
+        else:
+            t_sensed = now - (self.params['delay'] - self.params['actuation_delay'])
+        self.core.on_pose(pose, t_sensed)
+        self._odom_received_at = now
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        if msg.header.frame_id not in ('', T.ODOM_FRAME):
+            self.get_logger().error(f'goal in frame {msg.header.frame_id!r} ignored: goals '
+                                    f'must be in {T.ODOM_FRAME!r} (no tf here)')
+            return
+        goal = Pose2D(msg.pose.position.x, msg.pose.position.y,
+                      quaternion_to_yaw(msg.pose.orientation))
+        if not all(math.isfinite(v) for v in (goal.x, goal.y, goal.theta)):
+            self.get_logger().error('goal with a non-finite pose ignored')
+            return
+        self.core.set_goal(goal)
+        self.get_logger().info(f'new goal x={goal.x:.3f} y={goal.y:.3f} yaw={goal.theta:.3f}')
+
+    def _on_executed(self, msg) -> None:
+        c = ExecutedCommand(to_sec(msg.header.stamp), msg.twist.linear.x, msg.twist.linear.y,
+                            msg.twist.angular.z)
+        if self.core.on_executed(c):
+            self._executed_count += 1
+
+    def _odom_fresh(self, now: float) -> bool:
+        return (self._odom_received_at is not None
+                and now - self._odom_received_at <= self.params['odom_timeout'])
+
+    def _cycle(self) -> None:
+        now = self._now()
+        if self.core.goal is None:
+            return
+        if not self._odom_fresh(now):
+            self._cmd_pub.publish(Twist())
+            return
+        out = self.core.step(now, self.params['control_period'])
+        cmd = Twist()
+        cmd.linear.x, cmd.linear.y, cmd.angular.z = out.command
+        self._cmd_pub.publish(cmd)
+        pred = PoseStamped()
+        pred.header.stamp = to_stamp(out.t_target)
+        pred.header.frame_id = T.ODOM_FRAME
+        pred.pose.position.x, pred.pose.position.y = out.predicted.x, out.predicted.y
+        pred.pose.orientation = yaw_to_quaternion(out.predicted.theta)
+        self._pred_pub.publish(pred)
+
+    def _publish_diagnostics(self) -> None:
+        now = self._now()
+        core = self.core
+        values = {'executed_commands_received': self._executed_count,
+                  'executed_buffer': len(core.history),
+                  'rejected_odom': self._rejected,
+                  'strategy': self.params['strategy'],
+                  'use_predictor': self.params['use_predictor']}
+        if core.goal is None:
+            level, text = DiagnosticStatus.OK, 'idle: no goal'
+        elif not self._odom_fresh(now):
+            level, text = DiagnosticStatus.ERROR, 'odom stale: commanding zero'
+        else:
+            d = core.sensed.distance_to(core.goal)
+            e = abs(wrap_angle(core.goal.theta - core.sensed.theta))
+            values.update(distance_to_goal=f'{d:.4f}', heading_error=f'{e:.4f}')
+            reached = (d <= self.params['goal_tolerance_xy']
+                       and e <= self.params['goal_tolerance_yaw'])
+            level, text = DiagnosticStatus.OK, 'goal reached' if reached else 'moving to goal'
+        self._diag_pub.publish(diagnostic(self, level, text, values))
+
+
+def main(args=None):
+    return main_for(AgentNode, args)
+
+
+if __name__ == '__main__':
+    main()

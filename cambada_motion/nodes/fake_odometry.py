@@ -1,0 +1,146 @@
+"""fake_odometry: the simulated robot and camera, with the paper's delay.
+
+Wheel setpoints from ``wheel_setpoints`` reach the simulated wheels ``actuation_delay``
+after their stamp (:mod:`cambada_motion.core.plant`). At ``camera_rate`` the pose true
+``sensing_delay`` ago is published on ``odom`` (with optional seeded noise), stamped with
+the time it was true (``stamp_mode: capture``) or with the publish time (``receive``, a
+camera without trustworthy stamps). The true, undelayed pose goes on ``ground_truth``.
+"""
+from __future__ import annotations
+
+import math
+import random
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+
+import msg_defs as T
+
+from ..core.geometry import Pose2D, wrap_angle
+from ..core.plant import OmniPlant, PlantConfig
+from .common import (GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnostic,
+                     kinematics_from, main_for, to_sec, to_stamp, yaw_to_quaternion)
+
+PARAMS = GEOMETRY_PARAMS + (
+    Param('actuation_delay', 0.045, 'From a setpoint\'s stamp to the wheels moving, s',
+          lo=0.0, hi=2.0, read_only=True),
+    Param('sensing_delay', 0.12, 'From a pose being true to it being published, s '
+          '(actuation + sensing = the paper\'s 0.165 s)', lo=0.0, hi=2.0, read_only=True),
+    Param('camera_rate', 25.0, 'odom publishing rate, Hz (the paper\'s 25 fps)',
+          lo=1.0, hi=1000.0, read_only=True),
+    Param('ground_truth_rate', 100.0, 'ground_truth publishing rate, Hz',
+          lo=1.0, hi=1000.0, read_only=True),
+    Param('stamp_mode', 'capture', 'odom stamp: capture = when the pose was true; '
+          'receive = when it was published', choices=('capture', 'receive')),
+    Param('motor_time_constant', 0.0, 'First-order lag of the wheel speeds, s (0 = none)',
+          lo=0.0, hi=5.0, read_only=True),
+    Param('max_wheel_speed', 44.0, 'The motors clip wheel speeds here, rad/s',
+          lo=0.1, hi=1000.0, read_only=True),
+    Param('traction_limit', 0.0, 'Largest linear acceleration the floor transmits, m/s^2; '
+          'beyond it the wheels slip (0 = no slip)', lo=0.0, hi=1000.0, read_only=True),
+    Param('sim_step', 0.001, 'Integration sub-step with lag or slip, s', lo=1e-5, hi=0.05,
+          read_only=True),
+    Param('initial_x', 0.0, 'Start pose x in odom, m', lo=-1000.0, hi=1000.0, read_only=True),
+    Param('initial_y', 0.0, 'Start pose y in odom, m', lo=-1000.0, hi=1000.0, read_only=True),
+    Param('initial_yaw', 0.0, 'Start yaw in odom, rad', lo=-2 * math.pi, hi=2 * math.pi,
+          read_only=True),
+    Param('noise_xy_std', 0.0, 'Standard deviation of the odom position noise, m',
+          lo=0.0, hi=1.0),
+    Param('noise_yaw_std', 0.0, 'Standard deviation of the odom yaw noise, rad',
+          lo=0.0, hi=1.0),
+    Param('noise_seed', 0, 'Seed of the odom noise', lo=0, hi=2**31 - 1, read_only=True),
+)
+
+
+class FakeOdometryNode(Node):
+    def __init__(self):
+        super().__init__('fake_odometry')
+        self.params = ParamSet(self, PARAMS, check=check_geometry)
+        p = self.params
+        kin = kinematics_from(p.values)
+        cfg = PlantConfig(actuation_delay=p['actuation_delay'],
+                          motor_time_constant=p['motor_time_constant'],
+                          max_wheel_speed=p['max_wheel_speed'],
+                          traction_limit=p['traction_limit'], step=p['sim_step'])
+        start = Pose2D(p['initial_x'], p['initial_y'], wrap_angle(p['initial_yaw']))
+        now = self._now()
+        # Two copies of the same deterministic robot: one at "now", one at the camera's
+        # capture time, so both are exact without a pose history.
+        self.truth = OmniPlant(cfg, kin, start, now)
+        self.camera = OmniPlant(cfg, kin, start, now - p['sensing_delay'])
+        self._rng = random.Random(p['noise_seed'])
+        self._odom_pub = self.create_publisher(T.ODOM.type, T.ODOM.name, T.ODOM.qos)
+        self._truth_pub = self.create_publisher(T.GROUND_TRUTH.type, T.GROUND_TRUTH.name,
+                                                T.GROUND_TRUTH.qos)
+        self._diag_pub = self.create_publisher(T.DIAGNOSTICS.type, T.DIAGNOSTICS.name,
+                                               T.DIAGNOSTICS.qos)
+        self.create_subscription(T.WHEEL_SETPOINTS.type, T.WHEEL_SETPOINTS.name,
+                                 self._on_setpoints, T.WHEEL_SETPOINTS.qos)
+        self.create_timer(1.0 / p['camera_rate'], self._camera)
+        self.create_timer(1.0 / p['ground_truth_rate'], self._ground_truth)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._received = 0
+        self._rejected = 0
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_setpoints(self, msg) -> None:
+        v = list(msg.velocity)
+        if msg.name and list(msg.name) != list(T.WHEEL_JOINTS) or len(v) != 3 \
+                or not all(math.isfinite(x) for x in v):
+            self._rejected += 1
+            self.get_logger().error(f'wheel setpoints {list(msg.name)} {v} ignored: need '
+                                    f'3 finite velocities for {T.WHEEL_JOINTS}',
+                                    throttle_duration_sec=1.0)
+            return
+        t = to_sec(msg.header.stamp)
+        self.truth.command(t, v)
+        self.camera.command(t, v)
+        self._received += 1
+
+    def _odometry(self, pose: Pose2D, twist, t: float) -> Odometry:
+        m = Odometry()
+        m.header.stamp = to_stamp(t)
+        m.header.frame_id = T.ODOM_FRAME
+        m.child_frame_id = T.BASE_FRAME
+        m.pose.pose.position.x, m.pose.pose.position.y = pose.x, pose.y
+        m.pose.pose.orientation = yaw_to_quaternion(pose.theta)
+        m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z = twist
+        return m
+
+    def _camera(self) -> None:
+        now = self._now()
+        t_true = now - self.params['sensing_delay']
+        pose = self.camera.advance_to(t_true)
+        sxy, syaw = self.params['noise_xy_std'], self.params['noise_yaw_std']
+        if sxy > 0.0 or syaw > 0.0:
+            pose = Pose2D(pose.x + self._rng.gauss(0.0, sxy), pose.y + self._rng.gauss(0.0, sxy),
+                          wrap_angle(pose.theta + self._rng.gauss(0.0, syaw)))
+        stamp = t_true if self.params['stamp_mode'] == 'capture' else now
+        m = self._odometry(pose, self.camera.body_twist, stamp)
+        cov = [0.0] * 36
+        cov[0] = cov[7] = sxy * sxy
+        cov[35] = syaw * syaw
+        m.pose.covariance = cov
+        self._odom_pub.publish(m)
+
+    def _ground_truth(self) -> None:
+        now = self._now()
+        pose = self.truth.advance_to(now)
+        self._truth_pub.publish(self._odometry(pose, self.truth.body_twist, now))
+
+    def _publish_diagnostics(self) -> None:
+        level = DiagnosticStatus.WARN if self._rejected else DiagnosticStatus.OK
+        self._diag_pub.publish(diagnostic(
+            self, level, 'simulating', {'setpoints_received': self._received,
+                                        'setpoints_rejected': self._rejected}))
+
+
+def main(args=None):
+    return main_for(FakeOdometryNode, args)
+
+
+if __name__ == '__main__':
+    main()

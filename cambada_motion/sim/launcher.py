@@ -1,0 +1,139 @@
+"""Start the suite's executables as separate processes, as ``ros2 run`` would.
+
+``launch/cambada_motion.launch.py`` is the same for a full ROS 2 install; this module is
+for machines with PyPI's ROS 2 (no ``ros2`` CLI, no launch), for the node tests and the
+experiment runner. Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: DDS
+stays on this machine.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from typing import Mapping
+
+NODES = ('agent', 'hwcomm', 'fake_odometry')
+
+
+def executable(name: str) -> str:
+    """``<prefix>/lib/cambada_motion/<name>`` from the ament index."""
+    from ament_index_python.packages import get_package_prefix
+    path = os.path.join(get_package_prefix('cambada_motion'), 'lib', 'cambada_motion', name)
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{path} is not an executable: is the colcon install sourced?')
+    return path
+
+
+def params_file() -> str:
+    from ament_index_python.packages import get_package_share_directory
+    return os.path.join(get_package_share_directory('cambada_motion'), 'config',
+                        'cambada_motion.yaml')
+
+
+def ros_env(domain_id: int | None = None) -> dict:
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def _ros_value(v) -> str:
+    """A YAML literal for a parameter value."""
+    if isinstance(v, bool):
+        return 'true' if v else 'false'
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return '[' + ', '.join(_ros_value(x) for x in v) + ']'
+    if isinstance(v, str):
+        return '"' + v.replace('"', '\\"') + '"'
+    return str(v)
+
+
+@dataclass
+class NodeProcess:
+    name: str
+    proc: subprocess.Popen
+    log_path: str
+
+    def log(self) -> str:
+        with open(self.log_path, errors='replace') as f:
+            return f.read()
+
+
+@dataclass
+class RobotGraph:
+    """agent + hwcomm + fake_odometry of one robot, in namespace ``namespace``."""
+
+    log_dir: str
+    namespace: str = ''
+    domain_id: int | None = None
+    overrides: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    nodes: tuple[str, ...] = NODES
+    params: str | None = None
+    processes: list[NodeProcess] = field(default_factory=list)
+
+    def command(self, node: str) -> list[str]:
+        """The node's command line; overrides go in a second params file.
+
+        A ``-p name:=value`` is a ``/**`` override, and rclpy applies a params file's
+        node-specific section (``/**/agent``) after it, so ``-p`` would lose to the
+        config file. A later ``--params-file`` with the same section wins.
+        """
+        cmd = [executable(node), '--ros-args', '--params-file', self.params or params_file()]
+        values = self.overrides.get(node, {})
+        if values:
+            path = os.path.join(self.log_dir, f'{self._tag}_{node}_overrides.yaml')
+            with open(path, 'w') as f:
+                f.write(f'/**/{node}:\n  ros__parameters:\n')
+                for k, v in values.items():
+                    f.write(f'    {k}: {_ros_value(v)}\n')
+            cmd += ['--params-file', path]
+        if self.namespace:
+            cmd += ['-r', f'__ns:={self.namespace}']
+        return cmd
+
+    @property
+    def _tag(self) -> str:
+        return self.namespace.strip('/').replace('/', '_') or 'root'
+
+    def start(self) -> 'RobotGraph':
+        os.makedirs(self.log_dir, exist_ok=True)
+        env = ros_env(self.domain_id)
+        for node in self.nodes:
+            path = os.path.join(self.log_dir, f'{self._tag}_{node}.log')
+            out = open(path, 'w')
+            proc = subprocess.Popen(self.command(node), env=env, stdout=out,
+                                    stderr=subprocess.STDOUT, start_new_session=True)
+            out.close()
+            self.processes.append(NodeProcess(node, proc, path))
+        return self
+
+    def alive(self) -> bool:
+        return all(p.proc.poll() is None for p in self.processes)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> dict[str, int]:
+        """Signals every node, waits, and returns their exit codes (killing stragglers)."""
+        for p in self.processes:
+            if p.proc.poll() is None:
+                p.proc.send_signal(sig)
+        deadline = time.monotonic() + timeout
+        codes = {}
+        for p in self.processes:
+            try:
+                codes[p.name] = p.proc.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.proc.kill()
+                codes[p.name] = p.proc.wait()
+        return codes
+
+    def __enter__(self) -> 'RobotGraph':
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

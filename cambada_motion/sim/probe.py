@@ -1,0 +1,83 @@
+"""An in-process rclpy node that talks to the graph over real topics (tests, runner)."""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Callable
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+import msg_defs as T
+from ..nodes.common import to_stamp, yaw_to_quaternion
+
+
+class Probe:
+    """Subscribes to topics, keeps every message with its receive time, sends goals.
+
+    Spins in a background thread; :meth:`wait_for` polls a condition with a timeout.
+    """
+
+    def __init__(self, name: str = 'probe', namespace: str = '', domain_id: int | None = None,
+                 topics=(T.ODOM, T.GROUND_TRUTH, T.CMD_VEL_EXECUTED, T.WHEEL_SETPOINTS,
+                         T.CMD_VEL, T.PREDICTED_POSE, T.DIAGNOSTICS)):
+        self.context = rclpy.Context()
+        kwargs = {'domain_id': domain_id} if domain_id is not None else {}
+        rclpy.init(context=self.context, **kwargs)
+        self.node = Node(name, namespace=namespace or '', context=self.context)
+        self.messages: dict[str, list] = {t.name: [] for t in topics}
+        self._lock = threading.Lock()
+        for t in topics:
+            self.node.create_subscription(t.type, t.name, self._keeper(t.name), t.qos)
+        self._goal_pub = self.node.create_publisher(T.GOAL_POSE.type, T.GOAL_POSE.name,
+                                                    T.GOAL_POSE.qos)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:   # context shut down
+            pass
+
+    def _keeper(self, name: str) -> Callable:
+        def keep(msg):
+            with self._lock:
+                self.messages[name].append((time.monotonic(), msg))
+        return keep
+
+    def get(self, topic) -> list:
+        with self._lock:
+            return [m for _, m in self.messages[topic.name]]
+
+    def last(self, topic):
+        msgs = self.get(topic)
+        return msgs[-1] if msgs else None
+
+    def wait_for(self, condition: Callable[[], bool], timeout: float, period: float = 0.02) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            time.sleep(period)
+        return condition()
+
+    def send_goal(self, x: float, y: float, yaw: float, frame: str = T.ODOM_FRAME) -> None:
+        msg = T.GOAL_POSE.type()
+        msg.header.frame_id = frame
+        msg.header.stamp = to_stamp(self.node.get_clock().now().nanoseconds * 1e-9)
+        msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+        msg.pose.orientation = yaw_to_quaternion(yaw)
+        self._goal_pub.publish(msg)
+
+    def goal_subscribed(self) -> bool:
+        return self._goal_pub.get_subscription_count() > 0
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=2.0)

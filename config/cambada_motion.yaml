@@ -1,0 +1,71 @@
+# cambada_motion parameters: ros2 run cambada_motion <node> --ros-args --params-file <this>
+# Wildcard node names so a namespace (-r __ns:=/robot2) picks up the same file.
+# Units: REP 103 (m, rad, s). Every parameter is described in the README and by
+# `ros2 param describe`.
+
+/**:
+  ros__parameters:
+    # Robot geometry (shared by hwcomm and fake_odometry): wheels 120 deg apart.
+    wheel_angles: [1.0471975511965976, 3.141592653589793, 5.235987755982989]  # 60,180,300 deg
+    robot_radius: 0.2
+    wheel_radius: 0.05
+
+/**/agent:
+  ros__parameters:
+    control_period: 0.04          # 25 Hz, the camera rate
+    use_predictor: true
+    actuation_delay: 0.05         # hwcomm wait (half its cycle) + motor path 0.045
+    delay: 0.165                  # total, used when use_odom_stamps is false
+    use_odom_stamps: true
+    strategy: predictive          # or rotate_first
+    rotate_first_tolerance: 0.035
+    linear_kp: 4.0
+    linear_ki: 0.0
+    linear_kd: 0.0
+    linear_integral_limit: 0.2
+    angular_kp: 6.0
+    angular_ki: 0.0
+    angular_kd: 0.0
+    angular_integral_limit: 0.5
+    max_speed: 2.2
+    max_angular_speed: 4.0
+    approach_decel: 2.4           # 0.8 * a_max
+    approach_angular_decel: 8.0   # 0.8 * max_angular_accel
+    odom_timeout: 0.5
+    goal_tolerance_xy: 0.02
+    goal_tolerance_yaw: 0.035
+
+/**/hwcomm:
+  ros__parameters:
+    cycle_period: 0.01
+    limiter: direction_priority   # or classic
+    limiter_frame: body           # or world
+    max_linear_accel: 3.0
+    max_angular_accel: 10.0
+    chord_arc: true
+    saturation_scaling: true
+    max_wheel_speed: 44.0         # rad/s = 2.2 m/s at the rim
+    cmd_timeout: 0.5
+    can_interface: virtual        # socketcan on a robot
+    can_channel: cambada_motion   # can0 on a robot
+    can_bitrate: 500000
+    can_dbc: ""                   # "" = share/cambada_motion/config/cambada_wheels.dbc
+    can_log_file: ""
+
+/**/fake_odometry:
+  ros__parameters:
+    actuation_delay: 0.045
+    sensing_delay: 0.12           # 0.045 + 0.12 = the paper's 0.165 s
+    camera_rate: 25.0
+    ground_truth_rate: 100.0
+    stamp_mode: capture
+    motor_time_constant: 0.0
+    max_wheel_speed: 44.0
+    traction_limit: 0.0
+    sim_step: 0.001
+    initial_x: 0.0
+    initial_y: 0.0
+    initial_yaw: 0.0
+    noise_xy_std: 0.0
+    noise_yaw_std: 0.0
+    noise_seed: 0

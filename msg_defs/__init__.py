@@ -1,0 +1,91 @@
+"""The interface contract of cambada_motion: every topic, its type, QoS, frame and unit.
+
+Nodes, tests, the recorder and the experiment runner take topic names from here and
+nowhere else. Names are *relative*, so ``--ros-args -r __ns:=/robot2`` moves a whole
+robot's graph into its own namespace. Units and axes follow REP 103 (m, rad, s; x
+forward, y left, z up, counter-clockwise positive); frames follow REP 105
+(``odom`` -> ``base_link``).
+
+Only standard messages are used, so RViz, Nav2, Foxglove and bag tools need nothing of
+this package.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
+                       ReliabilityPolicy)
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+#: REP 105 frames.
+ODOM_FRAME = 'odom'
+BASE_FRAME = 'base_link'
+
+#: Joint names of the three wheels in JointState (index = wheel index of the kinematics).
+WHEEL_JOINTS = ('wheel_0_joint', 'wheel_1_joint', 'wheel_2_joint')
+
+#: Reliable, volatile, last 10: the default of rclpy publishers, of RViz's goal tool and of
+#: ``ros2 bag record``'s subscriptions.
+RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+@dataclass(frozen=True)
+class TopicDef:
+    name: str           # relative name
+    type: type          # message class
+    qos: QoSProfile
+    frame: str          # header.frame_id ('' = no header)
+    unit: str
+    description: str
+
+    @property
+    def type_name(self) -> str:
+        """'pkg/msg/Name', as rosbag2 and ros2 topic spell it."""
+        mod = self.type.__module__.split('.')[0]
+        return f'{mod}/msg/{self.type.__name__}'
+
+
+GOAL_POSE = TopicDef(
+    'goal_pose', PoseStamped, RELIABLE, ODOM_FRAME, 'm; yaw as quaternion',
+    'Target pose, as RViz "2D Goal Pose" sends it (frame odom, or empty = odom).')
+CMD_VEL = TopicDef(
+    'cmd_vel', Twist, RELIABLE, BASE_FRAME, 'm/s (linear.x, linear.y), rad/s (angular.z)',
+    'Desired body twist in base_link; the agent publishes it, Nav2 or teleop may instead.')
+CMD_VEL_EXECUTED = TopicDef(
+    'cmd_vel_executed', TwistStamped, RELIABLE, BASE_FRAME, 'm/s, rad/s',
+    'Body twist HWcomm really applied (after limiter, chord-arc, saturation), '
+    'stamped with the time it was put on the bus; fed back to the predictor.')
+WHEEL_SETPOINTS = TopicDef(
+    'wheel_setpoints', JointState, RELIABLE, BASE_FRAME, 'rad/s (velocity)',
+    'Wheel angular speed setpoints sent to the motor boards, stamped when applied.')
+ODOM = TopicDef(
+    'odom', Odometry, RELIABLE, ODOM_FRAME, 'm, rad; twist m/s, rad/s in base_link',
+    'Sensed pose (self-localisation), stamped with the time it was true, at camera rate.')
+GROUND_TRUTH = TopicDef(
+    'ground_truth', Odometry, RELIABLE, ODOM_FRAME, 'm, rad; twist m/s, rad/s in base_link',
+    'Simulation only: the true, undelayed pose of the simulated robot.')
+PREDICTED_POSE = TopicDef(
+    'predicted_pose', PoseStamped, RELIABLE, ODOM_FRAME, 'm; yaw as quaternion',
+    'The pose the agent predicted for the instant its command takes effect (the stamp).')
+DIAGNOSTICS = TopicDef(
+    'diagnostics', DiagnosticArray, RELIABLE, '', '-',
+    'Node health (relative, so each robot namespace has its own).')
+CLOCK = TopicDef(
+    '/clock', Clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), '', 's',
+    'Simulated time, when nodes run with use_sim_time (absolute by ROS convention).')
+
+ALL_TOPICS = (GOAL_POSE, CMD_VEL, CMD_VEL_EXECUTED, WHEEL_SETPOINTS, ODOM, GROUND_TRUTH,
+              PREDICTED_POSE, DIAGNOSTICS)
+
+
+def by_name(name: str) -> TopicDef:
+    for t in ALL_TOPICS:
+        if t.name == name:
+            return t
+    raise KeyError(name)

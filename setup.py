@@ -1,0 +1,31 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'cambada_motion'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(include=['cambada_motion', 'cambada_motion.*', 'msg_defs']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.dbc')),
+        ('share/' + package_name + '/launch', glob('launch/*.py')),
+    ],
+    install_requires=['setuptools', 'numpy', 'python-can', 'cantools'],
+    extras_require={'test': ['pytest', 'hypothesis']},
+    zip_safe=True,
+    maintainer='cambada_motion developers',
+    maintainer_email='cambada-motion@example.com',
+    description='Predictive control for omni-directional robots (CAMBADA) on ROS 2',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'agent = cambada_motion.nodes.agent:main',
+            'hwcomm = cambada_motion.nodes.hwcomm:main',
+            'fake_odometry = cambada_motion.nodes.fake_odometry:main',
+        ],
+    },
+)
