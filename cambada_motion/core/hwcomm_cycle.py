@@ -47,7 +47,7 @@ class HwcommConfig:
     limiter: str = 'direction_priority'  # or 'classic'
     limiter_frame: str = 'body'         # or 'world'
     max_linear_accel: float = 3.0       # m/s^2 (a_max)
-    max_angular_accel: float = 30.0     # rad/s^2
+    max_angular_accel: float = 10.0     # rad/s^2
     chord_arc: bool = True
     saturation_scaling: bool = True
     max_wheel_speed: float = 44.0       # rad/s (C)
@@ -68,7 +68,7 @@ class HwcommCycle:
         self._cmd: tuple[float, float, float] | None = None
         self._cmd_time = -math.inf
         self._turned_since_cmd = 0.0
-        self._line = (0.0, 0.0)     # chord velocity of the last cycle (its start frame)
+        self._line = (0.0, 0.0)     # limited linear velocity of the last cycle, uncompensated
         self._w = 0.0               # executed angular velocity of the last cycle
 
     def reconfigure(self, config: HwcommConfig, kinematics: OmniKinematics) -> None:
@@ -116,11 +116,11 @@ class HwcommCycle:
         c = cfg.max_wheel_speed
         k = 1.0
         if cfg.saturation_scaling:
-            for _ in range(4):
+            for _ in range(6):   # converges in 2-3 steps: chord-arc is nearly linear in k
                 s = max(abs(v) for v in wheels)
-                if s <= c:
+                if s <= c and (k == 1.0 or s >= c * (1.0 - 1e-9)):
                     break
-                k *= c / s
+                k = min(1.0, k * c / s)
                 wheels = self._wheels_for(k * vx, k * vy, k * w)
             wheels, guard = scale_setpoints(wheels, c)
             k *= guard
@@ -129,7 +129,12 @@ class HwcommCycle:
 
         executed = self.kinematics.forward(wheels)
         self._w = executed[2]
-        self._line = chord_velocity(executed[0], executed[1], executed[2], dt)
+        # The limiter's memory: the velocity it produced, as executed (after saturation),
+        # i.e. the executed twist with the compensation undone.
+        if cfg.chord_arc:
+            self._line = chord_velocity(executed[0], executed[1], executed[2], dt)
+        else:
+            self._line = (executed[0], executed[1])
         if not stale:
             self._turned_since_cmd += executed[2] * dt
         return CycleOutput(tuple(wheels), executed, k, stale)

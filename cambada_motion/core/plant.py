@@ -82,11 +82,15 @@ class OmniPlant:
         h = duration / n
         for _ in range(n):
             if cfg.motor_time_constant > 0.0:
-                a = 1.0 - math.exp(-h / cfg.motor_time_constant)
+                # exact first-order step; the pose uses the mean wheel speed over it
+                tau = cfg.motor_time_constant
+                a = 1.0 - math.exp(-h / tau)
+                m = 1.0 - tau / h * a
+                mean = tuple(c + m * (s - c) for c, s in zip(self._wheels, self._target))
                 self._wheels = tuple(c + a * (s - c) for c, s in zip(self._wheels, self._target))
             else:
-                self._wheels = self._target
-            vx, vy, w = self.kinematics.forward(self._wheels)
+                self._wheels = mean = self._target
+            vx, vy, w = self.kinematics.forward(mean)
             if cfg.traction_limit > 0.0:
                 th_mid = self.pose.theta + 0.5 * w * h
                 cmd_wx, cmd_wy = rotate(vx, vy, th_mid)

@@ -1,0 +1,73 @@
+"""The PID pose controller and the rotate-first baseline."""
+import math
+
+import pytest
+
+from cambada_motion.core.controller import (ControllerConfig, Pid, PidGains, PoseController)
+from cambada_motion.core.geometry import Pose2D
+
+
+def ctl(**kw):
+    cfg = dict(linear=PidGains(2.0), angular=PidGains(3.0), max_speed=2.2,
+               max_angular_speed=4.0, approach_decel=0.0, approach_angular_decel=0.0)
+    cfg.update(kw)
+    return PoseController(ControllerConfig(**cfg))
+
+
+def test_proportional_by_hand():
+    assert ctl().compute(Pose2D(), Pose2D(0.5, 0.0, 0.2), 0.04) == pytest.approx((1.0, 0.0, 0.6))
+
+
+def test_error_is_expressed_in_base_link():
+    vx, vy, _ = ctl().compute(Pose2D(0.0, 0.0, math.pi / 2), Pose2D(0.5, 0.0, math.pi / 2), 0.04)
+    assert (vx, vy) == pytest.approx((0.0, -1.0), abs=1e-12)
+
+
+def test_output_limits_keep_the_direction():
+    vx, vy, w = ctl().compute(Pose2D(), Pose2D(30.0, 40.0, 3.0), 0.04)
+    assert math.hypot(vx, vy) == pytest.approx(2.2)
+    assert vy / vx == pytest.approx(4.0 / 3.0)
+    assert w == pytest.approx(4.0)
+
+
+def test_braking_curve():
+    vx, _, w = ctl(approach_decel=2.0, approach_angular_decel=8.0).compute(
+        Pose2D(), Pose2D(0.25, 0.0, 1.0), 0.04)
+    assert vx == pytest.approx(0.5)       # P: 2 * 0.25 = 0.5 is below sqrt(2 * 2 * 0.25) = 1
+    assert w == pytest.approx(3.0)        # P: 3 * 1 is below min(4, sqrt(2 * 8 * 1) = 4)
+    vx, _, _ = ctl(linear=PidGains(10.0), approach_decel=2.0).compute(
+        Pose2D(), Pose2D(0.25, 0.0, 0.0), 0.04)
+    assert vx == pytest.approx(1.0)       # 10 * 0.25 = 2.5 capped by sqrt(2*2*0.25) = 1
+
+
+def test_rotate_first_rotates_before_moving():
+    c = ctl(strategy='rotate_first', rotate_first_tolerance=0.05)
+    vx, vy, w = c.compute(Pose2D(), Pose2D(1.0, 0.0, 1.0), 0.04)
+    assert (vx, vy) == (0.0, 0.0) and w == pytest.approx(3.0)
+    vx, vy, w = c.compute(Pose2D(0.0, 0.0, 0.98), Pose2D(1.0, 0.0, 1.0), 0.04)
+    assert vx != 0.0
+
+
+def test_anti_windup_stops_the_integral_while_saturated():
+    c = ctl(linear=PidGains(1.0, ki=1.0, integral_limit=5.0), max_speed=0.5)
+    for _ in range(100):
+        c.compute(Pose2D(), Pose2D(10.0, 0.0, 0.0), 0.04)
+    assert c._pid_x.integral == 0.0
+    c2 = ctl(linear=PidGains(1.0, ki=1.0, integral_limit=0.3))
+    for _ in range(100):
+        c2.compute(Pose2D(), Pose2D(0.1, 0.0, 0.0), 0.04)
+    assert c2._pid_x.integral == pytest.approx(0.3)    # bounded on its own
+
+
+def test_derivative_term():
+    p = Pid(PidGains(kp=0.0, kd=0.5))
+    pd, _ = p.terms(1.0, 0.1)
+    assert pd == 0.0                       # no derivative on the first sample
+    p.commit(1.0, 0.0, False)
+    pd, _ = p.terms(1.2, 0.1)
+    assert pd == pytest.approx(1.0)        # 0.5 * 0.2 / 0.1
+
+
+def test_unknown_strategy_is_refused():
+    with pytest.raises(ValueError):
+        ctl(strategy='fast')

@@ -1,0 +1,136 @@
+"""One HWcomm cycle: order of operations, limits, feedback, stale commands."""
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cambada_motion.core.geometry import Pose2D
+from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
+from cambada_motion.core.kinematics import OmniKinematics
+from cambada_motion.core.plant import OmniPlant, PlantConfig
+
+KIN = OmniKinematics()
+
+
+def drive(cfg, cmd, cycles, pose=Pose2D()):
+    """Holds ``cmd`` on hwcomm for ``cycles`` and moves an ideal plant (no delay)."""
+    hw = HwcommCycle(cfg, KIN)
+    plant = OmniPlant(PlantConfig(actuation_delay=0.0, max_wheel_speed=1e9), KIN, pose)
+    hw.set_command(*cmd, 0.0)
+    path, outs = [pose], []
+    for i in range(cycles):
+        t = i * cfg.cycle_period
+        out = hw.step(t)
+        plant.command(t, out.setpoints)
+        path.append(plant.advance_to(t + cfg.cycle_period))
+        outs.append(out)
+    return path, outs
+
+
+@pytest.mark.parametrize('limiter', ['direction_priority', 'classic'])
+def test_straight_line_while_rotating_needs_chord_arc(limiter):
+    cfg = HwcommConfig(cycle_period=0.04, limiter=limiter, limiter_frame='world',
+                       cmd_timeout=100.0)
+    path, _ = drive(cfg, (1.0, 0.0, 3.0), 50)
+    assert max(abs(p.y) for p in path) < 1e-9
+    assert path[-1].x > 1.0
+    cfg.chord_arc = False
+    path, _ = drive(cfg, (1.0, 0.0, 3.0), 50)
+    assert max(abs(p.y) for p in path) > 0.01
+
+
+def test_direction_priority_slows_down_to_turn_in_the_body_frame():
+    # Holding a straight line at w costs w*|v| of the budget in base_link: a_max = 3 at
+    # w = 3 rad/s allows about 1 m/s; the direction-priority limiter keeps the line.
+    cfg = HwcommConfig(cycle_period=0.01, limiter='direction_priority', limiter_frame='body',
+                       cmd_timeout=100.0, max_angular_accel=1000.0)
+    path, outs = drive(cfg, (2.0, 0.0, 3.0), 300)
+    assert max(abs(p.y) for p in path) < 0.02
+    speed = math.hypot(*outs[-1].executed[:2])
+    assert 0.7 < speed < 1.3
+    cfg.limiter = 'classic'
+    path, _ = drive(cfg, (2.0, 0.0, 3.0), 300)
+    assert max(abs(p.y) for p in path) > 0.1
+
+
+cmds = st.tuples(st.floats(-4, 4), st.floats(-4, 4), st.floats(-8, 8))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(cmds, min_size=1, max_size=20), st.booleans(), st.booleans(),
+       st.sampled_from(['direction_priority', 'classic']))
+def test_setpoints_never_exceed_the_saturation_value(seq, chord, scaling, limiter):
+    cfg = HwcommConfig(cycle_period=0.01, limiter=limiter, chord_arc=chord,
+                       saturation_scaling=scaling, max_linear_accel=50.0,
+                       max_angular_accel=500.0, max_wheel_speed=30.0)
+    hw = HwcommCycle(cfg, KIN)
+    for i, c in enumerate(seq):
+        hw.set_command(*c, i * 0.05)
+        for k in range(5):
+            out = hw.step(i * 0.05 + k * 0.01)
+            assert max(abs(v) for v in out.setpoints) <= 30.0 * (1 + 1e-9)
+            assert KIN.inverse(*out.executed) == pytest.approx(out.setpoints, abs=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(cmds, min_size=1, max_size=10))
+def test_each_cycle_changes_velocity_by_at_most_a_max_dt(seq):
+    cfg = HwcommConfig(cycle_period=0.01, chord_arc=False, max_wheel_speed=1e6)
+    hw = HwcommCycle(cfg, KIN)
+    prev = (0.0, 0.0, 0.0)
+    for i, c in enumerate(seq):
+        hw.set_command(*c, i * 0.1)
+        for k in range(10):
+            out = hw.step(i * 0.1 + k * 0.01)
+            dv = math.hypot(out.executed[0] - prev[0], out.executed[1] - prev[1])
+            assert dv <= 3.0 * 0.01 * (1 + 1e-9)
+            assert abs(out.executed[2] - prev[2]) <= 10.0 * 0.01 * (1 + 1e-9)
+            prev = out.executed
+
+
+def test_saturation_keeps_the_path_and_the_executed_twist_is_what_the_wheels_do():
+    cfg = HwcommConfig(cycle_period=0.04, limiter_frame='world', max_linear_accel=1e3,
+                       max_angular_accel=1e4, max_wheel_speed=20.0, cmd_timeout=100.0)
+    path, outs = drive(cfg, (3.0, 0.0, 4.0), 30)
+    assert outs[-1].saturation_factor < 0.6
+    assert max(abs(v) for v in outs[-1].setpoints) == pytest.approx(20.0)
+    vx, vy, w = outs[-1].executed
+    assert w / 4.0 == pytest.approx(outs[-1].saturation_factor, rel=1e-6)   # same scale on w
+    assert max(abs(p.y) for p in path) < 1e-9                              # still straight
+    cfg.saturation_scaling = False
+    path, _ = drive(cfg, (3.0, 0.0, 4.0), 30)
+    assert max(abs(p.y) for p in path) > 0.01                              # clipping bends
+
+
+def test_stale_command_decelerates_to_zero_through_the_limiter():
+    cfg = HwcommConfig(cycle_period=0.01, cmd_timeout=0.2)
+    hw = HwcommCycle(cfg, KIN)
+    hw.set_command(1.5, 0.0, 0.0, 0.0)
+    t = 0.0
+    while t < 0.2:
+        out = hw.step(t)
+        t += 0.01
+    v_before = out.executed[0]
+    assert v_before == pytest.approx(0.6, abs=0.04) and not out.stale
+    speeds = []
+    for _ in range(40):
+        t += 0.01
+        out = hw.step(t)
+        speeds.append(out.executed[0])
+    assert out.stale
+    assert all(b <= a + 1e-12 and a - b <= 0.03 + 1e-9 for a, b in zip([v_before] + speeds, speeds))
+    assert speeds[-1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_reconfigure_keeps_the_motion_state_and_rejects_unknown_names():
+    hw = HwcommCycle(HwcommConfig(), KIN)
+    hw.set_command(1.0, 0.0, 0.0, 0.0)
+    for i in range(10):
+        hw.step(i * 0.01)
+    hw.reconfigure(HwcommConfig(limiter='classic'), KIN)
+    assert hw.step(0.1).executed[0] == pytest.approx(0.33)
+    with pytest.raises(ValueError):
+        hw.reconfigure(HwcommConfig(limiter='magic'), KIN)
+    with pytest.raises(ValueError):
+        HwcommCycle(HwcommConfig(limiter_frame='map'), KIN)
