@@ -26,6 +26,7 @@ setup(
             'agent = cambada_motion.nodes.agent:main',
             'hwcomm = cambada_motion.nodes.hwcomm:main',
             'fake_odometry = cambada_motion.nodes.fake_odometry:main',
+            'demo = cambada_motion.sim.demo:main',
         ],
     },
 )

@@ -32,6 +32,7 @@ class Probe:
             self.node.create_subscription(t.type, t.name, self._keeper(t.name), t.qos)
         self._goal_pub = self.node.create_publisher(T.GOAL_POSE.type, T.GOAL_POSE.name,
                                                     T.GOAL_POSE.qos)
+        self._cmd_pub = self.node.create_publisher(T.CMD_VEL.type, T.CMD_VEL.name, T.CMD_VEL.qos)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -72,6 +73,12 @@ class Probe:
         msg.pose.position.x, msg.pose.position.y = float(x), float(y)
         msg.pose.orientation = yaw_to_quaternion(yaw)
         self._goal_pub.publish(msg)
+
+    def send_twist(self, vx: float, vy: float, w: float) -> None:
+        """Drive hwcomm directly on cmd_vel, as teleop or Nav2 would."""
+        msg = T.CMD_VEL.type()
+        msg.linear.x, msg.linear.y, msg.angular.z = float(vx), float(vy), float(w)
+        self._cmd_pub.publish(msg)
 
     def goal_subscribed(self) -> bool:
         return self._goal_pub.get_subscription_count() > 0

@@ -1,0 +1,17 @@
+"""Prints the README's parameter and topic tables from the code (the single source)."""
+import msg_defs as T
+from cambada_motion.nodes import agent, fake_odometry, hwcomm
+
+print('| topic | type | frame | unit | what |\n|---|---|---|---|---|')
+for t in T.ALL_TOPICS:
+    print(f'| `{t.name}` | {t.type_name} | {t.frame or "-"} | {t.unit} | {t.description} |')
+for name, mod in (('agent', agent), ('hwcomm', hwcomm), ('fake_odometry', fake_odometry)):
+    print(f'\n#### {name}\n\n| parameter | default | range | what |\n|---|---|---|---|')
+    for p in mod.PARAMS:
+        rng = ' / '.join(p.choices) if p.choices else (
+            f'[{p.lo:g}, {p.hi:g}]' if p.lo is not None else '-')
+        d = p.default
+        if isinstance(d, list):
+            d = '[' + ', '.join(f'{x:.4f}' for x in d) + ']'
+        ro = ' (read-only)' if p.read_only else ''
+        print(f'| `{p.name}` | `{d}` | {rng} | {p.description}{ro} |')

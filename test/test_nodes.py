@@ -1,0 +1,227 @@
+"""Node-level tests: the real executables of the colcon install, as processes, with the
+config YAML, talking over real topics. Needs `. scripts/env.sh` after `colcon build`
+(scripts/test.sh does both)."""
+import math
+import os
+import signal
+
+import can
+import pytest
+from rcl_interfaces.msg import ParameterType
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+import msg_defs as T
+from cambada_motion.can import WheelFrameCodec
+from cambada_motion.nodes.common import quaternion_to_yaw, to_sec
+from cambada_motion.sim.launcher import NODES, RobotGraph, executable, params_file
+from cambada_motion.sim.probe import Probe
+
+STARTUP = 20.0     # s: generous, 2 cores may be busy
+
+
+def pose_of(odom):
+    p = odom.pose.pose
+    return p.position.x, p.position.y, quaternion_to_yaw(p.orientation)
+
+
+def yaw_error(a, b):
+    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+
+
+def diag_value(probe, node_name, key):
+    for arr in reversed(probe.get(T.DIAGNOSTICS)):
+        for st in arr.status:
+            if st.name.endswith('/' + node_name):
+                for kv in st.values:
+                    if kv.key == key:
+                        return kv.value
+    return None
+
+
+@pytest.fixture
+def graphs():
+    started = []
+    yield started
+    for g in started:
+        codes = g.stop()
+        assert all(c == 0 for c in codes.values()), codes
+
+
+def start(graphs, tmp_path, domain_id, namespace='', **overrides):
+    g = RobotGraph(str(tmp_path / 'logs'), namespace=namespace, domain_id=domain_id,
+                   overrides=overrides, nodes=tuple(n for n in NODES if n in overrides
+                                                    or not overrides.get('only'))).start()
+    graphs.append(g)
+    return g
+
+
+def ready(probe, timeout=STARTUP):
+    assert probe.wait_for(lambda: probe.goal_subscribed() and probe.last(T.ODOM) is not None
+                          and probe.last(T.CMD_VEL_EXECUTED) is not None, timeout)
+
+
+def test_install_layout_through_the_ament_index():
+    from ament_index_python.packages import (get_package_prefix, get_package_share_directory,
+                                             get_packages_with_prefixes)
+    assert 'cambada_motion' in get_packages_with_prefixes()
+    prefix = get_package_prefix('cambada_motion')
+    for node in ('agent', 'hwcomm', 'fake_odometry'):
+        path = os.path.join(prefix, 'lib', 'cambada_motion', node)
+        assert os.access(path, os.X_OK), path
+        assert executable(node) == path
+    share = get_package_share_directory('cambada_motion')
+    for f in ('package.xml', 'config/cambada_motion.yaml', 'config/cambada_wheels.dbc'):
+        assert os.path.isfile(os.path.join(share, f)), f
+    assert params_file().startswith(share)
+
+
+def test_goal_3m_away_with_a_half_turn(graphs, tmp_path, domain_id):
+    """Moves toward the goal; feedback reaches the agent; CAN frames match the setpoints;
+    arrives within 2 cm and 2 deg; exits cleanly."""
+    frames = str(tmp_path / 'frames.log')
+    g = start(graphs, tmp_path, domain_id, fake_odometry={'initial_x': 3.0},
+              hwcomm={'can_log_file': frames}, agent={})
+    probe = Probe(domain_id=domain_id)
+    try:
+        ready(probe)
+        t_goal = probe.node.get_clock().now().nanoseconds * 1e-9
+        probe.send_goal(0.0, 0.0, math.pi)
+
+        def at_goal():
+            m = probe.last(T.GROUND_TRUTH)
+            x, y, th = pose_of(m)
+            return math.hypot(x, y) < 0.02 and yaw_error(th, math.pi) < math.radians(2.0)
+        # toward the goal first
+        assert probe.wait_for(lambda: pose_of(probe.last(T.GROUND_TRUTH))[0] < 2.5, 5.0)
+        assert probe.wait_for(at_goal, 15.0)
+        # stays there for a second
+        n = len(probe.get(T.GROUND_TRUTH))
+        assert probe.wait_for(lambda: len(probe.get(T.GROUND_TRUTH)) > n + 100, 5.0)
+        truth = probe.get(T.GROUND_TRUTH)
+        inside = [math.hypot(*pose_of(m)[:2]) < 0.02
+                  and yaw_error(pose_of(m)[2], math.pi) < math.radians(2.0) for m in truth]
+        assert all(inside[n:])
+        first = max(i for i, ok in enumerate(inside) if not ok) + 1
+        arrival = to_sec(truth[first].header.stamp) - t_goal
+        x, y, th = pose_of(truth[-1])
+        print(f'\n3 m + 180 deg: arrived {arrival:.2f} s after the goal; final error '
+              f'{math.hypot(x, y) * 1000:.2f} mm, {math.degrees(yaw_error(th, math.pi)):.3f} deg')
+        assert arrival < 5.0
+        # the executed commands reached the agent
+        assert probe.wait_for(
+            lambda: int(diag_value(probe, 'agent', 'executed_commands_received') or 0) > 100, 3.0)
+        setpoints = probe.get(T.WHEEL_SETPOINTS)
+    finally:
+        probe.close()
+    codes = g.stop()
+    assert codes == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
+    codec = WheelFrameCodec(os.path.join(os.path.dirname(__file__), '..', 'config',
+                                         'cambada_wheels.dbc'))
+    by_time = {round(f.timestamp, 6): f for f in can.LogReader(frames)}
+    matched = 0
+    for js in setpoints:
+        f = by_time.get(round(to_sec(js.header.stamp), 6))
+        assert f is not None, 'a published setpoint without its CAN frame'
+        assert f.arbitration_id == codec.frame_id
+        assert codec.wheels(f.data) == pytest.approx(list(js.velocity), abs=0.005 + 1e-9)
+        matched += 1
+    assert matched > 200
+    # the last frame turned the motors off
+    last = max(by_time.values(), key=lambda f: f.timestamp)
+    assert codec.decode(last.data)['Enable'] == 0
+
+
+def test_two_namespaced_robots_without_cross_talk(graphs, tmp_path, domain_id):
+    g1 = start(graphs, tmp_path, domain_id, '/robot1', agent={}, hwcomm={},
+               fake_odometry={'initial_x': 0.0, 'initial_y': 0.0})
+    g2 = start(graphs, tmp_path, domain_id, '/robot2', agent={}, hwcomm={},
+               fake_odometry={'initial_x': 0.0, 'initial_y': 5.0})
+    p1 = Probe('probe1', '/robot1', domain_id)
+    p2 = Probe('probe2', '/robot2', domain_id)
+    try:
+        ready(p1)
+        ready(p2)
+        p1.send_goal(1.0, 0.0, 0.0)
+        p2.send_goal(-1.0, 5.0, math.pi / 2)
+
+        def near(p, gx, gy, gth):
+            x, y, th = pose_of(p.last(T.GROUND_TRUTH))
+            return math.hypot(x - gx, y - gy) < 0.02 and yaw_error(th, gth) < math.radians(2)
+        assert p1.wait_for(lambda: near(p1, 1.0, 0.0, 0.0), 15.0)
+        assert p2.wait_for(lambda: near(p2, -1.0, 5.0, math.pi / 2), 15.0)
+        assert max(abs(pose_of(m)[1]) for m in p1.get(T.GROUND_TRUTH)) < 0.05
+        assert min(pose_of(m)[1] for m in p2.get(T.GROUND_TRUTH)) > 4.95
+        for ns in ('/robot1', '/robot2'):
+            assert p1.node.count_publishers(f'{ns}/cmd_vel') == 2     # its agent + its probe
+            assert p1.node.count_publishers(f'{ns}/odom') == 1
+            assert p1.node.count_subscribers(f'{ns}/cmd_vel') == 2    # its hwcomm + its probe
+        assert p1.node.count_publishers('/cmd_vel') == 0
+    finally:
+        p1.close()
+        p2.close()
+    assert g1.stop(signal.SIGINT) == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
+    assert g2.stop(signal.SIGTERM) == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
+
+
+def _call(probe, future, timeout=5.0):
+    assert probe.wait_for(future.done, timeout)
+    return future.result()
+
+
+def test_bad_parameters_are_rejected_and_the_last_good_value_kept(graphs, tmp_path, domain_id):
+    g = start(graphs, tmp_path, domain_id, hwcomm={'max_linear_accel': -5.0}, only=True)
+    probe = Probe(domain_id=domain_id)
+    try:
+        client = AsyncParameterClient(probe.node, 'hwcomm')
+        assert client.wait_for_services(timeout_sec=STARTUP)
+        got = _call(probe, client.get_parameters(['max_linear_accel', 'limiter']))
+        assert got.values[0].double_value == 3.0           # the bad file value fell back
+        res = _call(probe, client.set_parameters([Parameter('limiter', value='magic')]))
+        assert not res.results[0].successful and 'not one of' in res.results[0].reason
+        res = _call(probe, client.set_parameters([Parameter('cycle_period', value=5.0)]))
+        assert not res.results[0].successful
+        got = _call(probe, client.get_parameters(['limiter', 'cycle_period']))
+        assert got.values[0].string_value == 'direction_priority'
+        assert got.values[1].double_value == 0.01
+        res = _call(probe, client.set_parameters([Parameter('limiter', value='classic')]))
+        assert res.results[0].successful
+        got = _call(probe, client.get_parameters(['limiter']))
+        assert got.values[0].type == ParameterType.PARAMETER_STRING
+        assert got.values[0].string_value == 'classic'
+        # still cycling
+        n = len(probe.get(T.CMD_VEL_EXECUTED))
+        assert probe.wait_for(lambda: len(probe.get(T.CMD_VEL_EXECUTED)) > n + 10, 5.0)
+    finally:
+        probe.close()
+    assert g.alive()
+    assert 'max_linear_accel rejected' in g.processes[0].log()
+
+
+def test_stale_cmd_vel_decelerates_to_zero_and_bad_twists_are_ignored(graphs, tmp_path, domain_id):
+    g = start(graphs, tmp_path, domain_id, hwcomm={'cmd_timeout': 0.3}, fake_odometry={},
+              only=True)
+    probe = Probe(domain_id=domain_id)
+    try:
+        assert probe.wait_for(lambda: probe.node.count_subscribers('cmd_vel') > 0
+                              and probe.last(T.CMD_VEL_EXECUTED) is not None, STARTUP)
+        probe.send_twist(float('nan'), 0.0, 0.0)      # refused, not crashed on
+        assert probe.wait_for(lambda: diag_value(probe, 'hwcomm', 'rejected_cmd_vel') == '1', 3.0)
+
+        def speed():
+            return probe.last(T.CMD_VEL_EXECUTED).twist.linear.x
+        for _ in range(200):                            # teleop at 100 Hz until fast
+            probe.send_twist(1.0, 0.0, 0.0)
+            if probe.wait_for(lambda: speed() > 0.99, 0.01, period=0.002):
+                break
+        assert speed() == pytest.approx(1.0)
+        n = len(probe.get(T.CMD_VEL_EXECUTED))
+        # silence: after cmd_timeout it brakes through the limiter, 3 m/s^2 -> ~0.33 s
+        assert probe.wait_for(lambda: speed() == 0.0, 0.3 + 0.33 + 1.0)
+        after = [m.twist.linear.x for m in probe.get(T.CMD_VEL_EXECUTED)[n:]]
+        steps = [a - b for a, b in zip(after, after[1:])]
+        assert all(-1e-9 <= s <= 3.0 * 0.01 + 1e-9 for s in steps)
+        assert sum(1 for s in steps if s > 0) > 20          # braked gradually
+        assert g.alive()
+    finally:
+        probe.close()
