@@ -27,6 +27,7 @@ setup(
             'hwcomm = cambada_motion.nodes.hwcomm:main',
             'fake_odometry = cambada_motion.nodes.fake_odometry:main',
             'demo = cambada_motion.sim.demo:main',
+            'experiment = cambada_motion.sim.experiment:main',
         ],
     },
 )

@@ -31,6 +31,7 @@
     max_angular_speed: 4.0
     approach_decel: 2.4           # 0.8 * a_max
     approach_angular_decel: 8.0   # 0.8 * max_angular_accel
+    constant_angular_speed: 0.0   # nonzero: Fig. 9, rotate constantly while moving
     odom_timeout: 0.5
     goal_tolerance_xy: 0.02
     goal_tolerance_yaw: 0.035

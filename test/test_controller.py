@@ -71,3 +71,10 @@ def test_derivative_term():
 def test_unknown_strategy_is_refused():
     with pytest.raises(ValueError):
         ctl(strategy='fast')
+
+
+def test_constant_angular_speed_leaves_the_heading_alone():
+    c = ctl(constant_angular_speed=2.0, strategy='rotate_first')
+    vx, vy, w = c.compute(Pose2D(0.0, 0.0, 1.0), Pose2D(0.5, 0.0, -2.0), 0.04)
+    assert w == 2.0
+    assert math.hypot(vx, vy) == pytest.approx(1.0)     # translating although misaligned

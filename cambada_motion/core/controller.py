@@ -70,6 +70,7 @@ class ControllerConfig:
     approach_angular_decel: float = 12.0  # rad/s^2; 0 = off
     strategy: str = 'predictive'
     rotate_first_tolerance: float = math.radians(2.0)
+    constant_angular_speed: float = 0.0   # rad/s; nonzero: rotate at it, heading not controlled
 
 
 def _braking_cap(error: float, decel: float) -> float:
@@ -96,13 +97,11 @@ class PoseController:
         ex, ey = goal.x - pose.x, goal.y - pose.y
         eth = wrap_angle(goal.theta - pose.theta)
 
-        # Angular: PID, then the output limit and the braking curve.
-        w_pd, w_int = self._pid_w.terms(eth, dt)
-        w_raw = w_pd + w_int
-        w_cap = min(cfg.max_angular_speed, _braking_cap(eth, cfg.approach_angular_decel))
-        w = max(-w_cap, min(w_cap, w_raw))
-        self._pid_w.commit(eth, w_int, saturated=abs(w_raw) > w_cap)
-
+        if cfg.constant_angular_speed:   # the paper's Fig. 9 experiment
+            w = cfg.constant_angular_speed
+            eth = 0.0
+        else:
+            w = self._angular(eth, dt)
         # Linear: a PID per world axis, limited as a vector so the direction is kept.
         if cfg.strategy == 'rotate_first' and abs(eth) > cfg.rotate_first_tolerance:
             self._pid_x.reset()
@@ -120,3 +119,13 @@ class PoseController:
         self._pid_y.commit(ey, y_int, saturated)
         vx, vy = rotate(vx_w, vy_w, -pose.theta)
         return vx, vy, w
+
+    def _angular(self, eth: float, dt: float) -> float:
+        """Heading PID, then the output limit and the braking curve."""
+        cfg = self.config
+        w_pd, w_int = self._pid_w.terms(eth, dt)
+        w_raw = w_pd + w_int
+        w_cap = min(cfg.max_angular_speed, _braking_cap(eth, cfg.approach_angular_decel))
+        w = max(-w_cap, min(w_cap, w_raw))
+        self._pid_w.commit(eth, w_int, saturated=abs(w_raw) > w_cap)
+        return w

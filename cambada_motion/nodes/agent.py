@@ -54,6 +54,9 @@ PARAMS = (
           lo=0.0, hi=100.0),
     Param('approach_angular_decel', 8.0, 'Braking curve of the rotation, rad/s^2 (0 = off)',
           lo=0.0, hi=500.0),
+    Param('constant_angular_speed', 0.0, 'Nonzero: rotate at this angular velocity while '
+          'moving and leave the heading uncontrolled (the paper\'s Fig. 9), rad/s',
+          lo=-30.0, hi=30.0),
     Param('odom_timeout', 0.5, 'Without odom for this long the agent commands zero, s',
           lo=0.01, hi=10.0),
     Param('goal_tolerance_xy', 0.02, 'Goal reached within this distance (diagnostics), m',
@@ -95,7 +98,8 @@ class AgentNode(Node):
             max_speed=p['max_speed'], max_angular_speed=p['max_angular_speed'],
             approach_decel=p['approach_decel'],
             approach_angular_decel=p['approach_angular_decel'],
-            strategy=p['strategy'], rotate_first_tolerance=p['rotate_first_tolerance']))
+            strategy=p['strategy'], rotate_first_tolerance=p['rotate_first_tolerance'],
+            constant_angular_speed=p['constant_angular_speed']))
         old = self.core
         self.core = AgentCycle(ctl, p['actuation_delay'], p['use_predictor'])
         if old is not None:   # keep what was learned across a reconfiguration
@@ -183,8 +187,8 @@ class AgentNode(Node):
             d = core.sensed.distance_to(core.goal)
             e = abs(wrap_angle(core.goal.theta - core.sensed.theta))
             values.update(distance_to_goal=f'{d:.4f}', heading_error=f'{e:.4f}')
-            reached = (d <= self.params['goal_tolerance_xy']
-                       and e <= self.params['goal_tolerance_yaw'])
+            reached = d <= self.params['goal_tolerance_xy'] and (
+                e <= self.params['goal_tolerance_yaw'] or self.params['constant_angular_speed'])
             level, text = DiagnosticStatus.OK, 'goal reached' if reached else 'moving to goal'
         self._diag_pub.publish(diagnostic(self, level, text, values))
 

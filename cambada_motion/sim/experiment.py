@@ -1,0 +1,294 @@
+"""experiment: the paper's experiments through the real node graph, with bags, plots, report.
+
+    ros2 run cambada_motion experiment --out DIR [--only NAME ...] [--set name=value ...]
+
+Every run starts agent, hwcomm and fake_odometry as separate processes (the installed
+executables, the package's config YAML plus the run's overrides), records the suite's
+topics to a rosbag2 (MCAP) with :class:`~cambada_motion.sim.recorder.BagRecorder`, sends
+one goal on ``goal_pose`` and stops once the robot has stayed at the goal for ``hold``
+seconds (or after ``timeout``). The metrics are computed from the bag read back
+(:mod:`cambada_motion.analysis`), the same way as for a bag recorded on a robot.
+
+Experiments: fig3, fig6, fig8, timing, fig9, ablation (see :func:`build_runs`).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+
+import msg_defs as T
+from ..analysis.bagio import read_run
+from ..analysis.metrics import Limits, in_tolerance, run_metrics
+from ..nodes.common import quaternion_to_yaw
+from .launcher import RobotGraph
+from .probe import Probe
+from .recorder import BagRecorder
+
+EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation')
+
+#: Settings of every run; each can be changed with --set name=value.
+DEFAULTS = {
+    'delay': 0.165,            # s, total sensor-to-actuator delay (paper §4)
+    'actuation_delay': 0.045,  # s, the part from the bus to the wheels (the rest is sensing)
+    'camera_rate': 25.0,       # Hz (paper: 25 fps)
+    'v_max': 2.2,              # m/s, from wheel saturation (paper §2.3)
+    'a_max': 3.0,              # m/s^2
+    'max_angular_speed': 4.0,  # rad/s
+    'max_angular_accel': 10.0,  # rad/s^2
+    'wheel_radius': 0.05,      # m
+    'agent_period': 0.04,      # s
+    'hwcomm_period': 0.01,     # s
+    'start_x': 3.0, 'start_y': 0.0, 'start_yaw_deg': 0.0,
+    'goal_x': 0.0, 'goal_y': 0.0,
+    'turn_deg': 170.0,         # heading change of the move (sign set per experiment)
+    'noise_xy': 0.002,         # m, odom noise of the timing runs
+    'noise_yaw': 0.003,        # rad
+    'runs': 10,                # timing runs per strategy
+    'fig6_a_max': '3,5,7,10',  # m/s^2
+    'traction_limit': 6.0,     # m/s^2 floor traction in fig6 (wheels slip beyond)
+    'fig9_omega': 2.0,         # rad/s
+    'timeout': 10.0,           # s after the goal
+    'hold': 0.5,               # s at the goal before a run ends
+}
+
+
+@dataclass
+class RunSpec:
+    experiment: str
+    strategy: str
+    label: str                  # unique, names the bag
+    variant: str = 'full'       # what is switched off, for the ablation
+    seed: int = 0
+    a_max: float = 3.0
+    check_yaw: bool = True
+    goal: tuple = (0.0, 0.0, 0.0)
+    overrides: dict = field(default_factory=dict)
+
+
+def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', chord_arc=True,
+                   saturation=True, strategy='predictive', a_max=None, traction=0.0,
+                   seed=0, noise=False, omega=0.0, frame='body', start_yaw=0.0) -> dict:
+    a = float(a_max if a_max is not None else cfg['a_max'])
+    act = min(cfg['actuation_delay'], cfg['delay'])
+    c = cfg['v_max'] / cfg['wheel_radius']          # saturation value C, rad/s
+    geometry = {'wheel_radius': cfg['wheel_radius']}
+    return {
+        'agent': {
+            'control_period': cfg['agent_period'], 'use_predictor': predictor,
+            'strategy': strategy, 'actuation_delay': act + cfg['hwcomm_period'] / 2.0,
+            'delay': cfg['delay'] + cfg['hwcomm_period'] / 2.0,
+            'max_speed': cfg['v_max'], 'approach_decel': 0.8 * a,
+            'max_angular_speed': cfg['max_angular_speed'],
+            'approach_angular_decel': 0.8 * cfg['max_angular_accel'],
+            'constant_angular_speed': float(omega),
+        },
+        'hwcomm': dict(geometry, **{
+            'cycle_period': cfg['hwcomm_period'], 'limiter': limiter, 'limiter_frame': frame,
+            'max_linear_accel': a, 'max_angular_accel': cfg['max_angular_accel'],
+            'chord_arc': chord_arc, 'saturation_scaling': saturation, 'max_wheel_speed': c,
+        }),
+        'fake_odometry': dict(geometry, **{
+            'actuation_delay': act, 'sensing_delay': cfg['delay'] - act,
+            'camera_rate': cfg['camera_rate'], 'max_wheel_speed': c,
+            'traction_limit': float(traction),
+            'initial_x': cfg['start_x'], 'initial_y': cfg['start_y'], 'initial_yaw': start_yaw,
+            'noise_xy_std': cfg['noise_xy'] if noise else 0.0,
+            'noise_yaw_std': cfg['noise_yaw'] if noise else 0.0, 'noise_seed': int(seed),
+        }),
+    }
+
+
+#: The ablation: each of the paper's parts switched off in turn, and our improvement.
+ABLATION = (
+    ('full', {}),
+    ('no_prediction', {'predictor': False}),
+    ('no_direction_priority', {'limiter': 'classic'}),
+    ('no_chord_arc', {'chord_arc': False}),
+    ('no_saturation_scaling', {'saturation': False}),
+    ('plus_world_frame_limiter', {'frame': 'world'}),
+)
+
+
+def build_runs(cfg: dict, only=()) -> list[RunSpec]:
+    """The runs of the chosen experiments (all when ``only`` is empty)."""
+    yaw0 = math.radians(cfg['start_yaw_deg'])
+    turn = math.radians(cfg['turn_deg'])
+    cw = (cfg['goal_x'], cfg['goal_y'], yaw0 - turn)     # clockwise, as Fig. 3
+    ccw = (cfg['goal_x'], cfg['goal_y'], yaw0 + turn)    # counter-clockwise, as Figs. 8, 9
+    base = dict(start_yaw=yaw0)
+    runs: list[RunSpec] = []
+
+    def add(exp, strategy, label, goal, variant='full', seed=0, a=None, check_yaw=True, **kw):
+        a = float(a if a is not None else cfg['a_max'])
+        runs.append(RunSpec(exp, strategy, label, variant, seed, a, check_yaw, goal,
+                            node_overrides(cfg, strategy=strategy, a_max=a, seed=seed,
+                                           **base, **kw)))
+
+    want = set(only) or set(EXPERIMENTS)
+    if 'fig3' in want:
+        add('fig3', 'predictive', 'fig3_no_prediction_classic', cw, 'no_prediction',
+            predictor=False, limiter='classic')
+    if 'fig6' in want:
+        for a in [float(v) for v in str(cfg['fig6_a_max']).split(',')]:
+            add('fig6', 'predictive', f'fig6_a{a:g}', cw, 'classic_limiter', a=a,
+                limiter='classic', traction=cfg['traction_limit'])
+    if 'fig8' in want:
+        add('fig8', 'predictive', 'fig8_predictive', ccw)
+    if 'timing' in want:
+        for strategy in ('rotate_first', 'predictive'):
+            for seed in range(int(cfg['runs'])):
+                add('timing', strategy, f'timing_{strategy}_s{seed}', ccw, seed=seed,
+                    noise=True)
+    if 'fig9' in want:
+        add('fig9', 'predictive', 'fig9_constant_omega', ccw, 'constant_angular_velocity',
+            check_yaw=False, omega=cfg['fig9_omega'])
+    if 'ablation' in want:
+        for variant, kw in ABLATION:
+            add('ablation', 'predictive', f'ablation_{variant}', ccw, variant, **kw)
+    return runs
+
+
+def limits_of(cfg: dict, a_max: float) -> Limits:
+    return Limits(v_max=cfg['v_max'], a_max=a_max, w_max=cfg['max_angular_speed'],
+                  alpha_max=cfg['max_angular_accel'], delay=cfg['delay'])
+
+
+def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
+    """Runs one spec through the node graph; returns its metrics record."""
+    bag = os.path.join(out, 'bags', spec.label)
+    graph = RobotGraph(os.path.join(out, 'logs', spec.label), domain_id=domain,
+                       overrides=spec.overrides).start()
+    probe = Probe('experiment', domain_id=domain, topics=(T.GROUND_TRUTH, T.CMD_VEL_EXECUTED,
+                                                          T.ODOM, T.PREDICTED_POSE))
+    codes = {}
+    try:
+        node = probe.node
+        up = probe.wait_for(lambda: probe.goal_subscribed() and probe.last(T.ODOM)
+                            and probe.last(T.CMD_VEL_EXECUTED) and probe.last(T.GROUND_TRUTH)
+                            and node.count_publishers(T.CMD_VEL.name) > 0, 30.0)
+        if not up:
+            raise RuntimeError(f'{spec.label}: the nodes did not come up (logs: {graph.log_dir})')
+        recorder = BagRecorder(node, bag)
+        recorder.start()
+        full = node.resolve_topic_name
+        if not probe.wait_for(lambda: recorder.counts[full(T.GROUND_TRUTH.name)] > 3
+                              and recorder.counts[full(T.CMD_VEL_EXECUTED.name)] > 3
+                              and node.count_subscribers(T.GOAL_POSE.name) >= 2, 10.0):
+            raise RuntimeError(f'{spec.label}: the recorder saw no messages')
+        gx, gy, gyaw = spec.goal
+        goal = (gx, gy, gyaw)
+        probe.send_goal(gx, gy, gyaw)
+        t_sent = time.monotonic()
+        hold_n = max(1, int(cfg['hold'] * 100))     # ground truth at 100 Hz
+
+        def settled():
+            msgs = probe.get(T.GROUND_TRUTH)[-hold_n:]
+            if len(msgs) < hold_n or time.monotonic() - t_sent < cfg['hold']:
+                return False
+            xs = [m.pose.pose.position.x for m in msgs]
+            ys = [m.pose.pose.position.y for m in msgs]
+            yaws = [quaternion_to_yaw(m.pose.pose.orientation) for m in msgs]
+            return bool(in_tolerance(xs, ys, yaws, goal, spec.check_yaw).all())
+        probe.wait_for(settled, cfg['timeout'], period=0.05)
+        recorder.close()
+    finally:
+        probe.close()
+        codes = graph.stop()
+    data = read_run(bag)
+    rec = {
+        'experiment': spec.experiment, 'strategy': spec.strategy, 'run': spec.label,
+        'variant': spec.variant, 'seed': spec.seed, 'a_max': spec.a_max,
+        'delay_s': cfg['delay'], 'bag': os.path.relpath(bag, out), 'exit_codes': codes,
+    }
+    rec.update(run_metrics(data, limits_of(cfg, spec.a_max), spec.check_yaw))
+    return rec
+
+
+def parse_settings(items) -> tuple[dict, dict]:
+    """--set values: experiment settings (DEFAULTS) and node.param overrides."""
+    cfg = dict(DEFAULTS)
+    nodes: dict = {}
+    for item in items:
+        key, sep, val = item.partition('=')
+        if not sep:
+            raise SystemExit(f'--set {item!r}: expected name=value')
+        if key in cfg:
+            default = DEFAULTS[key]
+            try:
+                cfg[key] = type(default)(val) if not isinstance(default, str) else val
+            except ValueError:
+                raise SystemExit(f'--set {key}: {val!r} is not a {type(default).__name__}')
+        elif '.' in key:
+            node, _, name = key.partition('.')
+            nodes.setdefault(node, {})[name] = _literal(val)
+        else:
+            raise SystemExit(f'--set {key}: unknown; one of {", ".join(DEFAULTS)} '
+                             f'or node.parameter')
+    if cfg['delay'] < 0 or cfg['a_max'] <= 0 or cfg['v_max'] <= 0:
+        raise SystemExit('--set: delay must be >= 0, a_max and v_max > 0')
+    return cfg, nodes
+
+
+def _literal(text: str):
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return {'true': True, 'false': False}.get(text.lower(), text)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='experiment', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--out', required=True, help='results folder (bags, plots, report.md)')
+    ap.add_argument('--only', action='append', choices=EXPERIMENTS, default=[],
+                    help='run only this experiment (repeatable)')
+    ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                    help='change a setting (' + ', '.join(f'{k}={v}' for k, v in DEFAULTS.items())
+                    + ') or a node parameter (hwcomm.cycle_period=0.02)')
+    args = ap.parse_args(argv)
+    cfg, node_sets = parse_settings(args.set)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
+    out = os.path.abspath(args.out)
+    if os.path.exists(os.path.join(out, 'bags')):
+        raise SystemExit(f'{out} already holds results; choose a new --out')
+    os.makedirs(out, exist_ok=True)
+    runs = build_runs(cfg, args.only)
+    for spec in runs:
+        for node, values in node_sets.items():
+            spec.overrides.setdefault(node, {}).update(values)
+    base_domain = int(os.environ.get('ROS_DOMAIN_ID') or random.randrange(1, 60))
+    print(f'{len(runs)} runs of {", ".join(args.only or EXPERIMENTS)} -> {out}', flush=True)
+    records = []
+    t_start = time.monotonic()
+    for i, spec in enumerate(runs, 1):
+        t0 = time.monotonic()
+        try:
+            rec = execute(spec, cfg, out, (base_domain + i) % 100 + 1)
+        except Exception as exc:     # one broken run must not lose the others
+            print(f'[{i}/{len(runs)}] {spec.label}: FAILED: {exc}', flush=True)
+            continue
+        records.append(rec)
+        ttg = rec['time_to_goal_s']
+        print(f'[{i}/{len(runs)}] {spec.label}: time to goal '
+              f'{"-" if ttg is None else f"{ttg:.2f} s"}, max deviation '
+              f'{rec["max_line_deviation_m"] * 100:.1f} cm, final error '
+              f'{rec["final_error_m"] * 1000:.1f} mm ({time.monotonic() - t0:.1f} s)', flush=True)
+        with open(os.path.join(out, 'metrics.json'), 'w') as f:
+            json.dump(records, f, indent=1)
+    wall = time.monotonic() - t_start
+    from .report import write_report
+    write_report(out, records, cfg, wall, argv if argv is not None else sys.argv[1:])
+    print(f'wrote {os.path.join(out, "report.md")} ({len(records)}/{len(runs)} runs, '
+          f'{wall:.0f} s wall time)', flush=True)
+    return 0 if len(records) == len(runs) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,192 @@
+"""The results folder's report.md (plots embedded) from the runs' metrics and bags."""
+from __future__ import annotations
+
+import datetime
+import os
+import statistics
+
+from ..analysis import plots
+from ..analysis.bagio import read_run
+from ..analysis.metrics import Limits, time_optimal_bound
+
+BOUND_TEXT = (
+    'The time-optimal lower bound of a move is `bound = D + max(T(d; v_max, a_max), '
+    'T(|Δψ|; ω_max, α_max))` with the rest-to-rest bang-bang time `T(d; v, a) = 2·sqrt(d/a)` '
+    'if `d ≤ v²/a`, else `d/v + v/a` (accelerate at the limit, coast at the speed limit, brake '
+    'at the limit), `d` the start–goal distance, `Δψ` the heading change and `D` the delay: '
+    'no command shows before it.')
+
+METRICS_TEXT = (
+    '*time to goal*: from the goal message until the true pose is within 2 cm and 2° and stays '
+    'there to the end of the run (heading ignored in Fig. 9); *line deviation*: distance of the '
+    'true position from the straight start–goal line until arrival (max, RMS over time); '
+    '*overshoot*: how far the robot went past the goal along the start–goal direction; *final '
+    'error*: at the end of the run; *prediction error*: the agent\'s predicted pose against the '
+    'true pose at the instant the command took effect (the prediction\'s stamp), mean over the '
+    'move. All from the bags, read back with rosbags.')
+
+
+def _f(v, scale=1.0, digits=2, unit=''):
+    return '–' if v is None else f'{v * scale:.{digits}f}{unit}'
+
+
+def _row(r):
+    return (f"| {r['run']} | {r['strategy']} | {r['variant']} | {r['a_max']:g} | "
+            f"{_f(r['time_to_goal_s'])} | {_f(r['bound_s'])} | "
+            f"{_f(r['max_line_deviation_m'], 100, 1)} | {_f(r['rms_line_deviation_m'], 100, 1)} | "
+            f"{_f(r['overshoot_m'], 100, 1)} | {_f(r['final_error_m'], 1000, 1)} | "
+            f"{_f(r['final_error_rad'], 57.29577951308232, 2)} | "
+            f"{_f(r['prediction_error_m'], 100, 2)} |")
+
+
+HEADER = ('| run | strategy | variant | a_max | time to goal (s) | bound (s) | max dev (cm) | '
+          'RMS dev (cm) | overshoot (cm) | final error (mm) | final error (°) | '
+          'prediction error (cm) |\n|' + '---|' * 12)
+
+
+def timing_table(records) -> list[str]:
+    lines = ['| strategy | runs | arrived | time to goal, mean ± std (s) | bound (s) | paper (s) |',
+             '|---|---|---|---|---|---|']
+    paper = {'rotate_first': '3.62 ± 0.11', 'predictive': '3.28 ± 0.16'}
+    for strategy in ('rotate_first', 'predictive'):
+        rs = [r for r in records if r['experiment'] == 'timing' and r['strategy'] == strategy]
+        if not rs:
+            continue
+        ts = [r['time_to_goal_s'] for r in rs if r['time_to_goal_s'] is not None]
+        mean = statistics.mean(ts) if ts else None
+        std = statistics.stdev(ts) if len(ts) > 1 else 0.0
+        lines.append(f"| {strategy} | {len(rs)} | {len(ts)} | "
+                     f"{_f(mean)} ± {_f(std if ts else None)} | {_f(rs[0]['bound_s'])} | "
+                     f"{paper[strategy]} |")
+    return lines
+
+
+def ablation_table(records) -> list[str]:
+    lines = ['| variant | time to goal (s) | max dev (cm) | RMS dev (cm) | overshoot (cm) | '
+             'prediction error (cm) |', '|---|---|---|---|---|---|']
+    for r in records:
+        if r['experiment'] == 'ablation':
+            lines.append(f"| {r['variant']} | {_f(r['time_to_goal_s'])} | "
+                         f"{_f(r['max_line_deviation_m'], 100, 1)} | "
+                         f"{_f(r['rms_line_deviation_m'], 100, 1)} | "
+                         f"{_f(r['overshoot_m'], 100, 1)} | {_f(r['prediction_error_m'], 100, 2)} |")
+    return lines
+
+
+def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) -> str:
+    by = {}
+    for r in records:
+        by.setdefault(r['experiment'], []).append(r)
+    data = {r['run']: read_run(os.path.join(out, r['bag'])) for r in records}
+
+    def items(exp, label=lambda r: r['variant']):
+        return [(data[r['run']], r, label(r)) for r in by.get(exp, [])]
+
+    md = ['# cambada_motion: the paper\'s experiments through the node graph', '',
+          f"Generated {datetime.datetime.now().isoformat(timespec='seconds')} by "
+          f"`experiment {' '.join(argv)}`: {len(records)} runs, {wall_s:.0f} s wall time. "
+          'Each run started agent, hwcomm and fake_odometry as separate processes on real '
+          'topics (wall clock), recorded a rosbag2 (MCAP) under `bags/`, and was measured from '
+          'that bag. Per-run numbers are in `metrics.json`.', '',
+          'Settings: ' + ', '.join(f'`{k}={v}`' for k, v in cfg.items()) + '.', '']
+
+    summary = []
+    f3, f8 = by.get('fig3', []), by.get('fig8', [])
+    if f3 and f8:
+        summary.append(f"Without prediction (Fig. 3) the path leaves the straight line by up to "
+                       f"{f3[0]['max_line_deviation_m'] * 100:.1f} cm; with prediction, the "
+                       f"direction-priority limiter and chord-arc compensation (Fig. 8) by "
+                       f"{f8[0]['max_line_deviation_m'] * 100:.1f} cm.")
+    tt = timing_table(records)
+    if len(tt) > 3:
+        summary.append('Timing (§5): ' + '; '.join(
+            f"{line.split('|')[1].strip()} {line.split('|')[4].strip()} s"
+            for line in tt[2:]) + '.')
+    if summary:
+        md += ['## Summary', ''] + [f'- {s}' for s in summary] + ['']
+
+    if 'fig3' in by:
+        plots.paths_figure(os.path.join(out, 'fig3.png'), [(
+            'Fig. 3: no prediction, classic limiter, rotating clockwise', items('fig3'))])
+        md += ['## Fig. 3 — moving while rotating, without prediction', '',
+               '![Fig. 3](fig3.png)', '',
+               'The paper: the path bends off the straight line (to the right when rotating '
+               'clockwise): the command of the first cycle only shows after the delay, and the '
+               'cycles in between compute the same command from a pose that has not moved.', '',
+               HEADER] + [_row(r) for r in by['fig3']] + ['']
+    if 'fig6' in by:
+        plots.paths_figure(os.path.join(out, 'fig6.png'), [
+            (f"a_max = {r['a_max']:g} m/s² (classic limiter, prediction on)",
+             [(data[r['run']], r, 'path')]) for r in by['fig6']], predicted=True, cols=2)
+        md += ['## Fig. 6 — prediction with the classic limiter at higher a_max', '',
+               '![Fig. 6](fig6.png)', '',
+               f"Dashed: the true path; solid: the agent's predicted path (the paper's "
+               f"\"simulated robot path\"). The simulated floor transmits at most "
+               f"{cfg['traction_limit']:g} m/s²; beyond it the wheels slip, which the predictor "
+               'does not model. The paper: raising a_max reduces the classic limiter\'s bend but '
+               'the slip makes the prediction, and so the path, inaccurate.', '',
+               HEADER] + [_row(r) for r in by['fig6']] + ['']
+    if 'fig8' in by:
+        plots.paths_figure(os.path.join(out, 'fig8.png'), [(
+            'Fig. 8: prediction + direction-priority limiter + chord-arc, counter-clockwise',
+            items('fig8'))], predicted=True)
+        md += ['## Fig. 8 — the developed solution', '', '![Fig. 8](fig8.png)', '',
+               'The paper: a straight path while rotating.', '',
+               HEADER] + [_row(r) for r in by['fig8']] + ['']
+    vel = items('fig3', lambda r: 'fig3 (no prediction)') + \
+        items('fig8', lambda r: 'fig8 (developed)')
+    if vel:
+        plots.velocity_figure(os.path.join(out, 'velocity.png'), vel, cfg['v_max'],
+                              lambda r: r['a_max'], cfg['max_angular_speed'])
+        md += ['### Velocity profiles against the limits', '', '![velocity](velocity.png)', '',
+               'Executed commands (cmd_vel_executed). The acceleration is over the floor; in the '
+               'paper\'s body-frame limiter the budget a_max also pays for turning the velocity '
+               'as the robot rotates, so the floor acceleration stays below it.', '']
+    if 'timing' in by:
+        times = {s: [r['time_to_goal_s'] for r in by['timing']
+                     if r['strategy'] == s and r['time_to_goal_s'] is not None]
+                 for s in ('rotate_first', 'predictive')}
+        plots.timing_figure(os.path.join(out, 'timing.png'), times, by['timing'][0]['bound_s'])
+        plots.paths_figure(os.path.join(out, 'timing_paths.png'), [
+            (s, [(data[r['run']], r, f"seed {r['seed']}") for r in by['timing']
+                 if r['strategy'] == s][:3]) for s in ('rotate_first', 'predictive')], cols=2)
+        md += ['## §5 timing — rotate first, then move, against the developed solution', '',
+               f"{int(cfg['runs'])} runs each between the same two points, odom noise "
+               f"σ = {cfg['noise_xy'] * 1000:g} mm / {cfg['noise_yaw']:g} rad with a different "
+               'seed per run.', ''] + tt + ['', '![timing](timing.png)', '',
+                                            '![timing paths](timing_paths.png)', '']
+    if 'fig9' in by:
+        plots.paths_figure(os.path.join(out, 'fig9.png'), [(
+            f"Fig. 9: constant ω = {cfg['fig9_omega']:g} rad/s while moving", items('fig9'))])
+        r = by['fig9'][0]
+        md += ['## Fig. 9 — constant angular velocity while moving', '', '![Fig. 9](fig9.png)',
+               '', f"Deviation up to {r['max_line_deviation_m'] * 100:.1f} cm, overshoot "
+               f"{r['overshoot_m'] * 100:.1f} cm. The paper: acceptable, though not straight "
+               'and with an overshoot.', '', HEADER, _row(r), '']
+    if 'ablation' in by:
+        plots.paths_figure(os.path.join(out, 'ablation.png'), [(
+            'Ablation: each part switched off in turn', items('ablation'))])
+        md += ['## Ablation', '',
+               'The developed solution (`full`: prediction, direction-priority limiter, '
+               'chord-arc compensation, saturation scaling) with one part switched off per run; '
+               '`plus_world_frame_limiter` is our improvement (the limiter bounds the '
+               'acceleration over the floor, not the change of the base_link velocity).', ''] + \
+            ablation_table(records) + ['', '![ablation](ablation.png)', '']
+    dev_panels = [(name, items(name)) for name in ('fig3', 'fig8', 'fig9', 'ablation')
+                  if name in by]
+    if dev_panels:
+        plots.deviation_figure(os.path.join(out, 'deviation.png'), dev_panels)
+        md += ['## Lateral deviation over time', '', '![deviation](deviation.png)', '']
+    md += ['## Method', '', METRICS_TEXT, '', BOUND_TEXT, '',
+           'Bags: `bags/<run>/` (rosbag2, MCAP storage, metadata version 9, offered QoS and type '
+           'hashes) open in `ros2 bag info`, `ros2 bag play` and Foxglove. The analysis '
+           '(`cambada_motion.analysis`) reads them with rosbags and works the same on a bag '
+           'recorded on a robot with `ros2 bag record`.', '', '## All runs', '', HEADER] + \
+        [_row(r) for r in records] + ['']
+    path = os.path.join(out, 'report.md')
+    with open(path, 'w') as f:
+        f.write('\n'.join(md))
+    return path
+
+
+__all__ = ['write_report', 'Limits', 'time_optimal_bound']

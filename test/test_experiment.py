@@ -1,0 +1,82 @@
+"""The experiment runner end to end on two short experiments, through the real graph."""
+import json
+import os
+import subprocess
+
+import pytest
+import yaml
+from rosbags.rosbag2 import Reader
+
+from cambada_motion.analysis.bagio import read_run
+from cambada_motion.analysis.metrics import run_metrics
+from cambada_motion.sim.experiment import DEFAULTS, build_runs, limits_of, parse_settings
+from cambada_motion.sim.launcher import executable
+
+KEYS = ('experiment', 'strategy', 'seed', 'a_max', 'delay_s', 'time_to_goal_s',
+        'max_line_deviation_m', 'rms_line_deviation_m', 'overshoot_m', 'final_error_m',
+        'final_error_rad', 'bound_s', 'prediction_error_m')
+
+
+def test_run_plan_and_settings():
+    cfg, nodes = parse_settings(['delay=0.2', 'runs=3', 'hwcomm.cycle_period=0.02'])
+    assert cfg['delay'] == 0.2 and nodes == {'hwcomm': {'cycle_period': 0.02}}
+    runs = build_runs(cfg)
+    assert {r.experiment for r in runs} == {'fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation'}
+    timing = [r for r in runs if r.experiment == 'timing']
+    assert sorted({r.strategy for r in timing}) == ['predictive', 'rotate_first']
+    assert len(timing) == 6 and len({(r.strategy, r.seed) for r in timing}) == 6
+    fig6 = [r.a_max for r in runs if r.experiment == 'fig6']
+    assert fig6 == [3.0, 5.0, 7.0, 10.0]
+    for r in runs:   # the delay is split between the plant's actuation and sensing
+        f = r.overrides['fake_odometry']
+        assert f['actuation_delay'] + f['sensing_delay'] == pytest.approx(0.2)
+    abl = {r.variant: r.overrides for r in runs if r.experiment == 'ablation'}
+    assert abl['no_prediction']['agent']['use_predictor'] is False
+    assert abl['no_direction_priority']['hwcomm']['limiter'] == 'classic'
+    assert abl['no_chord_arc']['hwcomm']['chord_arc'] is False
+    assert abl['no_saturation_scaling']['hwcomm']['saturation_scaling'] is False
+    assert abl['full']['hwcomm']['max_wheel_speed'] == pytest.approx(DEFAULTS['v_max'] / 0.05)
+    with pytest.raises(SystemExit):
+        parse_settings(['nonsense=1'])
+
+
+def test_runner_end_to_end(tmp_path):
+    out = tmp_path / 'results'
+    proc = subprocess.run(
+        [executable('experiment'), '--out', str(out), '--only', 'fig3', '--only', 'fig8',
+         '--set', 'timeout=6', '--set', 'hold=0.3'],
+        capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert '[2/2]' in proc.stdout                        # progress is shown
+    records = json.loads((out / 'metrics.json').read_text())
+    assert [r['experiment'] for r in records] == ['fig3', 'fig8']
+    for r in records:
+        assert all(k in r for k in KEYS)
+        assert r['exit_codes'] == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
+    fig3, fig8 = records
+    # the developed solution stays within a few cm of the line; without prediction it does not
+    assert fig8['max_line_deviation_m'] < 0.08
+    assert fig3['max_line_deviation_m'] > 0.2
+    assert fig8['time_to_goal_s'] is not None and fig8['time_to_goal_s'] < 4.0
+    assert fig8['time_to_goal_s'] > fig8['bound_s']
+    assert fig8['prediction_error_m'] < 0.02 < fig3['prediction_error_m']
+    # the report and its figures
+    report = (out / 'report.md').read_text()
+    for png in ('fig3.png', 'fig8.png', 'velocity.png', 'deviation.png'):
+        assert f']({png})' in report and (out / png).stat().st_size > 10_000
+    # the bags: rosbag2 MCAP, metadata version 9, offered QoS and type hashes; read back
+    for r in records:
+        bag = out / r['bag']
+        meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        assert meta['version'] == 9 and meta['storage_identifier'] == 'mcap'
+        topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
+        for name in ('/goal_pose', '/cmd_vel', '/cmd_vel_executed', '/wheel_setpoints', '/odom',
+                     '/ground_truth', '/predicted_pose'):
+            tm = topics[name]['topic_metadata']
+            assert topics[name]['message_count'] > 0, name
+            assert tm['type_description_hash'].startswith('RIHS01_')
+            assert tm['offered_qos_profiles'][0]['reliability'] == 'reliable'
+        with Reader(bag) as reader:
+            assert reader.message_count == meta['message_count']
+        again = run_metrics(read_run(str(bag)), limits_of(DEFAULTS, r['a_max']))
+        assert again['max_line_deviation_m'] == pytest.approx(r['max_line_deviation_m'])
