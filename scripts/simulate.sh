@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
-# Sets everything up (scripts/bootstrap.sh) and runs the simulation here: agent, hwcomm and
-# fake_odometry as separate processes on real topics, one goal 3 m away with a half turn.
-# Extra arguments go to the demo (see --help).
+# Sets everything up (scripts/bootstrap.sh) and runs the simulation here: every experiment
+# of the paper through the real node graph (agent, hwcomm, fake_odometry as processes on
+# real topics), writing bags, plots and report.md to results/<date-time>/.
+# Extra arguments go to the runner, e.g. --only fig8 --set delay=0.2 (see --help).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/bootstrap.sh
 set +u
 . scripts/env.sh
 set -u
-exec install/cambada_motion/lib/cambada_motion/demo "$@"
+out="results/$(date +%Y%m%d-%H%M%S)"
+exec install/cambada_motion/lib/cambada_motion/experiment --out "$out" "$@"

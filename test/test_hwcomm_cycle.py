@@ -107,16 +107,13 @@ def test_stale_command_decelerates_to_zero_through_the_limiter():
     cfg = HwcommConfig(cycle_period=0.01, cmd_timeout=0.2)
     hw = HwcommCycle(cfg, KIN)
     hw.set_command(1.5, 0.0, 0.0, 0.0)
-    t = 0.0
-    while t < 0.2:
-        out = hw.step(t)
-        t += 0.01
+    for i in range(21):                 # 0 .. 0.2 s: fresh (timeout: older than 0.2 s)
+        out = hw.step(i * 0.01)
     v_before = out.executed[0]
-    assert v_before == pytest.approx(0.6, abs=0.04) and not out.stale
+    assert v_before == pytest.approx(0.63) and not out.stale
     speeds = []
-    for _ in range(40):
-        t += 0.01
-        out = hw.step(t)
+    for i in range(21, 61):             # from 0.21 s: stale
+        out = hw.step(i * 0.01)
         speeds.append(out.executed[0])
     assert out.stale
     assert all(b <= a + 1e-12 and a - b <= 0.03 + 1e-9 for a, b in zip([v_before] + speeds, speeds))
@@ -134,3 +131,13 @@ def test_reconfigure_keeps_the_motion_state_and_rejects_unknown_names():
         hw.reconfigure(HwcommConfig(limiter='magic'), KIN)
     with pytest.raises(ValueError):
         HwcommCycle(HwcommConfig(limiter_frame='map'), KIN)
+
+
+def test_a_late_cycle_gets_the_budget_of_the_time_that_passed():
+    cfg = HwcommConfig(cycle_period=0.01, chord_arc=False, cmd_timeout=10.0)
+    hw = HwcommCycle(cfg, KIN)
+    hw.set_command(2.0, 0.0, 0.0, 0.0)
+    assert hw.step(0.0).executed[0] == pytest.approx(0.03)
+    assert hw.step(0.01).executed[0] == pytest.approx(0.06)
+    assert hw.step(0.04).executed[0] == pytest.approx(0.15)     # 30 ms late: 3 * a * dt
+    assert hw.step(1.0).executed[0] == pytest.approx(0.30)      # bounded at 5 cycles

@@ -78,4 +78,5 @@ def test_run_metrics_on_a_hand_made_run():
     # within 2 cm once x < 0.02: s > 0.99, t > 11.98
     assert m['time_to_goal_s'] == pytest.approx(1.98, abs=0.011)
     assert m['prediction_error_m'] == pytest.approx(0.01, abs=1e-9)
-    assert m['bound_s'] == pytest.approx(0.165 + 2 * math.sqrt(2 / 3.0), abs=1e-6)
+    # 2 m > v^2/a = 1.613 m: accelerate, coast at 2.2 m/s, brake; plus the delay
+    assert m['bound_s'] == pytest.approx(0.165 + 2 / 2.2 + 2.2 / 3.0, abs=1e-6)

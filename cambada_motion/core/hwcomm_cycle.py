@@ -70,6 +70,7 @@ class HwcommCycle:
         self._turned_since_cmd = 0.0
         self._line = (0.0, 0.0)     # limited linear velocity of the last cycle, uncompensated
         self._w = 0.0               # executed angular velocity of the last cycle
+        self._last_step: float | None = None
 
     def reconfigure(self, config: HwcommConfig, kinematics: OmniKinematics) -> None:
         """New settings; the motion state (current velocity, held command) is kept."""
@@ -99,18 +100,24 @@ class HwcommCycle:
     def step(self, now: float) -> CycleOutput:
         cfg = self.config
         dt = cfg.cycle_period
+        # How long the previous setpoints really were in effect (a late cycle held them
+        # longer): the past rotation and the acceleration budget use it; the coming cycle
+        # is assumed to last dt (chord-arc).
+        elapsed = dt if self._last_step is None else min(max(now - self._last_step, 0.0), 5 * dt)
+        self._last_step = now
         stale = self.is_stale(now)
         if stale:
             des = (0.0, 0.0, 0.0)
         else:
+            self._turned_since_cmd += self._w * min(elapsed, max(0.0, now - self._cmd_time))
             cx, cy = rotate(self._cmd[0], self._cmd[1], -self._turned_since_cmd)
             des = (cx, cy, self._cmd[2])
 
         v_cur = self._line
         if cfg.limiter_frame == 'world':
-            v_cur = rotate(v_cur[0], v_cur[1], -self._w * dt)
-        vx, vy = self._limit(v_cur, (des[0], des[1]), cfg.max_linear_accel * dt)
-        w = angular_limit(self._w, des[2], cfg.max_angular_accel * dt)
+            v_cur = rotate(v_cur[0], v_cur[1], -self._w * elapsed)
+        vx, vy = self._limit(v_cur, (des[0], des[1]), cfg.max_linear_accel * elapsed)
+        w = angular_limit(self._w, des[2], cfg.max_angular_accel * elapsed)
 
         wheels = self._wheels_for(vx, vy, w)
         c = cfg.max_wheel_speed
@@ -135,6 +142,4 @@ class HwcommCycle:
             self._line = chord_velocity(executed[0], executed[1], executed[2], dt)
         else:
             self._line = (executed[0], executed[1])
-        if not stale:
-            self._turned_since_cmd += executed[2] * dt
         return CycleOutput(tuple(wheels), executed, k, stale)

@@ -20,7 +20,7 @@ import os
 import random
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import msg_defs as T
 from ..analysis.bagio import read_run
@@ -51,7 +51,7 @@ DEFAULTS = {
     'noise_yaw': 0.003,        # rad
     'runs': 10,                # timing runs per strategy
     'fig6_a_max': '3,5,7,10',  # m/s^2
-    'traction_limit': 6.0,     # m/s^2 floor traction in fig6 (wheels slip beyond)
+    'traction_limit': 4.0,     # m/s^2 floor traction in fig6 (wheels slip beyond)
     'fig9_omega': 2.0,         # rad/s
     'timeout': 10.0,           # s after the goal
     'hold': 0.5,               # s at the goal before a run ends

@@ -31,7 +31,8 @@ def _f(v, scale=1.0, digits=2, unit=''):
 
 
 def _row(r):
-    return (f"| {r['run']} | {r['strategy']} | {r['variant']} | {r['a_max']:g} | "
+    note = ' (did not settle)' if r['time_to_goal_s'] is None else ''
+    return (f"| {r['run']}{note} | {r['strategy']} | {r['variant']} | {r['a_max']:g} | "
             f"{_f(r['time_to_goal_s'])} | {_f(r['bound_s'])} | "
             f"{_f(r['max_line_deviation_m'], 100, 1)} | {_f(r['rms_line_deviation_m'], 100, 1)} | "
             f"{_f(r['overshoot_m'], 100, 1)} | {_f(r['final_error_m'], 1000, 1)} | "
@@ -112,7 +113,10 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
                '![Fig. 3](fig3.png)', '',
                'The paper: the path bends off the straight line (to the right when rotating '
                'clockwise): the command of the first cycle only shows after the delay, and the '
-               'cycles in between compute the same command from a pose that has not moved.', '',
+               'cycles in between compute the same command from a pose that has not moved. Here '
+               'the same gains as with prediction are used, so without it the heading loop also '
+               'oscillates (see the angular speed below): the path swings rather than bending '
+               'once, and a run that "did not settle" was still oscillating at the timeout.', '',
                HEADER] + [_row(r) for r in by['fig3']] + ['']
     if 'fig6' in by:
         plots.paths_figure(os.path.join(out, 'fig6.png'), [
@@ -139,9 +143,11 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
         plots.velocity_figure(os.path.join(out, 'velocity.png'), vel, cfg['v_max'],
                               lambda r: r['a_max'], cfg['max_angular_speed'])
         md += ['### Velocity profiles against the limits', '', '![velocity](velocity.png)', '',
-               'Executed commands (cmd_vel_executed). The acceleration is over the floor; in the '
-               'paper\'s body-frame limiter the budget a_max also pays for turning the velocity '
-               'as the robot rotates, so the floor acceleration stays below it.', '']
+               'Executed commands (cmd_vel_executed). a_max (dotted) bounds the change of the '
+               'base_link velocity per cycle, as the paper\'s limiter does; the acceleration over '
+               'the floor adds ω × v to it, so it exceeds a_max while the robot rotates with a '
+               'velocity that turns with its body, and stays within it while the velocity keeps '
+               'its direction in the world.', '']
     if 'timing' in by:
         times = {s: [r['time_to_goal_s'] for r in by['timing']
                      if r['strategy'] == s and r['time_to_goal_s'] is not None]
