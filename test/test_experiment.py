@@ -35,6 +35,8 @@ def test_run_plan_and_settings():
     assert abl['no_direction_priority']['hwcomm']['limiter'] == 'classic'
     assert abl['no_chord_arc']['hwcomm']['chord_arc'] is False
     assert abl['no_saturation_scaling']['hwcomm']['saturation_scaling'] is False
+    assert abl['no_chord_arc_hwcomm_25hz']['hwcomm']['cycle_period'] == 0.04
+    assert abl['full']['hwcomm']['cycle_period'] == 0.01
     assert abl['full']['hwcomm']['max_wheel_speed'] == pytest.approx(DEFAULTS['v_max'] / 0.05)
     with pytest.raises(SystemExit):
         parse_settings(['nonsense=1'])

@@ -31,6 +31,7 @@ class Limits:
     w_max: float       # rad/s
     alpha_max: float   # rad/s^2
     delay: float       # s
+    wheel_speed_limit: float = math.inf   # rad/s, saturation value C of the setpoints
 
 
 def wrap(a):
@@ -121,6 +122,10 @@ def run_metrics(run: RunData, lim: Limits, check_yaw: bool = True) -> dict:
     psel = (pr.t >= t0 + 0.2) & (pr.t <= (t0 + ttg if ttg is not None else t[-1]))
     perr = prediction_errors(pr.t[psel], pr['x'][psel], pr['y'][psel], tr.t, tr['x'], tr['y']) \
         if psel.any() else np.zeros(0)
+    sp = run.setpoints
+    ssel = (sp.t >= t0) & (sp.t <= (t0 + ttg if ttg is not None else t[-1]))
+    peak = np.max(np.abs(np.vstack([sp['w0'][ssel], sp['w1'][ssel], sp['w2'][ssel]])), axis=0) \
+        if ssel.any() else np.zeros(0)
     return {
         'time_to_goal_s': ttg,
         'max_line_deviation_m': float(dev.max()) if len(dev) else 0.0,
@@ -131,6 +136,9 @@ def run_metrics(run: RunData, lim: Limits, check_yaw: bool = True) -> dict:
         'bound_s': time_optimal_bound(start, goal, lim),
         'prediction_error_m': float(perr.mean()) if len(perr) else None,
         'prediction_error_max_m': float(perr.max()) if len(perr) else None,
+        # share of the move's cycles with a wheel at the saturation value C
+        'saturated_fraction': float(np.mean(peak >= lim.wheel_speed_limit * (1 - 1e-6)))
+        if len(peak) else 0.0,
         'start': start,
         'goal': goal,
     }

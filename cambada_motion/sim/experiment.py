@@ -105,13 +105,20 @@ def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', c
 
 
 #: The ablation: each of the paper's parts switched off in turn, and our improvement.
+#: The paper's limiter keeps the wheels below saturation on this move, so saturation
+#: scaling is also compared with the world-frame limiter, which saturates. At hwcomm's
+#: 100 Hz the chord-arc angle w*dt/2 is small; the last two rows repeat that comparison at
+#: the paper's 25 Hz control cycle, where it is four times larger.
 ABLATION = (
-    ('full', {}),
-    ('no_prediction', {'predictor': False}),
-    ('no_direction_priority', {'limiter': 'classic'}),
-    ('no_chord_arc', {'chord_arc': False}),
-    ('no_saturation_scaling', {'saturation': False}),
-    ('plus_world_frame_limiter', {'frame': 'world'}),
+    ('full', {}, {}),
+    ('no_prediction', {'predictor': False}, {}),
+    ('no_direction_priority', {'limiter': 'classic'}, {}),
+    ('no_chord_arc', {'chord_arc': False}, {}),
+    ('no_saturation_scaling', {'saturation': False}, {}),
+    ('plus_world_frame_limiter', {'frame': 'world'}, {}),
+    ('plus_world_frame_limiter_no_saturation_scaling', {'frame': 'world', 'saturation': False}, {}),
+    ('full_hwcomm_25hz', {}, {'hwcomm_period': 0.04}),
+    ('no_chord_arc_hwcomm_25hz', {'chord_arc': False}, {'hwcomm_period': 0.04}),
 )
 
 
@@ -124,10 +131,12 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
     base = dict(start_yaw=yaw0)
     runs: list[RunSpec] = []
 
-    def add(exp, strategy, label, goal, variant='full', seed=0, a=None, check_yaw=True, **kw):
+    def add(exp, strategy, label, goal, variant='full', seed=0, a=None, check_yaw=True,
+            settings=None, **kw):
         a = float(a if a is not None else cfg['a_max'])
+        run_cfg = dict(cfg, **(settings or {}))
         runs.append(RunSpec(exp, strategy, label, variant, seed, a, check_yaw, goal,
-                            node_overrides(cfg, strategy=strategy, a_max=a, seed=seed,
+                            node_overrides(run_cfg, strategy=strategy, a_max=a, seed=seed,
                                            **base, **kw)))
 
     want = set(only) or set(EXPERIMENTS)
@@ -149,14 +158,16 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
         add('fig9', 'predictive', 'fig9_constant_omega', ccw, 'constant_angular_velocity',
             check_yaw=False, omega=cfg['fig9_omega'])
     if 'ablation' in want:
-        for variant, kw in ABLATION:
-            add('ablation', 'predictive', f'ablation_{variant}', ccw, variant, **kw)
+        for variant, kw, settings in ABLATION:
+            add('ablation', 'predictive', f'ablation_{variant}', ccw, variant,
+                settings=settings, **kw)
     return runs
 
 
 def limits_of(cfg: dict, a_max: float) -> Limits:
     return Limits(v_max=cfg['v_max'], a_max=a_max, w_max=cfg['max_angular_speed'],
-                  alpha_max=cfg['max_angular_accel'], delay=cfg['delay'])
+                  alpha_max=cfg['max_angular_accel'], delay=cfg['delay'],
+                  wheel_speed_limit=cfg['v_max'] / cfg['wheel_radius'])
 
 
 def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:

@@ -64,13 +64,14 @@ def timing_table(records) -> list[str]:
 
 def ablation_table(records) -> list[str]:
     lines = ['| variant | time to goal (s) | max dev (cm) | RMS dev (cm) | overshoot (cm) | '
-             'prediction error (cm) |', '|---|---|---|---|---|---|']
+             'prediction error (cm) | saturated cycles |', '|---|---|---|---|---|---|---|']
     for r in records:
         if r['experiment'] == 'ablation':
             lines.append(f"| {r['variant']} | {_f(r['time_to_goal_s'])} | "
                          f"{_f(r['max_line_deviation_m'], 100, 1)} | "
                          f"{_f(r['rms_line_deviation_m'], 100, 1)} | "
-                         f"{_f(r['overshoot_m'], 100, 1)} | {_f(r['prediction_error_m'], 100, 2)} |")
+                         f"{_f(r['overshoot_m'], 100, 1)} | {_f(r['prediction_error_m'], 100, 2)} | "
+                         f"{r['saturated_fraction'] * 100:.0f} % |")
     return lines
 
 
@@ -176,7 +177,10 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
                'The developed solution (`full`: prediction, direction-priority limiter, '
                'chord-arc compensation, saturation scaling) with one part switched off per run; '
                '`plus_world_frame_limiter` is our improvement (the limiter bounds the '
-               'acceleration over the floor, not the change of the base_link velocity).', ''] + \
+               'acceleration over the floor, not the change of the base_link velocity). The '
+               'chord-arc angle ω·Δt/2 grows with the cycle, so the `_hwcomm_25hz` rows repeat '
+               'that comparison at the paper\'s 25 Hz cycle; saturation scaling only acts in '
+               'the cycles where a wheel reaches C (last column).', ''] + \
             ablation_table(records) + ['', '![ablation](ablation.png)', '']
     dev_panels = [(name, items(name)) for name in ('fig3', 'fig8', 'fig9', 'ablation')
                   if name in by]
