@@ -71,7 +71,8 @@ def test_install_layout_through_the_ament_index():
         assert os.access(path, os.X_OK), path
         assert executable(node) == path
     share = get_package_share_directory('cambada_motion')
-    for f in ('package.xml', 'config/cambada_motion.yaml', 'config/cambada_wheels.dbc'):
+    for f in ('package.xml', 'config/cambada_motion.yaml', 'config/cambada_wheels.dbc',
+              'launch/cambada_motion.launch.py'):
         assert os.path.isfile(os.path.join(share, f)), f
     assert params_file().startswith(share)
 
@@ -218,10 +219,27 @@ def test_stale_cmd_vel_decelerates_to_zero_and_bad_twists_are_ignored(graphs, tm
         n = len(probe.get(T.CMD_VEL_EXECUTED))
         # silence: after cmd_timeout it brakes through the limiter, 3 m/s^2 -> ~0.33 s
         assert probe.wait_for(lambda: speed() == 0.0, 0.3 + 0.33 + 1.0)
-        after = [m.twist.linear.x for m in probe.get(T.CMD_VEL_EXECUTED)[n:]]
-        steps = [a - b for a, b in zip(after, after[1:])]
-        assert all(-1e-9 <= s <= 3.0 * 0.01 + 1e-9 for s in steps)
-        assert sum(1 for s in steps if s > 0) > 20          # braked gradually
+        msgs = probe.get(T.CMD_VEL_EXECUTED)[n:]
+        v = [m.twist.linear.x for m in msgs]
+        t = [to_sec(m.header.stamp) for m in msgs]
+        for i in range(1, len(v)):     # a_max = 3 m/s^2 over the time that really passed
+            assert -1e-9 <= v[i - 1] - v[i] <= 3.0 * min(t[i] - t[i - 1], 0.05) + 1e-9
+        assert sum(1 for a, b in zip(v, v[1:]) if a > b) > 20      # braked gradually
         assert g.alive()
     finally:
         probe.close()
+
+
+def test_hwcomm_without_its_can_bus_stays_up_and_says_why(graphs, tmp_path, domain_id):
+    g = start(graphs, tmp_path, domain_id, hwcomm={'can_interface': 'socketcan',
+                                                   'can_channel': 'no_such_can9'}, only=True)
+    probe = Probe(domain_id=domain_id)
+    try:
+        assert probe.wait_for(lambda: any(
+            st.level == b'\x02' and 'unavailable' in st.message
+            for arr in probe.get(T.DIAGNOSTICS) for st in arr.status), STARTUP)
+        assert probe.wait_for(lambda: probe.last(T.CMD_VEL_EXECUTED) is not None, 5.0)
+    finally:
+        probe.close()
+    assert g.alive()
+    assert 'unavailable' in g.processes[0].log()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import random
+from dataclasses import replace
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
@@ -22,7 +23,8 @@ from ..core.plant import OmniPlant, PlantConfig
 from .common import (GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnostic,
                      kinematics_from, main_for, to_sec, to_stamp, yaw_to_quaternion)
 
-PARAMS = GEOMETRY_PARAMS + (
+# The simulated robot is built once: its geometry is fixed for the node's life.
+PARAMS = tuple(replace(p, read_only=True) for p in GEOMETRY_PARAMS) + (
     Param('actuation_delay', 0.045, 'From a setpoint\'s stamp to the wheels moving, s',
           lo=0.0, hi=2.0, read_only=True),
     Param('sensing_delay', 0.12, 'From a pose being true to it being published, s '
@@ -58,17 +60,17 @@ class FakeOdometryNode(Node):
         super().__init__('fake_odometry')
         self.params = ParamSet(self, PARAMS, check=check_geometry)
         p = self.params
-        kin = kinematics_from(p.values)
-        cfg = PlantConfig(actuation_delay=p['actuation_delay'],
-                          motor_time_constant=p['motor_time_constant'],
-                          max_wheel_speed=p['max_wheel_speed'],
-                          traction_limit=p['traction_limit'], step=p['sim_step'])
-        start = Pose2D(p['initial_x'], p['initial_y'], wrap_angle(p['initial_yaw']))
-        now = self._now()
+        self._plant_config = PlantConfig(
+            actuation_delay=p['actuation_delay'], motor_time_constant=p['motor_time_constant'],
+            max_wheel_speed=p['max_wheel_speed'], traction_limit=p['traction_limit'],
+            step=p['sim_step'])
+        self._kinematics = kinematics_from(p.values)
+        self._start = Pose2D(p['initial_x'], p['initial_y'], wrap_angle(p['initial_yaw']))
         # Two copies of the same deterministic robot: one at "now", one at the camera's
-        # capture time, so both are exact without a pose history.
-        self.truth = OmniPlant(cfg, kin, start, now)
-        self.camera = OmniPlant(cfg, kin, start, now - p['sensing_delay'])
+        # capture time, so both are exact without a pose history. Made at the first tick,
+        # when the clock (maybe /clock) is running.
+        self.truth: OmniPlant | None = None
+        self.camera: OmniPlant | None = None
         self._rng = random.Random(p['noise_seed'])
         self._odom_pub = self.create_publisher(T.ODOM.type, T.ODOM.name, T.ODOM.qos)
         self._truth_pub = self.create_publisher(T.GROUND_TRUTH.type, T.GROUND_TRUTH.name,
@@ -86,6 +88,16 @@ class FakeOdometryNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _plants(self, now: float) -> bool:
+        """Creates the plants once the clock runs; False while it does not (sim time)."""
+        if self.truth is None:
+            if now <= 0.0:
+                return False
+            self.truth = OmniPlant(self._plant_config, self._kinematics, self._start, now)
+            self.camera = OmniPlant(self._plant_config, self._kinematics, self._start,
+                                    now - self.params['sensing_delay'])
+        return True
+
     def _on_setpoints(self, msg) -> None:
         v = list(msg.velocity)
         if msg.name and list(msg.name) != list(T.WHEEL_JOINTS) or len(v) != 3 \
@@ -96,6 +108,8 @@ class FakeOdometryNode(Node):
                                     throttle_duration_sec=1.0)
             return
         t = to_sec(msg.header.stamp)
+        if not self._plants(self._now()):
+            return
         self.truth.command(t, v)
         self.camera.command(t, v)
         self._received += 1
@@ -112,6 +126,8 @@ class FakeOdometryNode(Node):
 
     def _camera(self) -> None:
         now = self._now()
+        if not self._plants(now):
+            return
         t_true = now - self.params['sensing_delay']
         pose = self.camera.advance_to(t_true)
         sxy, syaw = self.params['noise_xy_std'], self.params['noise_yaw_std']
@@ -128,6 +144,8 @@ class FakeOdometryNode(Node):
 
     def _ground_truth(self) -> None:
         now = self._now()
+        if not self._plants(now):
+            return
         pose = self.truth.advance_to(now)
         self._truth_pub.publish(self._odometry(pose, self.truth.body_twist, now))
 

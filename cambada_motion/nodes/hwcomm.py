@@ -73,11 +73,9 @@ class HwcommNode(Node):
         self.cycle: HwcommCycle | None = None
         self._timer = None
         self._configure(set())
-        p = self.params
-        dbc = p['can_dbc'] or package_share_file('config', 'cambada_wheels.dbc')
-        self.bus = WheelBus(WheelFrameCodec(dbc), p['can_interface'], p['can_channel'],
-                            p['can_bitrate'], p['can_log_file'])
+        self.bus: WheelBus | None = None
         self._bus_error = ''
+        self._open_bus()
         self._wheel_pub = self.create_publisher(T.WHEEL_SETPOINTS.type, T.WHEEL_SETPOINTS.name,
                                                 T.WHEEL_SETPOINTS.qos)
         self._exec_pub = self.create_publisher(T.CMD_VEL_EXECUTED.type, T.CMD_VEL_EXECUTED.name,
@@ -86,8 +84,26 @@ class HwcommNode(Node):
                                                T.DIAGNOSTICS.qos)
         self.create_subscription(T.CMD_VEL.type, T.CMD_VEL.name, self._on_cmd_vel, T.CMD_VEL.qos)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
         self._last = None
         self._rejected = 0
+
+    def _open_bus(self) -> None:
+        """Opens the CAN bus; on failure logs why, reports it and retries every second."""
+        p = self.params
+        dbc = p['can_dbc'] or package_share_file('config', 'cambada_wheels.dbc')
+        try:
+            self.bus = WheelBus(WheelFrameCodec(dbc), p['can_interface'], p['can_channel'],
+                                p['can_bitrate'], p['can_log_file'])
+        except Exception as exc:   # python-can raises many kinds (OSError, CanError, ...)
+            err = f'CAN bus {p["can_interface"]}/{p["can_channel"]} (DBC {dbc}) unavailable: {exc}'
+            if err != self._bus_error:
+                self.get_logger().error(err + '; retrying every second')
+            self._bus_error = err
+            return
+        if self._bus_error:
+            self.get_logger().info('CAN bus open')
+        self._bus_error = ''
 
     def _configure(self, changed: set) -> None:
         p = self.params
@@ -122,10 +138,11 @@ class HwcommNode(Node):
         now = self._now()
         out = self.cycle.step(now)
         stamp = to_stamp(now)
-        err = self.bus.send(out.setpoints, now)
-        if err and err != self._bus_error:
-            self.get_logger().error(f'CAN send failed: {err}')
-        self._bus_error = err or ''
+        if self.bus is not None:
+            err = self.bus.send(out.setpoints, now)
+            if err and err != self._bus_error:
+                self.get_logger().error(f'CAN send failed: {err}')
+            self._bus_error = err or ''
         js = JointState()
         js.header.stamp = stamp
         js.header.frame_id = T.BASE_FRAME
@@ -141,7 +158,8 @@ class HwcommNode(Node):
 
     def _publish_diagnostics(self) -> None:
         out = self._last
-        values = {'frames_sent': self.bus.frames_sent, 'frames_clamped': self.bus.clamped,
+        values = {'frames_sent': self.bus.frames_sent if self.bus else 0,
+                  'frames_clamped': self.bus.clamped if self.bus else 0,
                   'rejected_cmd_vel': self._rejected, 'limiter': self.params['limiter']}
         if out is not None:
             values.update(saturation_factor=f'{out.saturation_factor:.3f}', stale=out.stale)
@@ -156,7 +174,8 @@ class HwcommNode(Node):
         self._diag_pub.publish(diagnostic(self, level, text, values))
 
     def close(self) -> None:
-        self.bus.close(self._now())
+        if self.bus is not None:
+            self.bus.close(self._now())
 
 
 def main(args=None):

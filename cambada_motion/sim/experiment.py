@@ -26,7 +26,7 @@ import msg_defs as T
 from ..analysis.bagio import read_run
 from ..analysis.metrics import Limits, in_tolerance, run_metrics
 from ..nodes.common import quaternion_to_yaw
-from .launcher import RobotGraph
+from .launcher import RobotGraph, parse_literal
 from .probe import Probe
 from .recorder import BagRecorder
 
@@ -237,22 +237,13 @@ def parse_settings(items) -> tuple[dict, dict]:
                 raise SystemExit(f'--set {key}: {val!r} is not a {type(default).__name__}')
         elif '.' in key:
             node, _, name = key.partition('.')
-            nodes.setdefault(node, {})[name] = _literal(val)
+            nodes.setdefault(node, {})[name] = parse_literal(val)
         else:
             raise SystemExit(f'--set {key}: unknown; one of {", ".join(DEFAULTS)} '
                              f'or node.parameter')
     if cfg['delay'] < 0 or cfg['a_max'] <= 0 or cfg['v_max'] <= 0:
         raise SystemExit('--set: delay must be >= 0, a_max and v_max > 0')
     return cfg, nodes
-
-
-def _literal(text: str):
-    for conv in (int, float):
-        try:
-            return conv(text)
-        except ValueError:
-            pass
-    return {'true': True, 'false': False}.get(text.lower(), text)
 
 
 def main(argv=None) -> int:

@@ -42,6 +42,16 @@ def ros_env(domain_id: int | None = None) -> dict:
     return env
 
 
+def parse_literal(text: str):
+    """A command-line value as int, float, bool or str (``--set name=value``)."""
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return {'true': True, 'false': False}.get(text.lower(), text)
+
+
 def _ros_value(v) -> str:
     """A YAML literal for a parameter value."""
     if isinstance(v, bool):
