@@ -32,6 +32,7 @@
     approach_decel: 2.4           # 0.8 * a_max
     approach_angular_decel: 8.0   # 0.8 * max_angular_accel
     constant_angular_speed: 0.0   # nonzero: Fig. 9, rotate constantly while moving
+    cmd_vel_stamped: false        # true: TwistStamped on cmd_vel (set hwcomm's alike)
     odom_timeout: 0.5
     goal_tolerance_xy: 0.02
     goal_tolerance_yaw: 0.035
@@ -47,6 +48,7 @@
     saturation_scaling: true
     max_wheel_speed: 44.0         # rad/s = 2.2 m/s at the rim
     cmd_timeout: 0.5
+    cmd_vel_stamped: false        # true: take TwistStamped (Nav2 enable_stamped_cmd_vel)
     can_interface: virtual        # socketcan on a robot
     can_channel: cambada_motion   # can0 on a robot
     can_bitrate: 500000

@@ -11,7 +11,7 @@ this package.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
@@ -57,6 +57,10 @@ GOAL_POSE = TopicDef(
 CMD_VEL = TopicDef(
     'cmd_vel', Twist, RELIABLE, BASE_FRAME, 'm/s (linear.x, linear.y), rad/s (angular.z)',
     'Desired body twist in base_link; the agent publishes it, Nav2 or teleop may instead.')
+#: The same topic as TwistStamped (Nav2 with enable_stamped_cmd_vel, teleop with stamped:=true):
+#: agent and hwcomm take it with their parameter ``cmd_vel_stamped``.
+CMD_VEL_STAMPED = replace(CMD_VEL, type=TwistStamped,
+                          description=CMD_VEL.description + ' Stamped variant.')
 CMD_VEL_EXECUTED = TopicDef(
     'cmd_vel_executed', TwistStamped, RELIABLE, BASE_FRAME, 'm/s, rad/s',
     'Body twist HWcomm really applied (after limiter, chord-arc, saturation), '
@@ -82,6 +86,10 @@ CLOCK = TopicDef(
 
 ALL_TOPICS = (GOAL_POSE, CMD_VEL, CMD_VEL_EXECUTED, WHEEL_SETPOINTS, ODOM, GROUND_TRUTH,
               PREDICTED_POSE, DIAGNOSTICS)
+
+
+#: Other types a topic may carry, by name (the recorder records what is offered).
+VARIANTS = {CMD_VEL.name: (CMD_VEL, CMD_VEL_STAMPED)}
 
 
 def by_name(name: str) -> TopicDef:

@@ -136,7 +136,9 @@ def test_goal_3m_away_with_a_half_turn(graphs, tmp_path, domain_id):
 def test_two_namespaced_robots_without_cross_talk(graphs, tmp_path, domain_id):
     g1 = start(graphs, tmp_path, domain_id, '/robot1', agent={}, hwcomm={},
                fake_odometry={'initial_x': 0.0, 'initial_y': 0.0})
-    g2 = start(graphs, tmp_path, domain_id, '/robot2', agent={}, hwcomm={},
+    # robot2 speaks TwistStamped on cmd_vel, as Nav2 with enable_stamped_cmd_vel would
+    g2 = start(graphs, tmp_path, domain_id, '/robot2', agent={'cmd_vel_stamped': True},
+               hwcomm={'cmd_vel_stamped': True},
                fake_odometry={'initial_x': 0.0, 'initial_y': 5.0})
     p1 = Probe('probe1', '/robot1', domain_id)
     p2 = Probe('probe2', '/robot2', domain_id)
@@ -153,6 +155,9 @@ def test_two_namespaced_robots_without_cross_talk(graphs, tmp_path, domain_id):
         assert p2.wait_for(lambda: near(p2, -1.0, 5.0, math.pi / 2), 15.0)
         assert max(abs(pose_of(m)[1]) for m in p1.get(T.GROUND_TRUTH)) < 0.05
         assert min(pose_of(m)[1] for m in p2.get(T.GROUND_TRUTH)) > 4.95
+        types = dict(p1.node.get_topic_names_and_types())
+        assert types['/robot2/cmd_vel'] == ['geometry_msgs/msg/TwistStamped'] or \
+            'geometry_msgs/msg/TwistStamped' in types['/robot2/cmd_vel']
         for ns in ('/robot1', '/robot2'):
             assert p1.node.count_publishers(f'{ns}/cmd_vel') == 2     # its agent + its probe
             assert p1.node.count_publishers(f'{ns}/odom') == 1
@@ -213,7 +218,7 @@ def test_stale_cmd_vel_decelerates_to_zero_and_bad_twists_are_ignored(graphs, tm
             return probe.last(T.CMD_VEL_EXECUTED).twist.linear.x
         for _ in range(200):                            # teleop at 100 Hz until fast
             probe.send_twist(1.0, 0.0, 0.0)
-            if probe.wait_for(lambda: speed() > 0.99, 0.01, period=0.002):
+            if probe.wait_for(lambda: speed() > 1.0 - 1e-9, 0.01, period=0.002):
                 break
         assert speed() == pytest.approx(1.0)
         n = len(probe.get(T.CMD_VEL_EXECUTED))

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 
 import msg_defs as T
@@ -57,6 +57,8 @@ PARAMS = (
     Param('constant_angular_speed', 0.0, 'Nonzero: rotate at this angular velocity while '
           'moving and leave the heading uncontrolled (the paper\'s Fig. 9), rad/s',
           lo=-30.0, hi=30.0),
+    Param('cmd_vel_stamped', False, 'Publish cmd_vel as geometry_msgs/TwistStamped instead '
+          'of Twist (match hwcomm\'s setting)', read_only=True),
     Param('odom_timeout', 0.5, 'Without odom for this long the agent commands zero, s',
           lo=0.01, hi=10.0),
     Param('goal_tolerance_xy', 0.02, 'Goal reached within this distance (diagnostics), m',
@@ -72,7 +74,9 @@ class AgentNode(Node):
         self.params = ParamSet(self, PARAMS, on_change=self._configure)
         self.core: AgentCycle | None = None
         self._configure(set())
-        self._cmd_pub = self.create_publisher(T.CMD_VEL.type, T.CMD_VEL.name, T.CMD_VEL.qos)
+        self._cmd_topic = T.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else T.CMD_VEL
+        self._cmd_pub = self.create_publisher(self._cmd_topic.type, self._cmd_topic.name,
+                                              self._cmd_topic.qos)
         self._pred_pub = self.create_publisher(T.PREDICTED_POSE.type, T.PREDICTED_POSE.name,
                                                T.PREDICTED_POSE.qos)
         self._diag_pub = self.create_publisher(T.DIAGNOSTICS.type, T.DIAGNOSTICS.name,
@@ -158,18 +162,27 @@ class AgentNode(Node):
         if self.core.goal is None:
             return
         if not self._odom_fresh(now):
-            self._cmd_pub.publish(Twist())
+            self._publish_cmd(now, (0.0, 0.0, 0.0))
             return
         out = self.core.step(now, self.params['control_period'])
-        cmd = Twist()
-        cmd.linear.x, cmd.linear.y, cmd.angular.z = out.command
-        self._cmd_pub.publish(cmd)
+        self._publish_cmd(now, out.command)
         pred = PoseStamped()
         pred.header.stamp = to_stamp(out.t_target)
         pred.header.frame_id = T.ODOM_FRAME
         pred.pose.position.x, pred.pose.position.y = out.predicted.x, out.predicted.y
         pred.pose.orientation = yaw_to_quaternion(out.predicted.theta)
         self._pred_pub.publish(pred)
+
+    def _publish_cmd(self, now: float, twist) -> None:
+        msg = self._cmd_topic.type()
+        if isinstance(msg, TwistStamped):
+            msg.header.stamp = to_stamp(now)
+            msg.header.frame_id = T.BASE_FRAME
+            body = msg.twist
+        else:
+            body = msg
+        body.linear.x, body.linear.y, body.angular.z = twist
+        self._cmd_pub.publish(msg)
 
     def _publish_diagnostics(self) -> None:
         now = self._now()

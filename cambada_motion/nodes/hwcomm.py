@@ -42,6 +42,8 @@ PARAMS = GEOMETRY_PARAMS + (
           lo=0.1, hi=1000.0),
     Param('cmd_timeout', 0.5, 'cmd_vel older than this is stale: decelerate to zero, s',
           lo=0.01, hi=10.0),
+    Param('cmd_vel_stamped', False, 'Take cmd_vel as geometry_msgs/TwistStamped (Nav2 with '
+          'enable_stamped_cmd_vel, teleop stamped:=true) instead of Twist', read_only=True),
     Param('can_interface', 'virtual', 'python-can interface (socketcan on a robot)',
           read_only=True),
     Param('can_channel', 'cambada_motion', 'python-can channel (can0 on a robot)',
@@ -82,7 +84,8 @@ class HwcommNode(Node):
                                                T.CMD_VEL_EXECUTED.qos)
         self._diag_pub = self.create_publisher(T.DIAGNOSTICS.type, T.DIAGNOSTICS.name,
                                                T.DIAGNOSTICS.qos)
-        self.create_subscription(T.CMD_VEL.type, T.CMD_VEL.name, self._on_cmd_vel, T.CMD_VEL.qos)
+        cmd = T.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else T.CMD_VEL
+        self.create_subscription(cmd.type, cmd.name, self._on_cmd_vel, cmd.qos)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
         self._last = None
@@ -126,6 +129,8 @@ class HwcommNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_cmd_vel(self, msg) -> None:
+        if isinstance(msg, TwistStamped):
+            msg = msg.twist
         v = (msg.linear.x, msg.linear.y, msg.angular.z)
         if not all(math.isfinite(x) for x in v):
             self._rejected += 1

@@ -55,8 +55,11 @@ class BagRecorder:
         self.writer.open()
         for t in self.topics:
             full = self.node.resolve_topic_name(t.name)
-            offered = [to_bag_qos(i.qos_profile)
-                       for i in self.node.get_publishers_info_by_topic(full)]
+            pubs = self.node.get_publishers_info_by_topic(full)
+            for variant in T.VARIANTS.get(t.name, ()):     # record the type on offer
+                if pubs and pubs[0].topic_type == variant.type_name:
+                    t = variant
+            offered = [to_bag_qos(i.qos_profile) for i in pubs if i.topic_type == t.type_name]
             conn = self.writer.add_connection(full, t.type_name, typestore=_TYPESTORE,
                                               offered_qos_profiles=offered or [to_bag_qos(t.qos)])
             self.counts[full] = 0
