@@ -58,6 +58,7 @@ def start(graphs, tmp_path, domain_id, namespace='', **overrides):
 
 def ready(probe, timeout=STARTUP):
     assert probe.wait_for(lambda: probe.goal_subscribed() and probe.last(T.ODOM) is not None
+                          and probe.last(T.GROUND_TRUTH) is not None
                           and probe.last(T.CMD_VEL_EXECUTED) is not None, timeout)
 
 
