@@ -28,6 +28,7 @@ setup(
             'fake_odometry = cambada_motion.nodes.fake_odometry:main',
             'demo = cambada_motion.sim.demo:main',
             'experiment = cambada_motion.sim.experiment:main',
+            'analyze = cambada_motion.analysis.cli:main',
         ],
     },
 )

@@ -80,3 +80,46 @@ def test_run_metrics_on_a_hand_made_run():
     assert m['prediction_error_m'] == pytest.approx(0.01, abs=1e-9)
     # 2 m > v^2/a = 1.613 m: accelerate, coast at 2.2 m/s, brake; plus the delay
     assert m['bound_s'] == pytest.approx(0.165 + 2 / 2.2 + 2.2 / 3.0, abs=1e-6)
+
+
+def test_a_robot_bag_without_ground_truth_in_a_namespace(tmp_path):
+    """As `ros2 bag record` on a robot writes it: /robot1/odom and /robot1/goal_pose only."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from cambada_motion.analysis.bagio import read_run
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    Time, Header = ts.types['builtin_interfaces/msg/Time'], ts.types['std_msgs/msg/Header']
+    Pose, Point = ts.types['geometry_msgs/msg/Pose'], ts.types['geometry_msgs/msg/Point']
+    Quat = ts.types['geometry_msgs/msg/Quaternion']
+    Vec = ts.types['geometry_msgs/msg/Vector3']
+
+    def header(t):
+        return Header(stamp=Time(sec=int(t), nanosec=int(round((t % 1) * 1e9))), frame_id='odom')
+
+    def pose(x):
+        return Pose(position=Point(x=x, y=0.0, z=0.0), orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0))
+    path = tmp_path / 'robot_bag'
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        odom_c = w.add_connection('/robot1/odom', 'nav_msgs/msg/Odometry', typestore=ts)
+        goal_c = w.add_connection('/robot1/goal_pose', 'geometry_msgs/msg/PoseStamped', typestore=ts)
+        goal = ts.types['geometry_msgs/msg/PoseStamped'](header=header(100.0), pose=pose(0.0))
+        w.write(goal_c, 100_000_000_000, ts.serialize_cdr(goal, 'geometry_msgs/msg/PoseStamped'))
+        Odom = ts.types['nav_msgs/msg/Odometry']
+        PwC = ts.types['geometry_msgs/msg/PoseWithCovariance']
+        TwC = ts.types['geometry_msgs/msg/TwistWithCovariance']
+        Tw = ts.types['geometry_msgs/msg/Twist']
+        for i in range(101):                      # 1 m to the goal in 2 s, at 50 Hz
+            t = 99.9 + i * 0.04
+            x = max(0.0, 1.0 - max(0.0, t - 100.0) / 2.0)
+            m = Odom(header=header(t), child_frame_id='base_link',
+                     pose=PwC(pose=pose(x), covariance=np.zeros(36)),
+                     twist=TwC(twist=Tw(linear=Vec(x=0.0, y=0.0, z=0.0),
+                                        angular=Vec(x=0.0, y=0.0, z=0.0)),
+                               covariance=np.zeros(36)))
+            w.write(odom_c, int(t * 1e9), ts.serialize_cdr(m, 'nav_msgs/msg/Odometry'))
+    run = read_run(str(path), '/robot1')
+    assert run.truth_is_odom and len(run.truth) == 101
+    m = run_metrics(run, Limits(2.2, 3.0, 4.0, 10.0, 0.165))
+    assert m['time_to_goal_s'] == pytest.approx(1.96, abs=0.041)   # x < 2 cm from t = 101.96
+    assert m['max_line_deviation_m'] == 0.0 and m['prediction_error_m'] is None
