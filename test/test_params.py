@@ -36,3 +36,14 @@ def test_every_parameter_has_a_description_and_the_config_matches():
         names = {p.name for p in mod.PARAMS}
         extra = set(cfg[f'/**/{node}']['ros__parameters']) - names
         assert not extra, f'{node}: config has unknown parameters {extra}'
+
+
+def test_the_readme_documents_every_parameter_and_topic():
+    import msg_defs as T
+    with open(os.path.join(os.path.dirname(__file__), '..', 'README.md')) as f:
+        readme = f.read()
+    for mod in (agent, hwcomm, fake_odometry):
+        for p in mod.PARAMS:
+            assert f'| `{p.name}` |' in readme, p.name
+    for t in T.ALL_TOPICS:
+        assert f'| `{t.name}` |' in readme, t.name

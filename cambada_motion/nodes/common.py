@@ -1,8 +1,10 @@
 """What the three nodes share: declared-and-validated parameters, message helpers, a clean main."""
 from __future__ import annotations
 
+import faulthandler
 import math
 import os
+import signal
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -196,7 +198,12 @@ def package_share_file(*parts: str) -> str:
 
 
 def main_for(node_factory: Callable[[], Node], args=None) -> int:
-    """Runs a node until Ctrl-C / SIGTERM and exits 0; ``node.close()`` is called if present."""
+    """Runs a node until Ctrl-C / SIGTERM and exits 0; ``node.close()`` is called if present.
+
+    SIGUSR1 dumps every thread's stack to stderr (the launcher sends it to a node that
+    does not exit in time, before killing it).
+    """
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
     node = None
     try:
@@ -204,6 +211,11 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # The signal shut the context down while a callback was running (its publish
+        # then fails): that callback was cut short by the shutdown, not an error.
     finally:
         if node is not None:
             close = getattr(node, 'close', None)

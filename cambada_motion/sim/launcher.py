@@ -138,6 +138,8 @@ class RobotGraph:
             try:
                 codes[p.name] = p.proc.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                p.proc.send_signal(signal.SIGUSR1)     # stacks into its log, then kill
+                time.sleep(0.5)
                 p.proc.kill()
                 codes[p.name] = p.proc.wait()
         return codes
