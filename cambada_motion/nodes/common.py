@@ -5,6 +5,7 @@ import faulthandler
 import math
 import os
 import signal
+import threading
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -16,8 +17,9 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.exceptions import (InvalidParameterTypeException,
                               InvalidParameterValueException)
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from ..core.kinematics import DEFAULT_WHEEL_ANGLES, OmniKinematics
 
@@ -198,24 +200,26 @@ def package_share_file(*parts: str) -> str:
 
 
 def main_for(node_factory: Callable[[], Node], args=None) -> int:
-    """Runs a node until Ctrl-C / SIGTERM and exits 0; ``node.close()`` is called if present.
+    """Runs a node until Ctrl-C / SIGTERM, then closes it and exits 0.
 
-    SIGUSR1 dumps every thread's stack to stderr (the launcher sends it to a node that
-    does not exit in time, before killing it).
+    The signals only set a flag, checked between callbacks (within 0.1 s): a shutdown
+    never interrupts a callback or rclpy's C++ code half-way (rclpy's own handlers can, and
+    then a message take or publish fails with an unrelated error and exit code 1).
+    ``node.close()`` is called if present. SIGUSR1 dumps every thread's stack to stderr
+    (the launcher sends it to a node that does not exit in time, before killing it).
     """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    rclpy.init(args=args)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = node_factory()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # The signal shut the context down while a callback was running (its publish
-        # then fails): that callback was cut short by the shutdown, not an error.
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     finally:
         if node is not None:
             close = getattr(node, 'close', None)
