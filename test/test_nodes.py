@@ -196,9 +196,14 @@ def test_bad_parameters_are_rejected_and_the_last_good_value_kept(graphs, tmp_pa
         got = _call(probe, client.get_parameters(['limiter']))
         assert got.values[0].type == ParameterType.PARAMETER_STRING
         assert got.values[0].string_value == 'classic'
-        # still cycling
-        n = len(probe.get(T.CMD_VEL_EXECUTED))
-        assert probe.wait_for(lambda: len(probe.get(T.CMD_VEL_EXECUTED)) > n + 10, 5.0)
+        # a new cycle period takes effect while running
+        res = _call(probe, client.set_parameters([Parameter('cycle_period', value=0.02)]))
+        assert res.results[0].successful
+        n = len(probe.get(T.CMD_VEL_EXECUTED)) + 2
+        assert probe.wait_for(lambda: len(probe.get(T.CMD_VEL_EXECUTED)) > n + 20, 5.0)
+        stamps = [to_sec(m.header.stamp) for m in probe.get(T.CMD_VEL_EXECUTED)[n:]]
+        gaps = sorted(b - a for a, b in zip(stamps, stamps[1:]))
+        assert gaps[len(gaps) // 2] == pytest.approx(0.02, abs=0.003)
     finally:
         probe.close()
     assert g.alive()

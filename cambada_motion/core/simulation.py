@@ -15,6 +15,9 @@ from .plant import OmniPlant
 from .predictor import ExecutedCommand
 
 
+_AGENT, _HWCOMM, _CAMERA = 0, 1, 2    # event kinds, in the order they run at one instant
+
+
 @dataclass
 class SimTrace:
     t: list[float] = field(default_factory=list)
@@ -29,16 +32,13 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
     """Runs ``duration`` seconds; agent and HWcomm cycles on a common tick grid.
 
     The camera takes the true pose every ``camera_period`` and delivers it
-    ``sensing_delay`` later, stamped with the capture time. Agent commands are taken by
-    the next HWcomm cycle.
+    ``sensing_delay`` later, stamped with the capture time. An agent command is taken by
+    the next HWcomm cycle (the same instant when the two coincide: agent events sort first).
     """
-    hw_dt = hwcomm.config.cycle_period
-    events = []   # (time, kind)
-    n_hw = int(duration / hw_dt + 1e-9)
-    events += [(i * hw_dt, 1) for i in range(n_hw)]
-    events += [(i * agent_period, 0) for i in range(int(duration / agent_period + 1e-9))]
-    events += [(i * camera_period, 2) for i in range(int(duration / camera_period + 1e-9))]
-    events.sort()
+    def ticks(period, kind):
+        return [(i * period, kind) for i in range(int(duration / period + 1e-9))]
+    events = sorted(ticks(agent_period, _AGENT) + ticks(hwcomm.config.cycle_period, _HWCOMM)
+                    + ticks(camera_period, _CAMERA))
     agent.set_goal(goal)
     captures: list[tuple[float, Pose2D]] = []   # (capture time, pose), delivered later
     trace = SimTrace()
@@ -51,11 +51,11 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
             tt, pp = pending_checks.pop(0)
             trace.predictions.append((tt, pp, plant.advance_to(tt)))
         pose_now = plant.advance_to(t)
-        if kind == 2:
+        if kind == _CAMERA:
             captures.append((t, pose_now))
             trace.t.append(t)
             trace.true_pose.append(pose_now)
-        elif kind == 0:
+        elif kind == _AGENT:
             out = agent.step(t, agent_period)
             if out is not None:
                 hwcomm.set_command(*out.command, t)

@@ -112,7 +112,7 @@ class AgentNode(Node):
             if old.goal is not None:
                 self.core.set_goal(old.goal)
         if 'control_period' in changed:
-            self._timer.cancel()
+            self.destroy_timer(self._timer)
             self._timer = self.create_timer(p['control_period'], self._cycle)
 
     def _now(self) -> float:

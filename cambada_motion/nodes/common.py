@@ -214,13 +214,16 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    executor = SingleThreadedExecutor()
     try:
         node = node_factory()
-        executor = SingleThreadedExecutor()
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     finally:
+        # The executor first: a node it still holds is "in use", and destroy_node then
+        # waits for it for ever.
+        executor.shutdown(timeout_sec=2.0)
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:

@@ -122,7 +122,7 @@ class HwcommNode(Node):
             self.cycle.reconfigure(cfg, kinematics_from(p.values))
         if self._timer is None or 'cycle_period' in changed:
             if self._timer is not None:
-                self._timer.cancel()
+                self.destroy_timer(self._timer)
             self._timer = self.create_timer(p['cycle_period'], self._step)
 
     def _now(self) -> float:
