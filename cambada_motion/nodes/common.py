@@ -221,6 +221,10 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     finally:
+        # A C-level watchdog: rarely (about one stop in a hundred here) rcl's node teardown
+        # spins inside the middleware holding the GIL; then dump the stacks to the log and
+        # exit (status 1) after 3 s instead of hanging until someone kills the process.
+        faulthandler.dump_traceback_later(3.0, exit=True)
         # The executor first: a node it still holds is "in use", and destroy_node then
         # waits for it for ever.
         executor.shutdown(timeout_sec=2.0)

@@ -128,15 +128,15 @@ class RobotGraph:
         return all(p.proc.poll() is None for p in self.processes)
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> dict[str, int]:
-        """Signals every node, waits, and returns their exit codes (killing stragglers)."""
+        """Signals the nodes one after the other (agent first, so the commands stop
+        before hwcomm sends motors-off) and returns their exit codes, killing a node that
+        has not exited within ``timeout`` s."""
+        codes = {}
         for p in self.processes:
             if p.proc.poll() is None:
                 p.proc.send_signal(sig)
-        deadline = time.monotonic() + timeout
-        codes = {}
-        for p in self.processes:
             try:
-                codes[p.name] = p.proc.wait(max(0.1, deadline - time.monotonic()))
+                codes[p.name] = p.proc.wait(timeout)
             except subprocess.TimeoutExpired:
                 p.proc.send_signal(signal.SIGUSR1)     # stacks into its log, then kill
                 time.sleep(0.5)
