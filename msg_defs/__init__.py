@@ -44,6 +44,14 @@ class TopicDef:
     unit: str
     description: str
 
+    def publisher(self, node):
+        """``node.create_publisher`` for this topic, with its type, name and QoS."""
+        return node.create_publisher(self.type, self.name, self.qos)
+
+    def subscription(self, node, callback):
+        """``node.create_subscription`` for this topic, with its type, name and QoS."""
+        return node.create_subscription(self.type, self.name, callback, self.qos)
+
     @property
     def type_name(self) -> str:
         """'pkg/msg/Name', as rosbag2 and ros2 topic spell it."""

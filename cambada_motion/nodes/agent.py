@@ -75,17 +75,12 @@ class AgentNode(Node):
         self.core: AgentCycle | None = None
         self._configure(set())
         self._cmd_topic = T.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else T.CMD_VEL
-        self._cmd_pub = self.create_publisher(self._cmd_topic.type, self._cmd_topic.name,
-                                              self._cmd_topic.qos)
-        self._pred_pub = self.create_publisher(T.PREDICTED_POSE.type, T.PREDICTED_POSE.name,
-                                               T.PREDICTED_POSE.qos)
-        self._diag_pub = self.create_publisher(T.DIAGNOSTICS.type, T.DIAGNOSTICS.name,
-                                               T.DIAGNOSTICS.qos)
-        self.create_subscription(T.ODOM.type, T.ODOM.name, self._on_odom, T.ODOM.qos)
-        self.create_subscription(T.GOAL_POSE.type, T.GOAL_POSE.name, self._on_goal,
-                                 T.GOAL_POSE.qos)
-        self.create_subscription(T.CMD_VEL_EXECUTED.type, T.CMD_VEL_EXECUTED.name,
-                                 self._on_executed, T.CMD_VEL_EXECUTED.qos)
+        self._cmd_pub = self._cmd_topic.publisher(self)
+        self._pred_pub = T.PREDICTED_POSE.publisher(self)
+        self._diag_pub = T.DIAGNOSTICS.publisher(self)
+        T.ODOM.subscription(self, self._on_odom)
+        T.GOAL_POSE.subscription(self, self._on_goal)
+        T.CMD_VEL_EXECUTED.subscription(self, self._on_executed)
         self._timer = self.create_timer(self.params['control_period'], self._cycle)
         self.create_timer(1.0, self._publish_diagnostics)
         self._odom_received_at: float | None = None

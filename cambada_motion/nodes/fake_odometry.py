@@ -72,13 +72,10 @@ class FakeOdometryNode(Node):
         self.truth: OmniPlant | None = None
         self.camera: OmniPlant | None = None
         self._rng = random.Random(p['noise_seed'])
-        self._odom_pub = self.create_publisher(T.ODOM.type, T.ODOM.name, T.ODOM.qos)
-        self._truth_pub = self.create_publisher(T.GROUND_TRUTH.type, T.GROUND_TRUTH.name,
-                                                T.GROUND_TRUTH.qos)
-        self._diag_pub = self.create_publisher(T.DIAGNOSTICS.type, T.DIAGNOSTICS.name,
-                                               T.DIAGNOSTICS.qos)
-        self.create_subscription(T.WHEEL_SETPOINTS.type, T.WHEEL_SETPOINTS.name,
-                                 self._on_setpoints, T.WHEEL_SETPOINTS.qos)
+        self._odom_pub = T.ODOM.publisher(self)
+        self._truth_pub = T.GROUND_TRUTH.publisher(self)
+        self._diag_pub = T.DIAGNOSTICS.publisher(self)
+        T.WHEEL_SETPOINTS.subscription(self, self._on_setpoints)
         self.create_timer(1.0 / p['camera_rate'], self._camera)
         self.create_timer(1.0 / p['ground_truth_rate'], self._ground_truth)
         self.create_timer(1.0, self._publish_diagnostics)

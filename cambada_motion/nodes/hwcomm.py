@@ -78,14 +78,11 @@ class HwcommNode(Node):
         self.bus: WheelBus | None = None
         self._bus_error = ''
         self._open_bus()
-        self._wheel_pub = self.create_publisher(T.WHEEL_SETPOINTS.type, T.WHEEL_SETPOINTS.name,
-                                                T.WHEEL_SETPOINTS.qos)
-        self._exec_pub = self.create_publisher(T.CMD_VEL_EXECUTED.type, T.CMD_VEL_EXECUTED.name,
-                                               T.CMD_VEL_EXECUTED.qos)
-        self._diag_pub = self.create_publisher(T.DIAGNOSTICS.type, T.DIAGNOSTICS.name,
-                                               T.DIAGNOSTICS.qos)
+        self._wheel_pub = T.WHEEL_SETPOINTS.publisher(self)
+        self._exec_pub = T.CMD_VEL_EXECUTED.publisher(self)
+        self._diag_pub = T.DIAGNOSTICS.publisher(self)
         cmd = T.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else T.CMD_VEL
-        self.create_subscription(cmd.type, cmd.name, self._on_cmd_vel, cmd.qos)
+        cmd.subscription(self, self._on_cmd_vel)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
         self._last = None

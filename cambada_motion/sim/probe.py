@@ -29,10 +29,9 @@ class Probe:
         self.messages: dict[str, list] = {t.name: [] for t in topics}
         self._lock = threading.Lock()
         for t in topics:
-            self.node.create_subscription(t.type, t.name, self._keeper(t.name), t.qos)
-        self._goal_pub = self.node.create_publisher(T.GOAL_POSE.type, T.GOAL_POSE.name,
-                                                    T.GOAL_POSE.qos)
-        self._cmd_pub = self.node.create_publisher(T.CMD_VEL.type, T.CMD_VEL.name, T.CMD_VEL.qos)
+            t.subscription(self.node, self._keeper(t.name))
+        self._goal_pub = T.GOAL_POSE.publisher(self.node)
+        self._cmd_pub = T.CMD_VEL.publisher(self.node)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
