@@ -88,7 +88,7 @@ def test_goal_3m_away_with_a_half_turn(graphs, tmp_path, domain_id):
     try:
         ready(probe)
         t_goal = probe.node.get_clock().now().nanoseconds * 1e-9
-        probe.send_goal(0.0, 0.0, math.pi)
+        assert probe.send_goal(0.0, 0.0, math.pi)
 
         def at_goal():
             m = probe.last(T.GROUND_TRUTH)
@@ -146,8 +146,8 @@ def test_two_namespaced_robots_without_cross_talk(graphs, tmp_path, domain_id):
     try:
         ready(p1)
         ready(p2)
-        p1.send_goal(1.0, 0.0, 0.0)
-        p2.send_goal(-1.0, 5.0, math.pi / 2)
+        assert p1.send_goal(1.0, 0.0, 0.0)
+        assert p2.send_goal(-1.0, 5.0, math.pi / 2)
 
         def near(p, gx, gy, gth):
             x, y, th = pose_of(p.last(T.GROUND_TRUTH))

@@ -54,7 +54,9 @@ def main(argv=None) -> int:
             print('the nodes did not come up; logs in', graph.log_dir, file=sys.stderr)
             return 1
         t0 = probe.node.get_clock().now().nanoseconds * 1e-9
-        probe.send_goal(*goal)
+        if not probe.send_goal(*goal):
+            print('the agent did not take the goal; logs in', graph.log_dir, file=sys.stderr)
+            return 1
 
         def settled():   # the last second of ground truth (100 Hz) inside the tolerance
             t, x, y, yaw = _truth(probe)

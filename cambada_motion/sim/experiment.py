@@ -194,7 +194,8 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
             raise RuntimeError(f'{spec.label}: the recorder saw no messages')
         gx, gy, gyaw = spec.goal
         goal = (gx, gy, gyaw)
-        probe.send_goal(gx, gy, gyaw)
+        if not probe.send_goal(gx, gy, gyaw):
+            raise RuntimeError(f'{spec.label}: the agent did not take the goal')
         t_sent = time.monotonic()
         hold_n = max(1, int(cfg['hold'] * 100))     # ground truth at 100 Hz
 

@@ -65,13 +65,34 @@ class Probe:
             time.sleep(period)
         return condition()
 
-    def send_goal(self, x: float, y: float, yaw: float, frame: str = T.ODOM_FRAME) -> None:
+    def send_goal(self, x: float, y: float, yaw: float, frame: str = T.ODOM_FRAME,
+                  confirm: bool = True, timeout: float = 5.0) -> bool:
+        """Publishes a goal; with ``confirm``, re-sends it every 0.5 s until the agent
+        answers on ``predicted_pose`` (it only predicts once it has a goal).
+
+        A volatile message published before the agent's reader has matched this writer is
+        lost, even when this side already counts the subscription; hence the check.
+        """
         msg = T.GOAL_POSE.type()
         msg.header.frame_id = frame
-        msg.header.stamp = to_stamp(self.node.get_clock().now().nanoseconds * 1e-9)
         msg.pose.position.x, msg.pose.position.y = float(x), float(y)
         msg.pose.orientation = yaw_to_quaternion(yaw)
-        self._goal_pub.publish(msg)
+        deadline = time.monotonic() + timeout
+        while True:
+            sent = time.monotonic()
+            msg.header.stamp = to_stamp(self.node.get_clock().now().nanoseconds * 1e-9)
+            self._goal_pub.publish(msg)
+            if not confirm:
+                return True
+            if self.wait_for(lambda: self._received_since(T.PREDICTED_POSE, sent), 0.5):
+                return True
+            if time.monotonic() > deadline:
+                return False
+
+    def _received_since(self, topic, t: float) -> bool:
+        with self._lock:
+            msgs = self.messages.get(topic.name, [])
+            return bool(msgs) and msgs[-1][0] >= t
 
     def send_twist(self, vx: float, vy: float, w: float) -> None:
         """Drive hwcomm directly on cmd_vel, as teleop or Nav2 would."""
