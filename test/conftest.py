@@ -6,8 +6,11 @@ import random
 # The network rule, before anything imports rclpy: discovery on localhost only.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
-_BASE_DOMAIN = random.Random(os.getpid()).randrange(20, 80)
+#: Domains of this session: node tests take BASE .. BASE+19, the experiment runner's runs
+#: BASE+21 ... (see test_experiment), so no test sees another's (departed) participants.
+_BASE_DOMAIN = random.Random(os.getpid()).randrange(10, 70)
 os.environ['ROS_DOMAIN_ID'] = str(_BASE_DOMAIN)
+EXPERIMENT_DOMAIN = _BASE_DOMAIN + 20
 
 import pytest  # noqa: E402
 

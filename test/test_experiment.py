@@ -11,6 +11,7 @@ from cambada_motion.analysis.bagio import read_run
 from cambada_motion.analysis.metrics import run_metrics
 from cambada_motion.sim.experiment import DEFAULTS, build_runs, limits_of, parse_settings
 from cambada_motion.sim.launcher import executable
+from conftest import EXPERIMENT_DOMAIN
 
 KEYS = ('experiment', 'strategy', 'seed', 'a_max', 'delay_s', 'time_to_goal_s',
         'max_line_deviation_m', 'rms_line_deviation_m', 'overshoot_m', 'final_error_m',
@@ -44,10 +45,11 @@ def test_run_plan_and_settings():
 
 def test_runner_end_to_end(tmp_path):
     out = tmp_path / 'results'
+    env = dict(os.environ, ROS_DOMAIN_ID=str(EXPERIMENT_DOMAIN))
     proc = subprocess.run(
         [executable('experiment'), '--out', str(out), '--only', 'fig3', '--only', 'fig8',
          '--set', 'timeout=6', '--set', 'hold=0.3'],
-        capture_output=True, text=True, timeout=180)
+        capture_output=True, text=True, timeout=180, env=env)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert '[2/2]' in proc.stdout                        # progress is shown
     records = json.loads((out / 'metrics.json').read_text())

@@ -159,11 +159,17 @@ def test_two_namespaced_robots_without_cross_talk(graphs, tmp_path, domain_id):
         types = dict(p1.node.get_topic_names_and_types())
         assert types['/robot2/cmd_vel'] == ['geometry_msgs/msg/TwistStamped'] or \
             'geometry_msgs/msg/TwistStamped' in types['/robot2/cmd_vel']
+        # every endpoint of a robot's topics belongs to a node of that robot's namespace
+        node = p1.node
         for ns in ('/robot1', '/robot2'):
-            assert p1.node.count_publishers(f'{ns}/cmd_vel') == 2     # its agent + its probe
-            assert p1.node.count_publishers(f'{ns}/odom') == 1
-            assert p1.node.count_subscribers(f'{ns}/cmd_vel') == 2    # its hwcomm + its probe
-        assert p1.node.count_publishers('/cmd_vel') == 0
+            for topic in ('cmd_vel', 'cmd_vel_executed', 'wheel_setpoints', 'odom', 'goal_pose'):
+                ends = node.get_publishers_info_by_topic(f'{ns}/{topic}') + \
+                    node.get_subscriptions_info_by_topic(f'{ns}/{topic}')
+                assert ends and {e.node_namespace for e in ends} == {ns}, (ns, topic)
+            assert node.count_publishers(f'{ns}/odom') == 1
+        for topic in ('/cmd_vel', '/odom'):   # nothing of theirs in the root namespace
+            assert not {e.node_namespace for e in node.get_publishers_info_by_topic(topic)
+                        } & {'/robot1', '/robot2'}
     finally:
         p1.close()
         p2.close()
