@@ -260,3 +260,30 @@ def test_hwcomm_without_its_can_bus_stays_up_and_says_why(graphs, tmp_path, doma
         probe.close()
     assert g.alive()
     assert 'unavailable' in g.processes[0].log()
+
+
+def test_a_killed_runner_leaves_no_nodes_behind(tmp_path, domain_id):
+    import subprocess
+    import sys
+    import time
+    code = ('import sys, time\n'
+            'from cambada_motion.sim.launcher import RobotGraph\n'
+            f'g = RobotGraph({str(tmp_path)!r}, domain_id={domain_id}).start()\n'
+            'print(" ".join(str(p.proc.pid) for p in g.processes), flush=True)\n'
+            'time.sleep(60)\n')
+    parent = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE, text=True)
+    pids = [int(x) for x in parent.stdout.readline().split()]
+    assert len(pids) == 3
+    parent.kill()
+    parent.wait()
+
+    def gone(pid):
+        try:
+            with open(f'/proc/{pid}/stat') as f:
+                return f.read().split()[2] == 'Z'
+        except FileNotFoundError:
+            return True
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and not all(map(gone, pids)):
+        time.sleep(0.05)
+    assert all(map(gone, pids))

@@ -7,6 +7,7 @@ stays on this machine.
 """
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -30,6 +31,15 @@ def params_file() -> str:
     from ament_index_python.packages import get_package_share_directory
     return os.path.join(get_package_share_directory('cambada_motion'), 'config',
                         'cambada_motion.yaml')
+
+
+def _die_with_parent() -> None:
+    """In the child: SIGTERM when the process that started it dies (Linux prctl), so a
+    killed test run or runner leaves no nodes behind."""
+    try:
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 def ros_env(domain_id: int | None = None) -> dict:
@@ -119,7 +129,8 @@ class RobotGraph:
             path = os.path.join(self.log_dir, f'{self._tag}_{node}.log')
             out = open(path, 'w')
             proc = subprocess.Popen(self.command(node), env=env, stdout=out,
-                                    stderr=subprocess.STDOUT, start_new_session=True)
+                                    stderr=subprocess.STDOUT, start_new_session=True,
+                                    preexec_fn=_die_with_parent)
             out.close()
             self.processes.append(NodeProcess(node, proc, path))
         return self
