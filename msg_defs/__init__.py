@@ -98,10 +98,3 @@ ALL_TOPICS = (GOAL_POSE, CMD_VEL, CMD_VEL_EXECUTED, WHEEL_SETPOINTS, ODOM, GROUN
 
 #: Other types a topic may carry, by name (the recorder records what is offered).
 VARIANTS = {CMD_VEL.name: (CMD_VEL, CMD_VEL_STAMPED)}
-
-
-def by_name(name: str) -> TopicDef:
-    for t in ALL_TOPICS:
-        if t.name == name:
-            return t
-    raise KeyError(name)

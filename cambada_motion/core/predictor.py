@@ -92,10 +92,6 @@ class CommandHistory:
     def __len__(self) -> int:
         return len(self._cmds)
 
-    @property
-    def latest(self) -> ExecutedCommand | None:
-        return self._cmds[-1] if self._cmds else None
-
     def add(self, cmd: ExecutedCommand) -> bool:
         """Append a command; one older than the newest is refused (returns False)."""
         if self._cmds and cmd.stamp < self._stamps[-1]:
@@ -108,10 +104,6 @@ class CommandHistory:
             self._cmds.popleft()
             self._stamps.popleft()
         return True
-
-    def clear(self) -> None:
-        self._cmds.clear()
-        self._stamps.clear()
 
     def segments(self, t0: float, t1: float, lag: float) -> Iterable[tuple[float, ExecutedCommand | None]]:
         """(duration, command) pieces covering plant time [t0, t1].

@@ -154,9 +154,3 @@ class RobotGraph:
                 p.proc.kill()
                 codes[p.name] = p.proc.wait()
         return codes
-
-    def __enter__(self) -> 'RobotGraph':
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
