@@ -29,6 +29,7 @@ setup(
             'demo = cambada_motion.sim.demo:main',
             'experiment = cambada_motion.sim.experiment:main',
             'analyze = cambada_motion.analysis.cli:main',
+            'estimate_delay = cambada_motion.analysis.delay_cli:main',
         ],
     },
 )

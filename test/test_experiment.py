@@ -22,7 +22,13 @@ def test_run_plan_and_settings():
     cfg, nodes = parse_settings(['delay=0.2', 'runs=3', 'hwcomm.cycle_period=0.02'])
     assert cfg['delay'] == 0.2 and nodes == {'hwcomm': {'cycle_period': 0.02}}
     runs = build_runs(cfg)
-    assert {r.experiment for r in runs} == {'fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation'}
+    assert {r.experiment for r in runs} == {'fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation',
+                                            'identification'}
+    ident = [r for r in runs if r.experiment == 'identification']
+    assert {r.delay for r in ident} == {0.2}         # --set delay=… is the identified delay
+    assert sorted(r.actuation for r in ident) == [0.045, pytest.approx(0.16)]
+    table = build_runs(parse_settings([])[0], ['identification'])
+    assert sorted({r.delay for r in table}) == [0.08, 0.12, 0.165, 0.2, 0.25]
     timing = [r for r in runs if r.experiment == 'timing']
     assert sorted({r.strategy for r in timing}) == ['predictive', 'rotate_first']
     assert len(timing) == 6 and len({(r.strategy, r.seed) for r in timing}) == 6
@@ -91,3 +97,26 @@ def test_runner_end_to_end(tmp_path):
     m = json.loads(cli.stdout)
     assert m['time_to_goal_s'] == pytest.approx(fig8['time_to_goal_s'])
     assert m['pose_source'] == 'ground_truth'
+
+
+def test_identification_through_the_nodes(tmp_path):
+    """A short recording of the real hwcomm and fake_odometry, measured by the estimator,
+    in the runner and with the installed estimate_delay on its bag."""
+    out = tmp_path / 'ident'
+    env = dict(os.environ, ROS_DOMAIN_ID=str(EXPERIMENT_DOMAIN + 10))
+    proc = subprocess.run(
+        [executable('experiment'), '--out', str(out), '--only', 'identification',
+         '--set', 'delay=0.1', '--set', 'actuation_delay=0.06', '--set', 'ident_duration=4'],
+        capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    (rec,) = json.loads((out / 'metrics.json').read_text())
+    assert rec['delay_s'] == 0.1 and rec['actuation_delay_s'] == 0.06
+    assert rec['exit_codes'] == {'hwcomm': 0, 'fake_odometry': 0}
+    assert abs(rec['estimate_error_s']) < 0.005, rec
+    assert '## Delay identification' in (out / 'report.md').read_text()
+    cli = subprocess.run([executable('estimate_delay'), str(out / rec['bag']), '--json'],
+                         capture_output=True, text=True, timeout=60)
+    assert cli.returncode == 0, cli.stderr
+    est = json.loads(cli.stdout)
+    assert est['delay_s'] == pytest.approx(rec['estimate_delay_s'], abs=2e-4)
+    assert est['stamp_lag_s'] == pytest.approx(0.04, abs=0.005)     # the sensing part

@@ -97,3 +97,60 @@ def read_run(path: str, namespace: str = '') -> RunData:
                    predicted=_pack(rows[T.PREDICTED_POSE.name], ('x', 'y', 'yaw')),
                    setpoints=_pack(rows[T.WHEEL_SETPOINTS.name], ('w0', 'w1', 'w2')),
                    goals=sorted(rows[T.GOAL_POSE.name]), truth_is_odom=truth_is_odom)
+
+
+#: Pose message types estimate_delay reads, and command types (a Twist has no stamp: its
+#: receive time stands in).
+POSE_TYPES = ('nav_msgs/msg/Odometry', 'geometry_msgs/msg/PoseStamped',
+              'geometry_msgs/msg/PoseWithCovarianceStamped')
+TWIST_TYPES = ('geometry_msgs/msg/TwistStamped', 'geometry_msgs/msg/Twist')
+
+
+@dataclass
+class DelaySeries:
+    """What the delay estimator needs from a bag, times in seconds.
+
+    ``pose_received`` is the bag's receive time of each pose (when it was available to
+    the graph); ``pose_stamp`` its header stamp (for the suite's odom: when it was true).
+    """
+
+    cmd_t: np.ndarray
+    cmd: np.ndarray            # (K, 3): vx, vy, w
+    pose_received: np.ndarray
+    pose_stamp: np.ndarray
+    pose: np.ndarray           # (N, 3): x, y, yaw
+    cmd_stamped: bool
+
+
+def read_delay_series(path: str, pose_topic: str, cmd_topic: str) -> DelaySeries:
+    """Executed commands and sensed poses of a bag (full topic names, e.g. /odom)."""
+    cmds, poses = [], []
+    stamped = True
+    with Reader(path) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for topic, allowed in ((pose_topic, POSE_TYPES), (cmd_topic, TWIST_TYPES)):
+            if topic not in types:
+                raise ValueError(f'{path} has no topic {topic} (it has: '
+                                 f'{", ".join(sorted(types)) or "none"})')
+            if types[topic] not in allowed:
+                raise ValueError(f'{topic} is a {types[topic]}; expected one of '
+                                 f'{", ".join(allowed)}')
+        conns = [c for c in reader.connections if c.topic in (pose_topic, cmd_topic)]
+        for conn, received, raw in reader.messages(connections=conns):
+            m = _TYPESTORE.deserialize_cdr(raw, conn.msgtype)
+            if conn.topic == cmd_topic:
+                if conn.msgtype.endswith('TwistStamped'):
+                    t, tw = _t(m.header), m.twist
+                else:
+                    t, tw, stamped = received * 1e-9, m, False
+                cmds.append((t, tw.linear.x, tw.linear.y, tw.angular.z))
+            else:
+                p = m.pose.pose if conn.msgtype != 'geometry_msgs/msg/PoseStamped' else m.pose
+                poses.append((received * 1e-9, _t(m.header), p.position.x, p.position.y,
+                              _yaw(p.orientation)))
+    if not cmds or not poses:
+        raise ValueError(f'{path}: {len(cmds)} messages on {cmd_topic}, {len(poses)} on '
+                         f'{pose_topic}; need both')
+    c = np.asarray(sorted(cmds), dtype=float)
+    p = np.asarray(sorted(poses), dtype=float)
+    return DelaySeries(c[:, 0], c[:, 1:4], p[:, 0], p[:, 1], p[:, 2:5], stamped)

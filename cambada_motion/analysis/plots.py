@@ -136,3 +136,23 @@ def timing_figure(path: str, times: dict[str, list[float]], bound: float) -> Non
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def delay_cost_figure(est, path: str, title: str = '') -> None:
+    """The prediction error against the candidate delay, with the estimate and its
+    interval (the output of :func:`cambada_motion.core.delay_estimation.estimate_delay`)."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.plot(est.candidates * 1e3, np.sqrt(est.cost) * 100, '-', lw=1.4,
+            label='RMS prediction error')
+    ax.axvspan(est.ci_low_s * 1e3, est.ci_high_s * 1e3, color='tab:orange', alpha=0.3,
+               label=f'95 % interval [{est.ci_low_s * 1e3:.1f}, {est.ci_high_s * 1e3:.1f}] ms')
+    ax.axvline(est.delay_s * 1e3, color='tab:red', lw=1.0,
+               label=f'estimate {est.delay_s * 1e3:.1f} ms')
+    ax.set_xlabel('candidate delay (ms)')
+    ax.set_ylabel('RMS error of the predicted pose (cm)')
+    ax.set_title(title or 'delay estimation')
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

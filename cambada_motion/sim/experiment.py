@@ -9,11 +9,15 @@ one goal on ``goal_pose`` and stops once the robot has stayed at the goal for ``
 seconds (or after ``timeout``). The metrics are computed from the bag read back
 (:mod:`cambada_motion.analysis`), the same way as for a bag recorded on a robot.
 
-Experiments: fig3, fig6, fig8, timing, fig9, ablation (see :func:`build_runs`).
+Experiments: fig3, fig6, fig8, timing, fig9, ablation (see :func:`build_runs`), and
+identification: hwcomm and fake_odometry driven on ``cmd_vel`` through an exciting motion
+(:func:`~cambada_motion.core.delay_estimation.excitation`) for known delays, each bag
+measured with the delay estimator (``estimate_delay``).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -23,14 +27,15 @@ import time
 from dataclasses import dataclass, field
 
 import msg_defs as T
-from ..analysis.bagio import read_run
+from ..analysis.bagio import read_delay_series, read_run
 from ..analysis.metrics import Limits, in_tolerance, run_metrics
+from ..core.delay_estimation import estimate_delay, excitation
 from ..nodes.common import quaternion_to_yaw
-from .launcher import RobotGraph, parse_literal
+from .launcher import NODES, RobotGraph, parse_literal
 from .probe import Probe
 from .recorder import BagRecorder
 
-EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation')
+EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation', 'identification')
 
 #: Settings of every run; each can be changed with --set name=value.
 DEFAULTS = {
@@ -54,6 +59,9 @@ DEFAULTS = {
     'traction_limit': 4.0,     # m/s^2 floor traction in fig6 (wheels slip beyond)
     'fig9_omega': 2.0,         # rad/s
     'timeout': 10.0,           # s after the goal
+    'ident_delays': '0.08,0.12,0.165,0.2,0.25',  # s, true delays of the identification
+    'ident_sensing': 0.04,     # s, sensing part of its second split (the first: actuation_delay)
+    'ident_duration': 8.0,     # s of exciting motion per identification run
     'hold': 0.5,               # s at the goal before a run ends
 }
 
@@ -69,6 +77,8 @@ class RunSpec:
     check_yaw: bool = True
     goal: tuple = (0.0, 0.0, 0.0)
     overrides: dict = field(default_factory=dict)
+    delay: float | None = None       # the true delay, when it is not the settings' one
+    actuation: float | None = None   # its actuation part
 
 
 def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', chord_arc=True,
@@ -161,6 +171,16 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
         for variant, kw, settings in ABLATION:
             add('ablation', 'predictive', f'ablation_{variant}', ccw, variant,
                 settings=settings, **kw)
+    if 'identification' in want:
+        for k, delay in enumerate(float(v) for v in str(cfg['ident_delays']).split(',')):
+            splits = {round(min(cfg['actuation_delay'], delay), 6),
+                      round(max(0.0, delay - cfg['ident_sensing']), 6)}
+            for act in sorted(splits):
+                settings = {'delay': delay, 'actuation_delay': act}
+                add('identification', 'excitation', f'identification_d{delay * 1e3:.0f}ms_'
+                    f'act{act * 1e3:.0f}ms', (0.0, 0.0, 0.0), f'actuation {act * 1e3:.0f} ms',
+                    seed=k, settings=settings, noise=True)
+                runs[-1].delay, runs[-1].actuation = delay, act
     return runs
 
 
@@ -170,19 +190,25 @@ def limits_of(cfg: dict, a_max: float) -> Limits:
                   wheel_speed_limit=cfg['v_max'] / cfg['wheel_radius'])
 
 
-def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
-    """Runs one spec through the node graph; returns its metrics record."""
+@contextlib.contextmanager
+def recorded_graph(spec: RunSpec, out: str, domain: int, nodes=NODES):
+    """Starts the run's nodes and a probe, waits until they talk, records a bag.
+
+    Yields (probe, bag path, exit codes: filled once the graph has stopped)."""
     bag = os.path.join(out, 'bags', spec.label)
     graph = RobotGraph(os.path.join(out, 'logs', spec.label), domain_id=domain,
-                       overrides=spec.overrides).start()
+                       overrides=spec.overrides, nodes=tuple(nodes)).start()
     probe = Probe('experiment', domain_id=domain, topics=(T.GROUND_TRUTH, T.CMD_VEL_EXECUTED,
                                                           T.ODOM, T.PREDICTED_POSE))
-    codes = {}
+    codes: dict = {}
+    agent = 'agent' in nodes
     try:
         node = probe.node
-        up = probe.wait_for(lambda: probe.goal_subscribed() and probe.last(T.ODOM)
-                            and probe.last(T.CMD_VEL_EXECUTED) and probe.last(T.GROUND_TRUTH)
-                            and node.count_publishers(T.CMD_VEL.name) > 0, 30.0)
+        up = probe.wait_for(lambda: probe.last(T.ODOM) and probe.last(T.CMD_VEL_EXECUTED)
+                            and probe.last(T.GROUND_TRUTH)
+                            and (not agent or (probe.goal_subscribed()
+                                               and node.count_publishers(T.CMD_VEL.name) > 0))
+                            and node.count_subscribers(T.CMD_VEL.name) > 0, 30.0)
         if not up:
             raise RuntimeError(f'{spec.label}: the nodes did not come up (logs: {graph.log_dir})')
         recorder = BagRecorder(node, bag)
@@ -190,8 +216,21 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
         full = node.resolve_topic_name
         if not probe.wait_for(lambda: recorder.counts[full(T.GROUND_TRUTH.name)] > 3
                               and recorder.counts[full(T.CMD_VEL_EXECUTED.name)] > 3
-                              and node.count_subscribers(T.GOAL_POSE.name) >= 2, 10.0):
+                              and (not agent or node.count_subscribers(T.GOAL_POSE.name) >= 2),
+                              10.0):
             raise RuntimeError(f'{spec.label}: the recorder saw no messages')
+        yield probe, bag, codes
+        recorder.close()
+    finally:
+        probe.close()
+        codes.update(graph.stop())
+
+
+def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
+    """Runs one spec through the node graph; returns its metrics record."""
+    if spec.experiment == 'identification':
+        return execute_identification(spec, cfg, out, domain)
+    with recorded_graph(spec, out, domain) as (probe, bag, codes):
         gx, gy, gyaw = spec.goal
         goal = (gx, gy, gyaw)
         if not probe.send_goal(gx, gy, gyaw):
@@ -208,10 +247,6 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
             yaws = [quaternion_to_yaw(m.pose.pose.orientation) for m in msgs]
             return bool(in_tolerance(xs, ys, yaws, goal, spec.check_yaw).all())
         probe.wait_for(settled, cfg['timeout'], period=0.05)
-        recorder.close()
-    finally:
-        probe.close()
-        codes = graph.stop()
     data = read_run(bag)
     rec = {
         'experiment': spec.experiment, 'strategy': spec.strategy, 'run': spec.label,
@@ -220,6 +255,45 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
     }
     rec.update(run_metrics(data, limits_of(cfg, spec.a_max), spec.check_yaw))
     return rec
+
+
+def execute_identification(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
+    """hwcomm and fake_odometry driven on cmd_vel through :func:`excitation` (no agent),
+    recorded, and the bag measured with the delay estimator."""
+    with recorded_graph(spec, out, domain, nodes=('hwcomm', 'fake_odometry')) as (probe, bag,
+                                                                                  codes):
+        t0 = time.monotonic()
+        while (t := time.monotonic() - t0) < cfg['ident_duration']:
+            probe.send_twist(*(float(v) for v in excitation(t)))
+            time.sleep(0.02)                  # a 50 Hz teleop-like command stream
+        probe.send_twist(0.0, 0.0, 0.0)
+    series = read_delay_series(bag, '/' + T.ODOM.name, '/' + T.CMD_VEL_EXECUTED.name)
+    est = estimate_delay(series.cmd_t, *series.cmd.T, series.pose_received, *series.pose.T,
+                         d_max=max(0.5, 2.0 * spec.delay))
+    rec = {
+        'experiment': spec.experiment, 'strategy': spec.strategy, 'run': spec.label,
+        'variant': spec.variant, 'seed': spec.seed, 'a_max': spec.a_max,
+        'delay_s': spec.delay, 'actuation_delay_s': spec.actuation,
+        'sensing_delay_s': spec.delay - spec.actuation,
+        'noise_xy_m': cfg['noise_xy'], 'noise_yaw_rad': cfg['noise_yaw'],
+        'camera_rate_hz': cfg['camera_rate'],
+        'bag': os.path.relpath(bag, out), 'exit_codes': codes,
+    }
+    rec.update({f'estimate_{k}': v for k, v in est.as_dict().items()})
+    rec['estimate_error_s'] = est.delay_s - spec.delay
+    return rec
+
+
+def summary_line(rec: dict) -> str:
+    if rec['experiment'] == 'identification':
+        return (f"true delay {rec['delay_s'] * 1e3:.1f} ms, estimate "
+                f"{rec['estimate_delay_s'] * 1e3:.1f} ms [{rec['estimate_ci_low_s'] * 1e3:.1f}, "
+                f"{rec['estimate_ci_high_s'] * 1e3:.1f}], error "
+                f"{rec['estimate_error_s'] * 1e3:+.1f} ms")
+    ttg = rec['time_to_goal_s']
+    return (f'time to goal {"-" if ttg is None else f"{ttg:.2f} s"}, max deviation '
+            f'{rec["max_line_deviation_m"] * 100:.1f} cm, final error '
+            f'{rec["final_error_m"] * 1000:.1f} mm')
 
 
 def parse_settings(items) -> tuple[dict, dict]:
@@ -242,6 +316,9 @@ def parse_settings(items) -> tuple[dict, dict]:
         else:
             raise SystemExit(f'--set {key}: unknown; one of {", ".join(DEFAULTS)} '
                              f'or node.parameter')
+    explicit = {item.partition('=')[0] for item in items}
+    if 'delay' in explicit and 'ident_delays' not in explicit:
+        cfg['ident_delays'] = str(cfg['delay'])   # --set delay=X: identify that delay only
     if cfg['delay'] < 0 or cfg['a_max'] <= 0 or cfg['v_max'] <= 0:
         raise SystemExit('--set: delay must be >= 0, a_max and v_max > 0')
     return cfg, nodes
@@ -278,11 +355,8 @@ def main(argv=None) -> int:
             print(f'[{i}/{len(runs)}] {spec.label}: FAILED: {exc}', flush=True)
             continue
         records.append(rec)
-        ttg = rec['time_to_goal_s']
-        print(f'[{i}/{len(runs)}] {spec.label}: time to goal '
-              f'{"-" if ttg is None else f"{ttg:.2f} s"}, max deviation '
-              f'{rec["max_line_deviation_m"] * 100:.1f} cm, final error '
-              f'{rec["final_error_m"] * 1000:.1f} mm ({time.monotonic() - t0:.1f} s)', flush=True)
+        print(f'[{i}/{len(runs)}] {spec.label}: {summary_line(rec)} '
+              f'({time.monotonic() - t0:.1f} s)', flush=True)
         with open(os.path.join(out, 'metrics.json'), 'w') as f:
             json.dump(records, f, indent=1)
     wall = time.monotonic() - t_start

@@ -75,10 +75,23 @@ def ablation_table(records) -> list[str]:
     return lines
 
 
+def identification_table(records) -> list[str]:
+    lines = ['| true delay (ms) | actuation + sensing (ms) | estimate (ms) | 95 % interval (ms) '
+             '| error (ms) | residual (cm) |', '|---|---|---|---|---|---|']
+    for r in records:
+        lines.append(f"| {r['delay_s'] * 1e3:.1f} | {r['actuation_delay_s'] * 1e3:.0f} + "
+                     f"{r['sensing_delay_s'] * 1e3:.0f} | {r['estimate_delay_s'] * 1e3:.1f} | "
+                     f"[{r['estimate_ci_low_s'] * 1e3:.1f}, {r['estimate_ci_high_s'] * 1e3:.1f}] | "
+                     f"{r['estimate_error_s'] * 1e3:+.1f} | {r['estimate_residual'] * 100:.2f} |")
+    return lines
+
+
 def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) -> str:
     by = {}
     for r in records:
         by.setdefault(r['experiment'], []).append(r)
+    ident = by.pop('identification', [])
+    records = [r for r in records if r['experiment'] != 'identification']
     data = {r['run']: read_run(os.path.join(out, r['bag'])) for r in records}
 
     def items(exp, label=lambda r: r['variant']):
@@ -104,6 +117,10 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
         summary.append('Timing (§5): ' + '; '.join(
             f"{line.split('|')[1].strip()} {line.split('|')[4].strip()} s"
             for line in tt[2:]) + '.')
+    if ident:
+        worst = max(abs(r['estimate_error_s']) for r in ident)
+        summary.append(f'Delay identification: {len(ident)} recordings of known delays, '
+                       f'largest estimation error {worst * 1e3:.1f} ms.')
     if summary:
         md += ['## Summary', ''] + [f'- {s}' for s in summary] + ['']
 
@@ -187,6 +204,18 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
     if dev_panels:
         plots.deviation_figure(os.path.join(out, 'deviation.png'), dev_panels)
         md += ['## Lateral deviation over time', '', '![deviation](deviation.png)', '']
+    if ident:
+        md += ['## Delay identification', '',
+               f"hwcomm and fake_odometry (no agent) driven on `cmd_vel` through the exciting "
+               f"motion of `cambada_motion.core.delay_estimation.excitation` for "
+               f"{cfg['ident_duration']:g} s, odom at {cfg['camera_rate']:g} fps with noise "
+               f"σ = {cfg['noise_xy'] * 1000:g} mm / {cfg['noise_yaw']:g} rad; each bag measured "
+               'by the estimator (`estimate_delay BAG`: odom receive times against '
+               '`cmd_vel_executed`).', ''] + identification_table(ident) + ['']
+        for r in ident:
+            if r['estimate_warnings']:
+                md.append(f"- {r['run']}: " + '; '.join(r['estimate_warnings']))
+        md.append('')
     md += ['## Method', '', METRICS_TEXT, '', BOUND_TEXT, '',
            'Bags: `bags/<run>/` (rosbag2, MCAP storage, metadata version 9, offered QoS and type '
            'hashes) open in `ros2 bag info`, `ros2 bag play` and Foxglove. The analysis '
