@@ -26,6 +26,8 @@ import sys
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 import msg_defs as T
 from ..analysis.bagio import read_delay_series, read_run
 from ..analysis.metrics import Limits, in_tolerance, run_metrics
@@ -281,6 +283,11 @@ def execute_identification(spec: RunSpec, cfg: dict, out: str, domain: int) -> d
     }
     rec.update({f'estimate_{k}': v for k, v in est.as_dict().items()})
     rec['estimate_error_s'] = est.delay_s - spec.delay
+    # The middleware's share: ground_truth is stamped when it is published, so its lag
+    # behind the bag's receive time is the transport (+ callback) latency, which the
+    # estimate rightly includes (the agent sees odom that late too) and the set delay not.
+    gt = read_delay_series(bag, '/' + T.GROUND_TRUTH.name, '/' + T.CMD_VEL_EXECUTED.name)
+    rec['transport_latency_s'] = float(np.median(gt.pose_received - gt.pose_stamp))
     return rec
 
 
@@ -289,7 +296,8 @@ def summary_line(rec: dict) -> str:
         return (f"true delay {rec['delay_s'] * 1e3:.1f} ms, estimate "
                 f"{rec['estimate_delay_s'] * 1e3:.1f} ms [{rec['estimate_ci_low_s'] * 1e3:.1f}, "
                 f"{rec['estimate_ci_high_s'] * 1e3:.1f}], error "
-                f"{rec['estimate_error_s'] * 1e3:+.1f} ms")
+                f"{rec['estimate_error_s'] * 1e3:+.1f} ms (transport "
+                f"{rec['transport_latency_s'] * 1e3:.1f} ms)")
     ttg = rec['time_to_goal_s']
     return (f'time to goal {"-" if ttg is None else f"{ttg:.2f} s"}, max deviation '
             f'{rec["max_line_deviation_m"] * 100:.1f} cm, final error '

@@ -77,12 +77,13 @@ def ablation_table(records) -> list[str]:
 
 def identification_table(records) -> list[str]:
     lines = ['| true delay (ms) | actuation + sensing (ms) | estimate (ms) | 95 % interval (ms) '
-             '| error (ms) | residual (cm) |', '|---|---|---|---|---|---|']
+             '| error (ms) | transport (ms) | residual (cm) |', '|---|---|---|---|---|---|---|']
     for r in records:
         lines.append(f"| {r['delay_s'] * 1e3:.1f} | {r['actuation_delay_s'] * 1e3:.0f} + "
                      f"{r['sensing_delay_s'] * 1e3:.0f} | {r['estimate_delay_s'] * 1e3:.1f} | "
                      f"[{r['estimate_ci_low_s'] * 1e3:.1f}, {r['estimate_ci_high_s'] * 1e3:.1f}] | "
-                     f"{r['estimate_error_s'] * 1e3:+.1f} | {r['estimate_residual'] * 100:.2f} |")
+                     f"{r['estimate_error_s'] * 1e3:+.1f} | {r['transport_latency_s'] * 1e3:.1f} | "
+                     f"{r['estimate_residual'] * 100:.2f} |")
     return lines
 
 
@@ -211,7 +212,11 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
                f"{cfg['ident_duration']:g} s, odom at {cfg['camera_rate']:g} fps with noise "
                f"σ = {cfg['noise_xy'] * 1000:g} mm / {cfg['noise_yaw']:g} rad; each bag measured "
                'by the estimator (`estimate_delay BAG`: odom receive times against '
-               '`cmd_vel_executed`).', ''] + identification_table(ident) + ['']
+               '`cmd_vel_executed`). *error* = estimate − the delay set in fake_odometry; '
+               '*transport* = the median lag of `ground_truth` (stamped when published) behind '
+               'its receive time: the middleware\'s share of the delay, which the estimate '
+               'includes because the graph sees the poses that late too.', ''] + \
+            identification_table(ident) + ['']
         for r in ident:
             if r['estimate_warnings']:
                 md.append(f"- {r['run']}: " + '; '.join(r['estimate_warnings']))
