@@ -33,7 +33,12 @@
     approach_angular_decel: 8.0   # 0.8 * max_angular_accel
     constant_angular_speed: 0.0   # nonzero: Fig. 9, rotate constantly while moving
     cmd_vel_stamped: false        # true: TwistStamped on cmd_vel (set hwcomm's alike)
-    odom_timeout: 0.5
+    odom_timeout: 0.5             # s without odom -> command zero
+    feedback_timeout: 0.5         # s without cmd_vel_executed -> hwcomm down, clean buffer
+    max_goal_distance: 100.0      # m; further goals are refused
+    max_coordinate: 10000.0       # m; odom beyond is refused
+    max_cmd_linear_speed: 10.0    # m/s; faster cmd_vel_executed is refused
+    max_cmd_angular_speed: 50.0   # rad/s
     goal_tolerance_xy: 0.02
     goal_tolerance_yaw: 0.035
 
@@ -47,13 +52,17 @@
     chord_arc: true
     saturation_scaling: true
     max_wheel_speed: 44.0         # rad/s = 2.2 m/s at the rim
-    cmd_timeout: 0.5
+    cmd_timeout: 0.5              # s without cmd_vel -> brake to zero through the limiter
+    max_cmd_linear_speed: 10.0    # m/s; faster cmd_vel is absurd and refused
+    max_cmd_angular_speed: 50.0   # rad/s
     cmd_vel_stamped: false        # true: take TwistStamped (Nav2 enable_stamped_cmd_vel)
     can_interface: virtual        # socketcan on a robot
     can_channel: cambada_motion   # can0 on a robot
     can_bitrate: 500000
     can_dbc: ""                   # "" = share/cambada_motion/config/cambada_wheels.dbc
     can_log_file: ""
+    can_send_timeout: 0.005       # s per send, in the writer thread (never the cycle)
+    can_reopen_after: 10          # consecutive failed sends -> close and reopen the bus
 
 /**/fake_odometry:
   ros__parameters:
@@ -65,6 +74,7 @@
     motor_time_constant: 0.0
     max_wheel_speed: 44.0
     traction_limit: 0.0
+    setpoint_timeout: 0.2         # s without setpoints -> the motor boards stop the wheels
     sim_step: 0.001
     initial_x: 0.0
     initial_y: 0.0

@@ -1,7 +1,8 @@
 """The interface contract of cambada_motion: every topic, its type, QoS, frame and unit.
 
 Nodes, tests, the recorder and the experiment runner take topic names from here and
-nowhere else. Names are *relative*, so ``--ros-args -r __ns:=/robot2`` moves a whole
+nowhere else. Names are *relative* (but ``/diagnostics``, the standard aggregate topic,
+and ``/clock``), so ``--ros-args -r __ns:=/robot2`` moves a whole
 robot's graph into its own namespace. Units and axes follow REP 103 (m, rad, s; x
 forward, y left, z up, counter-clockwise positive); frames follow REP 105
 (``odom`` -> ``base_link``).
@@ -20,6 +21,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 
 #: REP 105 frames.
 ODOM_FRAME = 'odom'
@@ -85,15 +87,20 @@ GROUND_TRUTH = TopicDef(
 PREDICTED_POSE = TopicDef(
     'predicted_pose', PoseStamped, RELIABLE, ODOM_FRAME, 'm; yaw as quaternion',
     'The pose the agent predicted for the instant its command takes effect (the stamp).')
+EMERGENCY_STOP = TopicDef(
+    'emergency_stop', Bool, RELIABLE, '', 'true = stop',
+    'true: hwcomm sends zero setpoints at once (no limiter) and holds them until false; '
+    'reliable and volatile, so `ros2 topic pub` and any publisher match.')
 DIAGNOSTICS = TopicDef(
-    'diagnostics', DiagnosticArray, RELIABLE, '', '-',
-    'Node health (relative, so each robot namespace has its own).')
+    '/diagnostics', DiagnosticArray, RELIABLE, '', '-',
+    'Node health, on the standard aggregate topic (absolute, as diagnostic_aggregator and '
+    'rqt_robot_monitor expect; the status names carry each node\'s namespace).')
 CLOCK = TopicDef(
     '/clock', Clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), '', 's',
     'Simulated time, when nodes run with use_sim_time (absolute by ROS convention).')
 
 ALL_TOPICS = (GOAL_POSE, CMD_VEL, CMD_VEL_EXECUTED, WHEEL_SETPOINTS, ODOM, GROUND_TRUTH,
-              PREDICTED_POSE, DIAGNOSTICS)
+              PREDICTED_POSE, EMERGENCY_STOP, DIAGNOSTICS)
 
 
 #: Other types a topic may carry, by name (the recorder records what is offered).

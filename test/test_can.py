@@ -32,7 +32,7 @@ def test_bus_sends_logs_and_turns_motors_off(tmp_path):
     log = str(tmp_path / 'frames.log')
     bus = WheelBus(WheelFrameCodec(DBC), 'virtual', 'test_can_bus', 500000, log)
     listener = can.Bus(interface='virtual', channel='test_can_bus')
-    assert bus.send((1.0, 2.0, 3.0), 10.0) is None
+    bus.submit((1.0, 2.0, 3.0), 10.0)
     rx = listener.recv(timeout=1.0)
     assert rx.arbitration_id == 0x100 and bus.codec.wheels(rx.data) == pytest.approx((1, 2, 3))
     bus.close(11.0)

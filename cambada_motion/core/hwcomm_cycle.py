@@ -60,6 +60,8 @@ class CycleOutput:
     executed: tuple[float, float, float]    # body twist the wheels make (vx, vy, w)
     saturation_factor: float                # 1 = not saturated
     stale: bool                             # no fresh cmd_vel: decelerating to zero
+    limited: bool = False                   # the acceleration limiter changed the command
+    stopped: bool = False                   # emergency stop: zero at once
 
 
 class HwcommCycle:
@@ -71,6 +73,7 @@ class HwcommCycle:
         self._line = (0.0, 0.0)     # limited linear velocity of the last cycle, uncompensated
         self._w = 0.0               # executed angular velocity of the last cycle
         self._last_step: float | None = None
+        self.emergency_stop = False
 
     def reconfigure(self, config: HwcommConfig, kinematics: OmniKinematics) -> None:
         """New settings; the motion state (current velocity, held command) is kept."""
@@ -83,10 +86,23 @@ class HwcommCycle:
         self.kinematics = kinematics
         self._limit = LIMITERS[config.limiter]
 
-    def set_command(self, vx: float, vy: float, w: float, now: float) -> None:
+    def set_command(self, vx: float, vy: float, w: float, now: float) -> bool:
+        """A new desired body twist; a non-finite one is refused (False): the last good
+        command stays, and ages into the stale-command braking."""
+        if not all(math.isfinite(v) for v in (vx, vy, w, now)):
+            return False
         self._cmd = (vx, vy, w)
         self._cmd_time = now
         self._turned_since_cmd = 0.0
+        return True
+
+    def set_emergency_stop(self, active: bool) -> None:
+        """Active: every cycle sends zero at once (no limiter) and forgets the command;
+        released, the robot starts from rest and waits for a fresh cmd_vel."""
+        if active:
+            self._cmd, self._cmd_time = None, -math.inf
+            self._line, self._w = (0.0, 0.0), 0.0
+        self.emergency_stop = active
 
     def is_stale(self, now: float) -> bool:
         return self._cmd is None or now - self._cmd_time > self.config.cmd_timeout
@@ -105,6 +121,8 @@ class HwcommCycle:
         # is assumed to last dt (chord-arc).
         elapsed = dt if self._last_step is None else min(max(now - self._last_step, 0.0), 5 * dt)
         self._last_step = now
+        if self.emergency_stop:
+            return CycleOutput((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0, True, False, True)
         stale = self.is_stale(now)
         if stale:
             des = (0.0, 0.0, 0.0)
@@ -142,4 +160,5 @@ class HwcommCycle:
             self._line = chord_velocity(executed[0], executed[1], executed[2], dt)
         else:
             self._line = (executed[0], executed[1])
-        return CycleOutput(tuple(wheels), executed, k, stale)
+        limited = (abs(vx - des[0]) + abs(vy - des[1]) + abs(w - des[2])) > 1e-9
+        return CycleOutput(tuple(wheels), executed, k, stale, limited)

@@ -27,6 +27,8 @@ class PlantConfig:
     max_wheel_speed: float = 50.0       # rad/s, motors clip here
     traction_limit: float = 0.0         # m/s^2, 0 = no slip
     step: float = 0.001                 # s, sub-step when lag or slip is modelled
+    setpoint_timeout: float = 0.0       # s; a setpoint older than this is dropped and the
+                                        # wheels stop, as motor boards do (0 = never)
 
 
 class OmniPlant:
@@ -39,6 +41,7 @@ class OmniPlant:
         self._effect_times: list[float] = []   # when each setpoint reaches the wheels
         self._setpoints: list[tuple[float, float, float]] = []
         self._target = (0.0, 0.0, 0.0)          # setpoint currently in effect
+        self._expiry = math.inf                 # when the motor boards' watchdog drops it
         self._wheels = (0.0, 0.0, 0.0)          # actual wheel speeds
         self._v_world = (0.0, 0.0)              # actual linear velocity (slip model)
 
@@ -58,12 +61,22 @@ class OmniPlant:
     def advance_to(self, t: float) -> Pose2D:
         while self.t < t:
             if self._effect_times and self._effect_times[0] <= self.t:
-                self._effect_times.pop(0)
+                te = self._effect_times.pop(0)
                 self._target = self._setpoints.pop(0)
+                if self.config.setpoint_timeout > 0.0:
+                    self._expiry = te + self.config.setpoint_timeout
                 if not self._substepping:
                     self._wheels = self._target
                 continue
-            end = min(t, self._effect_times[0]) if self._effect_times else t
+            if self._expiry <= self.t:     # no new setpoint in time: the boards stop
+                self._expiry = math.inf
+                self._target = (0.0, 0.0, 0.0)
+                if not self._substepping:
+                    self._wheels = self._target
+                continue
+            end = min(t, self._expiry)
+            if self._effect_times:
+                end = min(end, self._effect_times[0])
             self._run(end - self.t)
             self.t = end
         return self.pose

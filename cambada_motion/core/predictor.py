@@ -92,9 +92,18 @@ class CommandHistory:
     def __len__(self) -> int:
         return len(self._cmds)
 
+    @property
+    def newest_stamp(self) -> float | None:
+        return self._stamps[-1] if self._stamps else None
+
+    def clear(self) -> None:
+        self._cmds.clear()
+        self._stamps.clear()
+
     def add(self, cmd: ExecutedCommand) -> bool:
-        """Append a command; one older than the newest is refused (returns False)."""
-        if self._cmds and cmd.stamp < self._stamps[-1]:
+        """Append a command; one not newer than the newest (out of order, duplicated) is
+        refused (returns False), so the buffer stays ordered."""
+        if self._cmds and cmd.stamp <= self._stamps[-1]:
             return False
         self._cmds.append(cmd)
         self._stamps.append(cmd.stamp)

@@ -4,10 +4,18 @@ Subscribes ``odom`` (the sensed pose), ``goal_pose`` (RViz "2D Goal Pose") and
 ``cmd_vel_executed`` (HWcomm's feedback); every ``control_period`` it predicts the pose
 for the instant its command takes effect and publishes the controller's body twist on
 ``cmd_vel`` and that pose on ``predicted_pose``.
+
+Safety (README, "Safety"): goals, odometry and executed commands are checked field by
+field (:mod:`cambada_motion.core.validation`); a bad one is refused, counted and logged
+(throttled), and the agent keeps its last safe behaviour. Out-of-order or duplicated
+odom and executed commands are refused by stamp; without odom for ``odom_timeout`` it
+commands zero; after ``feedback_timeout`` without executed commands (hwcomm down) the
+predictor's buffer starts clean. Diagnostics on ``/diagnostics`` once a second.
 """
 from __future__ import annotations
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped
@@ -17,8 +25,11 @@ import msg_defs as T
 
 from ..core.agent_cycle import AgentCycle
 from ..core.controller import STRATEGIES, ControllerConfig, PidGains, PoseController
+from ..core.cycle_monitor import CycleMonitor
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
+from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
+                               check_quaternion, check_twist)
 from .common import (Param, ParamSet, diagnostic, main_for, quaternion_to_yaw, to_sec,
                      to_stamp, yaw_to_quaternion)
 
@@ -61,6 +72,17 @@ PARAMS = (
           'of Twist (match hwcomm\'s setting)', read_only=True),
     Param('odom_timeout', 0.5, 'Without odom for this long the agent commands zero, s',
           lo=0.01, hi=10.0),
+    Param('feedback_timeout', 0.5, 'Without cmd_vel_executed for this long hwcomm is taken '
+          'as down: the predictor\'s buffer is cleared (the motor boards have stopped), s',
+          lo=0.02, hi=10.0),
+    Param('max_goal_distance', 100.0, 'Goals further than this from the robot are refused, m',
+          lo=0.1, hi=100000.0),
+    Param('max_coordinate', 10000.0, 'odom positions beyond +-this are refused, m',
+          lo=1.0, hi=1e7),
+    Param('max_cmd_linear_speed', 10.0, 'cmd_vel_executed faster than this is refused, m/s',
+          lo=0.1, hi=1000.0),
+    Param('max_cmd_angular_speed', 50.0, 'cmd_vel_executed turning faster than this is '
+          'refused, rad/s', lo=0.1, hi=10000.0),
     Param('goal_tolerance_xy', 0.02, 'Goal reached within this distance (diagnostics), m',
           lo=0.0, hi=10.0),
     Param('goal_tolerance_yaw', 0.035, 'Goal reached within this heading error, rad',
@@ -68,10 +90,18 @@ PARAMS = (
 )
 
 
+def _check(values: dict) -> str | None:
+    if values['actuation_delay'] > values['delay']:
+        return (f"actuation_delay {values['actuation_delay']} s is longer than the whole "
+                f"delay {values['delay']} s")
+    return None
+
+
 class AgentNode(Node):
     def __init__(self):
         super().__init__('agent')
-        self.params = ParamSet(self, PARAMS, on_change=self._configure)
+        self.monitor = CycleMonitor(0.04)
+        self.params = ParamSet(self, PARAMS, check=_check, on_change=self._configure)
         self.core: AgentCycle | None = None
         self._configure(set())
         self._cmd_topic = T.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else T.CMD_VEL
@@ -85,7 +115,10 @@ class AgentNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         self._odom_received_at: float | None = None
         self._executed_count = 0
-        self._rejected = 0
+        self._odom_count = 0
+        self._goal_count = 0
+        self._out_of_order = 0
+        self.rejections = Rejections()
 
     def _configure(self, changed: set) -> None:
         p = self.params
@@ -100,9 +133,11 @@ class AgentNode(Node):
             strategy=p['strategy'], rotate_first_tolerance=p['rotate_first_tolerance'],
             constant_angular_speed=p['constant_angular_speed']))
         old = self.core
-        self.core = AgentCycle(ctl, p['actuation_delay'], p['use_predictor'])
+        self.core = AgentCycle(ctl, p['actuation_delay'], p['use_predictor'],
+                               feedback_timeout=p['feedback_timeout'])
+        self.monitor.period = p['control_period']
         if old is not None:   # keep what was learned across a reconfiguration
-            self.core.history = old.history
+            self.core.history, self.core.resets = old.history, old.resets
             self.core.sensed, self.core.t_sensed = old.sensed, old.t_sensed
             if old.goal is not None:
                 self.core.set_goal(old.goal)
@@ -113,47 +148,84 @@ class AgentNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _reject(self, topic: str, reason: str) -> None:
+        self.rejections.add(topic, reason)
+        self.get_logger().warning(f'{reason}: message ignored', throttle_duration_sec=1.0)
+
+    def _pose_error(self, field: str, position, orientation) -> str | None:
+        q = orientation
+        return (check_position(f'{field}.position', position.x, position.y,
+                               self.params['max_coordinate'])
+                or check_quaternion(f'{field}.orientation', q.x, q.y, q.z, q.w))
+
     def _on_odom(self, msg) -> None:
-        pose = Pose2D(msg.pose.pose.position.x, msg.pose.pose.position.y,
-                      quaternion_to_yaw(msg.pose.pose.orientation))
-        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
-            self._rejected += 1
-            self.get_logger().warning('odom with a non-finite pose ignored',
-                                      throttle_duration_sec=1.0)
+        p = msg.pose.pose
+        err = (check_frame(f'{T.ODOM.name}.header', msg.header.frame_id, ('', T.ODOM_FRAME))
+               or self._pose_error(f'{T.ODOM.name}.pose.pose', p.position, p.orientation))
+        if err:
+            self._reject(T.ODOM.name, err)
             return
+        pose = Pose2D(p.position.x, p.position.y, quaternion_to_yaw(p.orientation))
         now = self._now()
         if self.params['use_odom_stamps']:
             t_sensed = to_sec(msg.header.stamp)
         else:
             t_sensed = now - (self.params['delay'] - self.params['actuation_delay'])
-        self.core.on_pose(pose, t_sensed)
+        if not self.core.on_pose(pose, t_sensed):
+            self._out_of_order += 1
+            self.get_logger().warning('odom not newer than the last one (out of order or '
+                                      'duplicated): ignored', throttle_duration_sec=1.0)
+            return
+        self._odom_count += 1
         self._odom_received_at = now
 
     def _on_goal(self, msg: PoseStamped) -> None:
-        if msg.header.frame_id not in ('', T.ODOM_FRAME):
-            self.get_logger().error(f'goal in frame {msg.header.frame_id!r} ignored: goals '
-                                    f'must be in {T.ODOM_FRAME!r} (no tf here)')
+        sensed = self.core.sensed
+        err = (check_frame(f'{T.GOAL_POSE.name}.header', msg.header.frame_id,
+                           ('', T.ODOM_FRAME))
+               or self._pose_error(f'{T.GOAL_POSE.name}.pose', msg.pose.position,
+                                   msg.pose.orientation)
+               or check_goal_distance(f'{T.GOAL_POSE.name}.pose.position', msg.pose.position.x,
+                                      msg.pose.position.y,
+                                      (sensed.x, sensed.y) if sensed else None,
+                                      self.params['max_goal_distance']))
+        if err:
+            self._reject(T.GOAL_POSE.name, err + ' (the current goal is kept)')
             return
         goal = Pose2D(msg.pose.position.x, msg.pose.position.y,
                       quaternion_to_yaw(msg.pose.orientation))
-        if not all(math.isfinite(v) for v in (goal.x, goal.y, goal.theta)):
-            self.get_logger().error('goal with a non-finite pose ignored')
-            return
         self.core.set_goal(goal)
+        self._goal_count += 1
         self.get_logger().info(f'new goal x={goal.x:.3f} y={goal.y:.3f} yaw={goal.theta:.3f}')
 
     def _on_executed(self, msg) -> None:
-        c = ExecutedCommand(to_sec(msg.header.stamp), msg.twist.linear.x, msg.twist.linear.y,
-                            msg.twist.angular.z)
-        if self.core.on_executed(c):
+        t = msg.twist
+        p = self.params
+        err = check_twist(T.CMD_VEL_EXECUTED.name + '.twist', t.linear.x, t.linear.y,
+                          t.angular.z, p['max_cmd_linear_speed'], p['max_cmd_angular_speed'])
+        stamp = to_sec(msg.header.stamp)
+        if err is None and not math.isfinite(stamp):
+            err = f'{T.CMD_VEL_EXECUTED.name}.header.stamp is not finite'
+        if err:
+            self._reject(T.CMD_VEL_EXECUTED.name, err)
+            return
+        if self.core.on_executed(ExecutedCommand(stamp, t.linear.x, t.linear.y, t.angular.z)):
             self._executed_count += 1
+        else:
+            self._out_of_order += 1
 
     def _odom_fresh(self, now: float) -> bool:
         return (self._odom_received_at is not None
                 and now - self._odom_received_at <= self.params['odom_timeout'])
 
     def _cycle(self) -> None:
-        now = self._now()
+        start = time.monotonic()
+        try:
+            self._control(self._now())
+        finally:
+            self.monitor.record(start, time.monotonic())
+
+    def _control(self, now: float) -> None:
         if self.core.goal is None:
             return
         if not self._odom_fresh(now):
@@ -182,15 +254,32 @@ class AgentNode(Node):
     def _publish_diagnostics(self) -> None:
         now = self._now()
         core = self.core
-        values = {'executed_commands_received': self._executed_count,
+        timing = self.monitor.window()
+        rej = self.rejections.counts
+        values = {'cycle_rate_hz': f"{timing['rate_hz']:.1f}",
+                  'cycle_max_interval_ms': f"{timing['max_interval_ms']:.1f}",
+                  'cycle_max_work_ms': f"{timing['max_work_ms']:.2f}",
+                  'cycles': timing['cycles'], 'overruns': timing['overruns'],
+                  'odom_received': self._odom_count,
+                  'goals_received': self._goal_count,
+                  'executed_commands_received': self._executed_count,
+                  'rejected_odom': rej[T.ODOM.name], 'rejected_goal_pose': rej[T.GOAL_POSE.name],
+                  'rejected_cmd_vel_executed': rej[T.CMD_VEL_EXECUTED.name],
+                  'out_of_order': self._out_of_order,
+                  'last_rejection': '; '.join(self.rejections.last.values()),
+                  'odom_watchdog': 'fresh' if self._odom_fresh(now) else 'stale',
                   'executed_buffer': len(core.history),
-                  'rejected_odom': self._rejected,
+                  'executed_feedback': 'stale' if core.feedback_stale(now) else 'fresh',
+                  'predictor_resets': core.resets,
                   'strategy': self.params['strategy'],
                   'use_predictor': self.params['use_predictor']}
         if core.goal is None:
             level, text = DiagnosticStatus.OK, 'idle: no goal'
         elif not self._odom_fresh(now):
             level, text = DiagnosticStatus.ERROR, 'odom stale: commanding zero'
+        elif core.feedback_stale(now):
+            level, text = DiagnosticStatus.WARN, 'no cmd_vel_executed: hwcomm down? ' \
+                'predicting from the sensed pose'
         else:
             d = core.sensed.distance_to(core.goal)
             e = abs(wrap_angle(core.goal.theta - core.sensed.theta))
@@ -198,6 +287,9 @@ class AgentNode(Node):
             reached = d <= self.params['goal_tolerance_xy'] and (
                 e <= self.params['goal_tolerance_yaw'] or self.params['constant_angular_speed'])
             level, text = DiagnosticStatus.OK, 'goal reached' if reached else 'moving to goal'
+        if level == DiagnosticStatus.OK and timing['overruns'] and \
+                timing['max_interval_ms'] > 3e3 * self.params['control_period']:
+            level, text = DiagnosticStatus.WARN, text + '; control cycle overran'
         self._diag_pub.publish(diagnostic(self, level, text, values))
 
 

@@ -5,6 +5,8 @@ after their stamp (:mod:`cambada_motion.core.plant`). At ``camera_rate`` the pos
 ``sensing_delay`` ago is published on ``odom`` (with optional seeded noise), stamped with
 the time it was true (``stamp_mode: capture``) or with the publish time (``receive``, a
 camera without trustworthy stamps). The true, undelayed pose goes on ``ground_truth``.
+Like real motor boards, the simulated wheels stop on their own when no setpoint has
+arrived for ``setpoint_timeout`` (hwcomm dead).
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ import msg_defs as T
 
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.plant import OmniPlant, PlantConfig
+from ..core.validation import Rejections, check_wheels
 from .common import (GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnostic,
                      kinematics_from, main_for, to_sec, to_stamp, yaw_to_quaternion)
 
@@ -41,6 +44,8 @@ PARAMS = tuple(replace(p, read_only=True) for p in GEOMETRY_PARAMS) + (
           lo=0.1, hi=1000.0, read_only=True),
     Param('traction_limit', 0.0, 'Largest linear acceleration the floor transmits, m/s^2; '
           'beyond it the wheels slip (0 = no slip)', lo=0.0, hi=1000.0, read_only=True),
+    Param('setpoint_timeout', 0.2, 'The motor boards stop the wheels when no setpoint has '
+          'taken effect for this long, s (0 = never)', lo=0.0, hi=10.0, read_only=True),
     Param('sim_step', 0.001, 'Integration sub-step with lag or slip, s', lo=1e-5, hi=0.05,
           read_only=True),
     Param('initial_x', 0.0, 'Start pose x in odom, m', lo=-1000.0, hi=1000.0, read_only=True),
@@ -63,7 +68,7 @@ class FakeOdometryNode(Node):
         self._plant_config = PlantConfig(
             actuation_delay=p['actuation_delay'], motor_time_constant=p['motor_time_constant'],
             max_wheel_speed=p['max_wheel_speed'], traction_limit=p['traction_limit'],
-            step=p['sim_step'])
+            step=p['sim_step'], setpoint_timeout=p['setpoint_timeout'])
         self._kinematics = kinematics_from(p.values)
         self._start = Pose2D(p['initial_x'], p['initial_y'], wrap_angle(p['initial_yaw']))
         # Two copies of the same deterministic robot: one at "now", one at the camera's
@@ -80,7 +85,8 @@ class FakeOdometryNode(Node):
         self.create_timer(1.0 / p['ground_truth_rate'], self._ground_truth)
         self.create_timer(1.0, self._publish_diagnostics)
         self._received = 0
-        self._rejected = 0
+        self._last_setpoint_at: float | None = None
+        self.rejections = Rejections()
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -97,12 +103,13 @@ class FakeOdometryNode(Node):
 
     def _on_setpoints(self, msg) -> None:
         v = list(msg.velocity)
-        if msg.name and list(msg.name) != list(T.WHEEL_JOINTS) or len(v) != 3 \
-                or not all(math.isfinite(x) for x in v):
-            self._rejected += 1
-            self.get_logger().error(f'wheel setpoints {list(msg.name)} {v} ignored: need '
-                                    f'3 finite velocities for {T.WHEEL_JOINTS}',
-                                    throttle_duration_sec=1.0)
+        name = T.WHEEL_SETPOINTS.name
+        err = check_wheels(f'{name}.velocity', v, 3, 100.0 * self.params['max_wheel_speed'])
+        if err is None and msg.name and list(msg.name) != list(T.WHEEL_JOINTS):
+            err = f'{name}.name is {list(msg.name)}, not {list(T.WHEEL_JOINTS)}'
+        if err:
+            self.rejections.add(name, err)
+            self.get_logger().error(f'{err}: ignored', throttle_duration_sec=1.0)
             return
         t = to_sec(msg.header.stamp)
         if not self._plants(self._now()):
@@ -110,6 +117,7 @@ class FakeOdometryNode(Node):
         self.truth.command(t, v)
         self.camera.command(t, v)
         self._received += 1
+        self._last_setpoint_at = self._now()
 
     def _odometry(self, pose: Pose2D, twist, t: float) -> Odometry:
         m = Odometry()
@@ -147,10 +155,20 @@ class FakeOdometryNode(Node):
         self._truth_pub.publish(self._odometry(pose, self.truth.body_twist, now))
 
     def _publish_diagnostics(self) -> None:
-        level = DiagnosticStatus.WARN if self._rejected else DiagnosticStatus.OK
-        self._diag_pub.publish(diagnostic(
-            self, level, 'simulating', {'setpoints_received': self._received,
-                                        'setpoints_rejected': self._rejected}))
+        rejected = self.rejections.total
+        timeout = self.params['setpoint_timeout']
+        last = self._last_setpoint_at
+        silent = last is None or (timeout > 0 and self._now() - last > timeout)
+        values = {'setpoints_received': self._received, 'setpoints_rejected': rejected,
+                  'last_rejection': '; '.join(self.rejections.last.values()),
+                  'motor_watchdog': 'stopped: no setpoints' if silent else 'driving'}
+        if silent and last is not None:
+            level, text = DiagnosticStatus.WARN, 'no wheel setpoints: the wheels have stopped'
+        elif rejected:
+            level, text = DiagnosticStatus.WARN, 'simulating; some setpoints were refused'
+        else:
+            level, text = DiagnosticStatus.OK, 'simulating'
+        self._diag_pub.publish(diagnostic(self, level, text, values))
 
 
 def main(args=None):

@@ -4,12 +4,19 @@ Takes ``cmd_vel`` (from the agent, Nav2 or teleop); every ``cycle_period`` runs 
 :class:`~cambada_motion.core.hwcomm_cycle.HwcommCycle` (limiter, chord-arc compensation,
 kinematics, saturation), sends the wheel setpoints as a CAN frame (layout in
 ``config/cambada_wheels.dbc``) and publishes them on ``wheel_setpoints``, and publishes the
-executed body twist on ``cmd_vel_executed`` for the agent's predictor. If ``cmd_vel``
-goes stale it decelerates to zero through the limiter. On exit it sends motors-off.
+executed body twist on ``cmd_vel_executed`` for the agent's predictor.
+
+Safety (README, "Safety"): a non-finite or absurd ``cmd_vel`` is refused, counted and
+logged (throttled), and the last good command ages into the watchdog; when ``cmd_vel``
+goes stale (``cmd_timeout``) it decelerates to zero through the limiter; ``emergency_stop``
+true sends zero at once until false. CAN sends never block the cycle
+(:class:`~cambada_motion.can.WheelBus`); on exit it sends motors-off. Diagnostics on
+``/diagnostics`` once a second.
 """
 from __future__ import annotations
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
@@ -19,8 +26,10 @@ from sensor_msgs.msg import JointState
 import msg_defs as T
 
 from ..can import WheelBus, WheelFrameCodec
+from ..core.cycle_monitor import CycleMonitor
 from ..core.hwcomm_cycle import LIMITER_FRAMES, HwcommConfig, HwcommCycle
 from ..core.limiters import LIMITERS
+from ..core.validation import Rejections, check_twist
 from .common import (GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnostic,
                      kinematics_from, main_for, package_share_file, to_stamp)
 
@@ -40,8 +49,12 @@ PARAMS = GEOMETRY_PARAMS + (
           '§2.3); false = each wheel clips on its own'),
     Param('max_wheel_speed', 44.0, 'Saturation value C of the wheel setpoints, rad/s',
           lo=0.1, hi=1000.0),
-    Param('cmd_timeout', 0.5, 'cmd_vel older than this is stale: decelerate to zero, s',
-          lo=0.01, hi=10.0),
+    Param('cmd_timeout', 0.5, 'cmd_vel older than this is stale: decelerate to zero '
+          'through the limiter (the dead-agent watchdog), s', lo=0.01, hi=10.0),
+    Param('max_cmd_linear_speed', 10.0, 'cmd_vel faster than this is absurd and refused '
+          '(merely fast ones are limited and saturated), m/s', lo=0.1, hi=1000.0),
+    Param('max_cmd_angular_speed', 50.0, 'cmd_vel turning faster than this is refused, rad/s',
+          lo=0.1, hi=10000.0),
     Param('cmd_vel_stamped', False, 'Take cmd_vel as geometry_msgs/TwistStamped (Nav2 with '
           'enable_stamped_cmd_vel, teleop stamped:=true) instead of Twist', read_only=True),
     Param('can_interface', 'virtual', 'python-can interface (socketcan on a robot)',
@@ -53,6 +66,10 @@ PARAMS = GEOMETRY_PARAMS + (
           'config/cambada_wheels.dbc)', read_only=True),
     Param('can_log_file', '', 'Also write every frame sent to this file (.log candump, '
           '.asc, .blf, .csv); "" = off', read_only=True),
+    Param('can_send_timeout', 0.005, 'Longest wait of one CAN send (in the writer thread, '
+          'never in the cycle), s', lo=0.0, hi=0.1, read_only=True),
+    Param('can_reopen_after', 10, 'Consecutive failed sends after which the bus is closed '
+          'and reopened (once a second until it works)', lo=1, hi=10000, read_only=True),
 )
 
 
@@ -74,35 +91,42 @@ class HwcommNode(Node):
         self.params = ParamSet(self, PARAMS, check=_check, on_change=self._configure)
         self.cycle: HwcommCycle | None = None
         self._timer = None
+        self.monitor = CycleMonitor(self.params['cycle_period'])
         self._configure(set())
         self.bus: WheelBus | None = None
         self._bus_error = ''
+        self._can_state = ''
         self._open_bus()
         self._wheel_pub = T.WHEEL_SETPOINTS.publisher(self)
         self._exec_pub = T.CMD_VEL_EXECUTED.publisher(self)
         self._diag_pub = T.DIAGNOSTICS.publisher(self)
         cmd = T.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else T.CMD_VEL
         cmd.subscription(self, self._on_cmd_vel)
+        T.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
         self._last = None
-        self._rejected = 0
+        self.rejections = Rejections()
+        self._received = 0
+        self._saturated = 0
+        self._limited = 0
 
     def _open_bus(self) -> None:
-        """Opens the CAN bus; on failure logs why, reports it and retries every second."""
+        """Loads the DBC and starts the CAN writer; the bus itself is (re)opened by the
+        writer (:class:`WheelBus`) until it works. A bad DBC is reported and retried."""
         p = self.params
         dbc = p['can_dbc'] or package_share_file('config', 'cambada_wheels.dbc')
         try:
             self.bus = WheelBus(WheelFrameCodec(dbc), p['can_interface'], p['can_channel'],
-                                p['can_bitrate'], p['can_log_file'])
-        except Exception as exc:   # python-can raises many kinds (OSError, CanError, ...)
-            err = f'CAN bus {p["can_interface"]}/{p["can_channel"]} (DBC {dbc}) unavailable: {exc}'
+                                p['can_bitrate'], p['can_log_file'],
+                                send_timeout=p['can_send_timeout'],
+                                reopen_after=p['can_reopen_after'])
+        except Exception as exc:   # cantools / file errors
+            err = f'CAN frame definition {dbc} unusable: {exc}'
             if err != self._bus_error:
                 self.get_logger().error(err + '; retrying every second')
             self._bus_error = err
             return
-        if self._bus_error:
-            self.get_logger().info('CAN bus open')
         self._bus_error = ''
 
     def _configure(self, changed: set) -> None:
@@ -121,30 +145,43 @@ class HwcommNode(Node):
             if self._timer is not None:
                 self.destroy_timer(self._timer)
             self._timer = self.create_timer(p['cycle_period'], self._step)
+            self.monitor.period = p['cycle_period']
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _reject(self, topic: str, reason: str) -> None:
+        self.rejections.add(topic, reason)
+        self.get_logger().warning(f'{reason}: message ignored', throttle_duration_sec=1.0)
 
     def _on_cmd_vel(self, msg) -> None:
         if isinstance(msg, TwistStamped):
             msg = msg.twist
         v = (msg.linear.x, msg.linear.y, msg.angular.z)
-        if not all(math.isfinite(x) for x in v):
-            self._rejected += 1
-            self.get_logger().error(f'cmd_vel {v} is not finite: ignored',
-                                    throttle_duration_sec=1.0)
+        p = self.params
+        err = check_twist(T.CMD_VEL.name, *v, p['max_cmd_linear_speed'],
+                          p['max_cmd_angular_speed'])
+        if err:
+            self._reject(T.CMD_VEL.name, err)
             return
+        self._received += 1
         self.cycle.set_command(*v, self._now())
 
+    def _on_emergency_stop(self, msg) -> None:
+        if bool(msg.data) != self.cycle.emergency_stop:
+            log = self.get_logger()
+            (log.error if msg.data else log.info)(
+                'emergency stop: zero setpoints until released' if msg.data
+                else 'emergency stop released: waiting for a fresh cmd_vel')
+        self.cycle.set_emergency_stop(bool(msg.data))
+
     def _step(self) -> None:
+        start = time.monotonic()
         now = self._now()
         out = self.cycle.step(now)
         stamp = to_stamp(now)
         if self.bus is not None:
-            err = self.bus.send(out.setpoints, now)
-            if err and err != self._bus_error:
-                self.get_logger().error(f'CAN send failed: {err}')
-            self._bus_error = err or ''
+            self.bus.submit(out.setpoints, now)
         js = JointState()
         js.header.stamp = stamp
         js.header.frame_id = T.BASE_FRAME
@@ -157,18 +194,55 @@ class HwcommNode(Node):
         ex.twist.linear.x, ex.twist.linear.y, ex.twist.angular.z = out.executed
         self._exec_pub.publish(ex)
         self._last = out
+        self._saturated += out.saturation_factor < 1.0
+        self._limited += out.limited
+        self.monitor.record(start, time.monotonic())
+
+    def _log_can_state(self, bus: WheelBus) -> None:
+        """Logs each change of the CAN state (checked once a second)."""
+        err = '' if bus.healthy else bus.last_error or 'bus not open'
+        if err != self._can_state:
+            if err:
+                self.get_logger().error(f'{err} (send errors so far: {bus.send_errors}; '
+                                        'retrying, the cycle goes on)')
+            else:
+                self.get_logger().info(f'CAN bus {bus.describe} working')
+            self._can_state = err
 
     def _publish_diagnostics(self) -> None:
-        out = self._last
-        values = {'frames_sent': self.bus.frames_sent if self.bus else 0,
-                  'frames_clamped': self.bus.clamped if self.bus else 0,
-                  'rejected_cmd_vel': self._rejected, 'limiter': self.params['limiter']}
+        out, bus = self._last, self.bus
+        if bus is not None:
+            self._log_can_state(bus)
+        timing = self.monitor.window()
+        values = {'cycle_rate_hz': f"{timing['rate_hz']:.1f}",
+                  'cycle_period_s': self.params['cycle_period'],
+                  'cycle_max_interval_ms': f"{timing['max_interval_ms']:.1f}",
+                  'cycle_max_work_ms': f"{timing['max_work_ms']:.2f}",
+                  'cycles': timing['cycles'], 'overruns': timing['overruns'],
+                  'cmd_vel_received': self._received,
+                  'rejected_cmd_vel': self.rejections.counts[T.CMD_VEL.name],
+                  'last_rejection': self.rejections.last.get(T.CMD_VEL.name, ''),
+                  'watchdog': ('emergency_stop' if self.cycle.emergency_stop
+                               else 'stale' if out is None or out.stale else 'fresh'),
+                  'limiter': self.params['limiter'], 'limited_cycles': self._limited,
+                  'saturated_cycles': self._saturated,
+                  'can_frames_sent': bus.frames_sent if bus else 0,
+                  'can_frames_dropped': bus.frames_dropped if bus else 0,
+                  'can_send_errors': bus.send_errors if bus else 0,
+                  'can_reopens': bus.reopens if bus else 0,
+                  'can_frames_clamped': bus.clamped if bus else 0}
         if out is not None:
-            values.update(saturation_factor=f'{out.saturation_factor:.3f}', stale=out.stale)
+            values['saturation_factor'] = f'{out.saturation_factor:.3f}'
         if self._bus_error:
             level, text = DiagnosticStatus.ERROR, f'CAN: {self._bus_error}'
+        elif bus is not None and not bus.healthy:
+            level, text = DiagnosticStatus.ERROR, f'CAN: {bus.last_error}'
+        elif self.cycle.emergency_stop:
+            level, text = DiagnosticStatus.WARN, 'emergency stop: holding zero'
         elif out is None or out.stale:
-            level, text = DiagnosticStatus.WARN, 'no fresh cmd_vel: holding zero'
+            level, text = DiagnosticStatus.WARN, 'no fresh cmd_vel: braking to / holding zero'
+        elif timing['rate_hz'] < 0.8 / self.params['cycle_period']:
+            level, text = DiagnosticStatus.WARN, 'control cycle slower than its period'
         elif out.saturation_factor < 1.0:
             level, text = DiagnosticStatus.OK, 'saturated: scaled'
         else:

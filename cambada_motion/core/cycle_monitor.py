@@ -1,0 +1,48 @@
+"""Timing of a periodic control cycle, for diagnostics: rate, jitter, overruns.
+
+A cycle *overruns* when it starts more than half a period late (the interval since the
+previous start exceeds 1.5 periods) or its own work takes longer than a period. Counts
+are cumulative; rate and the worst interval and work time are over the current window
+(reset by :meth:`window`), so a diagnostics callback reports the last second.
+"""
+from __future__ import annotations
+
+
+class CycleMonitor:
+    def __init__(self, period: float):
+        self.period = period
+        self.cycles = 0
+        self.overruns = 0
+        self._last_start: float | None = None
+        self._w_count = 0
+        self._w_first: float | None = None
+        self._w_last: float | None = None
+        self._w_max_interval = 0.0
+        self._w_max_work = 0.0
+
+    def record(self, start: float, end: float) -> bool:
+        """One cycle's start and end times (s, monotonic); True if it overran."""
+        interval = start - self._last_start if self._last_start is not None else self.period
+        self._last_start = start
+        work = max(0.0, end - start)
+        over = interval > 1.5 * self.period or work > self.period
+        self.cycles += 1
+        self.overruns += over
+        self._w_count += 1
+        self._w_first = start if self._w_first is None else self._w_first
+        self._w_last = start
+        self._w_max_interval = max(self._w_max_interval, interval)
+        self._w_max_work = max(self._w_max_work, work)
+        return over
+
+    def window(self) -> dict:
+        """Rate (Hz), worst interval and work time (ms) since the last call; then resets."""
+        rate = 0.0
+        if self._w_count >= 2 and self._w_last > self._w_first:
+            rate = (self._w_count - 1) / (self._w_last - self._w_first)
+        out = {'rate_hz': rate, 'max_interval_ms': self._w_max_interval * 1e3,
+               'max_work_ms': self._w_max_work * 1e3, 'cycles': self.cycles,
+               'overruns': self.overruns}
+        self._w_count, self._w_first, self._w_last = 0, None, None
+        self._w_max_interval = self._w_max_work = 0.0
+        return out
