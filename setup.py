@@ -30,6 +30,7 @@ setup(
             'experiment = cambada_motion.sim.experiment:main',
             'analyze = cambada_motion.analysis.cli:main',
             'estimate_delay = cambada_motion.analysis.delay_cli:main',
+            'fault_drill = cambada_motion.sim.faults:main',
         ],
     },
 )

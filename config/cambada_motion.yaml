@@ -33,7 +33,7 @@
     approach_angular_decel: 8.0   # 0.8 * max_angular_accel
     constant_angular_speed: 0.0   # nonzero: Fig. 9, rotate constantly while moving
     cmd_vel_stamped: false        # true: TwistStamped on cmd_vel (set hwcomm's alike)
-    odom_timeout: 0.5             # s without odom -> command zero
+    odom_timeout: 0.25            # s without odom -> command zero (6 frames at 25 fps)
     feedback_timeout: 0.5         # s without cmd_vel_executed -> hwcomm down, clean buffer
     max_goal_distance: 100.0      # m; further goals are refused
     max_coordinate: 10000.0       # m; odom beyond is refused

@@ -95,6 +95,10 @@ DIAGNOSTICS = TopicDef(
     '/diagnostics', DiagnosticArray, RELIABLE, '', '-',
     'Node health, on the standard aggregate topic (absolute, as diagnostic_aggregator and '
     'rqt_robot_monitor expect; the status names carry each node\'s namespace).')
+#: Fault drills only: fake_odometry's odom remapped here, and relayed to ``odom`` by the
+#: drill, which can then silence it (``cambada_motion.sim.faults``).
+ODOM_UNRELAYED = replace(ODOM, name='odom_unrelayed',
+                         description='Fault drills: the simulated camera before the relay.')
 CLOCK = TopicDef(
     '/clock', Clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), '', 's',
     'Simulated time, when nodes run with use_sim_time (absolute by ROS convention).')

@@ -75,6 +75,11 @@ class WheelBus:
     def healthy(self) -> bool:
         return self._bus is not None and self.consecutive_errors == 0
 
+    def delivering(self, tolerated: int = 3) -> bool:
+        """False once ``tolerated`` sends in a row failed, or the bus is not open: the
+        motor boards are not getting setpoints (and will stop on their own)."""
+        return self._bus is not None and self.consecutive_errors < tolerated
+
     def submit(self, wheels: Sequence[float], stamp: float, enable: bool = True) -> None:
         """Queues one frame for the writer thread and returns at once."""
         data, clamped = self.codec.encode(wheels, self.counter, enable)

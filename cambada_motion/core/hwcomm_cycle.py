@@ -113,7 +113,10 @@ class HwcommCycle:
             vx, vy = chord_arc_compensate(vx, vy, w, dt)
         return self.kinematics.inverse(vx, vy, w)
 
-    def step(self, now: float) -> CycleOutput:
+    def step(self, now: float, hold_zero: bool = False) -> CycleOutput:
+        """One cycle at ``now`` (s). ``hold_zero``: the setpoints cannot reach the motors
+        (CAN fault), whose boards then stop the wheels: output zero and start again from
+        rest (through the limiter) once it clears; the command is kept and ages as usual."""
         cfg = self.config
         dt = cfg.cycle_period
         # How long the previous setpoints really were in effect (a late cycle held them
@@ -121,8 +124,10 @@ class HwcommCycle:
         # is assumed to last dt (chord-arc).
         elapsed = dt if self._last_step is None else min(max(now - self._last_step, 0.0), 5 * dt)
         self._last_step = now
-        if self.emergency_stop:
-            return CycleOutput((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0, True, False, True)
+        if self.emergency_stop or hold_zero:
+            self._line, self._w = (0.0, 0.0), 0.0
+            return CycleOutput((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0, self.is_stale(now),
+                               False, True)
         stale = self.is_stale(now)
         if stale:
             des = (0.0, 0.0, 0.0)

@@ -70,7 +70,8 @@ PARAMS = (
           lo=-30.0, hi=30.0),
     Param('cmd_vel_stamped', False, 'Publish cmd_vel as geometry_msgs/TwistStamped instead '
           'of Twist (match hwcomm\'s setting)', read_only=True),
-    Param('odom_timeout', 0.5, 'Without odom for this long the agent commands zero, s',
+    Param('odom_timeout', 0.25, 'Without odom for this long the agent commands zero, s '
+          '(about 6 frames at 25 fps)',
           lo=0.01, hi=10.0),
     Param('feedback_timeout', 0.5, 'Without cmd_vel_executed for this long hwcomm is taken '
           'as down: the predictor\'s buffer is cleared (the motor boards have stopped), s',

@@ -6,6 +6,7 @@ import math
 import os
 import signal
 import threading
+import traceback
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -205,7 +206,8 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
     The signals only set a flag, checked between callbacks (within 0.1 s): a shutdown
     never interrupts a callback or rclpy's C++ code half-way (rclpy's own handlers can, and
     then a message take or publish fails with an unrelated error and exit code 1).
-    ``node.close()`` is called if present. SIGUSR1 dumps every thread's stack to stderr
+    ``node.close()`` is called if present. An exception escaping a callback is logged
+    and the node goes on. SIGUSR1 dumps every thread's stack to stderr
     (the launcher sends it to a node that does not exit in time, before killing it).
     """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
@@ -219,7 +221,12 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
         node = node_factory()
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:   # a bug in one callback must not take the node down:
+                # log it and go on; the watchdogs keep the robot safe meanwhile
+                node.get_logger().error('callback failed, node goes on:\n'
+                                        + traceback.format_exc(), throttle_duration_sec=1.0)
     finally:
         # A C-level watchdog: rarely (about one stop in a hundred here) rcl's node teardown
         # spins inside the middleware holding the GIL; then dump the stacks to the log and

@@ -168,17 +168,20 @@ class HwcommNode(Node):
         self.cycle.set_command(*v, self._now())
 
     def _on_emergency_stop(self, msg) -> None:
-        if bool(msg.data) != self.cycle.emergency_stop:
-            log = self.get_logger()
-            (log.error if msg.data else log.info)(
-                'emergency stop: zero setpoints until released' if msg.data
-                else 'emergency stop released: waiting for a fresh cmd_vel')
-        self.cycle.set_emergency_stop(bool(msg.data))
+        active = bool(msg.data)
+        if active and not self.cycle.emergency_stop:
+            self.get_logger().error('emergency stop: zero setpoints until released')
+        elif not active and self.cycle.emergency_stop:
+            self.get_logger().info('emergency stop released: waiting for a fresh cmd_vel')
+        self.cycle.set_emergency_stop(active)
 
     def _step(self) -> None:
         start = time.monotonic()
         now = self._now()
-        out = self.cycle.step(now)
+        # Setpoints that cannot reach the motors: the boards stop the wheels, so zero is
+        # what is executed, and the robot restarts from rest once the bus works again.
+        cut_off = self.bus is None or not self.bus.delivering()
+        out = self.cycle.step(now, hold_zero=cut_off)
         stamp = to_stamp(now)
         if self.bus is not None:
             self.bus.submit(out.setpoints, now)
@@ -223,6 +226,7 @@ class HwcommNode(Node):
                   'rejected_cmd_vel': self.rejections.counts[T.CMD_VEL.name],
                   'last_rejection': self.rejections.last.get(T.CMD_VEL.name, ''),
                   'watchdog': ('emergency_stop' if self.cycle.emergency_stop
+                               else 'can_fault_hold_zero' if out is not None and out.stopped
                                else 'stale' if out is None or out.stale else 'fresh'),
                   'limiter': self.params['limiter'], 'limited_cycles': self._limited,
                   'saturated_cycles': self._saturated,

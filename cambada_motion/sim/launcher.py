@@ -95,6 +95,7 @@ class RobotGraph:
     domain_id: int | None = None
     overrides: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
     nodes: tuple[str, ...] = NODES
+    remaps: Mapping[str, tuple[str, ...]] = field(default_factory=dict)   # node -> 'a:=b', ...
     params: str | None = None
     processes: list[NodeProcess] = field(default_factory=list)
 
@@ -116,6 +117,8 @@ class RobotGraph:
             cmd += ['--params-file', path]
         if self.namespace:
             cmd += ['-r', f'__ns:={self.namespace}']
+        for rule in self.remaps.get(node, ()):
+            cmd += ['-r', rule]
         return cmd
 
     @property
@@ -124,24 +127,42 @@ class RobotGraph:
 
     def start(self) -> 'RobotGraph':
         os.makedirs(self.log_dir, exist_ok=True)
-        env = ros_env(self.domain_id)
         for node in self.nodes:
-            path = os.path.join(self.log_dir, f'{self._tag}_{node}.log')
-            out = open(path, 'w')
-            proc = subprocess.Popen(self.command(node), env=env, stdout=out,
+            self.processes.append(self._spawn(node))
+        return self
+
+    def _spawn(self, node: str) -> NodeProcess:
+        n = sum(1 for p in self.processes if p.name == node)
+        path = os.path.join(self.log_dir, f'{self._tag}_{node}{f"_{n}" if n else ""}.log')
+        with open(path, 'w') as out:
+            proc = subprocess.Popen(self.command(node), env=ros_env(self.domain_id), stdout=out,
                                     stderr=subprocess.STDOUT, start_new_session=True,
                                     preexec_fn=_die_with_parent)
-            out.close()
-            self.processes.append(NodeProcess(node, proc, path))
-        return self
+        return NodeProcess(node, proc, path)
+
+    def process(self, node: str) -> NodeProcess:
+        """The newest process of ``node``."""
+        return [p for p in self.processes if p.name == node][-1]
+
+    def kill(self, node: str, sig: int = signal.SIGKILL) -> int:
+        """Kills a node (a crash, by default) and returns its exit code."""
+        p = self.process(node)
+        p.proc.send_signal(sig)
+        return p.proc.wait(10.0)
+
+    def restart(self, node: str) -> NodeProcess:
+        """Starts ``node`` again (after :meth:`kill`)."""
+        p = self._spawn(node)
+        self.processes.append(p)
+        return p
 
     def alive(self) -> bool:
         return all(p.proc.poll() is None for p in self.processes)
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> dict[str, int]:
         """Signals the nodes one after the other (agent first, so the commands stop
-        before hwcomm sends motors-off) and returns their exit codes, killing a node that
-        has not exited within ``timeout`` s."""
+        before hwcomm sends motors-off) and returns their exit codes (of the newest
+        process of each node), killing a node that has not exited within ``timeout`` s."""
         codes = {}
         for p in self.processes:
             if p.proc.poll() is None:

@@ -32,6 +32,7 @@ class Probe:
             t.subscription(self.node, self._keeper(t.name))
         self._goal_pub = T.GOAL_POSE.publisher(self.node)
         self._cmd_pub = T.CMD_VEL.publisher(self.node)
+        self._pubs: dict = {T.GOAL_POSE.name: self._goal_pub, T.CMD_VEL.name: self._cmd_pub}
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -99,6 +100,48 @@ class Probe:
         msg = T.CMD_VEL.type()
         msg.linear.x, msg.linear.y, msg.angular.z = float(vx), float(vy), float(w)
         self._cmd_pub.publish(msg)
+
+    def advertise(self, topic):
+        """This probe's publisher of ``topic`` (a TopicDef), made on first use. Make it
+        well before publishing: a message sent before the readers matched is lost."""
+        pub = self._pubs.get(topic.name)
+        if pub is None:
+            pub = self._pubs[topic.name] = topic.publisher(self.node)
+        return pub
+
+    def publish(self, topic, msg) -> None:
+        self.advertise(topic).publish(msg)
+
+    def subscribers(self, topic) -> int:
+        return self.advertise(topic).get_subscription_count()
+
+    def relay(self, src, dst) -> Callable[[bool], None]:
+        """Republishes every message of ``src`` on ``dst`` while enabled; returns the switch."""
+        state = {'on': True}
+        pub = self.advertise(dst)
+
+        def forward(msg):
+            if state['on']:
+                pub.publish(msg)
+        src.subscription(self.node, forward)
+        return lambda on: state.update(on=bool(on))
+
+    def diagnostic(self, node_name: str, key: str | None = None):
+        """The newest diagnostic status of ``node_name`` in this probe's namespace: the
+        status, or with ``key`` the value of that key (None if none yet)."""
+        ns = self.node.get_namespace().rstrip('/')
+        want = f'{ns}/{node_name}'
+        with self._lock:
+            arrays = list(self.messages.get(T.DIAGNOSTICS.name, []))
+        for _, arr in reversed(arrays):
+            for st in arr.status:
+                if st.name == want:
+                    if key is None:
+                        return st
+                    for kv in st.values:
+                        if kv.key == key:
+                            return kv.value
+        return None
 
     def goal_subscribed(self) -> bool:
         return self._goal_pub.get_subscription_count() > 0

@@ -1,0 +1,595 @@
+"""Fault drills: each fault of the README's "Safety" section injected into the running graph.
+
+    ros2 run cambada_motion fault_drill [--only NAME ...] [--json] [--out DIR]
+
+Every drill starts the real executables (:class:`~cambada_motion.sim.launcher.RobotGraph`),
+drives the simulated robot toward a goal 6 m straight ahead, injects one fault once it is
+moving at 1.5 m/s, and measures on the robot's true pose (``ground_truth``), the wheel
+setpoints and the CAN frames (hwcomm's ``can_log_file``) how it stopped and whether it
+recovered. Each drill returns a :class:`DrillResult`: its measurements, and named checks
+that the node tests (``test/test_faults.py``) assert and this command prints.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+import can
+
+import msg_defs as T
+from ..can import WheelFrameCodec
+from ..nodes.common import package_share_file, to_sec, to_stamp, yaw_to_quaternion
+from .launcher import NODES, RobotGraph
+from .probe import Probe
+
+GOAL = (6.0, 0.0, 0.0)
+TRIGGER_SPEED = 1.5        # m/s: the fault comes once the robot is this fast
+STOPPED = 0.01             # m/s: at rest below this
+A_MAX = 3.0                # m/s^2, hwcomm's max_linear_accel in the config
+STARTUP = 30.0             # s
+INJECTED_STAMP = 1.0       # s: the stamp of injected wheel setpoints and executed commands
+
+
+@dataclass
+class DrillResult:
+    name: str
+    fault: str
+    measured: dict = field(default_factory=dict)
+    checks: dict = field(default_factory=dict)
+    exit_codes: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return all(self.checks.values()) and all(c == 0 for c in self.exit_codes.values())
+
+    def as_dict(self) -> dict:
+        return {'name': self.name, 'fault': self.fault, 'ok': self.ok,
+                'measured': self.measured, 'checks': self.checks,
+                'exit_codes': self.exit_codes}
+
+
+def speed_of(odom) -> float:
+    t = odom.twist.twist
+    return math.hypot(t.linear.x, t.linear.y)
+
+
+class Drill:
+    """A graph, a probe and the measurements of one drill (a context manager)."""
+
+    def __init__(self, result: DrillResult, base: str, domain_id: int, overrides=None,
+                 nodes=NODES, remaps=None, relay_odom: bool = False):
+        self.result = result
+        self.dir = os.path.join(base, result.name)
+        os.makedirs(self.dir, exist_ok=True)
+        self.can_log = os.path.join(self.dir, 'frames.log')
+        ov = {n: dict(v) for n, v in (overrides or {}).items()}
+        if 'hwcomm' in nodes:
+            ov.setdefault('hwcomm', {}).setdefault('can_log_file', self.can_log)
+        rm = dict(remaps or {})
+        if relay_odom:
+            rm['fake_odometry'] = (f'{T.ODOM.name}:={T.ODOM_UNRELAYED.name}',)
+        self.graph = RobotGraph(os.path.join(self.dir, 'logs'), domain_id=domain_id,
+                                overrides=ov, nodes=tuple(nodes), remaps=rm)
+        self.nodes = tuple(nodes)
+        self.relay_odom = relay_odom
+        self.domain_id = domain_id
+        self.stop_signal = signal.SIGINT
+
+    def __enter__(self) -> 'Drill':
+        self.graph.start()
+        try:
+            return self._connect()
+        except BaseException:
+            self.graph.stop()
+            raise
+
+    def _connect(self) -> 'Drill':
+        self.probe = Probe(f'drill_{self.result.name}', domain_id=self.domain_id,
+                           topics=(T.GROUND_TRUTH, T.ODOM, T.CMD_VEL_EXECUTED,
+                                   T.WHEEL_SETPOINTS, T.DIAGNOSTICS, T.PREDICTED_POSE))
+        self.odom_relay = (self.probe.relay(T.ODOM_UNRELAYED, T.ODOM) if self.relay_odom
+                           else None)
+        p = self.probe
+        # The injection publishers, early, and matched by their readers before any fault.
+        readers = ((T.GOAL_POSE, 'agent'), (T.ODOM, 'agent'), (T.CMD_VEL_EXECUTED, 'agent'),
+                   (T.CMD_VEL, 'hwcomm'), (T.EMERGENCY_STOP, 'hwcomm'),
+                   (T.WHEEL_SETPOINTS, 'fake_odometry'))
+        wanted = [t for t, n in readers if n in self.nodes]
+        for topic, _ in readers:
+            p.advertise(topic)
+
+        def up():
+            ok = p.last(T.GROUND_TRUTH) is not None
+            if 'hwcomm' in self.nodes:
+                ok = ok and p.last(T.CMD_VEL_EXECUTED) is not None \
+                    and p.node.count_subscribers(T.CMD_VEL.name) > 0
+            if 'agent' in self.nodes:
+                ok = ok and p.goal_subscribed() and p.last(T.ODOM) is not None
+            return ok
+        if not p.wait_for(lambda: up() and all(p.subscribers(t) for t in wanted), STARTUP):
+            raise RuntimeError(f'{self.result.name}: the graph did not come up '
+                               f'(logs in {self.graph.log_dir})')
+        time.sleep(0.3)     # the readers' side of the match may trail the writers' count
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.probe.close()
+        self.result.exit_codes = self.graph.stop(self.stop_signal)
+
+    # --- helpers ------------------------------------------------------------------------
+    def now(self) -> float:
+        return self.probe.node.get_clock().now().nanoseconds * 1e-9
+
+    def speed(self) -> float:
+        m = self.probe.last(T.GROUND_TRUTH)
+        return speed_of(m) if m is not None else 0.0
+
+    def pose(self) -> tuple[float, float]:
+        p = self.probe.last(T.GROUND_TRUTH).pose.pose.position
+        return p.x, p.y
+
+    def go(self, goal=GOAL, timeout: float = 5.0) -> None:
+        if not self.probe.send_goal(*goal, timeout=timeout):
+            raise RuntimeError(f'{self.result.name}: the agent did not take the goal')
+
+    def wait_fast(self, speed: float = TRIGGER_SPEED, timeout: float = 10.0) -> float:
+        """Waits until the robot moves at ``speed``; returns the time (fault onset)."""
+        if not self.probe.wait_for(lambda: self.speed() >= speed, timeout, period=0.005):
+            raise RuntimeError(f'{self.result.name}: the robot never reached {speed} m/s')
+        return self.now()
+
+    def wait_at_rest(self, hold: float = 0.3, timeout: float = 5.0) -> bool:
+        def rest():
+            msgs = self.probe.get(T.GROUND_TRUTH)[-int(hold * 100):]
+            return len(msgs) >= int(hold * 100) and all(speed_of(m) < STOPPED for m in msgs)
+        return self.probe.wait_for(rest, timeout)
+
+    def stopping(self, t0: float) -> tuple[float | None, float]:
+        """(time from t0 until the robot was at rest for good, distance travelled)."""
+        msgs = [m for m in self.probe.get(T.GROUND_TRUTH) if to_sec(m.header.stamp) >= t0]
+        if not msgs:
+            return None, 0.0
+        moving = [i for i, m in enumerate(msgs) if speed_of(m) >= STOPPED]
+        if moving and moving[-1] == len(msgs) - 1:
+            return None, 0.0
+        k = moving[-1] + 1 if moving else 0
+        pts = [(m.pose.pose.position.x, m.pose.pose.position.y) for m in msgs[:k + 1]]
+        dist = sum(math.dist(a, b) for a, b in zip(pts, pts[1:]))
+        return to_sec(msgs[k].header.stamp) - t0, dist
+
+    def reaches(self, goal=GOAL, timeout: float = 15.0, tol: float = 0.02) -> bool:
+        return self.probe.wait_for(
+            lambda: math.dist(self.pose(), goal[:2]) < tol and self.speed() < STOPPED, timeout)
+
+    def setpoints_finite(self) -> bool:
+        """hwcomm's setpoints all finite (the drill's own injected ones, stamped
+        ``INJECTED_STAMP``, which this probe hears too, left out)."""
+        return all(math.isfinite(v) for m in self.probe.get(T.WHEEL_SETPOINTS)
+                   if to_sec(m.header.stamp) > INJECTED_STAMP for v in m.velocity)
+
+    def diag(self, node: str, key: str | None = None):
+        return self.probe.diagnostic(node, key)
+
+    def wait_diag(self, node: str, cond, timeout: float = 3.0) -> bool:
+        return self.probe.wait_for(lambda: (st := self.diag(node)) is not None and cond(st),
+                                   timeout)
+
+    def can_frames(self) -> list[tuple[float, tuple[float, float, float], int]]:
+        """(stamp, wheel speeds, Enable) of every frame hwcomm sent (after the stop)."""
+        codec = WheelFrameCodec(package_share_file('config', 'cambada_wheels.dbc'))
+        if not os.path.exists(self.can_log):
+            return []
+        out = []
+        for f in can.LogReader(self.can_log):
+            d = codec.decode(f.data)
+            out.append((f.timestamp, codec.wheels(f.data), int(d['Enable'])))
+        return out
+
+
+def _frames_checks(d: Drill, result: DrillResult, c: float = 44.0) -> None:
+    """Every CAN frame finite and within C; the last one motors-off."""
+    frames = d.can_frames()
+    result.measured['can_frames'] = len(frames)
+    result.checks['can_frames_finite_and_within_C'] = bool(frames) and all(
+        math.isfinite(v) and abs(v) <= c + 0.01 for _, w, _ in frames for v in w)
+    result.checks['last_can_frame_motors_off'] = bool(frames) and frames[-1][2] == 0 \
+        and all(v == 0.0 for v in frames[-1][1])
+
+
+def _odom_msg(x: float, y: float, q=None, stamp: float = 0.0, frame: str = T.ODOM_FRAME):
+    m = T.ODOM.type()
+    m.header.stamp = to_stamp(stamp)
+    m.header.frame_id = frame
+    m.pose.pose.position.x, m.pose.pose.position.y = x, y
+    m.pose.pose.orientation = q if q is not None else yaw_to_quaternion(0.0)
+    return m
+
+
+def _goal_msg(x, y, q=None, frame=T.ODOM_FRAME):
+    m = T.GOAL_POSE.type()
+    m.header.frame_id = frame
+    m.pose.position.x, m.pose.position.y = x, y
+    m.pose.orientation = q if q is not None else yaw_to_quaternion(0.0)
+    return m
+
+
+def _twist(vx, vy=0.0, w=0.0):
+    m = T.CMD_VEL.type()
+    m.linear.x, m.linear.y, m.angular.z = vx, vy, w
+    return m
+
+
+def _executed(vx, stamp):
+    m = T.CMD_VEL_EXECUTED.type()
+    m.header.stamp = to_stamp(stamp)
+    m.twist.linear.x = vx
+    return m
+
+
+# --- the drills ---------------------------------------------------------------------------
+
+def drill_bad_messages(base: str, domain_id: int) -> DrillResult:
+    """NaN, Inf, absurd values, unknown frames, bad quaternions and duplicated odom, on
+    every input topic, while the robot drives to its goal."""
+    r = DrillResult('bad_messages', 'bad messages on goal_pose, cmd_vel, odom, '
+                    'cmd_vel_executed, wheel_setpoints while moving')
+    nan, inf = float('nan'), float('inf')
+    Q = type(yaw_to_quaternion(0.0))
+    with Drill(r, base, domain_id) as d:
+        d.go()
+        d.wait_fast()
+        p = d.probe
+        bad_goals = [_goal_msg(nan, 0.0), _goal_msg(10_000.0, 0.0), _goal_msg(1.0, 1.0, frame='map'),
+                     _goal_msg(1.0, 1.0, Q(x=0.0, y=0.0, z=0.0, w=0.0)),
+                     _goal_msg(1.0, 1.0, Q(x=0.0, y=0.0, z=0.0, w=2.0)),
+                     _goal_msg(1.0, 1.0, Q(x=0.7071, y=0.0, z=0.0, w=0.7071))]
+        bad_cmd = [_twist(nan), _twist(inf), _twist(0.0, -inf), _twist(1e9), _twist(0.0, 0.0, 1e6)]
+        last = p.last(T.ODOM)
+        bad_odom = [_odom_msg(nan, 0.0, stamp=d.now()), _odom_msg(0.0, 0.0, Q(x=0.0, y=0.0, z=0.0, w=0.0), d.now()),
+                    _odom_msg(1e9, 0.0, stamp=d.now()), _odom_msg(0.0, 0.0, stamp=d.now(), frame='map')]
+        bad_exec = [_executed(nan, INJECTED_STAMP), _executed(1e9, INJECTED_STAMP)]
+        bad_wheels = []
+        for v in ([nan, 0.0, 0.0], [1e9, 0.0, 0.0], [1.0, 2.0]):
+            js = T.WHEEL_SETPOINTS.type()
+            js.header.stamp = to_stamp(INJECTED_STAMP)
+            js.name, js.velocity = list(T.WHEEL_JOINTS)[:len(v)], v
+            bad_wheels.append(js)
+        injected = {'goal_pose': 0, 'cmd_vel': 0, 'odom': 0, 'cmd_vel_executed': 0,
+                    'wheel_setpoints': 0}
+        for _ in range(3):          # three rounds, 20 ms apart
+            for topic, msgs in ((T.GOAL_POSE, bad_goals), (T.CMD_VEL, bad_cmd),
+                                (T.ODOM, bad_odom), (T.CMD_VEL_EXECUTED, bad_exec),
+                                (T.WHEEL_SETPOINTS, bad_wheels)):
+                for m in msgs:
+                    p.publish(topic, m)
+                    injected[topic.name] += 1
+            p.publish(T.ODOM, last)      # a duplicate of a real odom (same stamp)
+            time.sleep(0.02)
+        r.measured['injected'] = dict(injected)
+        r.checks['reaches_goal'] = d.reaches()
+        truth = p.get(T.GROUND_TRUTH)
+        r.measured['max_deviation_m'] = max(abs(m.pose.pose.position.y) for m in truth)
+        r.checks['path_within_5cm_of_line'] = r.measured['max_deviation_m'] < 0.05
+        r.checks['setpoints_finite'] = d.setpoints_finite()
+
+        def counted():
+            a, h, f = (d.diag('agent', k) for k in ('rejected_goal_pose', 'rejected_odom',
+                                                    'rejected_cmd_vel_executed'))
+            hw = d.diag('hwcomm', 'rejected_cmd_vel')
+            fo = d.diag('fake_odometry', 'setpoints_rejected')
+            got = {'goal_pose': a, 'odom': h, 'cmd_vel_executed': f, 'cmd_vel': hw,
+                   'wheel_setpoints': fo}
+            r.measured['rejected'] = {k: int(v or 0) for k, v in got.items()}
+            return all(r.measured['rejected'][k] == injected[k] for k in injected)
+        r.checks['every_bad_message_rejected_and_counted'] = p.wait_for(counted, 3.0)
+        out_of_order = d.probe.wait_for(lambda: int(d.diag('agent', 'out_of_order') or 0) >= 3,
+                                        3.0)
+        r.measured['out_of_order'] = int(d.diag('agent', 'out_of_order') or 0)
+        r.checks['duplicated_odom_refused'] = out_of_order
+        r.checks['nodes_alive'] = d.graph.alive()
+    _frames_checks(d, r)
+    return r
+
+
+def drill_stale_odom(base: str, domain_id: int) -> DrillResult:
+    """The camera goes silent while moving; it comes back after the robot stopped."""
+    r = DrillResult('stale_odom', 'odometry stops while moving at 1.5 m/s, returns 1 s later')
+    with Drill(r, base, domain_id, relay_odom=True) as d:
+        d.go()
+        t0 = d.wait_fast()
+        d.odom_relay(False)
+        rest = d.wait_at_rest()
+        stop, dist = d.stopping(t0)
+        r.measured.update(stop_time_s=stop, stop_distance_m=dist)
+        timeout = 0.25          # agent odom_timeout of the config
+        bound = timeout + 0.04 + 0.05 + 2.2 / A_MAX + 0.25
+        r.measured['stop_bound_s'] = bound
+        r.checks['stops_within_bound'] = rest and stop is not None and stop <= bound
+        r.checks['agent_reports_stale_odom'] = d.wait_diag(
+            'agent', lambda st: st.level == b'\x02' and 'odom stale' in st.message)
+        d.odom_relay(True)
+        r.checks['resumes_and_reaches_goal'] = d.reaches()
+        r.checks['agent_ok_again'] = d.wait_diag('agent', lambda st: st.level == b'\x00')
+        r.checks['setpoints_finite'] = d.setpoints_finite()
+    _frames_checks(d, r)
+    return r
+
+
+def drill_dead_agent(base: str, domain_id: int) -> DrillResult:
+    """The agent is killed (SIGKILL) while moving; hwcomm brakes through the limiter."""
+    r = DrillResult('dead_agent', 'agent killed (SIGKILL) at 1.5 m/s; restarted')
+    with Drill(r, base, domain_id) as d:
+        d.go()
+        t0 = d.wait_fast()
+        d.graph.kill('agent')
+        rest = d.wait_at_rest(timeout=5.0)
+        stop, dist = d.stopping(t0)
+        bound = 0.5 + 2.2 / A_MAX + 0.05 + 0.25          # cmd_timeout + braking + delay
+        r.measured.update(stop_time_s=stop, stop_distance_m=dist, stop_bound_s=bound)
+        r.checks['stops_within_bound'] = rest and stop is not None and stop <= bound
+        ex = [m for m in d.probe.get(T.CMD_VEL_EXECUTED) if to_sec(m.header.stamp) >= t0]
+        steps = [(a.twist.linear.x - b.twist.linear.x,
+                  to_sec(b.header.stamp) - to_sec(a.header.stamp)) for a, b in zip(ex, ex[1:])]
+        worst = max((dv / max(dt, 1e-3) for dv, dt in steps if dv > 0), default=0.0)
+        r.measured['max_deceleration_m_s2'] = worst
+        r.checks['brakes_through_the_limiter'] = 0.0 < worst <= A_MAX * 1.05 + 0.5
+        r.checks['hwcomm_reports_stale_cmd_vel'] = d.wait_diag(
+            'hwcomm', lambda st: 'no fresh cmd_vel' in st.message)
+        d.graph.restart('agent')
+        d.go(timeout=STARTUP)         # re-sent until the new agent answers
+        r.checks['restarted_agent_reaches_goal'] = d.reaches()
+        r.checks['setpoints_finite'] = d.setpoints_finite()
+    _frames_checks(d, r)
+    return r
+
+
+def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
+    """emergency_stop true while moving: zero setpoints at once, held; released, it goes on."""
+    r = DrillResult('emergency_stop', 'emergency_stop true at 1.5 m/s, released 1 s later')
+    with Drill(r, base, domain_id) as d:
+        p = d.probe
+        d.go()
+        d.wait_fast()
+        stop_msg = T.EMERGENCY_STOP.type(data=True)
+        p.publish(T.EMERGENCY_STOP, stop_msg)
+        t0 = d.now()
+        p.wait_for(lambda: any(to_sec(m.header.stamp) >= t0 and not any(m.velocity)
+                               for m in p.get(T.WHEEL_SETPOINTS)), 2.0)
+        zero = [to_sec(m.header.stamp) for m in p.get(T.WHEEL_SETPOINTS)
+                if to_sec(m.header.stamp) >= t0 and not any(m.velocity)]
+        r.measured['first_zero_setpoint_after_s'] = zero[0] - t0 if zero else None
+        rest = d.wait_at_rest()
+        stop, dist = d.stopping(t0)
+        r.measured.update(stop_time_s=stop, stop_distance_m=dist)
+        r.checks['zero_setpoints_within_50ms'] = bool(zero) and zero[0] - t0 <= 0.05
+        r.checks['robot_stopped'] = rest and stop is not None and stop <= 0.3
+        t_hold = d.now()
+        p.wait_for(lambda: False, 1.0)       # held for a second, the agent still commanding
+        held = [m for m in p.get(T.WHEEL_SETPOINTS) if to_sec(m.header.stamp) >= t_hold]
+        r.checks['held_at_zero'] = bool(held) and all(not any(m.velocity) for m in held)
+        r.checks['hwcomm_reports_emergency_stop'] = d.wait_diag(
+            'hwcomm', lambda st: 'emergency stop' in st.message)
+        p.publish(T.EMERGENCY_STOP, T.EMERGENCY_STOP.type(data=False))
+        r.checks['released_reaches_goal'] = d.reaches()
+    _frames_checks(d, r)
+    return r
+
+
+def drill_dead_hwcomm(base: str, domain_id: int) -> DrillResult:
+    """hwcomm is killed while moving: the motor boards stop; restarted, the agent's
+    predictor starts from a clean buffer and the robot goes on."""
+    r = DrillResult('dead_hwcomm', 'hwcomm killed (SIGKILL) at 1.5 m/s; restarted 1 s later')
+    with Drill(r, base, domain_id) as d:
+        d.go()
+        t0 = d.wait_fast()
+        d.graph.kill('hwcomm')
+        rest = d.wait_at_rest()
+        stop, dist = d.stopping(t0)
+        bound = 0.2 + 0.045 + 0.05         # setpoint_timeout + actuation + last cycle
+        r.measured.update(stop_time_s=stop, stop_distance_m=dist, stop_bound_s=bound)
+        r.checks['motor_boards_stop_within_bound'] = rest and stop is not None and stop <= bound
+        r.checks['agent_sees_no_feedback'] = d.wait_diag(
+            'agent', lambda st: 'hwcomm down' in st.message)
+        r.checks['fake_robot_reports_no_setpoints'] = d.wait_diag(
+            'fake_odometry', lambda st: 'no wheel setpoints' in st.message)
+        resets = int(d.diag('agent', 'predictor_resets') or 0)
+        d.graph.restart('hwcomm')
+        r.checks['restarted_hwcomm_reaches_goal'] = d.reaches(timeout=STARTUP)
+        r.measured['predictor_resets'] = resets
+        r.checks['predictor_buffer_cleared'] = resets >= 1
+        r.checks['setpoints_finite'] = d.setpoints_finite()
+    _frames_checks(d, r)
+    return r
+
+
+def drill_can_faults(base: str, domain_id: int) -> DrillResult:
+    """A full transmit buffer (sends time out), then the interface vanishes, then returns."""
+    r = DrillResult('can_faults', 'CAN sends time out (1 s), interface gone (1.5 s), back')
+    control = os.path.join(base, 'can_faults_control')
+    os.makedirs(base, exist_ok=True)
+    with open(control, 'w') as f:
+        f.write('ok')
+    ov = {'hwcomm': {'can_interface': 'fault_injection', 'can_channel': control}}
+
+    def mode(word):
+        with open(control, 'w') as f:
+            f.write(word)
+    with Drill(r, base, domain_id, overrides=ov) as d:
+        p = d.probe
+        d.go()
+        t0 = d.wait_fast()
+        mode('full')
+        rest = d.wait_at_rest()
+        stop, dist = d.stopping(t0)
+        r.measured.update(stop_time_s=stop, stop_distance_m=dist)
+        r.checks['robot_stops'] = rest and stop is not None and stop <= 0.3
+        r.checks['hwcomm_reports_can_error'] = d.wait_diag(
+            'hwcomm', lambda st: st.level == b'\x02' and 'CAN' in st.message)
+        p.wait_for(lambda: d.now() > t0 + 1.0, 2.0)
+        mode('gone')
+        t_gone = d.now()
+        p.wait_for(lambda: d.now() > t_gone + 1.5, 2.5)
+        ex = [to_sec(m.header.stamp) for m in p.get(T.CMD_VEL_EXECUTED)
+              if to_sec(m.header.stamp) >= t0]
+        gaps = sorted(b - a for a, b in zip(ex, ex[1:]))
+        r.measured['cycle_interval_during_fault_ms'] = {
+            'median': 1e3 * gaps[len(gaps) // 2], 'p99': 1e3 * gaps[int(0.99 * (len(gaps) - 1))],
+            'max': 1e3 * gaps[-1]}
+        r.checks['control_cycle_not_blocked'] = gaps[int(0.99 * (len(gaps) - 1))] < 0.02
+        mode('ok')
+        t_ok = d.now()
+        r.checks['frames_flow_again'] = p.wait_for(
+            lambda: d.diag('hwcomm', 'watchdog') == 'fresh'
+            and d.diag('hwcomm').level == b'\x00', 5.0)
+        r.measured['recovery_s'] = d.now() - t_ok
+        r.measured['send_errors'] = int(d.diag('hwcomm', 'can_send_errors') or 0)
+        r.measured['reopens'] = int(d.diag('hwcomm', 'can_reopens') or 0)
+        r.checks['errors_counted_and_bus_reopened'] = r.measured['send_errors'] > 0 \
+            and r.measured['reopens'] >= 1
+        r.checks['reaches_goal'] = d.reaches()
+        r.checks['nodes_alive'] = d.graph.alive()
+    _frames_checks(d, r)
+    return r
+
+
+def drill_load(base: str, domain_id: int, seconds: float = 5.0) -> DrillResult:
+    """cmd_vel at 1 kHz with bursts of garbage: the cycle keeps its period, memory flat."""
+    r = DrillResult('load', f'cmd_vel at 1 kHz with garbage bursts for {seconds:g} s')
+    with Drill(r, base, domain_id, nodes=('hwcomm', 'fake_odometry')) as d:
+        p = d.probe
+        pid = d.graph.process('hwcomm').proc.pid
+        for _ in range(100):                 # warm up: 1 s of normal teleop
+            p.send_twist(0.5, 0.0, 0.5)
+            time.sleep(0.01)
+        rss0 = _rss_kib(pid)
+        cycles0 = int(d.diag('hwcomm', 'cycles') or 0)
+        over0 = int(d.diag('hwcomm', 'overruns') or 0)
+        t0 = d.now()
+        sent = garbage = 0
+        nan = float('nan')
+        junk = [_twist(nan), _twist(1e300), _twist(0.0, float('inf')), _twist(1e9)]
+        start = time.monotonic()
+        while (elapsed := time.monotonic() - start) < seconds:
+            due = int(elapsed * 1000.0) + 1          # messages due at 1 kHz
+            while sent < due:
+                p.send_twist(0.5 + 0.1 * math.sin(sent * 0.01), 0.0, 0.5)
+                sent += 1
+                if sent % 50 == 0:                   # every 50 ms a burst of 20 garbage
+                    for k in range(20):
+                        p.publish(T.CMD_VEL, junk[k % len(junk)])
+                    garbage += 20
+            time.sleep(0.002)
+        t1 = d.now()
+        p.wait_for(lambda: False, 1.2)       # one more diagnostics period
+        rss1 = _rss_kib(pid)
+        ex = [to_sec(m.header.stamp) for m in p.get(T.CMD_VEL_EXECUTED)
+              if t0 <= to_sec(m.header.stamp) <= t1]
+        gaps = sorted(b - a for a, b in zip(ex, ex[1:]))
+        r.measured.update(
+            cmd_vel_rate_hz=(sent + garbage) / (t1 - t0), garbage_messages=garbage,
+            cycle_rate_hz=(len(ex) - 1) / (ex[-1] - ex[0]),
+            cycle_interval_ms={'median': 1e3 * gaps[len(gaps) // 2],
+                               'p99': 1e3 * gaps[int(0.99 * (len(gaps) - 1))],
+                               'max': 1e3 * gaps[-1]},
+            overruns=int(d.diag('hwcomm', 'overruns') or 0) - over0,
+            cycles=int(d.diag('hwcomm', 'cycles') or 0) - cycles0,
+            rss_kib_before=rss0, rss_kib_after=rss1,
+            rejected=int(d.diag('hwcomm', 'rejected_cmd_vel') or 0))
+        r.checks['cmd_vel_at_1khz'] = r.measured['cmd_vel_rate_hz'] >= 900
+        r.checks['cycle_keeps_its_period'] = r.measured['cycle_rate_hz'] >= 98.0 and \
+            r.measured['cycle_interval_ms']['p99'] <= 15.0
+        # KEEP_LAST 10 readers may drop some of a burst; none may reach a wheel.
+        r.checks['garbage_rejected_never_executed'] = 0 < r.measured['rejected'] <= garbage \
+            and d.setpoints_finite()
+        r.checks['memory_flat'] = rss1 - rss0 < 2048
+        r.checks['nodes_alive'] = d.graph.alive()
+    _frames_checks(d, r)
+    return r
+
+
+def _rss_kib(pid: int) -> int:
+    with open(f'/proc/{pid}/status') as f:
+        for line in f:
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1])
+    return 0
+
+
+def drill_shutdown(base: str, domain_id: int) -> DrillResult:
+    """SIGTERM while moving: hwcomm sends zero setpoints (motors off) and all exit 0."""
+    r = DrillResult('shutdown', 'SIGTERM to every node while moving at 1.5 m/s')
+    with Drill(r, base, domain_id) as d:
+        d.go()
+        d.wait_fast()
+        d.stop_signal = signal.SIGTERM
+    _frames_checks(d, r)
+    frames = d.can_frames()
+    r.measured['last_frame'] = {'wheels': frames[-1][1], 'enable': frames[-1][2]} if frames \
+        else None
+    r.checks['all_exit_0'] = bool(r.exit_codes) and all(c == 0 for c in r.exit_codes.values())
+    return r
+
+
+DRILLS = {
+    'bad_messages': drill_bad_messages,
+    'stale_odom': drill_stale_odom,
+    'dead_agent': drill_dead_agent,
+    'emergency_stop': drill_emergency_stop,
+    'dead_hwcomm': drill_dead_hwcomm,
+    'can_faults': drill_can_faults,
+    'load': drill_load,
+    'shutdown': drill_shutdown,
+}
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f'{v:.3g}'
+    if isinstance(v, dict):
+        return '{' + ', '.join(f'{k}: {_fmt(x)}' for k, x in v.items()) + '}'
+    return str(v)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='fault_drill', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--only', action='append', choices=tuple(DRILLS), default=[])
+    ap.add_argument('--out', default=None, help='folder for logs and CAN frames')
+    ap.add_argument('--json', action='store_true', help='print one JSON object')
+    args = ap.parse_args(argv)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
+    base = os.path.abspath(args.out or tempfile.mkdtemp(prefix='fault_drill_'))
+    domain0 = int(os.environ.get('ROS_DOMAIN_ID') or 40)
+    results = []
+    for i, name in enumerate(args.only or DRILLS):
+        t = time.monotonic()
+        try:
+            res = DRILLS[name](base, (domain0 + 1 + i) % 100 + 1)
+        except Exception as exc:           # one broken drill must not lose the others
+            res = DrillResult(name, 'did not run', checks={'ran': False},
+                              measured={'error': str(exc)})
+        results.append(res)
+        if not args.json:
+            status = 'PASS' if res.ok else 'FAIL'
+            print(f'[{status}] {name} ({time.monotonic() - t:.0f} s): {res.fault}', flush=True)
+            for k, v in res.measured.items():
+                print(f'    {k}: {_fmt(v)}')
+            for k, v in res.checks.items():
+                print(f'    {"ok " if v else "NOT"} {k}')
+            if res.exit_codes and any(res.exit_codes.values()):
+                print(f'    exit codes: {res.exit_codes}')
+    if args.json:
+        print(json.dumps({'logs': base, 'drills': [r.as_dict() for r in results]}))
+    else:
+        print(f'{sum(r.ok for r in results)}/{len(results)} drills passed; logs in {base}')
+    return 0 if all(r.ok for r in results) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
