@@ -287,3 +287,44 @@ def test_a_killed_runner_leaves_no_nodes_behind(tmp_path, domain_id):
     while time.monotonic() < deadline and not all(map(gone, pids)):
         time.sleep(0.05)
     assert all(map(gone, pids))
+
+
+def test_bad_parameters_of_each_kind_at_start_up_and_at_runtime(graphs, tmp_path, domain_id):
+    """A negative acceleration limit, a zero cycle period, a delay outside the supported
+    range, singular wheel geometry: refused with the reason, last good values kept."""
+    g = start(graphs, tmp_path, domain_id, only=True,
+              hwcomm={'cycle_period': 0.0, 'wheel_angles': [0.0, 0.0, 0.0]},
+              agent={'delay': 5.0})
+    probe = Probe(domain_id=domain_id)
+    try:
+        hw = AsyncParameterClient(probe.node, 'hwcomm')
+        ag = AsyncParameterClient(probe.node, 'agent')
+        assert hw.wait_for_services(timeout_sec=STARTUP)
+        assert ag.wait_for_services(timeout_sec=STARTUP)
+        got = _call(probe, hw.get_parameters(['cycle_period', 'wheel_angles']))
+        assert got.values[0].double_value == 0.01                   # start-up: defaults
+        assert list(got.values[1].double_array_value) == pytest.approx(
+            [math.pi / 3, math.pi, 5 * math.pi / 3])
+        assert _call(probe, ag.get_parameters(['delay'])).values[0].double_value == 0.165
+        cases = [(hw, Parameter('max_linear_accel', value=-1.0), 'out of range'),
+                 (hw, Parameter('cycle_period', value=0.0), 'out of range'),
+                 (hw, Parameter('wheel_angles', value=[0.0, 0.0, 0.0]), 'singular'),
+                 (hw, Parameter('wheel_angles', value=[0.0, 2.0, 4.0, 5.0]), 'needs 3'),
+                 (ag, Parameter('delay', value=5.0), 'out of range'),
+                 (ag, Parameter('delay', value=-0.1), 'out of range'),
+                 (ag, Parameter('actuation_delay', value=0.3), 'longer than the whole delay')]
+        for client, prm, reason in cases:
+            res = _call(probe, client.set_parameters([prm]))
+            assert not res.results[0].successful, prm.name
+            assert reason in res.results[0].reason, (prm.name, res.results[0].reason)
+        got = _call(probe, hw.get_parameters(['max_linear_accel', 'cycle_period']))
+        assert [v.double_value for v in got.values] == [3.0, 0.01]
+        got = _call(probe, ag.get_parameters(['delay', 'actuation_delay']))
+        assert [v.double_value for v in got.values] == [0.165, 0.05]
+        assert probe.wait_for(lambda: probe.last(T.CMD_VEL_EXECUTED) is not None, 5.0)
+        assert g.alive()
+    finally:
+        probe.close()
+    logs = {p.name: p.log() for p in g.processes}
+    assert 'cycle_period rejected' in logs['hwcomm']
+    assert 'singular' in logs['hwcomm'] and 'delay rejected' in logs['agent']

@@ -41,3 +41,17 @@ def test_traction_limit_slips():
     plant.advance_to(0.5)
     # the floor gives 2 m/s^2: after 0.5 s the robot does 1 m/s and covered 0.25 m
     assert plant.pose.x == pytest.approx(0.25, abs=2e-3)
+
+
+def test_motor_boards_stop_without_setpoints():
+    from cambada_motion.core.geometry import Pose2D
+    from cambada_motion.core.kinematics import OmniKinematics
+    from cambada_motion.core.plant import OmniPlant, PlantConfig
+    kin = OmniKinematics()
+    plant = OmniPlant(PlantConfig(actuation_delay=0.05, setpoint_timeout=0.2), kin, Pose2D(), 0.0)
+    plant.command(0.0, kin.inverse(1.0, 0.0, 0.0))     # in effect 0.05 .. 0.25, then dropped
+    p = plant.advance_to(1.0)
+    assert p.x == pytest.approx(0.2, abs=1e-9) and plant.body_twist == pytest.approx((0, 0, 0))
+    plant.command(1.0, kin.inverse(1.0, 0.0, 0.0))     # a new one moves it again
+    plant.command(1.1, kin.inverse(1.0, 0.0, 0.0))     # and keeps it moving past 1.25
+    assert plant.advance_to(1.3).x == pytest.approx(0.2 + 0.25, abs=1e-9)

@@ -88,8 +88,9 @@ class HwcommCycle:
 
     def set_command(self, vx: float, vy: float, w: float, now: float) -> bool:
         """A new desired body twist; a non-finite one is refused (False): the last good
-        command stays, and ages into the stale-command braking."""
-        if not all(math.isfinite(v) for v in (vx, vy, w, now)):
+        command stays, and ages into the stale-command braking. During an emergency stop
+        every command is refused."""
+        if self.emergency_stop or not all(math.isfinite(v) for v in (vx, vy, w, now)):
             return False
         self._cmd = (vx, vy, w)
         self._cmd_time = now

@@ -1,6 +1,7 @@
 """What the three nodes share: declared-and-validated parameters, message helpers, a clean main."""
 from __future__ import annotations
 
+import array
 import faulthandler
 import math
 import os
@@ -58,9 +59,14 @@ def _descriptor(p: Param) -> ParameterDescriptor:
     return d
 
 
+def _is_array(value: Any) -> bool:
+    """Array parameters arrive as list, tuple or array.array (rclpy's double arrays)."""
+    return isinstance(value, (list, tuple, array.array))
+
+
 def check_value(p: Param, value: Any) -> str | None:
     """Why ``value`` is not acceptable for ``p``, or None."""
-    items = list(value) if isinstance(value, (list, tuple)) else [value]
+    items = list(value) if _is_array(value) else [value]
     if p.length is not None and len(items) != p.length:
         return f'needs {p.length} elements, got {len(items)}'
     if p.choices is not None and value not in p.choices:
@@ -123,7 +129,7 @@ class ParamSet:
             err = check_value(spec, prm.value)
             if err:
                 return self._reject(f'{prm.name}: {err}')
-            new[prm.name] = list(prm.value) if isinstance(prm.value, (list, tuple)) else prm.value
+            new[prm.name] = list(prm.value) if _is_array(prm.value) else prm.value
         if self._ready and self._check is not None:
             err = self._check(new)
             if err:
