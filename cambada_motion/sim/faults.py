@@ -263,15 +263,19 @@ def drill_bad_messages(base: str, domain_id: int) -> DrillResult:
             bad_wheels.append(js)
         injected = {'goal_pose': 0, 'cmd_vel': 0, 'odom': 0, 'cmd_vel_executed': 0,
                     'wheel_setpoints': 0}
-        for _ in range(3):          # three rounds, 20 ms apart
+        # Three rounds, 150 ms apart, 2 ms between messages: the readers keep the last 10
+        # messages of a topic, and a node starved of CPU for a moment (2 cores, four
+        # processes) must not lose injected messages to that, or the count would not tell.
+        for _ in range(3):
             for topic, msgs in ((T.GOAL_POSE, bad_goals), (T.CMD_VEL, bad_cmd),
                                 (T.ODOM, bad_odom), (T.CMD_VEL_EXECUTED, bad_exec),
                                 (T.WHEEL_SETPOINTS, bad_wheels)):
                 for m in msgs:
                     p.publish(topic, m)
                     injected[topic.name] += 1
+                    time.sleep(0.002)
             p.publish(T.ODOM, last)      # a duplicate of a real odom (same stamp)
-            time.sleep(0.02)
+            time.sleep(0.15)
         r.measured['injected'] = dict(injected)
         r.checks['reaches_goal'] = d.reaches()
         truth = p.get(T.GROUND_TRUTH)
