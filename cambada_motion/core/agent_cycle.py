@@ -81,5 +81,7 @@ class AgentCycle:
                                 self.actuation_delay)
         else:
             pose = self.sensed
-        cmd = self.controller.compute(pose, self.goal, dt)
+        newest = self.history.newest
+        velocity = (newest.vx, newest.vy, newest.w) if newest is not None else (0.0, 0.0, 0.0)
+        cmd = self.controller.compute(pose, self.goal, dt, velocity)
         return AgentOutput(cmd, pose, t_target)

@@ -14,6 +14,9 @@ Strategies:
 * ``predictive`` — the paper's developed solution: translate and rotate at once.
 * ``rotate_first`` — the paper's baseline: rotate on the spot until the heading error
   is below ``rotate_first_tolerance``, then move (holding the heading).
+* ``time_optimal`` — beyond the paper: a synchronised bang-bang plan replanned every
+  cycle from the predicted pose and the executed velocity
+  (:mod:`cambada_motion.core.trajectory`).
 """
 from __future__ import annotations
 
@@ -21,8 +24,9 @@ import math
 from dataclasses import dataclass
 
 from .geometry import Pose2D, rotate, wrap_angle
+from .trajectory import plan_step
 
-STRATEGIES = ('predictive', 'rotate_first')
+STRATEGIES = ('predictive', 'rotate_first', 'time_optimal')
 
 
 @dataclass
@@ -71,6 +75,12 @@ class ControllerConfig:
     strategy: str = 'predictive'
     rotate_first_tolerance: float = math.radians(2.0)
     constant_angular_speed: float = 0.0   # rad/s; nonzero: rotate at it, heading not controlled
+    # time_optimal: the plan's accelerations (below hwcomm's limits, a margin for the
+    # delay's residual error), and the wheels' rim speed C*r shared by |v| + R|w|
+    plan_linear_accel: float = 2.7      # m/s^2
+    plan_angular_accel: float = 9.0     # rad/s^2
+    rim_speed: float = 2.2              # m/s
+    robot_radius: float = 0.2           # m
 
 
 def _braking_cap(error: float, decel: float) -> float:
@@ -92,10 +102,16 @@ class PoseController:
         for p in (self._pid_x, self._pid_y, self._pid_w):
             p.reset()
 
-    def compute(self, pose: Pose2D, goal: Pose2D, dt: float) -> tuple[float, float, float]:
+    def compute(self, pose: Pose2D, goal: Pose2D, dt: float,
+                velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+                ) -> tuple[float, float, float]:
+        """The body twist for ``pose`` (predicted); ``velocity`` is the body twist in
+        effect there (the newest executed command), used by ``time_optimal``."""
         cfg = self.config
         ex, ey = goal.x - pose.x, goal.y - pose.y
         eth = wrap_angle(goal.theta - pose.theta)
+        if cfg.strategy == 'time_optimal' and not cfg.constant_angular_speed:
+            return self._time_optimal(pose, ex, ey, eth, dt, velocity)
 
         if cfg.constant_angular_speed:   # the paper's Fig. 9 experiment
             w = cfg.constant_angular_speed
@@ -119,6 +135,29 @@ class PoseController:
         self._pid_y.commit(ey, y_int, saturated)
         vx, vy = rotate(vx_w, vy_w, -pose.theta)
         return vx, vy, w
+
+    def _time_optimal(self, pose: Pose2D, ex: float, ey: float, eth: float, dt: float,
+                      velocity: tuple[float, float, float]) -> tuple[float, float, float]:
+        cfg = self.config
+        d = math.hypot(ex, ey)
+        vwx, vwy = rotate(velocity[0], velocity[1], pose.theta)     # world frame
+        if d > 1e-9:
+            ux, uy = ex / d, ey / d
+        else:
+            ux, uy = 1.0, 0.0
+        v_par = vwx * ux + vwy * uy
+        px, py = vwx - v_par * ux, vwy - v_par * uy                  # across the line
+        plan = plan_step(d, v_par, eth, velocity[2], dt=dt, a=cfg.plan_linear_accel,
+                         alpha=cfg.plan_angular_accel, v_max=cfg.max_speed,
+                         w_max=cfg.max_angular_speed, rim_speed=cfg.rim_speed,
+                         robot_radius=cfg.robot_radius, kp_linear=cfg.linear.kp,
+                         kp_angular=cfg.angular.kp)
+        p = math.hypot(px, py)
+        keep = max(0.0, 1.0 - cfg.plan_linear_accel * dt / p) if p > 1e-9 else 0.0
+        vx_w = plan.v_along * ux + keep * px
+        vy_w = plan.v_along * uy + keep * py
+        vx, vy = rotate(vx_w, vy_w, -pose.theta)
+        return vx, vy, plan.w
 
     def _angular(self, eth: float, dt: float) -> float:
         """Heading PID, then the output limit and the braking curve."""

@@ -96,6 +96,10 @@ class CommandHistory:
     def newest_stamp(self) -> float | None:
         return self._stamps[-1] if self._stamps else None
 
+    @property
+    def newest(self) -> ExecutedCommand | None:
+        return self._cmds[-1] if self._cmds else None
+
     def clear(self) -> None:
         self._cmds.clear()
         self._stamps.clear()

@@ -1,0 +1,143 @@
+"""Time-optimal (bang-bang) motion to a goal pose, replanned every agent cycle.
+
+Beyond the paper: TIGERs Mannheim plan time-optimal bang-bang trajectories instead of
+PID. Here, each cycle, from the *predicted* pose and the executed velocity:
+
+1. **One axis** (:func:`profile`): the fastest motion from position 0 at velocity ``v0``
+   to rest at ``s`` under |v| <= V, |a| <= A — accelerate at A, cruise at V if reached,
+   brake at A; a start that moves away or too fast to stop first brakes. Exact phases,
+   so its duration and its velocity at any instant are closed-form.
+2. **Translation** runs along the straight line to the goal (velocity across the line,
+   from a moving start, is braked away at the same time), **rotation** on the heading.
+3. **The wheels couple them**: a wheel turns at (-sin(phi) vx + cos(phi) vy + R w)/r, so
+   |v| + R|w| <= C r keeps every wheel below saturation C. The rim speed C r is split
+   between translation and rotation so that the slower of the two finishes earliest
+   (:func:`split_limits`, a bisection).
+4. **Synchronised**: the faster axis gets a lower speed limit so both finish together
+   (:func:`stretch`, a bisection on V), which keeps the rotation slow while the robot
+   is fast — the direction-priority limiter and saturation downstream then rarely act.
+5. **The command** is the plan's velocity one agent cycle after the instant it takes
+   effect: hwcomm's limiter ramps to it over the cycle at the plan's acceleration. In the
+   last millimetres, where the plan ends within a cycle, a proportional term finishes.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+Phase = tuple[float, float]     # (duration s, acceleration)
+
+
+def profile(s: float, v0: float, v_max: float, a_max: float) -> list[Phase]:
+    """Phases of the time-optimal motion from (0, v0) to rest at s."""
+    if a_max <= 0.0 or v_max <= 0.0:
+        raise ValueError('v_max and a_max must be positive')
+    if s < 0.0:                               # mirror: always plan toward +s
+        return [(d, -a) for d, a in profile(-s, -v0, v_max, a_max)]
+    phases: list[Phase] = []
+    if v0 < 0.0:                              # moving away: stop first
+        phases.append((-v0 / a_max, a_max))
+        s += v0 * v0 / (2.0 * a_max)
+        v0 = 0.0
+    elif v0 * v0 / (2.0 * a_max) > s:         # too fast to stop in time: stop, come back
+        phases.append((v0 / a_max, -a_max))
+        back = v0 * v0 / (2.0 * a_max) - s
+        return phases + profile(-back, 0.0, v_max, a_max)
+    if v0 > v_max:                            # above the limit: slow down to it
+        phases.append(((v0 - v_max) / a_max, -a_max))
+        s -= (v0 * v0 - v_max * v_max) / (2.0 * a_max)
+        v0 = v_max
+    vp2 = a_max * s + 0.5 * v0 * v0           # peak speed^2 of accelerate-then-brake
+    if vp2 <= v_max * v_max:
+        vp = math.sqrt(vp2)
+        phases += [((vp - v0) / a_max, a_max), (vp / a_max, -a_max)]
+    else:
+        cruise = s - (v_max * v_max - v0 * v0) / (2.0 * a_max) - v_max * v_max / (2.0 * a_max)
+        phases += [((v_max - v0) / a_max, a_max), (max(0.0, cruise) / v_max, 0.0),
+                   (v_max / a_max, -a_max)]
+    return [(d, a) for d, a in phases if d > 0.0]
+
+
+def duration(phases: list[Phase]) -> float:
+    return sum(d for d, _ in phases)
+
+
+def velocity_at(phases: list[Phase], v0: float, t: float) -> float:
+    """The profile's velocity t seconds after its start (0 after its end)."""
+    v = v0
+    for d, a in phases:
+        if t <= d:
+            return v + a * t
+        v += a * d
+        t -= d
+    return 0.0
+
+
+def time_to(s: float, v0: float, v_max: float, a_max: float) -> float:
+    return duration(profile(s, v0, v_max, a_max))
+
+
+def stretch(s: float, v0: float, v_max: float, a_max: float, t_target: float,
+            iterations: int = 40) -> float:
+    """The speed limit (<= v_max) with which the motion takes ``t_target`` (or as long
+    as it can): a bisection, the duration falling as the limit rises."""
+    if time_to(s, v0, v_max, a_max) >= t_target or abs(s) < 1e-9:
+        return v_max
+    lo, hi = 1e-4, v_max
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if time_to(s, v0, mid, a_max) > t_target:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def split_limits(d: float, v0: float, a: float, dth: float, w0: float, alpha: float,
+                 v_max: float, w_max: float, rim_speed: float, robot_radius: float,
+                 iterations: int = 30) -> tuple[float, float]:
+    """(translation, rotation) speed limits with |v| + R|w| <= rim_speed that make the
+    slower of the two motions as short as possible."""
+    def limits(k: float) -> tuple[float, float]:
+        return (min(v_max, k * rim_speed),
+                min(w_max, (1.0 - k) * rim_speed / robot_radius))
+
+    lo, hi = 0.02, 0.98
+    for _ in range(iterations):        # T_trans falls with k, T_rot rises: find equality
+        mid = 0.5 * (lo + hi)
+        vt, wr = limits(mid)
+        if time_to(d, v0, vt, a) > time_to(dth, w0, wr, alpha):
+            lo = mid
+        else:
+            hi = mid
+    return limits(hi)
+
+
+@dataclass(frozen=True)
+class Plan:
+    v_along: float         # commanded speed along the goal direction, m/s
+    w: float               # commanded angular velocity, rad/s
+    t_trans: float         # remaining time of the translation, s
+    t_rot: float           # remaining time of the rotation, s
+    v_limit: float         # the synchronised limits used
+    w_limit: float
+
+
+def plan_step(d: float, v_par: float, dth: float, w0: float, *, dt: float, a: float,
+              alpha: float, v_max: float, w_max: float, rim_speed: float,
+              robot_radius: float, kp_linear: float, kp_angular: float) -> Plan:
+    """One cycle's command: ``d`` m to the goal along its direction, ``v_par`` m/s the
+    velocity along it; ``dth`` rad of heading error, ``w0`` rad/s the angular velocity."""
+    vt, wr = split_limits(d, v_par, a, dth, w0, alpha, v_max, w_max, rim_speed, robot_radius)
+    t_t, t_r = time_to(d, v_par, vt, a), time_to(dth, w0, wr, alpha)
+    t = max(t_t, t_r)                   # synchronise: the faster axis takes as long
+    vt = stretch(d, v_par, vt, a, t)
+    wr = stretch(dth, w0, wr, alpha, t)
+    v_cmd = velocity_at(profile(d, v_par, vt, a), v_par, dt)
+    w_cmd = velocity_at(profile(dth, w0, wr, alpha), w0, dt)
+    # The last millimetres: a plan that ends within the cycle would command nothing.
+    if t_t <= dt:
+        v_cmd = min(kp_linear * d, d / dt)
+    if t_r <= dt:
+        w_cmd = math.copysign(min(kp_angular * abs(dth), abs(dth) / dt), dth)
+    return Plan(v_cmd, w_cmd, t_t, t_r, vt, wr)
