@@ -17,7 +17,10 @@
     actuation_delay: 0.05         # hwcomm wait (half its cycle) + motor path 0.045
     delay: 0.165                  # total, used when use_odom_stamps is false
     use_odom_stamps: true
-    strategy: predictive          # or rotate_first
+    strategy: predictive          # or rotate_first, time_optimal
+    plan_linear_accel: 2.4        # time_optimal: 0.8 * hwcomm max_linear_accel
+    plan_angular_accel: 8.0       # time_optimal: 0.8 * hwcomm max_angular_accel
+    rim_speed_limit: 2.2          # time_optimal: hwcomm max_wheel_speed * wheel_radius
     rotate_first_tolerance: 0.035
     linear_kp: 4.0
     linear_ki: 0.0

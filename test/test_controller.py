@@ -78,3 +78,37 @@ def test_constant_angular_speed_leaves_the_heading_alone():
     vx, vy, w = c.compute(Pose2D(0.0, 0.0, 1.0), Pose2D(0.5, 0.0, -2.0), 0.04)
     assert w == 2.0
     assert math.hypot(vx, vy) == pytest.approx(1.0)     # translating although misaligned
+
+
+def test_bang_bang_profiles_by_hand():
+    from cambada_motion.core.trajectory import duration, profile, stretch, time_to, velocity_at
+    # rest to rest, 1 m at 2 m/s^2 under 10 m/s: a triangle, 2*sqrt(1/2) s, peak sqrt(2)
+    ph = profile(1.0, 0.0, 10.0, 2.0)
+    assert duration(ph) == pytest.approx(2 * math.sqrt(0.5))
+    assert velocity_at(ph, 0.0, math.sqrt(0.5)) == pytest.approx(math.sqrt(2.0))
+    # 3 m at 3 m/s^2 under 2.2 m/s: trapezoid d/v + v/a
+    assert time_to(3.0, 0.0, 2.2, 3.0) == pytest.approx(3 / 2.2 + 2.2 / 3)
+    # moving away at 1 m/s from a target 1 m ahead: stop (1/3 s, 1/6 m back), then 7/6 m
+    assert time_to(1.0, -1.0, 10.0, 3.0) == pytest.approx(1 / 3 + 2 * math.sqrt(7 / 6 / 3))
+    # too fast to stop: brake to 0 past the target, come back
+    assert time_to(0.1, 2.0, 10.0, 2.0) == pytest.approx(1.0 + 2 * math.sqrt(0.9 / 2.0))
+    # mirrored
+    assert time_to(-3.0, 0.0, 2.2, 3.0) == pytest.approx(time_to(3.0, 0.0, 2.2, 3.0))
+    # stretched to take 3 s instead
+    v = stretch(3.0, 0.0, 2.2, 3.0, 3.0)
+    assert time_to(3.0, 0.0, v, 3.0) == pytest.approx(3.0, abs=1e-6) and v < 2.2
+
+
+def test_time_optimal_strategy_synchronises_and_respects_the_wheels():
+    from cambada_motion.core.trajectory import plan_step
+    kw = dict(dt=0.04, a=2.4, alpha=8.0, v_max=2.2, w_max=4.0, rim_speed=2.2,
+              robot_radius=0.2, kp_linear=4.0, kp_angular=6.0)
+    p = plan_step(3.0, 0.0, math.radians(170), 0.0, **kw)
+    assert p.t_trans == pytest.approx(p.t_rot, rel=1e-3) or p.t_rot < p.t_trans
+    assert p.v_limit + 0.2 * p.w_limit <= 2.2 + 1e-9       # |v| + R|w| within the rim speed
+    assert p.v_along == pytest.approx(2.4 * 0.04) and p.w > 0.0   # accelerating at a
+    near = plan_step(0.0005, 0.0, 0.0, 0.0, **kw)           # a plan shorter than a cycle
+    assert near.t_trans < 0.04 and near.v_along == pytest.approx(0.002)   # kp * d
+    c = ctl(strategy="time_optimal")
+    vx, vy, w = c.compute(Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0), 0.04)
+    assert vx < 0.0 and abs(vy) < 1e-12 and w == 0.0        # straight at the goal

@@ -23,7 +23,11 @@ def test_run_plan_and_settings():
     assert cfg['delay'] == 0.2 and nodes == {'hwcomm': {'cycle_period': 0.02}}
     runs = build_runs(cfg)
     assert {r.experiment for r in runs} == {'fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation',
-                                            'identification'}
+                                            'moves', 'identification'}
+    moves = [r for r in runs if r.experiment == 'moves']
+    assert len(moves) == 15 and {r.strategy for r in moves} == {'rotate_first', 'predictive',
+                                                                 'time_optimal'}
+    assert all(r.overrides['hwcomm']['limiter_frame'] == 'world' for r in moves)
     ident = [r for r in runs if r.experiment == 'identification']
     assert {r.delay for r in ident} == {0.2}         # --set delay=… is the identified delay
     assert sorted(r.actuation for r in ident) == [0.045, pytest.approx(0.16)]

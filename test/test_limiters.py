@@ -95,7 +95,10 @@ def test_direction_priority_keeps_the_direction_when_reachable(cur, des, dv):
         assert abs(cross(out, des)) / norm(des) <= 1e-9
         assert dot(out, des) >= -1e-12
         half = math.sqrt(max(0.0, dv * dv - d * d))
-        assert norm(out) == pytest.approx(min(max(norm(des), along - half), along + half), abs=1e-9)
+        # at tangency (d = dv) half = sqrt(dv^2 - d^2) turns the float rounding of d
+        # (~1e-16 dv) into ~1e-8 dv: the tolerance is that square root
+        assert norm(out) == pytest.approx(min(max(norm(des), along - half), along + half),
+                                          abs=1e-7 * max(1.0, dv))
     elif along >= 0.0:
         # cannot reach it: the distance to the desired line shrinks by exactly dv
         dist = abs(cross(des, out)) / norm(des)

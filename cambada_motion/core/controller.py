@@ -77,8 +77,8 @@ class ControllerConfig:
     constant_angular_speed: float = 0.0   # rad/s; nonzero: rotate at it, heading not controlled
     # time_optimal: the plan's accelerations (below hwcomm's limits, a margin for the
     # delay's residual error), and the wheels' rim speed C*r shared by |v| + R|w|
-    plan_linear_accel: float = 2.7      # m/s^2
-    plan_angular_accel: float = 9.0     # rad/s^2
+    plan_linear_accel: float = 2.4      # m/s^2
+    plan_angular_accel: float = 8.0     # rad/s^2
     rim_speed: float = 2.2              # m/s
     robot_radius: float = 0.2           # m
 

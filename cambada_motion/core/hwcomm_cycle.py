@@ -39,6 +39,9 @@ from .saturation import clip_setpoints, scale_setpoints
 
 
 LIMITER_FRAMES = ('body', 'world')
+#: A command beyond this (m/s, rad/s) is refused even by the core: no robot moves so, and
+#: squares of it overflow (the nodes refuse far smaller ones, by parameter).
+ABSURD = 1e6
 
 
 @dataclass
@@ -89,8 +92,10 @@ class HwcommCycle:
     def set_command(self, vx: float, vy: float, w: float, now: float) -> bool:
         """A new desired body twist; a non-finite one is refused (False): the last good
         command stays, and ages into the stale-command braking. During an emergency stop
-        every command is refused."""
+        every command is refused, and so is one beyond ``ABSURD``."""
         if self.emergency_stop or not all(math.isfinite(v) for v in (vx, vy, w, now)):
+            return False
+        if math.hypot(vx, vy) > ABSURD or abs(w) > ABSURD:   # would overflow the limiter
             return False
         self._cmd = (vx, vy, w)
         self._cmd_time = now

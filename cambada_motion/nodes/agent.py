@@ -30,8 +30,8 @@ from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
                                check_quaternion, check_twist)
-from .common import (Param, ParamSet, diagnostic, main_for, quaternion_to_yaw, to_sec,
-                     to_stamp, yaw_to_quaternion)
+from .common import (GEOMETRY_PARAMS, Param, ParamSet, diagnostic, main_for,
+                     quaternion_to_yaw, to_sec, to_stamp, yaw_to_quaternion)
 
 PARAMS = (
     Param('control_period', 0.04, 'Agent control cycle, s (the paper: 25 Hz camera rate)',
@@ -45,7 +45,16 @@ PARAMS = (
           '(delay - actuation_delay)', lo=0.0, hi=2.0),
     Param('use_odom_stamps', True, 'Trust odom header stamps as the time the pose was true'),
     Param('strategy', 'predictive', 'predictive = translate and rotate together (the '
-          'paper\'s solution); rotate_first = the paper\'s baseline', choices=STRATEGIES),
+          'paper\'s solution); rotate_first = the paper\'s baseline; time_optimal = a '
+          'synchronised bang-bang plan, replanned every cycle', choices=STRATEGIES),
+    Param('plan_linear_accel', 2.4, 'time_optimal: the plan\'s linear acceleration, m/s^2 '
+          '(a margin below hwcomm\'s max_linear_accel)', lo=0.01, hi=100.0),
+    Param('plan_angular_accel', 8.0, 'time_optimal: the plan\'s angular acceleration, '
+          'rad/s^2 (below hwcomm\'s max_angular_accel)', lo=0.01, hi=1000.0),
+    Param('rim_speed_limit', 2.2, 'time_optimal: the wheels\' rim speed C*r (hwcomm '
+          'max_wheel_speed x wheel_radius); the plan keeps |v| + R|w| below it, m/s',
+          lo=0.01, hi=100.0),
+    GEOMETRY_PARAMS[1],     # robot_radius, from the config's shared /** section
     Param('rotate_first_tolerance', 0.035, 'rotate_first: heading error below which the '
           'robot starts to translate, rad', lo=0.0, hi=math.pi),
     Param('linear_kp', 4.0, 'Position PID proportional gain, 1/s', lo=0.0, hi=100.0),
@@ -132,7 +141,9 @@ class AgentNode(Node):
             approach_decel=p['approach_decel'],
             approach_angular_decel=p['approach_angular_decel'],
             strategy=p['strategy'], rotate_first_tolerance=p['rotate_first_tolerance'],
-            constant_angular_speed=p['constant_angular_speed']))
+            constant_angular_speed=p['constant_angular_speed'],
+            plan_linear_accel=p['plan_linear_accel'], plan_angular_accel=p['plan_angular_accel'],
+            rim_speed=p['rim_speed_limit'], robot_radius=p['robot_radius']))
         old = self.core
         self.core = AgentCycle(ctl, p['actuation_delay'], p['use_predictor'],
                                feedback_timeout=p['feedback_timeout'])

@@ -37,7 +37,8 @@ from .launcher import NODES, RobotGraph, parse_literal
 from .probe import Probe
 from .recorder import BagRecorder
 
-EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation', 'identification')
+EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation', 'moves',
+               'identification')
 
 #: Settings of every run; each can be changed with --set name=value.
 DEFAULTS = {
@@ -61,6 +62,9 @@ DEFAULTS = {
     'traction_limit': 4.0,     # m/s^2 floor traction in fig6 (wheels slip beyond)
     'fig9_omega': 2.0,         # rad/s
     'timeout': 10.0,           # s after the goal
+    'moves': '1:90,2:0,2:90,3:170,4:45',  # m:deg, distance and turn of each standard move
+    'moves_strategies': 'rotate_first,predictive,time_optimal',
+    'moves_limiter_frame': 'world',  # the limiter frame of the moves runs
     'ident_delays': '0.08,0.12,0.165,0.2,0.25',  # s, true delays of the identification
     'ident_sensing': 0.04,     # s, sensing part of its second split (the first: actuation_delay)
     'ident_duration': 8.0,     # s of exciting motion per identification run
@@ -99,6 +103,8 @@ def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', c
             'max_angular_speed': cfg['max_angular_speed'],
             'approach_angular_decel': 0.8 * cfg['max_angular_accel'],
             'constant_angular_speed': float(omega),
+            'plan_linear_accel': 0.8 * a, 'plan_angular_accel': 0.8 * cfg['max_angular_accel'],
+            'rim_speed_limit': cfg['v_max'],
         },
         'hwcomm': dict(geometry, **{
             'cycle_period': cfg['hwcomm_period'], 'limiter': limiter, 'limiter_frame': frame,
@@ -173,6 +179,20 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
         for variant, kw, settings in ABLATION:
             add('ablation', 'predictive', f'ablation_{variant}', ccw, variant,
                 settings=settings, **kw)
+    if 'moves' in want:
+        for move in str(cfg['moves']).split(','):
+            dist, _, turn = move.partition(':')
+            dist, turn = float(dist), math.radians(float(turn or 0.0))
+            for strategy in str(cfg['moves_strategies']).split(','):
+                label = f'moves_{dist:g}m_{math.degrees(turn):.0f}deg_{strategy}'
+                runs.append(RunSpec('moves', strategy, label, f'{dist:g} m, '
+                                    f'{math.degrees(turn):.0f} deg', 0, float(cfg['a_max']),
+                                    True, (cfg['goal_x'], cfg['goal_y'], yaw0 + turn),
+                                    node_overrides(dict(cfg, start_x=cfg['goal_x'] + dist,
+                                                        start_y=cfg['goal_y']),
+                                                   strategy=strategy,
+                                                   frame=cfg['moves_limiter_frame'],
+                                                   start_yaw=yaw0)))
     if 'identification' in want:
         for k, delay in enumerate(float(v) for v in str(cfg['ident_delays']).split(',')):
             splits = {round(min(cfg['actuation_delay'], delay), 6),

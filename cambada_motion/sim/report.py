@@ -75,6 +75,36 @@ def ablation_table(records) -> list[str]:
     return lines
 
 
+def moves_table(records) -> list[str]:
+    lines = ['| move | strategy | time to goal (s) | bound (s) | time / bound | max dev (cm) | '
+             'overshoot (cm) | saturated cycles |', '|---|---|---|---|---|---|---|---|']
+    for r in records:
+        if r['experiment'] != 'moves':
+            continue
+        ttg = r['time_to_goal_s']
+        ratio = '–' if ttg is None else f"{ttg / r['bound_s']:.2f}"
+        lines.append(f"| {r['variant']} | {r['strategy']} | {_f(ttg)} | {_f(r['bound_s'])} | "
+                     f"{ratio} | {_f(r['max_line_deviation_m'], 100, 1)} | "
+                     f"{_f(r['overshoot_m'], 100, 1)} | {r['saturated_fraction'] * 100:.0f} % |")
+    return lines
+
+
+def moves_summary(records) -> list[str]:
+    """Per strategy: moves within 10 % of the bound, 2 cm of the line, 1 cm of overshoot."""
+    out = []
+    for strategy in dict.fromkeys(r['strategy'] for r in records if r['experiment'] == 'moves'):
+        rs = [r for r in records if r['experiment'] == 'moves' and r['strategy'] == strategy]
+        ratios = [r['time_to_goal_s'] / r['bound_s'] for r in rs if r['time_to_goal_s']]
+        fast = sum(1 for q in ratios if q <= 1.10)
+        straight = sum(1 for r in rs if r['max_line_deviation_m'] <= 0.02)
+        tidy = sum(1 for r in rs if r['overshoot_m'] < 0.01)
+        worst = f'{max(ratios):.2f}' if ratios else '–'
+        out.append(f'{strategy}: {fast}/{len(rs)} moves within 10 % of the bound (worst '
+                   f'{worst}× it), {straight}/{len(rs)} within 2 cm of the line, '
+                   f'{tidy}/{len(rs)} with overshoot under 1 cm')
+    return out
+
+
 def identification_table(records) -> list[str]:
     lines = ['| true delay (ms) | actuation + sensing (ms) | estimate (ms) | 95 % interval (ms) '
              '| error (ms) | transport (ms) | residual (cm) |', '|---|---|---|---|---|---|---|']
@@ -118,6 +148,8 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
         summary.append('Timing (§5): ' + '; '.join(
             f"{line.split('|')[1].strip()} {line.split('|')[4].strip()} s"
             for line in tt[2:]) + '.')
+    if by.get('moves'):
+        summary += ['Moves: ' + line for line in moves_summary(records)]
     if ident:
         worst = max(abs(r['estimate_error_s']) for r in ident)
         summary.append(f'Delay identification: {len(ident)} recordings of known delays, '
@@ -200,6 +232,20 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
                'that comparison at the paper\'s 25 Hz cycle; saturation scaling only acts in '
                'the cycles where a wheel reaches C (last column).', ''] + \
             ablation_table(records) + ['', '![ablation](ablation.png)', '']
+    if 'moves' in by:
+        plots.paths_figure(os.path.join(out, 'moves.png'), [
+            (f"{v}", [(data[r['run']], r, r['strategy']) for r in by['moves']
+                      if r['variant'] == v]) for v in dict.fromkeys(r['variant']
+                                                                   for r in by['moves'])],
+            cols=2)
+        md += ['## Moves — the time-optimal strategy against PID and rotate-first', '',
+               f"Standard moves (distance and turn) with each strategy, limiter frame "
+               f"`{cfg['moves_limiter_frame']}`. `time_optimal` plans a synchronised bang-bang "
+               'motion every cycle from the predicted pose and the executed velocity '
+               '(`cambada_motion/core/trajectory.py`). Goal: within 10 % of the bound, 2 cm of '
+               'the line, overshoot under 1 cm.', ''] + \
+            [f'- {line}' for line in moves_summary(records)] + [''] + moves_table(records) + \
+            ['', '![moves](moves.png)', '']
     dev_panels = [(name, items(name)) for name in ('fig3', 'fig8', 'fig9', 'ablation')
                   if name in by]
     if dev_panels:
