@@ -31,6 +31,7 @@ setup(
             'analyze = cambada_motion.analysis.cli:main',
             'estimate_delay = cambada_motion.analysis.delay_cli:main',
             'fault_drill = cambada_motion.sim.faults:main',
+            'benchmark = cambada_motion.sim.benchmark:main',
         ],
     },
 )

@@ -99,6 +99,10 @@ DIAGNOSTICS = TopicDef(
 #: drill, which can then silence it (``cambada_motion.sim.faults``).
 ODOM_UNRELAYED = replace(ODOM, name='odom_unrelayed',
                          description='Fault drills: the simulated camera before the relay.')
+#: Benchmark only: the raw rclpy two-process ping (``cambada_motion.sim.ping``), the same
+#: type and QoS as cmd_vel_executed.
+PING = TopicDef('benchmark_ping', TwistStamped, RELIABLE, BASE_FRAME, 's (stamp)',
+                'Benchmark only: a TwistStamped stamped when published, for the raw hop.')
 CLOCK = TopicDef(
     '/clock', Clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), '', 's',
     'Simulated time, when nodes run with use_sim_time (absolute by ROS convention).')

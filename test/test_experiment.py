@@ -124,3 +124,20 @@ def test_identification_through_the_nodes(tmp_path):
     est = json.loads(cli.stdout)
     assert est['delay_s'] == pytest.approx(rec['estimate_delay_s'], abs=2e-4)
     assert est['stamp_lag_s'] == pytest.approx(0.04, abs=0.005)     # the sensing part
+
+
+def test_time_optimal_move_through_the_nodes(tmp_path):
+    """One standard move with the time-optimal strategy through the real graph: near the
+    bound, straight, no overshoot."""
+    out = tmp_path / 'moves'
+    env = dict(os.environ, ROS_DOMAIN_ID=str(EXPERIMENT_DOMAIN + 5))
+    proc = subprocess.run(
+        [executable('experiment'), '--out', str(out), '--only', 'moves',
+         '--set', 'moves=2:90', '--set', 'moves_strategies=time_optimal', '--set', 'hold=0.3'],
+        capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    (rec,) = json.loads((out / 'metrics.json').read_text())
+    assert rec['strategy'] == 'time_optimal' and rec['time_to_goal_s'] is not None
+    assert rec['time_to_goal_s'] <= 1.15 * rec['bound_s'], rec
+    assert rec['max_line_deviation_m'] <= 0.02 and rec['overshoot_m'] < 0.01, rec
+    assert '## Moves' in (out / 'report.md').read_text()

@@ -46,3 +46,24 @@ class CycleMonitor:
         self._w_count, self._w_first, self._w_last = 0, None, None
         self._w_max_interval = self._w_max_work = 0.0
         return out
+
+
+class LatencyWindow:
+    """Latencies of incoming stamped messages (receive time - header stamp, s) over a
+    diagnostics window: the middleware's hop, as the receiving node sees it."""
+
+    def __init__(self, capacity: int = 2000):
+        self.capacity = capacity
+        self._values: list[float] = []
+
+    def add(self, latency: float) -> None:
+        if len(self._values) < self.capacity:
+            self._values.append(latency)
+
+    def window(self) -> dict:
+        """count, median and 99th percentile (ms) since the last call; then resets."""
+        v, self._values = sorted(self._values), []
+        if not v:
+            return {'count': 0, 'median_ms': 0.0, 'p99_ms': 0.0}
+        return {'count': len(v), 'median_ms': 1e3 * v[len(v) // 2],
+                'p99_ms': 1e3 * v[min(len(v) - 1, int(0.99 * len(v)))]}

@@ -25,7 +25,7 @@ import msg_defs as T
 
 from ..core.agent_cycle import AgentCycle
 from ..core.controller import STRATEGIES, ControllerConfig, PidGains, PoseController
-from ..core.cycle_monitor import CycleMonitor
+from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
@@ -100,6 +100,10 @@ PARAMS = (
 )
 
 
+def _latency_values(prefix: str, w: dict) -> dict:
+    return {f'{prefix}_median_ms': f"{w['median_ms']:.3f}", f'{prefix}_p99_ms': f"{w['p99_ms']:.3f}"}
+
+
 def _check(values: dict) -> str | None:
     if values['actuation_delay'] > values['delay']:
         return (f"actuation_delay {values['actuation_delay']} s is longer than the whole "
@@ -129,6 +133,7 @@ class AgentNode(Node):
         self._goal_count = 0
         self._out_of_order = 0
         self.rejections = Rejections()
+        self.executed_latency = LatencyWindow()
 
     def _configure(self, changed: set) -> None:
         p = self.params
@@ -221,6 +226,7 @@ class AgentNode(Node):
         if err:
             self._reject(T.CMD_VEL_EXECUTED.name, err)
             return
+        self.executed_latency.add(self._now() - stamp)
         if self.core.on_executed(ExecutedCommand(stamp, t.linear.x, t.linear.y, t.angular.z)):
             self._executed_count += 1
         else:
@@ -283,6 +289,7 @@ class AgentNode(Node):
                   'executed_buffer': len(core.history),
                   'executed_feedback': 'stale' if core.feedback_stale(now) else 'fresh',
                   'predictor_resets': core.resets,
+                  **_latency_values('executed_latency', self.executed_latency.window()),
                   'strategy': self.params['strategy'],
                   'use_predictor': self.params['use_predictor']}
         if core.goal is None:

@@ -206,6 +206,23 @@ def package_share_file(*parts: str) -> str:
     return os.path.join(os.path.dirname(__file__), '..', '..', *parts)
 
 
+#: Environment variable choosing the nodes' executor: ``events``
+#: (rclpy.experimental.EventsExecutor, the default) or ``single`` (SingleThreadedExecutor).
+#: ``benchmark`` compares the two: EventsExecutor took about half the CPU, with smaller
+#: hop latencies and timer jitter, in two of three runs here (README, Performance).
+EXECUTOR_ENV = 'CAMBADA_MOTION_EXECUTOR'
+
+
+def make_executor():
+    kind = os.environ.get(EXECUTOR_ENV, 'events')
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if kind != 'single':
+        raise SystemExit(f'{EXECUTOR_ENV}={kind!r}: expected single or events')
+    return SingleThreadedExecutor()
+
+
 def main_for(node_factory: Callable[[], Node], args=None) -> int:
     """Runs a node until Ctrl-C / SIGTERM, then closes it and exits 0.
 
@@ -222,7 +239,7 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     try:
         node = node_factory()
         executor.add_node(node)

@@ -21,6 +21,7 @@ from rclpy.node import Node
 import msg_defs as T
 
 from ..core.geometry import Pose2D, wrap_angle
+from ..core.cycle_monitor import LatencyWindow
 from ..core.plant import OmniPlant, PlantConfig
 from ..core.validation import Rejections, check_wheels
 from .common import (GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnostic,
@@ -87,6 +88,7 @@ class FakeOdometryNode(Node):
         self._received = 0
         self._last_setpoint_at: float | None = None
         self.rejections = Rejections()
+        self.setpoint_latency = LatencyWindow()
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -112,6 +114,7 @@ class FakeOdometryNode(Node):
             self.get_logger().error(f'{err}: ignored', throttle_duration_sec=1.0)
             return
         t = to_sec(msg.header.stamp)
+        self.setpoint_latency.add(self._now() - t)
         if not self._plants(self._now()):
             return
         self.truth.command(t, v)
@@ -162,6 +165,9 @@ class FakeOdometryNode(Node):
         values = {'setpoints_received': self._received, 'setpoints_rejected': rejected,
                   'last_rejection': '; '.join(self.rejections.last.values()),
                   'motor_watchdog': 'stopped: no setpoints' if silent else 'driving'}
+        lat = self.setpoint_latency.window()
+        values.update(setpoint_latency_median_ms=f"{lat['median_ms']:.3f}",
+                      setpoint_latency_p99_ms=f"{lat['p99_ms']:.3f}")
         if silent and last is not None:
             level, text = DiagnosticStatus.WARN, 'no wheel setpoints: the wheels have stopped'
         elif rejected:

@@ -26,12 +26,12 @@ from sensor_msgs.msg import JointState
 import msg_defs as T
 
 from ..can import WheelBus, WheelFrameCodec
-from ..core.cycle_monitor import CycleMonitor
+from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.hwcomm_cycle import LIMITER_FRAMES, HwcommConfig, HwcommCycle
 from ..core.limiters import LIMITERS
 from ..core.validation import Rejections, check_twist
 from .common import (GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnostic,
-                     kinematics_from, main_for, package_share_file, to_stamp)
+                     kinematics_from, main_for, package_share_file, to_sec, to_stamp)
 
 PARAMS = GEOMETRY_PARAMS + (
     Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
@@ -108,6 +108,7 @@ class HwcommNode(Node):
         self._last = None
         self.rejections = Rejections()
         self._received = 0
+        self.cmd_latency = LatencyWindow()
         self._saturated = 0
         self._limited = 0
 
@@ -156,6 +157,7 @@ class HwcommNode(Node):
 
     def _on_cmd_vel(self, msg) -> None:
         if isinstance(msg, TwistStamped):
+            self.cmd_latency.add(self._now() - to_sec(msg.header.stamp))
             msg = msg.twist
         v = (msg.linear.x, msg.linear.y, msg.angular.z)
         p = self.params
@@ -235,6 +237,10 @@ class HwcommNode(Node):
                   'can_send_errors': bus.send_errors if bus else 0,
                   'can_reopens': bus.reopens if bus else 0,
                   'can_frames_clamped': bus.clamped if bus else 0}
+        lat = self.cmd_latency.window()
+        if lat['count']:     # stamped cmd_vel only
+            values.update(cmd_vel_latency_median_ms=f"{lat['median_ms']:.3f}",
+                          cmd_vel_latency_p99_ms=f"{lat['p99_ms']:.3f}")
         if out is not None:
             values['saturation_factor'] = f'{out.saturation_factor:.3f}'
         if self._bus_error:

@@ -1,0 +1,412 @@
+"""benchmark: what the pipeline costs — core stages, ROS hops against raw rclpy, jitter,
+CPU and memory, and the highest control rates, with both rclpy executors.
+
+    ros2 run cambada_motion benchmark [--json] [--quick]
+
+* **Core stages**: microseconds per call of each stage of the paper's pipeline and of a
+  whole agent and HWcomm cycle (``timeit``, best of 5), plus the same kinematics with a
+  tiny numpy matrix for comparison.
+* **Hops**: for each executor (``single`` = SingleThreadedExecutor, ``events`` =
+  rclpy.experimental.EventsExecutor, chosen by ``CAMBADA_MOTION_EXECUTOR``), a minimal
+  two-process rclpy ping of the message the graph passes (``cambada_motion.sim.ping``),
+  then the real graph driving to a goal: each node measures its stamped inputs' latency
+  (publish stamp to callback: agent ``cmd_vel_executed``, hwcomm ``cmd_vel`` stamped,
+  fake_odometry ``wheel_setpoints``). ``hop_ratio`` = the graph's median hop latency over
+  the ping's median, measured in the same run. The better executor has the smaller tails
+  (worst hop p99 plus the 100 Hz jitter p99), then the lower CPU.
+* **Odometry to CAN**: a step in the sensed pose (the benchmark plays the camera) until
+  the first CAN frame that answers it (hwcomm's stamp of that cycle). It includes the
+  wait for the agent's and hwcomm's next timer ticks (on average half of each period).
+* **Jitter** of hwcomm's cycle at 25, 50 and 100 Hz (the executed commands' stamps), CPU
+  (share of one core) and memory (RSS) of each node, and the **highest rate** each
+  control node sustains (rate within 3 % of nominal, no overrun) in a sweep.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+
+import msg_defs as T
+from ..nodes.common import EXECUTOR_ENV, to_sec, to_stamp, yaw_to_quaternion
+from .launcher import RobotGraph, ros_env
+from .probe import Probe
+
+EXECUTORS = ('single', 'events')
+
+
+# --- core stages -----------------------------------------------------------------------
+
+def core_costs() -> dict:
+    """Microseconds per call (best of 5 repeats)."""
+    import numpy as np
+
+    from ..core.agent_cycle import AgentCycle
+    from ..core.compensation import chord_arc_compensate
+    from ..core.controller import ControllerConfig, PidGains, PoseController
+    from ..core.geometry import Pose2D
+    from ..core.hwcomm_cycle import HwcommConfig, HwcommCycle
+    from ..core.kinematics import OmniKinematics
+    from ..core.limiters import classic_limit, direction_priority_limit
+    from ..core.predictor import CommandHistory, ExecutedCommand, predict_pose
+    from ..core.saturation import scale_setpoints
+
+    kin = OmniKinematics()
+    hist = CommandHistory()
+    for k in range(200):                       # 2 s of 100 Hz executed commands
+        hist.add(ExecutedCommand(k * 0.01, 1.5, 0.2, 1.0))
+    pose = Pose2D(1.0, 2.0, 0.5)
+
+    def ctl(strategy):
+        return PoseController(ControllerConfig(PidGains(4.0), PidGains(6.0), max_speed=2.2,
+                                               max_angular_speed=4.0, strategy=strategy))
+    pid, to = ctl('predictive'), ctl('time_optimal')
+    goal = Pose2D(0.0, 0.0, 3.0)
+    hw = HwcommCycle(HwcommConfig(), kin)
+    hw.set_command(1.5, 0.5, 2.0, 0.0)
+    t_hw = [0.0]
+
+    def hw_step():
+        t_hw[0] += 0.01
+        hw.step(t_hw[0])
+    agent = AgentCycle(ctl('predictive'), 0.05)
+    agent.history = hist
+    agent.on_pose(pose, 1.835)
+    agent.set_goal(goal)
+    m = np.array(kin._m)
+    v = np.array([1.5, 0.5, 2.0])
+    stages = {
+        'chord-arc compensation': lambda: chord_arc_compensate(1.5, 0.5, 2.0, 0.01),
+        'classic limiter': lambda: classic_limit((1.0, 0.5), (2.0, -0.5), 0.03),
+        'direction-priority limiter': lambda: direction_priority_limit((1.0, 0.5), (2.0, -0.5),
+                                                                       0.03),
+        'saturation scaling': lambda: scale_setpoints((50.0, -20.0, 10.0), 44.0),
+        'inverse kinematics': lambda: kin.inverse(1.5, 0.5, 2.0),
+        'forward kinematics': lambda: kin.forward((10.0, -5.0, 3.0)),
+        'inverse kinematics, numpy 3x3': lambda: m @ v,
+        'predictor (0.165 s of 100 Hz commands)': lambda: predict_pose(pose, 1.835, 2.0, hist,
+                                                                       0.045),
+        'PID controller': lambda: pid.compute(pose, goal, 0.04),
+        'time-optimal controller': lambda: to.compute(pose, goal, 0.04, (1.5, 0.2, 1.0)),
+        'whole hwcomm cycle': hw_step,
+        'whole agent cycle': lambda: agent.step(2.0, 0.04),
+    }
+    out = {}
+    for name, fn in stages.items():
+        n = 2000
+        best = min(timeit.repeat(fn, number=n, repeat=5)) / n
+        out[name] = best * 1e6
+    return out
+
+
+# --- helpers ----------------------------------------------------------------------------
+
+def _proc_stats(pid: int) -> tuple[float, int]:
+    """(CPU seconds used so far, RSS KiB)."""
+    with open(f'/proc/{pid}/stat') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    cpu = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    rss = 0
+    with open(f'/proc/{pid}/status') as f:
+        for line in f:
+            if line.startswith('VmRSS:'):
+                rss = int(line.split()[1])
+    return cpu, rss
+
+
+def _pct(values, q):
+    v = sorted(values)
+    return v[min(len(v) - 1, int(q * len(v)))] if v else None
+
+
+def raw_ping(executor: str, domain: int, seconds: float) -> dict:
+    env = dict(ros_env(domain), **{EXECUTOR_ENV: executor})
+    cmd = [sys.executable, '-m', 'cambada_motion.sim.ping']
+    with tempfile.NamedTemporaryFile(suffix='.json') as out:
+        sub = subprocess.Popen(cmd + ['sub', '--seconds', str(seconds), '--out', out.name],
+                               env=env, stdout=subprocess.DEVNULL)
+        time.sleep(0.3)
+        pub = subprocess.Popen(cmd + ['pub', '--seconds', str(seconds + 0.5)], env=env,
+                               stdout=subprocess.DEVNULL)
+        sub.wait(seconds + 30)
+        pub.wait(30)
+        with open(out.name) as f:
+            return json.load(f)
+
+
+def _graph(log_dir, domain, executor, overrides, nodes=('agent', 'hwcomm', 'fake_odometry'),
+           remaps=None) -> RobotGraph:
+    os.environ[EXECUTOR_ENV] = executor       # ros_env copies os.environ into the nodes
+    return RobotGraph(log_dir, domain_id=domain, overrides=overrides, nodes=nodes,
+                      remaps=remaps or {}).start()
+
+
+def _diag_series(probe: Probe, node: str, key: str, since: float) -> list[float]:
+    """Every value of ``key`` in ``node``'s diagnostics received after ``since``."""
+    ns = probe.node.get_namespace().rstrip('/')
+    out = []
+    with probe._lock:
+        arrays = list(probe.messages[T.DIAGNOSTICS.name])
+    for t, arr in arrays:
+        if t < since:
+            continue
+        for st in arr.status:
+            if st.name == f'{ns}/{node}':
+                for kv in st.values:
+                    if kv.key == key:
+                        out.append(float(kv.value))
+    return out
+
+
+def graph_hops(executor: str, domain: int, base: str, seconds: float) -> dict:
+    """The real graph driving to a goal 4 m away and holding it; hop latencies measured
+    by the receiving nodes, CPU and memory of each node, hwcomm's jitter."""
+    ov = {'agent': {'cmd_vel_stamped': True}, 'hwcomm': {'cmd_vel_stamped': True},
+          'fake_odometry': {'initial_x': 4.0}}
+    g = _graph(os.path.join(base, f'hops_{executor}'), domain, executor, ov)
+    probe = Probe('bench', domain_id=domain, topics=(T.CMD_VEL_EXECUTED, T.DIAGNOSTICS,
+                                                      T.ODOM, T.GROUND_TRUTH))
+    try:
+        if not probe.wait_for(lambda: probe.goal_subscribed() and probe.last(T.ODOM)
+                              and probe.last(T.CMD_VEL_EXECUTED), 30.0):
+            raise RuntimeError('the graph did not come up')
+        probe.send_goal(0.0, 0.0, math.pi / 2)
+        time.sleep(1.0)
+        t0 = time.monotonic()
+        usage0 = {p.name: _proc_stats(p.proc.pid) for p in g.processes}
+        time.sleep(seconds)
+        usage1 = {p.name: _proc_stats(p.proc.pid) for p in g.processes}
+        dt = time.monotonic() - t0
+        time.sleep(1.1)
+        hops = {
+            'cmd_vel (agent -> hwcomm)': ('hwcomm', 'cmd_vel_latency'),
+            'cmd_vel_executed (hwcomm -> agent)': ('agent', 'executed_latency'),
+            'wheel_setpoints (hwcomm -> fake_odometry)': ('fake_odometry', 'setpoint_latency'),
+        }
+        out = {'hops': {}}
+        for name, (node, key) in hops.items():
+            med = _diag_series(probe, node, f'{key}_median_ms', t0)
+            p99 = _diag_series(probe, node, f'{key}_p99_ms', t0)
+            out['hops'][name] = {'median_ms': statistics.median(med) if med else None,
+                                 'p99_ms': max(p99) if p99 else None}
+        out['nodes'] = {n: {'cpu_percent': 100.0 * (usage1[n][0] - usage0[n][0]) / dt,
+                            'rss_mib': usage1[n][1] / 1024.0} for n in usage1}
+    finally:
+        probe.close()
+        g.stop()
+    return out
+
+
+def odom_to_can(executor: str, domain: int, base: str, steps: int) -> dict:
+    """A step in the sensed pose (published here, as the camera) to the first CAN frame
+    that answers it. The predictor is off, so the answer to the step is its only cause."""
+    ov = {'agent': {'use_predictor': False}, 'hwcomm': {}}
+    g = _graph(os.path.join(base, f'e2e_{executor}'), domain, executor, ov,
+               remaps={'fake_odometry': (f'{T.ODOM.name}:={T.ODOM_UNRELAYED.name}',)})
+    probe = Probe('bench_e2e', domain_id=domain, topics=(T.WHEEL_SETPOINTS, T.PREDICTED_POSE))
+    latencies = []
+    try:
+        pub = probe.advertise(T.ODOM)
+
+        def camera(x):
+            m = T.ODOM.type()
+            now = probe.node.get_clock().now().nanoseconds * 1e-9
+            m.header.stamp = to_stamp(now - 0.12)
+            m.header.frame_id = T.ODOM_FRAME
+            m.pose.pose.position.x = x
+            m.pose.pose.orientation = yaw_to_quaternion(0.0)
+            pub.publish(m)
+            return now
+        if not probe.wait_for(lambda: probe.goal_subscribed() and pub.get_subscription_count()
+                              and probe.last(T.WHEEL_SETPOINTS), 30.0):
+            raise RuntimeError('the graph did not come up')
+        camera(0.0)
+        probe.send_goal(0.0, 0.0, 0.0, timeout=10.0)
+
+        def still(since):
+            msgs = [m for m in probe.get(T.WHEEL_SETPOINTS) if to_sec(m.header.stamp) > since]
+            return len(msgs) >= 10 and not any(any(m.velocity) for m in msgs[-10:])
+        for k in range(steps):
+            t_ok = time.monotonic()
+            while time.monotonic() - t_ok < 5.0:            # at rest, camera at x = 0
+                now = camera(0.0)
+                if still(now - 0.15):
+                    break
+                time.sleep(0.04)
+            time.sleep(0.013 * (k % 3))                     # a phase against the timers
+            t0 = camera(0.3)
+            ok = probe.wait_for(lambda: any(to_sec(m.header.stamp) >= t0 and any(m.velocity)
+                                            for m in probe.get(T.WHEEL_SETPOINTS)), 1.0,
+                                period=0.002)
+            if ok:
+                first = min(to_sec(m.header.stamp) for m in probe.get(T.WHEEL_SETPOINTS)
+                            if to_sec(m.header.stamp) >= t0 and any(m.velocity))
+                latencies.append(first - t0)
+            camera(0.0)
+    finally:
+        probe.close()
+        g.stop()
+    return {'count': len(latencies), 'median_ms': 1e3 * statistics.median(latencies),
+            'p99_ms': 1e3 * _pct(latencies, 0.99), 'max_ms': 1e3 * max(latencies)}
+
+
+def hwcomm_jitter(executor: str, domain: int, base: str, period: float, seconds: float) -> dict:
+    g = _graph(os.path.join(base, f'jitter_{executor}_{period}'), domain, executor,
+               {'hwcomm': {'cycle_period': period}}, nodes=('hwcomm',))
+    probe = Probe('bench_jitter', domain_id=domain, topics=(T.CMD_VEL_EXECUTED, T.DIAGNOSTICS))
+    try:
+        probe.wait_for(lambda: len(probe.get(T.CMD_VEL_EXECUTED)) > 10, 30.0)
+        n0 = len(probe.get(T.CMD_VEL_EXECUTED))
+        time.sleep(seconds)
+        stamps = [to_sec(m.header.stamp) for m in probe.get(T.CMD_VEL_EXECUTED)[n0:]]
+    finally:
+        probe.close()
+        g.stop()
+    dev = [abs((b - a) - period) for a, b in zip(stamps, stamps[1:])]
+    return {'rate_hz': (len(stamps) - 1) / (stamps[-1] - stamps[0]),
+            'jitter_std_ms': 1e3 * statistics.pstdev([b - a for a, b in zip(stamps, stamps[1:])]),
+            'jitter_p99_ms': 1e3 * _pct(dev, 0.99), 'jitter_max_ms': 1e3 * max(dev)}
+
+
+def sustained(executor: str, domain: int, base: str, node: str, period: float,
+              seconds: float) -> dict:
+    """Rate and overruns of ``node`` at ``period`` over ``seconds`` (agent: driving to
+    a goal 50 m away, so every cycle predicts and controls)."""
+    key = 'control_period' if node == 'agent' else 'cycle_period'
+    ov = {node: {key: period}, 'fake_odometry': {'initial_x': 50.0}}
+    g = _graph(os.path.join(base, f'rate_{executor}_{node}_{period}'), domain, executor, ov)
+    probe = Probe('bench_rate', domain_id=domain, topics=(T.DIAGNOSTICS, T.ODOM,
+                                                           T.CMD_VEL_EXECUTED))
+    try:
+        probe.wait_for(lambda: probe.goal_subscribed() and probe.last(T.ODOM)
+                       and probe.last(T.CMD_VEL_EXECUTED), 30.0)
+        probe.send_goal(0.0, 0.0, 0.0)
+        time.sleep(1.5)
+        t0 = time.monotonic()
+        time.sleep(seconds)
+        time.sleep(1.1)
+        rates = _diag_series(probe, node, 'cycle_rate_hz', t0)
+        overruns = _diag_series(probe, node, 'overruns', t0 - 1.2)
+    finally:
+        probe.close()
+        g.stop()
+    over = int(overruns[-1] - overruns[0]) if len(overruns) >= 2 else None
+    rate = statistics.median(rates) if rates else 0.0
+    return {'period_s': period, 'rate_hz': rate, 'overruns': over,
+            'sustained': over == 0 and rate >= 0.97 / period}
+
+
+def run(quick: bool = False) -> dict:
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
+    base = tempfile.mkdtemp(prefix='benchmark_')
+    domain = int(os.environ.get('ROS_DOMAIN_ID') or 50)
+    seconds = 3.0 if quick else 6.0
+    res = {'core_us': core_costs(), 'executors': {}}
+    k = 0
+    for ex in EXECUTORS:
+        k += 1
+        e = {'raw_ping': raw_ping(ex, (domain + k) % 100 + 1, seconds)}
+        k += 1
+        e.update(graph_hops(ex, (domain + k) % 100 + 1, base, seconds))
+        k += 1
+        e['odom_to_can'] = odom_to_can(ex, (domain + k) % 100 + 1, base, 10 if quick else 30)
+        e['jitter'] = {}
+        for hz in (25, 50, 100):
+            k += 1
+            e['jitter'][f'{hz} Hz'] = hwcomm_jitter(ex, (domain + k) % 100 + 1, base, 1.0 / hz,
+                                                    2.0 if quick else 4.0)
+        meds = [h['median_ms'] for h in e['hops'].values() if h['median_ms'] is not None]
+        e['graph_hop_median_ms'] = statistics.median(meds)
+        e['hop_ratio'] = e['graph_hop_median_ms'] / e['raw_ping']['median_ms']
+        res['executors'][ex] = e
+    # The better executor: the smaller worst hop p99 plus 100 Hz jitter p99 (the tails the
+    # control feels; the odometry-to-CAN median is mostly the timers' phase), then less CPU.
+    def score(x):
+        e = res['executors'][x]
+        tail = max(h['p99_ms'] or 0.0 for h in e['hops'].values()) \
+            + e['jitter']['100 Hz']['jitter_p99_ms']
+        return (round(tail, 1), sum(n['cpu_percent'] for n in e['nodes'].values()))
+    best = min(EXECUTORS, key=score)
+    res['best_executor'] = best
+    res['hop_ratio'] = res['executors'][best]['hop_ratio']
+    sweeps = {'hwcomm': (0.01, 0.005, 0.0025, 0.002, 0.001),
+              'agent': (0.04, 0.02, 0.01, 0.005, 0.0025)}
+    if quick:
+        sweeps = {'hwcomm': (0.01, 0.002), 'agent': (0.04, 0.01)}
+    res['rates'] = {}
+    for node, periods in sweeps.items():
+        rows = []
+        for period in periods:
+            k += 1
+            rows.append(sustained(best, (domain + k) % 100 + 1, base, node, period,
+                                  2.0 if quick else 3.0))
+        ok = [1.0 / r['period_s'] for r in rows if r['sustained']]
+        res['rates'][node] = {'sweep': rows, 'highest_sustained_hz': max(ok) if ok else None}
+    res['hwcomm_100hz_no_overruns'] = any(r['sustained'] and r['period_s'] == 0.01
+                                          for r in res['rates']['hwcomm']['sweep'])
+    res['logs'] = base
+    return res
+
+
+def _f(v, d=2):
+    return '–' if v is None else f'{v:.{d}f}'
+
+
+def report(res: dict) -> str:
+    lines = ['## Core stages (µs per call, best of 5)', '', '| stage | µs |', '|---|---|']
+    lines += [f'| {k} | {v:.2f} |' for k, v in res['core_us'].items()]
+    lines += ['', '## Hops and latency (ms)', '',
+              '| | ' + ' | '.join(res['executors']) + ' |',
+              '|---|' + '---|' * len(res['executors'])]
+
+    def row(label, get):
+        lines.append(f'| {label} | ' + ' | '.join(get(e) for e in res['executors'].values())
+                     + ' |')
+    row('raw rclpy ping, median / p99', lambda e: f"{_f(e['raw_ping']['median_ms'], 3)} / "
+        f"{_f(e['raw_ping']['p99_ms'], 3)}")
+    for hop in next(iter(res['executors'].values()))['hops']:
+        row(f'{hop}, median / p99', lambda e, h=hop: f"{_f(e['hops'][h]['median_ms'], 3)} / "
+            f"{_f(e['hops'][h]['p99_ms'], 3)}")
+    row('**hop_ratio** (graph hop median / ping median)', lambda e: f"**{e['hop_ratio']:.2f}**")
+    row('odometry step to CAN frame, median / p99 / max', lambda e: (
+        f"{_f(e['odom_to_can']['median_ms'], 1)} / {_f(e['odom_to_can']['p99_ms'], 1)} / "
+        f"{_f(e['odom_to_can']['max_ms'], 1)} (n={e['odom_to_can']['count']})"))
+    for hz in ('25 Hz', '50 Hz', '100 Hz'):
+        row(f'hwcomm at {hz}: rate, jitter std / p99 / max', lambda e, h=hz: (
+            f"{e['jitter'][h]['rate_hz']:.1f} Hz, {_f(e['jitter'][h]['jitter_std_ms'], 3)} / "
+            f"{_f(e['jitter'][h]['jitter_p99_ms'], 3)} / {_f(e['jitter'][h]['jitter_max_ms'], 3)}"))
+    for node in ('agent', 'hwcomm', 'fake_odometry'):
+        row(f'{node}: CPU % of a core, RSS MiB', lambda e, n=node: (
+            f"{e['nodes'][n]['cpu_percent']:.1f} %, {e['nodes'][n]['rss_mib']:.1f}"))
+    lines += ['', f"Better executor: **{res['best_executor']}**; hop_ratio "
+              f"{res['hop_ratio']:.2f}.", '', '## Highest sustained control rate '
+              f"({res['best_executor']} executor)", '',
+              '| node | period (ms) | rate (Hz) | overruns | sustained |', '|---|---|---|---|---|']
+    for node, r in res['rates'].items():
+        for s in r['sweep']:
+            lines.append(f"| {node} | {s['period_s'] * 1e3:g} | {s['rate_hz']:.1f} | "
+                         f"{s['overruns']} | {'yes' if s['sustained'] else 'no'} |")
+    lines += ['', '; '.join(f"{n}: highest sustained {_f(r['highest_sustained_hz'], 0)} Hz"
+                            for n, r in res['rates'].items())]
+    return '\n'.join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='benchmark', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--json', action='store_true', help='print one JSON object')
+    ap.add_argument('--quick', action='store_true', help='shorter windows (a smoke test)')
+    args = ap.parse_args(argv)
+    res = run(args.quick)
+    print(json.dumps(res) if args.json else report(res))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""The benchmark's parts work (no timing is asserted: the numbers come from running
+``benchmark``, never from a test)."""
+import json
+import math
+
+from cambada_motion.core.cycle_monitor import LatencyWindow
+from cambada_motion.sim import benchmark
+
+
+def test_latency_window_by_hand():
+    w = LatencyWindow(capacity=5)
+    for v in (0.003, 0.001, 0.002, 0.010, 0.004, 0.5):     # the sixth is over capacity
+        w.add(v)
+    out = w.window()
+    assert out['count'] == 5 and out['median_ms'] == 3.0 and out['p99_ms'] == 10.0
+    assert w.window()['count'] == 0
+
+
+def test_core_costs_cover_every_stage():
+    costs = benchmark.core_costs()
+    for stage in ('chord-arc compensation', 'classic limiter', 'direction-priority limiter',
+                  'saturation scaling', 'inverse kinematics', 'forward kinematics',
+                  'predictor (0.165 s of 100 Hz commands)', 'PID controller',
+                  'time-optimal controller', 'whole hwcomm cycle', 'whole agent cycle'):
+        assert math.isfinite(costs[stage]) and costs[stage] > 0.0, stage
+
+
+def test_raw_ping_between_two_processes(domain_id):
+    stats = benchmark.raw_ping('single', domain_id, 1.0)
+    assert stats['count'] > 50 and 0.0 < stats['median_ms'] <= stats['p99_ms']
+
+
+def test_report_renders_every_figure():
+    hop = {'median_ms': 0.6, 'p99_ms': 1.0}
+    ex = {'raw_ping': {'median_ms': 0.5, 'p99_ms': 0.9, 'count': 10},
+          'hops': {'cmd_vel (agent -> hwcomm)': hop}, 'hop_ratio': 1.2,
+          'graph_hop_median_ms': 0.6,
+          'odom_to_can': {'median_ms': 20.0, 'p99_ms': 30.0, 'max_ms': 31.0, 'count': 5},
+          'jitter': {h: {'rate_hz': 100.0, 'jitter_std_ms': 0.1, 'jitter_p99_ms': 0.2,
+                         'jitter_max_ms': 0.3} for h in ('25 Hz', '50 Hz', '100 Hz')},
+          'nodes': {n: {'cpu_percent': 5.0, 'rss_mib': 70.0}
+                    for n in ('agent', 'hwcomm', 'fake_odometry')}}
+    res = {'core_us': {'x': 1.0}, 'executors': {'single': ex, 'events': ex},
+           'best_executor': 'single', 'hop_ratio': 1.2,
+           'rates': {'hwcomm': {'sweep': [{'period_s': 0.01, 'rate_hz': 100.0, 'overruns': 0,
+                                           'sustained': True}], 'highest_sustained_hz': 100.0}}}
+    text = benchmark.report(res)
+    assert '**1.20**' in text and 'highest sustained 100 Hz' in text
+    json.dumps(res)
