@@ -12,8 +12,9 @@ CPU and memory, and the highest control rates, with both rclpy executors.
   then the real graph driving to a goal: each node measures its stamped inputs' latency
   (publish stamp to callback: agent ``cmd_vel_executed``, hwcomm ``cmd_vel`` stamped,
   fake_odometry ``wheel_setpoints``). ``hop_ratio`` = the graph's median hop latency over
-  the ping's median, measured in the same run. The better executor has the smaller tails
-  (worst hop p99 plus the 100 Hz jitter p99), then the lower CPU.
+  the ping's median, measured in the same run (p99: the median over the per-second
+  windows; worst: the worst second's). The better executor: within the 2x goal, the one
+  using less CPU, then the smaller tails.
 * **Odometry to CAN**: a step in the sensed pose (the benchmark plays the camera) until
   the first CAN frame that answers it (hwcomm's stamp of that cycle). It includes the
   wait for the agent's and hwcomm's next timer ticks (on average half of each period).
@@ -194,8 +195,10 @@ def graph_hops(executor: str, domain: int, base: str, seconds: float) -> dict:
         for name, (node, key) in hops.items():
             med = _diag_series(probe, node, f'{key}_median_ms', t0)
             p99 = _diag_series(probe, node, f'{key}_p99_ms', t0)
+            # per-second windows: the typical second's median and p99, and the worst p99
             out['hops'][name] = {'median_ms': statistics.median(med) if med else None,
-                                 'p99_ms': max(p99) if p99 else None}
+                                 'p99_ms': statistics.median(p99) if p99 else None,
+                                 'worst_p99_ms': max(p99) if p99 else None}
         out['nodes'] = {n: {'cpu_percent': 100.0 * (usage1[n][0] - usage0[n][0]) / dt,
                             'rss_mib': usage1[n][1] / 1024.0} for n in usage1}
     finally:
@@ -326,13 +329,15 @@ def run(quick: bool = False) -> dict:
         e['graph_hop_median_ms'] = statistics.median(meds)
         e['hop_ratio'] = e['graph_hop_median_ms'] / e['raw_ping']['median_ms']
         res['executors'][ex] = e
-    # The better executor: the smaller worst hop p99 plus 100 Hz jitter p99 (the tails the
-    # control feels; the odometry-to-CAN median is mostly the timers' phase), then less CPU.
+    # The better executor: within the 2x hop goal, the one using less CPU (the robust
+    # difference here, run after run; tails vary from run to run on 2 cores), then the
+    # smaller tails (hop p99 plus the 100 Hz jitter p99).
     def score(x):
         e = res['executors'][x]
         tail = max(h['p99_ms'] or 0.0 for h in e['hops'].values()) \
             + e['jitter']['100 Hz']['jitter_p99_ms']
-        return (round(tail, 1), sum(n['cpu_percent'] for n in e['nodes'].values()))
+        return (e['hop_ratio'] > 2.0, round(sum(n['cpu_percent'] for n in e['nodes'].values())),
+                tail)
     best = min(EXECUTORS, key=score)
     res['best_executor'] = best
     res['hop_ratio'] = res['executors'][best]['hop_ratio']
@@ -372,9 +377,12 @@ def report(res: dict) -> str:
     row('raw rclpy ping, median / p99', lambda e: f"{_f(e['raw_ping']['median_ms'], 3)} / "
         f"{_f(e['raw_ping']['p99_ms'], 3)}")
     for hop in next(iter(res['executors'].values()))['hops']:
-        row(f'{hop}, median / p99', lambda e, h=hop: f"{_f(e['hops'][h]['median_ms'], 3)} / "
-            f"{_f(e['hops'][h]['p99_ms'], 3)}")
+        row(f'{hop}, median / p99 / worst p99', lambda e, h=hop: (
+            f"{_f(e['hops'][h]['median_ms'], 3)} / {_f(e['hops'][h]['p99_ms'], 3)} / "
+            f"{_f(e['hops'][h].get('worst_p99_ms'), 3)}"))
     row('**hop_ratio** (graph hop median / ping median)', lambda e: f"**{e['hop_ratio']:.2f}**")
+    row('CPU of the three nodes, % of one core', lambda e: (
+        f"{sum(n['cpu_percent'] for n in e['nodes'].values()):.1f} %"))
     row('odometry step to CAN frame, median / p99 / max', lambda e: (
         f"{_f(e['odom_to_can']['median_ms'], 1)} / {_f(e['odom_to_can']['p99_ms'], 1)} / "
         f"{_f(e['odom_to_can']['max_ms'], 1)} (n={e['odom_to_can']['count']})"))
