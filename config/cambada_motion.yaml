@@ -18,8 +18,10 @@
     delay: 0.165                  # total, used when use_odom_stamps is false
     use_odom_stamps: true
     strategy: predictive          # or rotate_first, time_optimal
-    plan_linear_accel: 2.4        # time_optimal: 0.8 * hwcomm max_linear_accel
-    plan_angular_accel: 8.0       # time_optimal: 0.8 * hwcomm max_angular_accel
+    plan_linear_accel: 3.0        # time_optimal: speed up at hwcomm max_linear_accel
+    plan_linear_decel: 2.4        # time_optimal: slow down at 0.8 * max_linear_accel
+    plan_angular_accel: 10.0      # time_optimal: hwcomm max_angular_accel
+    plan_angular_decel: 8.0       # time_optimal: 0.8 * max_angular_accel
     rim_speed_limit: 2.2          # time_optimal: hwcomm max_wheel_speed * wheel_radius
     rotate_first_tolerance: 0.035
     linear_kp: 4.0

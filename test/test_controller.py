@@ -112,3 +112,14 @@ def test_time_optimal_strategy_synchronises_and_respects_the_wheels():
     c = ctl(strategy="time_optimal")
     vx, vy, w = c.compute(Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0), 0.04)
     assert vx < 0.0 and abs(vy) < 1e-12 and w == 0.0        # straight at the goal
+
+
+def test_bang_bang_speeds_up_and_slows_down_at_different_rates():
+    from cambada_motion.core.trajectory import profile, time_to
+    # 3 m under 2.2 m/s, up at 3, down at 2.4: 2.2/3 + 2.2/2.4 + cruise
+    cruise = (3.0 - 2.2 ** 2 / 6.0 - 2.2 ** 2 / 4.8) / 2.2
+    assert time_to(3.0, 0.0, 2.2, 3.0, 2.4) == pytest.approx(2.2 / 3 + 2.2 / 2.4 + cruise)
+    # a triangle: vp^2 = s / (1/(2a) + 1/(2d))
+    ph = profile(0.5, 0.0, 10.0, 3.0, 2.0)
+    vp = math.sqrt(0.5 / (1 / 6 + 1 / 4))
+    assert ph == [(pytest.approx(vp / 3.0), 3.0), (pytest.approx(vp / 2.0), -2.0)]

@@ -75,10 +75,12 @@ class ControllerConfig:
     strategy: str = 'predictive'
     rotate_first_tolerance: float = math.radians(2.0)
     constant_angular_speed: float = 0.0   # rad/s; nonzero: rotate at it, heading not controlled
-    # time_optimal: the plan's accelerations (below hwcomm's limits, a margin for the
-    # delay's residual error), and the wheels' rim speed C*r shared by |v| + R|w|
-    plan_linear_accel: float = 2.4      # m/s^2
-    plan_angular_accel: float = 8.0     # rad/s^2
+    # time_optimal: the plan's accelerations (hwcomm's limits to speed up, a margin below
+    # them to slow down), and the wheels' rim speed C*r shared by |v| + R|w|
+    plan_linear_accel: float = 3.0      # m/s^2, speeding up
+    plan_linear_decel: float = 2.4      # m/s^2, slowing down
+    plan_angular_accel: float = 10.0    # rad/s^2
+    plan_angular_decel: float = 8.0     # rad/s^2
     rim_speed: float = 2.2              # m/s
     robot_radius: float = 0.2           # m
 
@@ -151,9 +153,10 @@ class PoseController:
                          alpha=cfg.plan_angular_accel, v_max=cfg.max_speed,
                          w_max=cfg.max_angular_speed, rim_speed=cfg.rim_speed,
                          robot_radius=cfg.robot_radius, kp_linear=cfg.linear.kp,
-                         kp_angular=cfg.angular.kp)
+                         kp_angular=cfg.angular.kp, decel=cfg.plan_linear_decel,
+                         angular_decel=cfg.plan_angular_decel)
         p = math.hypot(px, py)
-        keep = max(0.0, 1.0 - cfg.plan_linear_accel * dt / p) if p > 1e-9 else 0.0
+        keep = max(0.0, 1.0 - cfg.plan_linear_decel * dt / p) if p > 1e-9 else 0.0
         vx_w = plan.v_along * ux + keep * px
         vy_w = plan.v_along * uy + keep * py
         vx, vy = rotate(vx_w, vy_w, -pose.theta)

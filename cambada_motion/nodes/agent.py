@@ -47,10 +47,14 @@ PARAMS = (
     Param('strategy', 'predictive', 'predictive = translate and rotate together (the '
           'paper\'s solution); rotate_first = the paper\'s baseline; time_optimal = a '
           'synchronised bang-bang plan, replanned every cycle', choices=STRATEGIES),
-    Param('plan_linear_accel', 2.4, 'time_optimal: the plan\'s linear acceleration, m/s^2 '
-          '(a margin below hwcomm\'s max_linear_accel)', lo=0.01, hi=100.0),
-    Param('plan_angular_accel', 8.0, 'time_optimal: the plan\'s angular acceleration, '
-          'rad/s^2 (below hwcomm\'s max_angular_accel)', lo=0.01, hi=1000.0),
+    Param('plan_linear_accel', 3.0, 'time_optimal: the plan speeds up at this, m/s^2 '
+          '(hwcomm\'s max_linear_accel)', lo=0.01, hi=100.0),
+    Param('plan_linear_decel', 2.4, 'time_optimal: the plan slows down at this, m/s^2 (a '
+          'margin below max_linear_accel, so no overshoot)', lo=0.01, hi=100.0),
+    Param('plan_angular_accel', 10.0, 'time_optimal: the plan speeds up the rotation at '
+          'this, rad/s^2 (hwcomm\'s max_angular_accel)', lo=0.01, hi=1000.0),
+    Param('plan_angular_decel', 8.0, 'time_optimal: the plan slows the rotation down at '
+          'this, rad/s^2', lo=0.01, hi=1000.0),
     Param('rim_speed_limit', 2.2, 'time_optimal: the wheels\' rim speed C*r (hwcomm '
           'max_wheel_speed x wheel_radius); the plan keeps |v| + R|w| below it, m/s',
           lo=0.01, hi=100.0),
@@ -147,7 +151,9 @@ class AgentNode(Node):
             approach_angular_decel=p['approach_angular_decel'],
             strategy=p['strategy'], rotate_first_tolerance=p['rotate_first_tolerance'],
             constant_angular_speed=p['constant_angular_speed'],
-            plan_linear_accel=p['plan_linear_accel'], plan_angular_accel=p['plan_angular_accel'],
+            plan_linear_accel=p['plan_linear_accel'], plan_linear_decel=p['plan_linear_decel'],
+            plan_angular_accel=p['plan_angular_accel'],
+            plan_angular_decel=p['plan_angular_decel'],
             rim_speed=p['rim_speed_limit'], robot_radius=p['robot_radius']))
         old = self.core
         self.core = AgentCycle(ctl, p['actuation_delay'], p['use_predictor'],

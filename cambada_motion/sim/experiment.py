@@ -103,7 +103,9 @@ def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', c
             'max_angular_speed': cfg['max_angular_speed'],
             'approach_angular_decel': 0.8 * cfg['max_angular_accel'],
             'constant_angular_speed': float(omega),
-            'plan_linear_accel': 0.8 * a, 'plan_angular_accel': 0.8 * cfg['max_angular_accel'],
+            'plan_linear_accel': a, 'plan_linear_decel': 0.8 * a,
+            'plan_angular_accel': cfg['max_angular_accel'],
+            'plan_angular_decel': 0.8 * cfg['max_angular_accel'],
             'rim_speed_limit': cfg['v_max'],
         },
         'hwcomm': dict(geometry, **{
