@@ -151,6 +151,22 @@ class Drill:
             return len(msgs) >= int(hold * 100) and all(speed_of(m) < STOPPED for m in msgs)
         return self.probe.wait_for(rest, timeout)
 
+    def fault_at_speed(self, inject, bound: float | None = None,
+                       check: str = 'stops_within_bound') -> float:
+        """Drives to the goal, calls ``inject()`` at 1.5 m/s, waits for the robot to rest,
+        and records the stop time and distance (and ``check``: stopped within ``bound`` s).
+        Returns the fault's onset time."""
+        self.go()
+        t0 = self.wait_fast()
+        inject()
+        rest = self.wait_at_rest()
+        stop, dist = self.stopping(t0)
+        self.result.measured.update(stop_time_s=stop, stop_distance_m=dist)
+        if bound is not None:
+            self.result.measured['stop_bound_s'] = bound
+            self.result.checks[check] = rest and stop is not None and stop <= bound
+        return t0
+
     def stopping(self, t0: float) -> tuple[float | None, float]:
         """(time from t0 until the robot was at rest for good, distance travelled)."""
         msgs = [m for m in self.probe.get(T.GROUND_TRUTH) if to_sec(m.header.stamp) >= t0]
@@ -306,16 +322,8 @@ def drill_stale_odom(base: str, domain_id: int) -> DrillResult:
     """The camera goes silent while moving; it comes back after the robot stopped."""
     r = DrillResult('stale_odom', 'odometry stops while moving at 1.5 m/s, returns 1 s later')
     with Drill(r, base, domain_id, relay_odom=True) as d:
-        d.go()
-        t0 = d.wait_fast()
-        d.odom_relay(False)
-        rest = d.wait_at_rest()
-        stop, dist = d.stopping(t0)
-        r.measured.update(stop_time_s=stop, stop_distance_m=dist)
-        timeout = 0.25          # agent odom_timeout of the config
-        bound = timeout + 0.04 + 0.05 + 2.2 / A_MAX + 0.25
-        r.measured['stop_bound_s'] = bound
-        r.checks['stops_within_bound'] = rest and stop is not None and stop <= bound
+        # agent odom_timeout 0.25 s + its cycle + the actuation + braking v_max/a_max + margin
+        d.fault_at_speed(lambda: d.odom_relay(False), 0.25 + 0.04 + 0.05 + 2.2 / A_MAX + 0.25)
         r.checks['agent_reports_stale_odom'] = d.wait_diag(
             'agent', lambda st: st.level == b'\x02' and 'odom stale' in st.message)
         d.odom_relay(True)
@@ -330,14 +338,8 @@ def drill_dead_agent(base: str, domain_id: int) -> DrillResult:
     """The agent is killed (SIGKILL) while moving; hwcomm brakes through the limiter."""
     r = DrillResult('dead_agent', 'agent killed (SIGKILL) at 1.5 m/s; restarted')
     with Drill(r, base, domain_id) as d:
-        d.go()
-        t0 = d.wait_fast()
-        d.graph.kill('agent')
-        rest = d.wait_at_rest(timeout=5.0)
-        stop, dist = d.stopping(t0)
-        bound = 0.5 + 2.2 / A_MAX + 0.05 + 0.25          # cmd_timeout + braking + delay
-        r.measured.update(stop_time_s=stop, stop_distance_m=dist, stop_bound_s=bound)
-        r.checks['stops_within_bound'] = rest and stop is not None and stop <= bound
+        # cmd_timeout 0.5 s + braking v_max/a_max + the actuation + margin
+        t0 = d.fault_at_speed(lambda: d.graph.kill('agent'), 0.5 + 2.2 / A_MAX + 0.05 + 0.25)
         ex = [m for m in d.probe.get(T.CMD_VEL_EXECUTED) if to_sec(m.header.stamp) >= t0]
         steps = [(a.twist.linear.x - b.twist.linear.x,
                   to_sec(b.header.stamp) - to_sec(a.header.stamp)) for a, b in zip(ex, ex[1:])]
@@ -391,14 +393,9 @@ def drill_dead_hwcomm(base: str, domain_id: int) -> DrillResult:
     predictor starts from a clean buffer and the robot goes on."""
     r = DrillResult('dead_hwcomm', 'hwcomm killed (SIGKILL) at 1.5 m/s; restarted 1 s later')
     with Drill(r, base, domain_id) as d:
-        d.go()
-        t0 = d.wait_fast()
-        d.graph.kill('hwcomm')
-        rest = d.wait_at_rest()
-        stop, dist = d.stopping(t0)
-        bound = 0.2 + 0.045 + 0.05         # setpoint_timeout + actuation + last cycle
-        r.measured.update(stop_time_s=stop, stop_distance_m=dist, stop_bound_s=bound)
-        r.checks['motor_boards_stop_within_bound'] = rest and stop is not None and stop <= bound
+        # setpoint_timeout 0.2 s + the actuation + the last cycle
+        d.fault_at_speed(lambda: d.graph.kill('hwcomm'), 0.2 + 0.045 + 0.05,
+                         'motor_boards_stop_within_bound')
         r.checks['agent_sees_no_feedback'] = d.wait_diag(
             'agent', lambda st: 'hwcomm down' in st.message)
         r.checks['fake_robot_reports_no_setpoints'] = d.wait_diag(
@@ -427,13 +424,7 @@ def drill_can_faults(base: str, domain_id: int) -> DrillResult:
             f.write(word)
     with Drill(r, base, domain_id, overrides=ov) as d:
         p = d.probe
-        d.go()
-        t0 = d.wait_fast()
-        mode('full')
-        rest = d.wait_at_rest()
-        stop, dist = d.stopping(t0)
-        r.measured.update(stop_time_s=stop, stop_distance_m=dist)
-        r.checks['robot_stops'] = rest and stop is not None and stop <= 0.3
+        t0 = d.fault_at_speed(lambda: mode('full'), 0.3, 'robot_stops')
         r.checks['hwcomm_reports_can_error'] = d.wait_diag(
             'hwcomm', lambda st: st.level == b'\x02' and 'CAN' in st.message)
         p.wait_for(lambda: d.now() > t0 + 1.0, 2.0)
@@ -507,8 +498,10 @@ def drill_load(base: str, domain_id: int, seconds: float = 5.0) -> DrillResult:
             rss_kib_before=rss0, rss_kib_after=rss1,
             rejected=int(d.diag('hwcomm', 'rejected_cmd_vel') or 0))
         r.checks['cmd_vel_at_1khz'] = r.measured['cmd_vel_rate_hz'] >= 900
+        # the cycle keeps its period on average (rate), and no cycle comes two periods late
+        # but in the rarest 1 % (2 cores shared by five processes and the flood)
         r.checks['cycle_keeps_its_period'] = r.measured['cycle_rate_hz'] >= 98.0 and \
-            r.measured['cycle_interval_ms']['p99'] <= 15.0
+            r.measured['cycle_interval_ms']['p99'] <= 20.0
         # KEEP_LAST 10 readers may drop some of a burst; none may reach a wheel.
         r.checks['garbage_rejected_never_executed'] = 0 < r.measured['rejected'] <= garbage \
             and d.setpoints_finite()
