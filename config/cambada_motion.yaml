@@ -22,6 +22,7 @@
     plan_linear_decel: 2.4        # time_optimal: slow down at 0.8 * max_linear_accel
     plan_angular_accel: 10.0      # time_optimal: hwcomm max_angular_accel
     plan_angular_decel: 8.0       # time_optimal: 0.8 * max_angular_accel
+    plan_terminal_gain: 8.0       # time_optimal: 1/s, speed <= gain * distance at the end
     rim_speed_limit: 2.2          # time_optimal: hwcomm max_wheel_speed * wheel_radius
     rotate_first_tolerance: 0.035
     linear_kp: 4.0

@@ -123,3 +123,14 @@ def test_bang_bang_speeds_up_and_slows_down_at_different_rates():
     ph = profile(0.5, 0.0, 10.0, 3.0, 2.0)
     vp = math.sqrt(0.5 / (1 / 6 + 1 / 4))
     assert ph == [(pytest.approx(vp / 3.0), 3.0), (pytest.approx(vp / 2.0), -2.0)]
+
+
+def test_time_optimal_terminal_gain_caps_the_last_centimetres():
+    from cambada_motion.core.trajectory import plan_step
+    kw = dict(dt=0.04, a=3.0, alpha=10.0, v_max=2.2, w_max=4.0, rim_speed=2.2,
+              robot_radius=0.2, kp_linear=4.0, kp_angular=6.0, decel=2.4, angular_decel=8.0)
+    free = plan_step(0.05, 0.5, 0.0, 0.0, **kw)
+    capped = plan_step(0.05, 0.5, 0.0, 0.0, terminal_gain=8.0, **kw)
+    assert capped.v_along == pytest.approx(0.4) < free.v_along     # 8/s * 5 cm
+    far = plan_step(2.0, 0.0, 0.0, 0.0, terminal_gain=8.0, **kw)
+    assert far.v_along == pytest.approx(3.0 * 0.04)                 # no effect far away

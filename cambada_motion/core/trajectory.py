@@ -133,7 +133,8 @@ class Plan:
 def plan_step(d: float, v_par: float, dth: float, w0: float, *, dt: float, a: float,
               alpha: float, v_max: float, w_max: float, rim_speed: float,
               robot_radius: float, kp_linear: float, kp_angular: float,
-              decel: float | None = None, angular_decel: float | None = None) -> Plan:
+              decel: float | None = None, angular_decel: float | None = None,
+              terminal_gain: float = 0.0) -> Plan:
     """One cycle's command: ``d`` m to the goal along its direction, ``v_par`` m/s the
     velocity along it; ``dth`` rad of heading error, ``w0`` rad/s the angular velocity.
     ``a``/``alpha`` speed up, ``decel``/``angular_decel`` (default: the same) slow down."""
@@ -151,4 +152,12 @@ def plan_step(d: float, v_par: float, dth: float, w0: float, *, dt: float, a: fl
         v_cmd = min(kp_linear * d, d / dt)
     if t_r <= dt:
         w_cmd = math.copysign(min(kp_angular * abs(dth), abs(dth) / dt), dth)
+    # The last centimetres: no faster than terminal_gain * distance. Riding the braking
+    # curve to the very end turns any lag (a late cycle, jitter) into an overshoot; this
+    # exponential tail (time constant 1/terminal_gain) costs a few hundredths of a second.
+    if terminal_gain > 0.0:
+        if v_cmd > 0.0:
+            v_cmd = min(v_cmd, terminal_gain * d)
+        if w_cmd * dth > 0.0:
+            w_cmd = math.copysign(min(abs(w_cmd), terminal_gain * abs(dth)), w_cmd)
     return Plan(v_cmd, w_cmd, t_t, t_r, vt, wr)

@@ -55,6 +55,9 @@ PARAMS = (
           'this, rad/s^2 (hwcomm\'s max_angular_accel)', lo=0.01, hi=1000.0),
     Param('plan_angular_decel', 8.0, 'time_optimal: the plan slows the rotation down at '
           'this, rad/s^2', lo=0.01, hi=1000.0),
+    Param('plan_terminal_gain', 8.0, 'time_optimal: in the last centimetres no faster than '
+          'this times the distance (and the heading error), 1/s; 0 = ride the braking curve '
+          'to the end', lo=0.0, hi=100.0),
     Param('rim_speed_limit', 2.2, 'time_optimal: the wheels\' rim speed C*r (hwcomm '
           'max_wheel_speed x wheel_radius); the plan keeps |v| + R|w| below it, m/s',
           lo=0.01, hi=100.0),
@@ -154,6 +157,7 @@ class AgentNode(Node):
             plan_linear_accel=p['plan_linear_accel'], plan_linear_decel=p['plan_linear_decel'],
             plan_angular_accel=p['plan_angular_accel'],
             plan_angular_decel=p['plan_angular_decel'],
+            plan_terminal_gain=p['plan_terminal_gain'],
             rim_speed=p['rim_speed_limit'], robot_radius=p['robot_radius']))
         old = self.core
         self.core = AgentCycle(ctl, p['actuation_delay'], p['use_predictor'],
