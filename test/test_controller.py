@@ -131,6 +131,6 @@ def test_time_optimal_terminal_gain_caps_the_last_centimetres():
               robot_radius=0.2, kp_linear=4.0, kp_angular=6.0, decel=2.4, angular_decel=8.0)
     free = plan_step(0.05, 0.5, 0.0, 0.0, **kw)
     capped = plan_step(0.05, 0.5, 0.0, 0.0, terminal_gain=8.0, **kw)
-    assert capped.v_along == pytest.approx(0.4) < free.v_along     # 8/s * 5 cm
+    assert capped.v_along == pytest.approx(0.4) and capped.v_along < free.v_along   # 8/s * 5 cm
     far = plan_step(2.0, 0.0, 0.0, 0.0, terminal_gain=8.0, **kw)
     assert far.v_along == pytest.approx(3.0 * 0.04)                 # no effect far away
