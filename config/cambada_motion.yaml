@@ -23,6 +23,7 @@
     plan_angular_accel: 10.0      # time_optimal: hwcomm max_angular_accel
     plan_angular_decel: 8.0       # time_optimal: 0.8 * max_angular_accel
     plan_terminal_gain: 8.0       # time_optimal: 1/s, speed <= gain * distance at the end
+    plan_lookahead: 2.0           # time_optimal: command the plan 2 cycles ahead
     rim_speed_limit: 2.2          # time_optimal: hwcomm max_wheel_speed * wheel_radius
     rotate_first_tolerance: 0.035
     linear_kp: 4.0

@@ -82,6 +82,7 @@ class ControllerConfig:
     plan_angular_accel: float = 10.0    # rad/s^2
     plan_angular_decel: float = 8.0     # rad/s^2
     plan_terminal_gain: float = 8.0     # 1/s: speed <= gain * distance at the end
+    plan_lookahead: float = 2.0         # agent cycles: command the plan's velocity so far ahead
     rim_speed: float = 2.2              # m/s
     robot_radius: float = 0.2           # m
 
@@ -156,7 +157,8 @@ class PoseController:
                          robot_radius=cfg.robot_radius, kp_linear=cfg.linear.kp,
                          kp_angular=cfg.angular.kp, decel=cfg.plan_linear_decel,
                          angular_decel=cfg.plan_angular_decel,
-                         terminal_gain=cfg.plan_terminal_gain)
+                         terminal_gain=cfg.plan_terminal_gain,
+                         lookahead=cfg.plan_lookahead)
         p = math.hypot(px, py)
         keep = max(0.0, 1.0 - cfg.plan_linear_decel * dt / p) if p > 1e-9 else 0.0
         vx_w = plan.v_along * ux + keep * px

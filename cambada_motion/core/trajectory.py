@@ -17,9 +17,11 @@ PID. Here, each cycle, from the *predicted* pose and the executed velocity:
 4. **Synchronised**: the faster axis gets a lower speed limit so both finish together
    (:func:`stretch`, a bisection on V), which keeps the rotation slow while the robot
    is fast — the direction-priority limiter and saturation downstream then rarely act.
-5. **The command** is the plan's velocity one agent cycle after the instant it takes
-   effect: hwcomm's limiter ramps to it over the cycle at the plan's acceleration. In the
-   last millimetres, where the plan ends within a cycle, a proportional term finishes.
+5. **The command** is the plan's velocity ``lookahead`` agent cycles after the instant
+   it takes effect: hwcomm's limiter ramps to it at its own limit. With a lookahead of 2
+   the robot brakes a little early, and a held command (a late agent cycle: hwcomm keeps
+   the last one) is one the plan would reach later anyway, not a cruise past the goal. In
+   the last centimetres a proportional cap finishes (``terminal_gain``).
 """
 from __future__ import annotations
 
@@ -134,7 +136,7 @@ def plan_step(d: float, v_par: float, dth: float, w0: float, *, dt: float, a: fl
               alpha: float, v_max: float, w_max: float, rim_speed: float,
               robot_radius: float, kp_linear: float, kp_angular: float,
               decel: float | None = None, angular_decel: float | None = None,
-              terminal_gain: float = 0.0) -> Plan:
+              terminal_gain: float = 0.0, lookahead: float = 1.0) -> Plan:
     """One cycle's command: ``d`` m to the goal along its direction, ``v_par`` m/s the
     velocity along it; ``dth`` rad of heading error, ``w0`` rad/s the angular velocity.
     ``a``/``alpha`` speed up, ``decel``/``angular_decel`` (default: the same) slow down."""
@@ -145,13 +147,16 @@ def plan_step(d: float, v_par: float, dth: float, w0: float, *, dt: float, a: fl
     t = max(t_t, t_r)                   # synchronise: the faster axis takes as long
     vt = stretch(d, v_par, vt, a, t, d_max=decel)
     wr = stretch(dth, w0, wr, alpha, t, d_max=angular_decel)
-    v_cmd = velocity_at(profile(d, v_par, vt, a, decel), v_par, dt)
-    w_cmd = velocity_at(profile(dth, w0, wr, alpha, angular_decel), w0, dt)
-    # The last millimetres: a plan that ends within the cycle would command nothing.
-    if t_t <= dt:
-        v_cmd = min(kp_linear * d, d / dt)
-    if t_r <= dt:
-        w_cmd = math.copysign(min(kp_angular * abs(dth), abs(dth) / dt), dth)
+    ahead = lookahead * dt
+    v_cmd = velocity_at(profile(d, v_par, vt, a, decel), v_par, ahead)
+    w_cmd = velocity_at(profile(dth, w0, wr, alpha, angular_decel), w0, ahead)
+    # The last millimetres: a plan that (nearly) ends within the lookahead commands
+    # (nearly) nothing, so a proportional term finishes: never below kp * distance.
+    if t_t <= 2.0 * ahead:
+        v_cmd = max(v_cmd, min(kp_linear * d, d / dt))
+    if t_r <= 2.0 * ahead:
+        w_fin = min(kp_angular * abs(dth), abs(dth) / dt)
+        w_cmd = math.copysign(max(abs(w_cmd), w_fin), dth) if w_cmd * dth >= 0.0 else w_cmd
     # The last centimetres: no faster than terminal_gain * distance. Riding the braking
     # curve to the very end turns any lag (a late cycle, jitter) into an overshoot; this
     # exponential tail (time constant 1/terminal_gain) costs a few hundredths of a second.

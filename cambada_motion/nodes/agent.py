@@ -58,6 +58,9 @@ PARAMS = (
     Param('plan_terminal_gain', 8.0, 'time_optimal: in the last centimetres no faster than '
           'this times the distance (and the heading error), 1/s; 0 = ride the braking curve '
           'to the end', lo=0.0, hi=100.0),
+    Param('plan_lookahead', 2.0, 'time_optimal: command the plan\'s velocity this many '
+          'control periods after the command takes effect (1 = exact; 2 brakes a little '
+          'early, so a late cycle does not overshoot)', lo=1.0, hi=10.0),
     Param('rim_speed_limit', 2.2, 'time_optimal: the wheels\' rim speed C*r (hwcomm '
           'max_wheel_speed x wheel_radius); the plan keeps |v| + R|w| below it, m/s',
           lo=0.01, hi=100.0),
@@ -157,7 +160,7 @@ class AgentNode(Node):
             plan_linear_accel=p['plan_linear_accel'], plan_linear_decel=p['plan_linear_decel'],
             plan_angular_accel=p['plan_angular_accel'],
             plan_angular_decel=p['plan_angular_decel'],
-            plan_terminal_gain=p['plan_terminal_gain'],
+            plan_terminal_gain=p['plan_terminal_gain'], plan_lookahead=p['plan_lookahead'],
             rim_speed=p['rim_speed_limit'], robot_radius=p['robot_radius']))
         old = self.core
         self.core = AgentCycle(ctl, p['actuation_delay'], p['use_predictor'],
