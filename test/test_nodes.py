@@ -29,16 +29,6 @@ def yaw_error(a, b):
     return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
 
 
-def diag_value(probe, node_name, key):
-    for arr in reversed(probe.get(T.DIAGNOSTICS)):
-        for st in arr.status:
-            if st.name.endswith('/' + node_name):
-                for kv in st.values:
-                    if kv.key == key:
-                        return kv.value
-    return None
-
-
 @pytest.fixture
 def graphs():
     started = []
@@ -112,7 +102,7 @@ def test_goal_3m_away_with_a_half_turn(graphs, tmp_path, domain_id):
         assert arrival < 5.0
         # the executed commands reached the agent
         assert probe.wait_for(
-            lambda: int(diag_value(probe, 'agent', 'executed_commands_received') or 0) > 100, 3.0)
+            lambda: int(probe.diagnostic('agent', 'executed_commands_received') or 0) > 100, 3.0)
         setpoints = probe.get(T.WHEEL_SETPOINTS)
     finally:
         probe.close()
@@ -224,7 +214,7 @@ def test_stale_cmd_vel_decelerates_to_zero_and_bad_twists_are_ignored(graphs, tm
         assert probe.wait_for(lambda: probe.node.count_subscribers('cmd_vel') > 0
                               and probe.last(T.CMD_VEL_EXECUTED) is not None, STARTUP)
         probe.send_twist(float('nan'), 0.0, 0.0)      # refused, not crashed on
-        assert probe.wait_for(lambda: diag_value(probe, 'hwcomm', 'rejected_cmd_vel') == '1', 3.0)
+        assert probe.wait_for(lambda: probe.diagnostic('hwcomm', 'rejected_cmd_vel') == '1', 3.0)
 
         def speed():
             return probe.last(T.CMD_VEL_EXECUTED).twist.linear.x

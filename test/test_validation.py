@@ -138,9 +138,12 @@ def test_fuzz_validation_never_raises_and_passes_only_finite(vx, vy, w, q, x, y)
     pe = check_position('p', x, y, 1e4)
     if pe is None:
         assert math.isfinite(x) and math.isfinite(y)
-    assert check_wheels('w', [vx, vy, w], 3, 100.0) is None or True
-    assert check_goal_distance('g', x, y, (vx, vy), 100.0) is None or isinstance(
-        check_goal_distance('g', x, y, (vx, vy), 100.0), str)
+        assert max(abs(x), abs(y)) <= 1e4
+    if check_wheels('w', [vx, vy, w], 3, 100.0) is None:
+        assert all(math.isfinite(v) and abs(v) <= 100.0 for v in (vx, vy, w))
+    # a goal passes only when it is a finite distance within the bound (NaN never passes)
+    if check_goal_distance('g', x, y, (vx, vy), 100.0) is None:
+        assert math.hypot(x - vx, y - vy) <= 100.0
 
 
 @settings(max_examples=FUZZ_EXAMPLES, deadline=None)

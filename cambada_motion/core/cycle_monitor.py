@@ -48,6 +48,16 @@ class CycleMonitor:
         return out
 
 
+def latency_summary(values) -> dict:
+    """count, median, 99th percentile and maximum (ms) of durations given in seconds;
+    the one definition of these figures for diagnostics, drills and the benchmark."""
+    v = sorted(values)
+    if not v:
+        return {'count': 0, 'median_ms': 0.0, 'p99_ms': 0.0, 'max_ms': 0.0}
+    return {'count': len(v), 'median_ms': 1e3 * v[len(v) // 2],
+            'p99_ms': 1e3 * v[min(len(v) - 1, int(0.99 * len(v)))], 'max_ms': 1e3 * v[-1]}
+
+
 class LatencyWindow:
     """Latencies of incoming stamped messages (receive time - header stamp, s) over a
     diagnostics window: the middleware's hop, as the receiving node sees it."""
@@ -61,9 +71,6 @@ class LatencyWindow:
             self._values.append(latency)
 
     def window(self) -> dict:
-        """count, median and 99th percentile (ms) since the last call; then resets."""
-        v, self._values = sorted(self._values), []
-        if not v:
-            return {'count': 0, 'median_ms': 0.0, 'p99_ms': 0.0}
-        return {'count': len(v), 'median_ms': 1e3 * v[len(v) // 2],
-                'p99_ms': 1e3 * v[min(len(v) - 1, int(0.99 * len(v)))]}
+        """:func:`latency_summary` since the last call; then resets."""
+        v, self._values = self._values, []
+        return latency_summary(v)

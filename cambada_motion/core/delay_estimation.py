@@ -30,6 +30,7 @@ commands explain the sensed motion best:
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -233,8 +234,8 @@ def estimate_delay(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float = 0.0,
     # shifted by every candidate delay (before the first command nothing is known).
     j = np.searchsorted(t_pose, t_pose + horizon - 1e-9)
     i = np.arange(len(t_pose))
-    keep = (j < len(t_pose)) & (t_pose - d_max >= traj.t[0])
-    keep &= (j < len(t_pose)) & (t_pose[np.minimum(j, len(t_pose) - 1)] - d_min <= traj.t[-1])
+    keep = (j < len(t_pose)) & (t_pose - d_max >= traj.t[0]) \
+        & (t_pose[np.minimum(j, len(t_pose) - 1)] - d_min <= traj.t[-1])
     i, j = i[keep], j[keep]
     if len(i) < 3:
         raise ValueError('the poses and the commands do not overlap for long enough')
@@ -271,7 +272,7 @@ def estimate_delay(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float = 0.0,
 
     e_xy, e_yaw = prob.errors(d_hat)
     res_xy, res_yaw = float(np.sqrt(e_xy.mean())), float(np.sqrt(e_yaw.mean()))
-    residual = float(np.sqrt(prob.cost(d_hat)))
+    residual = math.hypot(res_xy, yaw_weight * res_yaw)     # = sqrt(J(d_hat))
     # How far the predictions move per second of delay: the excitation.
     h = 2e-3
     xa, ya, _ = prob.predict(d_hat - h)
@@ -292,7 +293,7 @@ def estimate_delay(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float = 0.0,
     if ci_high - ci_low > 0.02:
         warnings.append(f'the 95 % interval is {1e3 * (ci_high - ci_low):.0f} ms wide: the '
                         'motion does not excite the delay enough (accelerate and turn more)')
-    contrast = float(np.sqrt(max(0.0, prob.cost(min(d_max, d_hat + 0.02)) - prob.cost(d_hat))))
+    contrast = float(np.sqrt(max(0.0, prob.cost(min(d_max, d_hat + 0.02)) - residual ** 2)))
     if contrast < 0.5 * residual:
         warnings.append('the prediction error hardly changes with the delay: the motion '
                         'does not excite it (constant velocity or standing still)')

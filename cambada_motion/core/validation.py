@@ -80,7 +80,7 @@ def check_goal_distance(field: str, x: float, y: float, robot: tuple[float, floa
     """A goal no further than max_distance (m) from the robot (from the origin if unknown)."""
     rx, ry = robot if robot is not None else (0.0, 0.0)
     d = math.hypot(x - rx, y - ry)
-    if d > max_distance:
+    if not d <= max_distance:      # NaN is not within any bound
         return f'{field}: goal {d:.6g} m away is beyond the accepted {max_distance:g} m'
     return None
 

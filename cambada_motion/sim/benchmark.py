@@ -36,6 +36,7 @@ import time
 import timeit
 
 import msg_defs as T
+from ..core.cycle_monitor import latency_summary
 from ..nodes.common import EXECUTOR_ENV, to_sec, to_stamp, yaw_to_quaternion
 from .launcher import RobotGraph, ros_env
 from .probe import Probe
@@ -122,11 +123,6 @@ def _proc_stats(pid: int) -> tuple[float, int]:
     return cpu, rss
 
 
-def _pct(values, q):
-    v = sorted(values)
-    return v[min(len(v) - 1, int(q * len(v)))] if v else None
-
-
 def raw_ping(executor: str, domain: int, seconds: float) -> dict:
     env = dict(ros_env(domain), **{EXECUTOR_ENV: executor})
     cmd = [sys.executable, '-m', 'cambada_motion.sim.ping']
@@ -151,19 +147,8 @@ def _graph(log_dir, domain, executor, overrides, nodes=('agent', 'hwcomm', 'fake
 
 def _diag_series(probe: Probe, node: str, key: str, since: float) -> list[float]:
     """Every value of ``key`` in ``node``'s diagnostics received after ``since``."""
-    ns = probe.node.get_namespace().rstrip('/')
-    out = []
-    with probe._lock:
-        arrays = list(probe.messages[T.DIAGNOSTICS.name])
-    for t, arr in arrays:
-        if t < since:
-            continue
-        for st in arr.status:
-            if st.name == f'{ns}/{node}':
-                for kv in st.values:
-                    if kv.key == key:
-                        out.append(float(kv.value))
-    return out
+    return [float(kv.value) for _, st in probe.diagnostics(node, since) for kv in st.values
+            if kv.key == key]
 
 
 def graph_hops(executor: str, domain: int, base: str, seconds: float) -> dict:
@@ -256,8 +241,7 @@ def odom_to_can(executor: str, domain: int, base: str, steps: int) -> dict:
     finally:
         probe.close()
         g.stop()
-    return {'count': len(latencies), 'median_ms': 1e3 * statistics.median(latencies),
-            'p99_ms': 1e3 * _pct(latencies, 0.99), 'max_ms': 1e3 * max(latencies)}
+    return latency_summary(latencies)
 
 
 def hwcomm_jitter(executor: str, domain: int, base: str, period: float, seconds: float) -> dict:
@@ -272,10 +256,11 @@ def hwcomm_jitter(executor: str, domain: int, base: str, period: float, seconds:
     finally:
         probe.close()
         g.stop()
-    dev = [abs((b - a) - period) for a, b in zip(stamps, stamps[1:])]
-    return {'rate_hz': (len(stamps) - 1) / (stamps[-1] - stamps[0]),
-            'jitter_std_ms': 1e3 * statistics.pstdev([b - a for a, b in zip(stamps, stamps[1:])]),
-            'jitter_p99_ms': 1e3 * _pct(dev, 0.99), 'jitter_max_ms': 1e3 * max(dev)}
+    intervals = [b - a for a, b in zip(stamps, stamps[1:])]
+    dev = latency_summary(abs(i - period) for i in intervals)
+    return {'rate_hz': len(intervals) / (stamps[-1] - stamps[0]),
+            'jitter_std_ms': 1e3 * statistics.pstdev(intervals),
+            'jitter_p99_ms': dev['p99_ms'], 'jitter_max_ms': dev['max_ms']}
 
 
 def sustained(executor: str, domain: int, base: str, node: str, period: float,

@@ -22,9 +22,11 @@ import time
 from dataclasses import dataclass, field
 
 import can
+from geometry_msgs.msg import Quaternion as Q
 
 import msg_defs as T
 from ..can import WheelFrameCodec
+from ..core.cycle_monitor import latency_summary
 from ..nodes.common import package_share_file, to_sec, to_stamp, yaw_to_quaternion
 from .launcher import NODES, RobotGraph
 from .probe import Probe
@@ -257,7 +259,6 @@ def drill_bad_messages(base: str, domain_id: int) -> DrillResult:
     r = DrillResult('bad_messages', 'bad messages on goal_pose, cmd_vel, odom, '
                     'cmd_vel_executed, wheel_setpoints while moving')
     nan, inf = float('nan'), float('inf')
-    Q = type(yaw_to_quaternion(0.0))
     with Drill(r, base, domain_id) as d:
         d.go()
         d.wait_fast()
@@ -433,11 +434,9 @@ def drill_can_faults(base: str, domain_id: int) -> DrillResult:
         p.wait_for(lambda: d.now() > t_gone + 1.5, 2.5)
         ex = [to_sec(m.header.stamp) for m in p.get(T.CMD_VEL_EXECUTED)
               if to_sec(m.header.stamp) >= t0]
-        gaps = sorted(b - a for a, b in zip(ex, ex[1:]))
-        r.measured['cycle_interval_during_fault_ms'] = {
-            'median': 1e3 * gaps[len(gaps) // 2], 'p99': 1e3 * gaps[int(0.99 * (len(gaps) - 1))],
-            'max': 1e3 * gaps[-1]}
-        r.checks['control_cycle_not_blocked'] = gaps[int(0.99 * (len(gaps) - 1))] < 0.02
+        gaps = latency_summary(b - a for a, b in zip(ex, ex[1:]))
+        r.measured['cycle_interval_during_fault'] = gaps
+        r.checks['control_cycle_not_blocked'] = gaps['p99_ms'] < 20.0
         mode('ok')
         t_ok = d.now()
         r.checks['frames_flow_again'] = p.wait_for(
@@ -486,13 +485,10 @@ def drill_load(base: str, domain_id: int, seconds: float = 5.0) -> DrillResult:
         rss1 = _rss_kib(pid)
         ex = [to_sec(m.header.stamp) for m in p.get(T.CMD_VEL_EXECUTED)
               if t0 <= to_sec(m.header.stamp) <= t1]
-        gaps = sorted(b - a for a, b in zip(ex, ex[1:]))
         r.measured.update(
             cmd_vel_rate_hz=(sent + garbage) / (t1 - t0), garbage_messages=garbage,
             cycle_rate_hz=(len(ex) - 1) / (ex[-1] - ex[0]),
-            cycle_interval_ms={'median': 1e3 * gaps[len(gaps) // 2],
-                               'p99': 1e3 * gaps[int(0.99 * (len(gaps) - 1))],
-                               'max': 1e3 * gaps[-1]},
+            cycle_interval=latency_summary(b - a for a, b in zip(ex, ex[1:])),
             overruns=int(d.diag('hwcomm', 'overruns') or 0) - over0,
             cycles=int(d.diag('hwcomm', 'cycles') or 0) - cycles0,
             rss_kib_before=rss0, rss_kib_after=rss1,
@@ -501,7 +497,7 @@ def drill_load(base: str, domain_id: int, seconds: float = 5.0) -> DrillResult:
         # the cycle keeps its period on average (rate), and no cycle comes two periods late
         # but in the rarest 1 % (2 cores shared by five processes and the flood)
         r.checks['cycle_keeps_its_period'] = r.measured['cycle_rate_hz'] >= 98.0 and \
-            r.measured['cycle_interval_ms']['p99'] <= 20.0
+            r.measured['cycle_interval']['p99_ms'] <= 20.0
         # KEEP_LAST 10 readers may drop some of a burst; none may reach a wheel.
         r.checks['garbage_rejected_never_executed'] = 0 < r.measured['rejected'] <= garbage \
             and d.setpoints_finite()

@@ -21,6 +21,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 import msg_defs as T
+from ..core.cycle_monitor import latency_summary
 from ..nodes.common import make_executor, to_sec, to_stamp
 
 
@@ -59,11 +60,7 @@ def main(argv=None) -> int:
     node.destroy_node()
     rclpy.try_shutdown()
     if args.role == 'sub':
-        v = sorted(latencies)
-        stats = {'count': len(v),
-                 'median_ms': 1e3 * v[len(v) // 2] if v else None,
-                 'p99_ms': 1e3 * v[min(len(v) - 1, int(0.99 * len(v)))] if v else None}
-        text = json.dumps(stats)
+        text = json.dumps(latency_summary(latencies))
         if args.out:
             with open(args.out, 'w') as f:
                 f.write(text)

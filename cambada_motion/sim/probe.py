@@ -126,21 +126,24 @@ class Probe:
         src.subscription(self.node, forward)
         return lambda on: state.update(on=bool(on))
 
-    def diagnostic(self, node_name: str, key: str | None = None):
-        """The newest diagnostic status of ``node_name`` in this probe's namespace: the
-        status, or with ``key`` the value of that key (None if none yet)."""
-        ns = self.node.get_namespace().rstrip('/')
-        want = f'{ns}/{node_name}'
+    def diagnostics(self, node_name: str, since: float = -float('inf')) -> list:
+        """(receive time, status) of every diagnostic status of ``node_name`` in this
+        probe's namespace received after ``since`` (time.monotonic), oldest first."""
+        want = f"{self.node.get_namespace().rstrip('/')}/{node_name}"
         with self._lock:
             arrays = list(self.messages.get(T.DIAGNOSTICS.name, []))
-        for _, arr in reversed(arrays):
-            for st in arr.status:
-                if st.name == want:
-                    if key is None:
-                        return st
-                    for kv in st.values:
-                        if kv.key == key:
-                            return kv.value
+        return [(t, st) for t, arr in arrays if t >= since for st in arr.status
+                if st.name == want]
+
+    def diagnostic(self, node_name: str, key: str | None = None):
+        """The newest diagnostic status of ``node_name``: the status, or with ``key`` the
+        value of that key (None if none yet)."""
+        for _, st in reversed(self.diagnostics(node_name)):
+            if key is None:
+                return st
+            for kv in st.values:
+                if kv.key == key:
+                    return kv.value
         return None
 
     def goal_subscribed(self) -> bool:
