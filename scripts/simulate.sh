@@ -5,9 +5,5 @@
 # Extra arguments go to the runner, e.g. --only fig8 --set delay=0.2 (see --help).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-./scripts/bootstrap.sh
-set +u
-. scripts/env.sh
-set -u
-out="results/$(date +%Y%m%d-%H%M%S)"
-exec install/cambada_motion/lib/cambada_motion/experiment --out "$out" "$@"
+exec ./scripts/run.sh install/cambada_motion/lib/cambada_motion/experiment \
+    --out "results/$(date +%Y%m%d-%H%M%S)" "$@"

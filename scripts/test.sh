@@ -3,8 +3,4 @@
 # install. Extra arguments go to pytest. Exits non-zero when a test fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-./scripts/bootstrap.sh
-set +u
-. scripts/env.sh
-set -u
-exec python -m pytest -q -p no:cacheprovider test "$@"
+exec ./scripts/run.sh python -m pytest -q -p no:cacheprovider test "$@"

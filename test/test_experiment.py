@@ -53,16 +53,22 @@ def test_run_plan_and_settings():
         parse_settings(['nonsense=1'])
 
 
+def run_experiment(out, domain, *args, timeout=180) -> list:
+    """The installed runner with ``args`` into ``out``; its metrics.json records."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    proc = subprocess.run([executable('experiment'), '--out', str(out), *args],
+                          capture_output=True, text=True, timeout=timeout, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    records = json.loads((out / 'metrics.json').read_text())
+    n = len(records)
+    assert f'[{n}/{n}]' in proc.stdout                   # progress is shown, every run ran
+    return records
+
+
 def test_runner_end_to_end(tmp_path):
     out = tmp_path / 'results'
-    env = dict(os.environ, ROS_DOMAIN_ID=str(EXPERIMENT_DOMAIN))
-    proc = subprocess.run(
-        [executable('experiment'), '--out', str(out), '--only', 'fig3', '--only', 'fig8',
-         '--set', 'timeout=6', '--set', 'hold=0.3'],
-        capture_output=True, text=True, timeout=180, env=env)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert '[2/2]' in proc.stdout                        # progress is shown
-    records = json.loads((out / 'metrics.json').read_text())
+    records = run_experiment(out, EXPERIMENT_DOMAIN, '--only', 'fig3', '--only', 'fig8',
+                             '--set', 'timeout=6', '--set', 'hold=0.3')
     assert [r['experiment'] for r in records] == ['fig3', 'fig8']
     for r in records:
         assert all(k in r for k in KEYS)
@@ -107,13 +113,9 @@ def test_identification_through_the_nodes(tmp_path):
     """A short recording of the real hwcomm and fake_odometry, measured by the estimator,
     in the runner and with the installed estimate_delay on its bag."""
     out = tmp_path / 'ident'
-    env = dict(os.environ, ROS_DOMAIN_ID=str(EXPERIMENT_DOMAIN + 10))
-    proc = subprocess.run(
-        [executable('experiment'), '--out', str(out), '--only', 'identification',
-         '--set', 'delay=0.1', '--set', 'actuation_delay=0.06', '--set', 'ident_duration=4'],
-        capture_output=True, text=True, timeout=120, env=env)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    (rec,) = json.loads((out / 'metrics.json').read_text())
+    (rec,) = run_experiment(out, EXPERIMENT_DOMAIN + 10, '--only', 'identification',
+                            '--set', 'delay=0.1', '--set', 'actuation_delay=0.06',
+                            '--set', 'ident_duration=4')
     assert rec['delay_s'] == 0.1 and rec['actuation_delay_s'] == 0.06
     assert rec['exit_codes'] == {'hwcomm': 0, 'fake_odometry': 0}
     assert abs(rec['estimate_error_s']) < 0.005, rec
@@ -130,13 +132,8 @@ def test_time_optimal_move_through_the_nodes(tmp_path):
     """One standard move with the time-optimal strategy through the real graph: near the
     bound, straight, no overshoot."""
     out = tmp_path / 'moves'
-    env = dict(os.environ, ROS_DOMAIN_ID=str(EXPERIMENT_DOMAIN + 5))
-    proc = subprocess.run(
-        [executable('experiment'), '--out', str(out), '--only', 'moves',
-         '--set', 'moves=2:90', '--set', 'moves_strategies=time_optimal', '--set', 'hold=0.3'],
-        capture_output=True, text=True, timeout=120, env=env)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    (rec,) = json.loads((out / 'metrics.json').read_text())
+    (rec,) = run_experiment(out, EXPERIMENT_DOMAIN + 5, '--only', 'moves', '--set', 'moves=2:90',
+                            '--set', 'moves_strategies=time_optimal', '--set', 'hold=0.3')
     assert rec['strategy'] == 'time_optimal' and rec['time_to_goal_s'] is not None
     assert rec['time_to_goal_s'] <= 1.15 * rec['bound_s'], rec
     assert rec['max_line_deviation_m'] <= 0.02 and rec['overshoot_m'] < 0.01, rec
