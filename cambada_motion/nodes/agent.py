@@ -319,7 +319,7 @@ class AgentNode(Node):
             reached = d <= self.params['goal_tolerance_xy'] and (
                 e <= self.params['goal_tolerance_yaw'] or self.params['constant_angular_speed'])
             level, text = DiagnosticStatus.OK, 'goal reached' if reached else 'moving to goal'
-        if level == DiagnosticStatus.OK and timing['overruns'] and \
+        if level == DiagnosticStatus.OK and \
                 timing['max_interval_ms'] > 3e3 * self.params['control_period']:
             level, text = DiagnosticStatus.WARN, text + '; control cycle overran'
         self._diag_pub.publish(diagnostic(self, level, text, values))
