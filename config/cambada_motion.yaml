@@ -9,12 +9,15 @@
     wheel_angles: [1.0471975511965976, 3.141592653589793, 5.235987755982989]  # 60,180,300 deg
     robot_radius: 0.2
     wheel_radius: 0.05
+    # From setpoints put on the bus to the wheels moving (agent's predictor, fake_odometry's
+    # motors); hwcomm's own wait is not part of it (README, "Where the delay lives").
+    actuation_delay: 0.045
 
 /**/agent:
   ros__parameters:
+    control_trigger: odom         # a command per camera frame; timer = every control_period
     control_period: 0.04          # 25 Hz, the camera rate
     use_predictor: true
-    actuation_delay: 0.05         # hwcomm wait (half its cycle) + motor path 0.045
     delay: 0.165                  # total, used when use_odom_stamps is false
     use_odom_stamps: true
     strategy: predictive          # or rotate_first, time_optimal
@@ -52,6 +55,7 @@
 /**/hwcomm:
   ros__parameters:
     cycle_period: 0.01
+    cycle_on_cmd: true            # also a cycle at once on a fresh cmd_vel (<= 2 frames/period)
     limiter: direction_priority   # or classic
     limiter_frame: body           # or world
     max_linear_accel: 3.0
@@ -73,7 +77,6 @@
 
 /**/fake_odometry:
   ros__parameters:
-    actuation_delay: 0.045
     sensing_delay: 0.12           # 0.045 + 0.12 = the paper's 0.165 s
     camera_rate: 25.0
     ground_truth_rate: 100.0

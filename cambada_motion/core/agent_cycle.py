@@ -1,11 +1,29 @@
 """One agent cycle: sensed pose + executed commands -> predicted pose -> desired twist.
 
-Time model (see README, "Where the delay lives"): a pose sensed (true) at ``t_sensed``
-is received later; a command computed ``now`` takes effect on the wheels at
-``now + actuation_delay`` (which includes the wait for HWcomm's next cycle). With the
-predictor on, the controller acts on the pose predicted for that instant from the
-executed commands (:mod:`cambada_motion.core.predictor`); with it off, on the sensed
-pose, as without the paper's §3.
+**The timing model** (the one statement of it; README, "Where the delay lives", says
+the same). Each delay is counted once, from stamps:
+
+* *sensing* d_s: a pose true at t is received later; with ``use_odom_stamps`` its
+  stamp says t (the agent never needs d_s itself).
+* *bus to wheel* d_a (``actuation_delay``, shared with the simulated robot): setpoints
+  put on the CAN bus at s move the wheels from s + d_a. ``cmd_vel_executed`` is stamped
+  with s, so the predictor applies each executed command from its stamp + d_a until
+  the next one takes over (:func:`~cambada_motion.core.predictor.predict_pose`).
+* *HWcomm's wait* (from the command to the cycle that puts it on the bus: up to one
+  ``cycle_period`` with a free-running cycle, the middleware's hop when HWcomm runs a
+  cycle on each fresh command): the agent computes a command ``now`` for the pose it
+  predicts at ``now + d_a`` — where the robot will be when setpoints put on the bus
+  now take effect — and HWcomm turns the command back by the rotation executed between
+  the command's stamp (or arrival) and its cycle
+  (:class:`~cambada_motion.core.hwcomm_cycle.HwcommCycle`). So the agent needs d_a
+  alone, and nothing of HWcomm's cycle.
+
+Without trustworthy stamps (``use_odom_stamps: false``) the node takes the pose as true
+at its receipt - (delay - d_a): the paper's single delay D covers the same interval.
+
+With the predictor on, the controller acts on the pose predicted for ``now + d_a`` from
+the executed commands (:mod:`cambada_motion.core.predictor`); with it off, on the
+sensed pose, as without the paper's §3.
 """
 from __future__ import annotations
 
@@ -21,7 +39,7 @@ from .predictor import CommandHistory, ExecutedCommand, predict_pose
 class AgentOutput:
     command: tuple[float, float, float]   # body twist for cmd_vel
     predicted: Pose2D                     # pose the command was computed for
-    t_target: float                       # when that pose is expected (s)
+    t_target: float                       # when that pose is expected: now + d_a (s)
 
 
 class AgentCycle:
@@ -29,6 +47,8 @@ class AgentCycle:
                  use_predictor: bool = True, history_horizon: float = 2.0,
                  feedback_timeout: float = 0.5):
         self.controller = controller
+        #: d_a, s: from setpoints put on the bus (the executed commands' stamps) to the
+        #: wheels moving. Nothing else: HWcomm accounts for its own wait.
         self.actuation_delay = actuation_delay
         self.use_predictor = use_predictor
         self.history = CommandHistory(history_horizon)

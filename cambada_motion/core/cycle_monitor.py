@@ -20,6 +20,11 @@ class CycleMonitor:
         self._w_max_interval = 0.0
         self._w_max_work = 0.0
 
+    def restart(self) -> None:
+        """The cycle stopped on purpose (no input to act on): the next cycle's interval
+        is not counted as late."""
+        self._last_start = None
+
     def record(self, start: float, end: float) -> bool:
         """One cycle's start and end times (s, monotonic); True if it overran."""
         interval = start - self._last_start if self._last_start is not None else self.period

@@ -2,10 +2,14 @@
 
 The order, and why:
 
-1. **Hold the command's world direction.** ``cmd_vel`` is read in base_link at the
-   moment it arrives; while it is held over several HWcomm cycles the robot turns, so
-   the held linear velocity is turned back by the rotation executed since it arrived.
-   A command means "this straight line while rotating", as in the paper.
+1. **Hold the command's world direction.** ``cmd_vel`` is expressed in base_link as the
+   robot will be when setpoints put on the bus at the command's reference instant take
+   effect (the agent predicts that pose: README, "Where the delay lives"). The reference
+   instant is the command's stamp when it has one, else its arrival. Setpoints put on
+   the bus later take effect later, after the robot has turned further, so the linear
+   velocity is turned back by the rotation executed since the reference instant. That
+   is the only place the wait for this cycle is accounted for; the agent does not add
+   it. A command means "this straight line while rotating", as in the paper.
 2. **Acceleration limiter** (§2.2 classic or §3.1 direction-priority) against the
    current velocity, the straight-line (chord) velocity of the previous cycle. With
    ``limiter_frame = 'body'`` (the paper) it is compared as it was, in base_link: what
@@ -71,8 +75,8 @@ class HwcommCycle:
     def __init__(self, config: HwcommConfig, kinematics: OmniKinematics):
         self.reconfigure(config, kinematics)
         self._cmd: tuple[float, float, float] | None = None
-        self._cmd_time = -math.inf
-        self._turned_since_cmd = 0.0
+        self._cmd_time = -math.inf      # arrival (staleness)
+        self._turned_since_cmd = 0.0    # rotation executed since the command's reference
         self._line = (0.0, 0.0)     # limited linear velocity of the last cycle, uncompensated
         self._w = 0.0               # executed angular velocity of the last cycle
         self._last_step: float | None = None
@@ -89,17 +93,27 @@ class HwcommCycle:
         self.kinematics = kinematics
         self._limit = LIMITERS[config.limiter]
 
-    def set_command(self, vx: float, vy: float, w: float, now: float) -> bool:
-        """A new desired body twist; a non-finite one is refused (False): the last good
-        command stays, and ages into the stale-command braking. During an emergency stop
-        every command is refused, and so is one beyond ``ABSURD``."""
+    def set_command(self, vx: float, vy: float, w: float, now: float,
+                    stamp: float | None = None) -> bool:
+        """A new desired body twist, arrived at ``now``; ``stamp`` (optional) is the
+        instant its base_link refers to (a TwistStamped's header), else ``now``.
+
+        A non-finite one is refused (False): the last good command stays, and ages into
+        the stale-command braking. During an emergency stop every command is refused, and
+        so is one beyond ``ABSURD``. A stamp in the future or older than ``cmd_timeout``
+        (another clock) is not trusted: the arrival is used."""
         if self.emergency_stop or not all(math.isfinite(v) for v in (vx, vy, w, now)):
             return False
         if math.hypot(vx, vy) > ABSURD or abs(w) > ABSURD:   # would overflow the limiter
             return False
+        ref = now
+        if stamp is not None and math.isfinite(stamp) and \
+                now - self.config.cmd_timeout <= stamp <= now:
+            ref = stamp
         self._cmd = (vx, vy, w)
         self._cmd_time = now
-        self._turned_since_cmd = 0.0
+        # The setpoints in effect since the reference instant turn at the last executed w.
+        self._turned_since_cmd = self._w * (now - ref)
         return True
 
     def set_emergency_stop(self, active: bool) -> None:
@@ -113,8 +127,7 @@ class HwcommCycle:
     def is_stale(self, now: float) -> bool:
         return self._cmd is None or now - self._cmd_time > self.config.cmd_timeout
 
-    def _wheels_for(self, vx: float, vy: float, w: float) -> tuple[float, float, float]:
-        dt = self.config.cycle_period
+    def _wheels_for(self, vx: float, vy: float, w: float, dt: float) -> tuple[float, float, float]:
         if self.config.chord_arc:
             vx, vy = chord_arc_compensate(vx, vy, w, dt)
         return self.kinematics.inverse(vx, vy, w)
@@ -122,7 +135,12 @@ class HwcommCycle:
     def step(self, now: float, hold_zero: bool = False) -> CycleOutput:
         """One cycle at ``now`` (s). ``hold_zero``: the setpoints cannot reach the motors
         (CAN fault), whose boards then stop the wheels: output zero and start again from
-        rest (through the limiter) once it clears; the command is kept and ages as usual."""
+        rest (through the limiter) once it clears; the command is kept and ages as usual.
+
+        The setpoints are compensated (chord-arc) for a hold of ``cycle_period``: the
+        next cycle must come one period later. A cycle cut short leaves the arc off the
+        line by about |v| h w (dt - h) / 2 (held h of dt), so a caller that runs an extra
+        cycle (on a command's arrival) restarts its period there."""
         cfg = self.config
         dt = cfg.cycle_period
         # How long the previous setpoints really were in effect (a late cycle held them
@@ -148,7 +166,7 @@ class HwcommCycle:
         vx, vy = self._limit(v_cur, (des[0], des[1]), cfg.max_linear_accel * elapsed)
         w = angular_limit(self._w, des[2], cfg.max_angular_accel * elapsed)
 
-        wheels = self._wheels_for(vx, vy, w)
+        wheels = self._wheels_for(vx, vy, w, dt)
         c = cfg.max_wheel_speed
         k = 1.0
         if cfg.saturation_scaling:
@@ -157,7 +175,7 @@ class HwcommCycle:
                 if s <= c and (k == 1.0 or s >= c * (1.0 - 1e-9)):
                     break
                 k = min(1.0, k * c / s)
-                wheels = self._wheels_for(k * vx, k * vy, k * w)
+                wheels = self._wheels_for(k * vx, k * vy, k * w, dt)
             wheels, guard = scale_setpoints(wheels, c)
             k *= guard
         else:

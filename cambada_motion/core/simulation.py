@@ -3,9 +3,19 @@
 For unit tests of how the parts compose and for quick parameter sweeps. The ROS graph
 runs the same core objects in separate processes; the experiments of the README go
 through that graph, not through this module.
+
+It models what the graph does, in exact virtual time: the camera captures every
+``camera_period`` and delivers ``sensing_delay`` later (stamped with the capture time);
+every message between the nodes (odom, cmd_vel, cmd_vel_executed) takes ``hop``; HWcomm's
+regular cycle runs every ``cycle_period`` from ``hwcomm_offset``; the agent runs on its own
+timer (``agent_trigger='timer'``, every ``agent_period``) or on each odom message
+(``'odom'``); HWcomm also runs a cycle when a fresh command arrives (``hwcomm_on_cmd``)
+and restarts its period there, at most once per period, as the nodes do.
 """
 from __future__ import annotations
 
+import heapq
+import math
 from dataclasses import dataclass, field
 
 from .agent_cycle import AgentCycle
@@ -14,55 +24,99 @@ from .hwcomm_cycle import HwcommCycle
 from .plant import OmniPlant
 from .predictor import ExecutedCommand
 
-
-_AGENT, _HWCOMM, _CAMERA = 0, 1, 2    # event kinds, in the order they run at one instant
+# Event kinds; at one instant they run in this order.
+_ODOM, _EXECUTED, _AGENT, _CMD, _HWCOMM, _CAMERA = range(6)
+AGENT_TRIGGERS = ('timer', 'odom')
 
 
 @dataclass
 class SimTrace:
+    #: the true pose at every HWcomm cycle (t, pose)
     t: list[float] = field(default_factory=list)
     true_pose: list[Pose2D] = field(default_factory=list)
     # (t_target, predicted pose, true pose at t_target) for every agent cycle
     predictions: list[tuple[float, Pose2D, Pose2D]] = field(default_factory=list)
+    #: (agent time, HWcomm cycle that first put it on the bus) per command
+    command_to_bus: list[tuple[float, float]] = field(default_factory=list)
 
 
 def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
              agent_period: float, camera_period: float, sensing_delay: float,
-             duration: float, goal: Pose2D) -> SimTrace:
-    """Runs ``duration`` seconds; agent and HWcomm cycles on a common tick grid.
+             duration: float, goal: Pose2D, hop: float = 0.0, hwcomm_offset: float = 0.0,
+             agent_trigger: str = 'timer', hwcomm_on_cmd: bool = False) -> SimTrace:
+    """Runs ``duration`` seconds of the loop (see the module doc) towards ``goal``."""
+    if agent_trigger not in AGENT_TRIGGERS:
+        raise ValueError(f'agent_trigger must be one of {AGENT_TRIGGERS}')
+    period = hwcomm.config.cycle_period
+    queue: list[tuple[float, int, int, object]] = []
+    seq = 0
 
-    The camera takes the true pose every ``camera_period`` and delivers it
-    ``sensing_delay`` later, stamped with the capture time. An agent command is taken by
-    the next HWcomm cycle (the same instant when the two coincide: agent events sort first).
-    """
-    def ticks(period, kind):
-        return [(i * period, kind) for i in range(int(duration / period + 1e-9))]
-    events = sorted(ticks(agent_period, _AGENT) + ticks(hwcomm.config.cycle_period, _HWCOMM)
-                    + ticks(camera_period, _CAMERA))
+    def push(t, kind, payload=None):
+        nonlocal seq
+        if t <= duration + 1e-12:
+            heapq.heappush(queue, (t, kind, seq, payload))
+            seq += 1
+
+    for i in range(int(duration / camera_period + 1e-9) + 1):
+        push(i * camera_period, _CAMERA)
+    generation = 0                # HWcomm's regular cycle: restarted by an extra one
+    push(hwcomm_offset, _HWCOMM, (generation, False))
+    if agent_trigger == 'timer':
+        for i in range(int(duration / agent_period + 1e-9) + 1):
+            push(i * agent_period, _AGENT)
+
     agent.set_goal(goal)
-    captures: list[tuple[float, Pose2D]] = []   # (capture time, pose), delivered later
     trace = SimTrace()
-    pending_checks: list[tuple[float, Pose2D]] = []
-    for t, kind in events:
-        while captures and captures[0][0] + sensing_delay <= t + 1e-12:
-            tc, pc = captures.pop(0)
-            agent.on_pose(pc, tc)
-        while pending_checks and pending_checks[0][0] <= t:
-            tt, pp = pending_checks.pop(0)
+    pending: list[tuple[float, Pose2D]] = []      # predictions to check at their t_target
+    last_agent: float | None = None
+    extra_since_regular = False
+    waiting: list[float] = []                     # agent times of commands not yet on the bus
+
+    def check_predictions(t):
+        while pending and pending[0][0] <= t:
+            tt, pp = heapq.heappop(pending)
             trace.predictions.append((tt, pp, plant.advance_to(tt)))
-        pose_now = plant.advance_to(t)
+
+    while queue:
+        t, kind, _, payload = heapq.heappop(queue)
+        check_predictions(t)
         if kind == _CAMERA:
-            captures.append((t, pose_now))
-            trace.t.append(t)
-            trace.true_pose.append(pose_now)
+            push(t + sensing_delay + hop, _ODOM, (t, plant.advance_to(t)))
+        elif kind == _ODOM:
+            tc, pose = payload
+            if agent.on_pose(pose, tc) and agent_trigger == 'odom':
+                push(t, _AGENT)
+        elif kind == _EXECUTED:
+            agent.on_executed(payload)
         elif kind == _AGENT:
-            out = agent.step(t, agent_period)
+            dt = agent_period if last_agent is None else max(t - last_agent, 1e-6)
+            last_agent = t
+            out = agent.step(t, dt)
             if out is not None:
-                hwcomm.set_command(*out.command, t)
-                pending_checks.append((out.t_target, out.predicted))
-                pending_checks.sort(key=lambda x: x[0])
-        else:
+                push(t + hop, _CMD, (out.command, t))
+                heapq.heappush(pending, (out.t_target, out.predicted))
+        elif kind == _CMD:
+            cmd, t_agent = payload
+            hwcomm.set_command(*cmd, t, stamp=t_agent)
+            waiting.append(t_agent)
+            if hwcomm_on_cmd and not extra_since_regular:
+                extra_since_regular = True
+                generation += 1                   # the period restarts here
+                push(t, _HWCOMM, (generation, True))
+        else:   # _HWCOMM
+            gen, extra = payload
+            if gen != generation:
+                continue                          # a regular cycle that was restarted
+            if not extra:
+                extra_since_regular = False
+            push(t + period, _HWCOMM, (generation, False))
             res = hwcomm.step(t)
             plant.command(t, res.setpoints)
-            agent.on_executed(ExecutedCommand(t, *res.executed))
+            push(t + hop, _EXECUTED, ExecutedCommand(t, *res.executed))
+            trace.t.append(t)
+            trace.true_pose.append(plant.advance_to(t))
+            for ta in waiting:
+                trace.command_to_bus.append((ta, t))
+            waiting.clear()
+    check_predictions(duration)
     return trace

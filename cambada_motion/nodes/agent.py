@@ -1,9 +1,12 @@
 """agent: the pose controller with the delay predictor (paper §2 and §3).
 
 Subscribes ``odom`` (the sensed pose), ``goal_pose`` (RViz "2D Goal Pose") and
-``cmd_vel_executed`` (HWcomm's feedback); every ``control_period`` it predicts the pose
-for the instant its command takes effect and publishes the controller's body twist on
-``cmd_vel`` and that pose on ``predicted_pose``.
+``cmd_vel_executed`` (HWcomm's feedback); on each odom message (``control_trigger:
+odom``, as the paper's agent runs on each vision frame) or every ``control_period``
+(``timer``, the fixed-rate loop) it predicts the pose for the instant its command takes
+effect and publishes the controller's body twist on ``cmd_vel`` and that pose on
+``predicted_pose``. The timing model is stated once, in
+:mod:`cambada_motion.core.agent_cycle`.
 
 Safety (README, "Safety"): goals, odometry and executed commands are checked field by
 field (:mod:`cambada_motion.core.validation`); a bad one is refused, counted and logged
@@ -30,16 +33,22 @@ from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
                                check_quaternion, check_twist)
-from .common import (GEOMETRY_PARAMS, Param, ParamSet, diagnostic, main_for,
+from .common import (ACTUATION_DELAY_PARAM, GEOMETRY_PARAMS, Param, ParamSet, diagnostic, main_for,
                      quaternion_to_yaw, to_sec, to_stamp, yaw_to_quaternion)
 
+CONTROL_TRIGGERS = ('odom', 'timer')
+
 PARAMS = (
-    Param('control_period', 0.04, 'Agent control cycle, s (the paper: 25 Hz camera rate)',
-          lo=0.001, hi=1.0),
+    Param('control_trigger', 'odom', 'odom = compute a command on each odom message (each '
+          'camera frame, as the paper\'s agent; the timer only commands zero when odom stops); '
+          'timer = every control_period, free-running (the fixed-rate loop)',
+          choices=CONTROL_TRIGGERS),
+    Param('control_period', 0.04, 'timer: the control cycle, s (the paper: 25 Hz camera '
+          'rate); odom: the expected odom period (cycle diagnostics) and the fallback '
+          'timer\'s period', lo=0.001, hi=1.0),
     Param('use_predictor', True, 'Act on the pose predicted for when the command takes '
           'effect (paper §3); false = on the sensed pose'),
-    Param('actuation_delay', 0.05, 'From publishing cmd_vel to the wheels moving, s: the '
-          'wait for HWcomm\'s next cycle plus the motor path', lo=0.0, hi=2.0),
+    ACTUATION_DELAY_PARAM,  # from the config's shared /** section, as fake_odometry's
     Param('delay', 0.165, 'Total sensor-to-actuator delay, s (paper §4). Used only when '
           'use_odom_stamps is false: the pose is then taken as true at receipt - '
           '(delay - actuation_delay)', lo=0.0, hi=2.0),
@@ -135,7 +144,8 @@ class AgentNode(Node):
         T.ODOM.subscription(self, self._on_odom)
         T.GOAL_POSE.subscription(self, self._on_goal)
         T.CMD_VEL_EXECUTED.subscription(self, self._on_executed)
-        self._timer = self.create_timer(self.params['control_period'], self._cycle)
+        self._timer = self.create_timer(self.params['control_period'], self._on_timer)
+        self._last_cycle: float | None = None
         self.create_timer(1.0, self._publish_diagnostics)
         self._odom_received_at: float | None = None
         self._executed_count = 0
@@ -173,7 +183,7 @@ class AgentNode(Node):
                 self.core.set_goal(old.goal)
         if 'control_period' in changed:
             self.destroy_timer(self._timer)
-            self._timer = self.create_timer(p['control_period'], self._cycle)
+            self._timer = self.create_timer(p['control_period'], self._on_timer)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -208,6 +218,8 @@ class AgentNode(Node):
             return
         self._odom_count += 1
         self._odom_received_at = now
+        if self.params['control_trigger'] == 'odom':
+            self._cycle()
 
     def _on_goal(self, msg: PoseStamped) -> None:
         sensed = self.core.sensed
@@ -249,6 +261,17 @@ class AgentNode(Node):
         return (self._odom_received_at is not None
                 and now - self._odom_received_at <= self.params['odom_timeout'])
 
+    def _on_timer(self) -> None:
+        if self.params['control_trigger'] == 'timer':
+            self._cycle()
+            return
+        # odom-triggered: the timer is the fallback that commands zero when odom stops
+        now = self._now()
+        if self.core.goal is not None and not self._odom_fresh(now):
+            self._publish_cmd(now, (0.0, 0.0, 0.0))
+            self.monitor.restart()     # a silent camera is not a late control cycle
+            self._last_cycle = None
+
     def _cycle(self) -> None:
         start = time.monotonic()
         try:
@@ -262,7 +285,12 @@ class AgentNode(Node):
         if not self._odom_fresh(now):
             self._publish_cmd(now, (0.0, 0.0, 0.0))
             return
-        out = self.core.step(now, self.params['control_period'])
+        period = self.params['control_period']
+        # the controller's dt: the time since the last cycle (odom frames may come late)
+        dt = period if self._last_cycle is None else min(max(now - self._last_cycle, 1e-4),
+                                                         3.0 * period)
+        self._last_cycle = now
+        out = self.core.step(now, dt)
         self._publish_cmd(now, out.command)
         pred = PoseStamped()
         pred.header.stamp = to_stamp(out.t_target)
@@ -304,6 +332,7 @@ class AgentNode(Node):
                   'predictor_resets': core.resets,
                   **_latency_values('executed_latency', self.executed_latency.window()),
                   'strategy': self.params['strategy'],
+                  'control_trigger': self.params['control_trigger'],
                   'use_predictor': self.params['use_predictor']}
         if core.goal is None:
             level, text = DiagnosticStatus.OK, 'idle: no goal'

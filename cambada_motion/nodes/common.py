@@ -156,6 +156,15 @@ GEOMETRY_PARAMS = (
 )
 
 
+#: The bus-to-wheel delay d_a, declared by the agent (its predictor) and by fake_odometry
+#: (the simulated motors) from the config's shared ``/**`` section: one quantity, one
+#: value (README, "Where the delay lives").
+ACTUATION_DELAY_PARAM = Param(
+    'actuation_delay', 0.045, 'From setpoints put on the CAN bus (the stamp of '
+    'cmd_vel_executed and wheel_setpoints) to the wheels moving, s: the motor path alone; '
+    'the wait for hwcomm\'s cycle is not part of it', lo=0.0, hi=2.0)
+
+
 def check_geometry(values: dict) -> str | None:
     try:
         kinematics_from(values)

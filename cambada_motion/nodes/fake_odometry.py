@@ -24,13 +24,11 @@ from ..core.geometry import Pose2D, wrap_angle
 from ..core.cycle_monitor import LatencyWindow
 from ..core.plant import OmniPlant, PlantConfig
 from ..core.validation import Rejections, check_wheels
-from .common import (GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnostic,
+from .common import (ACTUATION_DELAY_PARAM, GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnostic,
                      kinematics_from, main_for, to_sec, to_stamp, yaw_to_quaternion)
 
 # The simulated robot is built once: its geometry is fixed for the node's life.
-PARAMS = tuple(replace(p, read_only=True) for p in GEOMETRY_PARAMS) + (
-    Param('actuation_delay', 0.045, 'From a setpoint\'s stamp to the wheels moving, s',
-          lo=0.0, hi=2.0, read_only=True),
+PARAMS = tuple(replace(p, read_only=True) for p in GEOMETRY_PARAMS + (ACTUATION_DELAY_PARAM,)) + (
     Param('sensing_delay', 0.12, 'From a pose being true to it being published, s '
           '(actuation + sensing = the paper\'s 0.165 s)', lo=0.0, hi=2.0, read_only=True),
     Param('camera_rate', 25.0, 'odom publishing rate, Hz (the paper\'s 25 fps)',

@@ -1,6 +1,10 @@
 """hwcomm: the low-level communication handler (paper §2.1–§2.3).
 
-Takes ``cmd_vel`` (from the agent, Nav2 or teleop); every ``cycle_period`` runs one
+Takes ``cmd_vel`` (from the agent, Nav2 or teleop); every ``cycle_period``, and at once
+when a fresh command arrives (``cycle_on_cmd``: the period then restarts from that cycle,
+so every cycle's setpoints hold for the period their chord-arc compensation assumes; a
+second command within the period waits for the next cycle, so at most two CAN frames go
+out per period), runs one
 :class:`~cambada_motion.core.hwcomm_cycle.HwcommCycle` (limiter, chord-arc compensation,
 kinematics, saturation), sends the wheel setpoints as a CAN frame (layout in
 ``config/cambada_wheels.dbc``) and publishes them on ``wheel_setpoints``, and publishes the
@@ -36,6 +40,9 @@ from .common import (GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnosti
 PARAMS = GEOMETRY_PARAMS + (
     Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
           'of chord-arc compensation and of the acceleration limits', lo=0.001, hi=0.5),
+    Param('cycle_on_cmd', True, 'Also run a cycle as soon as a fresh cmd_vel arrives and '
+          'restart the period there (at most one such cycle per period), so a command '
+          'reaches the bus without waiting for the next tick; false = the fixed-rate loop'),
     Param('limiter', 'direction_priority', 'Acceleration limiter: classic (paper §2.2, '
           'Fig. 5) or direction_priority (paper §3.1, Fig. 7)', choices=tuple(LIMITERS)),
     Param('limiter_frame', 'body', 'body = limit the change of the base_link velocity, '
@@ -106,6 +113,7 @@ class HwcommNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
         self._last = None
+        self._extra_since_tick = False
         self.rejections = Rejections()
         self._received = 0
         self.cmd_latency = LatencyWindow()
@@ -145,7 +153,7 @@ class HwcommNode(Node):
         if self._timer is None or 'cycle_period' in changed:
             if self._timer is not None:
                 self.destroy_timer(self._timer)
-            self._timer = self.create_timer(p['cycle_period'], self._step)
+            self._timer = self.create_timer(p['cycle_period'], self._on_timer)
             self.monitor.period = p['cycle_period']
 
     def _now(self) -> float:
@@ -156,8 +164,10 @@ class HwcommNode(Node):
         self.get_logger().warning(f'{reason}: message ignored', throttle_duration_sec=1.0)
 
     def _on_cmd_vel(self, msg) -> None:
+        stamp = None
         if isinstance(msg, TwistStamped):
-            self.cmd_latency.add(self._now() - to_sec(msg.header.stamp))
+            stamp = to_sec(msg.header.stamp)
+            self.cmd_latency.add(self._now() - stamp)
             msg = msg.twist
         v = (msg.linear.x, msg.linear.y, msg.angular.z)
         p = self.params
@@ -167,7 +177,11 @@ class HwcommNode(Node):
             self._reject(T.CMD_VEL.name, err)
             return
         self._received += 1
-        self.cycle.set_command(*v, self._now())
+        if self.cycle.set_command(*v, self._now(), stamp=stamp) and \
+                self.params['cycle_on_cmd'] and not self._extra_since_tick:
+            self._extra_since_tick = True
+            self._step()
+            self._timer.reset()     # the next cycle one whole period after this one
 
     def _on_emergency_stop(self, msg) -> None:
         active = bool(msg.data)
@@ -176,6 +190,10 @@ class HwcommNode(Node):
         elif not active and self.cycle.emergency_stop:
             self.get_logger().info('emergency stop released: waiting for a fresh cmd_vel')
         self.cycle.set_emergency_stop(active)
+
+    def _on_timer(self) -> None:
+        self._extra_since_tick = False
+        self._step()
 
     def _step(self) -> None:
         start = time.monotonic()
@@ -221,6 +239,7 @@ class HwcommNode(Node):
         timing = self.monitor.window()
         values = {'cycle_rate_hz': f"{timing['rate_hz']:.1f}",
                   'cycle_period_s': self.params['cycle_period'],
+                  'cycle_on_cmd': self.params['cycle_on_cmd'],
                   'cycle_max_interval_ms': f"{timing['max_interval_ms']:.1f}",
                   'cycle_max_work_ms': f"{timing['max_work_ms']:.2f}",
                   'cycles': timing['cycles'], 'overruns': timing['overruns'],

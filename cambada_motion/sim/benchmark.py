@@ -192,20 +192,33 @@ def graph_hops(executor: str, domain: int, base: str, seconds: float) -> dict:
     return out
 
 
-def odom_to_can(executor: str, domain: int, base: str, steps: int) -> dict:
-    """A step in the sensed pose (published here, as the camera) to the first CAN frame
-    that answers it. The predictor is off, so the answer to the step is its only cause."""
+#: The paper's fixed-rate loop: the agent on its 25 Hz timer, hwcomm on its 100 Hz timer.
+FIXED_RATE = {'agent': {'control_trigger': 'timer'}, 'hwcomm': {'cycle_on_cmd': False}}
+
+
+def odom_to_can(executor: str, domain: int, base: str, steps: int,
+                fixed_rate: bool = False) -> dict:
+    """A step in the sensed pose (published here, as a 25 fps camera) to the first CAN
+    frame that answers it. The predictor is off, so the answer to the step is its only
+    cause. ``fixed_rate``: the paper's loop (:data:`FIXED_RATE`), which also waits for the
+    agent's and hwcomm's next ticks; else the default, a cycle on each frame and command."""
     ov = {'agent': {'use_predictor': False}, 'hwcomm': {}}
-    g = _graph(os.path.join(base, f'e2e_{executor}'), domain, executor, ov,
+    if fixed_rate:
+        ov = {n: dict(ov.get(n, {}), **v) for n, v in FIXED_RATE.items()}
+    g = _graph(os.path.join(base, f'e2e_{executor}{"_fixed" if fixed_rate else ""}'), domain,
+               executor, ov,
                remaps={'fake_odometry': (f'{T.ODOM.name}:={T.ODOM_UNRELAYED.name}',)})
     probe = Probe('bench_e2e', domain_id=domain, topics=(T.WHEEL_SETPOINTS, T.PREDICTED_POSE))
     latencies = []
     try:
         pub = probe.advertise(T.ODOM)
 
+        last = [0.0]
+
         def camera(x):
             m = T.ODOM.type()
             now = probe.node.get_clock().now().nanoseconds * 1e-9
+            last[0] = time.monotonic()
             m.header.stamp = to_stamp(now - 0.12)
             m.header.frame_id = T.ODOM_FRAME
             m.pose.pose.position.x = x
@@ -228,7 +241,8 @@ def odom_to_can(executor: str, domain: int, base: str, steps: int) -> dict:
                 if still(now - 0.15):
                     break
                 time.sleep(0.04)
-            time.sleep(0.013 * (k % 3))                     # a phase against the timers
+            # the next frame at the camera's 25 fps, at a phase against the timers
+            time.sleep(max(0.0, last[0] + 0.04 + 0.013 * (k % 3) - time.monotonic()))
             t0 = camera(0.3)
             ok = probe.wait_for(lambda: any(to_sec(m.header.stamp) >= t0 and any(m.velocity)
                                             for m in probe.get(T.WHEEL_SETPOINTS)), 1.0,
@@ -269,6 +283,8 @@ def sustained(executor: str, domain: int, base: str, node: str, period: float,
     a goal 50 m away, so every cycle predicts and controls)."""
     key = 'control_period' if node == 'agent' else 'cycle_period'
     ov = {node: {key: period}, 'fake_odometry': {'initial_x': 50.0}}
+    if node == 'agent':     # on its own timer: on odom it would run at the camera's rate
+        ov['agent']['control_trigger'] = 'timer'
     g = _graph(os.path.join(base, f'rate_{executor}_{node}_{period}'), domain, executor, ov)
     probe = Probe('bench_rate', domain_id=domain, topics=(T.DIAGNOSTICS, T.ODOM,
                                                            T.CMD_VEL_EXECUTED))
@@ -305,6 +321,9 @@ def run(quick: bool = False) -> dict:
         e.update(graph_hops(ex, (domain + k) % 100 + 1, base, seconds))
         k += 1
         e['odom_to_can'] = odom_to_can(ex, (domain + k) % 100 + 1, base, 10 if quick else 30)
+        k += 1
+        e['odom_to_can_fixed_rate'] = odom_to_can(ex, (domain + k) % 100 + 1, base,
+                                                  10 if quick else 30, fixed_rate=True)
         e['jitter'] = {}
         for hz in (25, 50, 100):
             k += 1
@@ -368,9 +387,10 @@ def report(res: dict) -> str:
     row('**hop_ratio** (graph hop median / ping median)', lambda e: f"**{e['hop_ratio']:.2f}**")
     row('CPU of the three nodes, % of one core', lambda e: (
         f"{sum(n['cpu_percent'] for n in e['nodes'].values()):.1f} %"))
-    row('odometry step to CAN frame, median / p99 / max', lambda e: (
-        f"{_f(e['odom_to_can']['median_ms'], 1)} / {_f(e['odom_to_can']['p99_ms'], 1)} / "
-        f"{_f(e['odom_to_can']['max_ms'], 1)} (n={e['odom_to_can']['count']})"))
+    for key, label in (('odom_to_can', ''), ('odom_to_can_fixed_rate', ', fixed-rate loop')):
+        row(f'odometry step to CAN frame{label}, median / p99 / max', lambda e, k=key: (
+            f"{_f(e[k]['median_ms'], 1)} / {_f(e[k]['p99_ms'], 1)} / "
+            f"{_f(e[k]['max_ms'], 1)} (n={e[k]['count']})"))
     for hz in ('25 Hz', '50 Hz', '100 Hz'):
         row(f'hwcomm at {hz}: rate, jitter std / p99 / max', lambda e, h=hz: (
             f"{e['jitter'][h]['rate_hz']:.1f} Hz, {_f(e['jitter'][h]['jitter_std_ms'], 3)} / "

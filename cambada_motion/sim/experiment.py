@@ -89,7 +89,11 @@ class RunSpec:
 
 def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', chord_arc=True,
                    saturation=True, strategy='predictive', a_max=None, traction=0.0,
-                   seed=0, noise=False, omega=0.0, frame='body', start_yaw=0.0) -> dict:
+                   seed=0, noise=False, omega=0.0, frame='body', start_yaw=0.0,
+                   fixed_rate=False) -> dict:
+    """The nodes' parameters of one run. ``fixed_rate``: the paper's loop, the agent on
+    its 25 Hz timer and hwcomm on its 100 Hz timer only (the figures of the paper);
+    otherwise the agent acts on each camera frame and hwcomm on each fresh command."""
     a = float(a_max if a_max is not None else cfg['a_max'])
     act = min(cfg['actuation_delay'], cfg['delay'])
     c = cfg['v_max'] / cfg['wheel_radius']          # saturation value C, rad/s
@@ -97,8 +101,8 @@ def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', c
     return {
         'agent': {
             'control_period': cfg['agent_period'], 'use_predictor': predictor,
-            'strategy': strategy, 'actuation_delay': act + cfg['hwcomm_period'] / 2.0,
-            'delay': cfg['delay'] + cfg['hwcomm_period'] / 2.0,
+            'control_trigger': 'timer' if fixed_rate else 'odom',
+            'strategy': strategy, 'actuation_delay': act, 'delay': cfg['delay'],
             'max_speed': cfg['v_max'], 'approach_decel': 0.8 * a,
             'max_angular_speed': cfg['max_angular_speed'],
             'approach_angular_decel': 0.8 * cfg['max_angular_accel'],
@@ -109,7 +113,8 @@ def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', c
             'rim_speed_limit': cfg['v_max'],
         },
         'hwcomm': dict(geometry, **{
-            'cycle_period': cfg['hwcomm_period'], 'limiter': limiter, 'limiter_frame': frame,
+            'cycle_period': cfg['hwcomm_period'], 'cycle_on_cmd': not fixed_rate,
+            'limiter': limiter, 'limiter_frame': frame,
             'max_linear_accel': a, 'max_angular_accel': cfg['max_angular_accel'],
             'chord_arc': chord_arc, 'saturation_scaling': saturation, 'max_wheel_speed': c,
         }),
@@ -162,25 +167,25 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
     want = set(only) or set(EXPERIMENTS)
     if 'fig3' in want:
         add('fig3', 'predictive', 'fig3_no_prediction_classic', cw, 'no_prediction',
-            predictor=False, limiter='classic')
+            predictor=False, limiter='classic', fixed_rate=True)
     if 'fig6' in want:
         for a in [float(v) for v in str(cfg['fig6_a_max']).split(',')]:
             add('fig6', 'predictive', f'fig6_a{a:g}', cw, 'classic_limiter', a=a,
-                limiter='classic', traction=cfg['traction_limit'])
+                limiter='classic', traction=cfg['traction_limit'], fixed_rate=True)
     if 'fig8' in want:
-        add('fig8', 'predictive', 'fig8_predictive', ccw)
+        add('fig8', 'predictive', 'fig8_predictive', ccw, fixed_rate=True)
     if 'timing' in want:
         for strategy in ('rotate_first', 'predictive'):
             for seed in range(int(cfg['runs'])):
                 add('timing', strategy, f'timing_{strategy}_s{seed}', ccw, seed=seed,
-                    noise=True)
+                    noise=True, fixed_rate=True)
     if 'fig9' in want:
         add('fig9', 'predictive', 'fig9_constant_omega', ccw, 'constant_angular_velocity',
-            check_yaw=False, omega=cfg['fig9_omega'])
+            check_yaw=False, omega=cfg['fig9_omega'], fixed_rate=True)
     if 'ablation' in want:
         for variant, kw, settings in ABLATION:
             add('ablation', 'predictive', f'ablation_{variant}', ccw, variant,
-                settings=settings, **kw)
+                settings=settings, fixed_rate=True, **kw)
     if 'moves' in want:
         for move in str(cfg['moves']).split(','):
             dist, _, turn = move.partition(':')

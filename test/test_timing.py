@@ -1,0 +1,162 @@
+"""The timing model (core/agent_cycle.py; README, "Where the delay lives"): each delay is
+counted once, from stamps. The values come from the package's config file, as the nodes
+get them, so a hand-kept copy of a delay fails here."""
+import math
+import os
+
+import pytest
+import yaml
+
+from cambada_motion.core.agent_cycle import AgentCycle
+from cambada_motion.core.compensation import chord_velocity
+from cambada_motion.core.controller import ControllerConfig, PidGains, PoseController
+from cambada_motion.core.geometry import Pose2D, wrap_angle
+from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
+from cambada_motion.core.kinematics import OmniKinematics
+from cambada_motion.core.plant import OmniPlant, PlantConfig
+from cambada_motion.core.predictor import CommandHistory, ExecutedCommand, predict_pose
+from cambada_motion.core.simulation import simulate
+
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'cambada_motion.yaml')
+
+
+def node_values(node: str) -> dict:
+    """The parameters ``node`` gets from the config file: ``/**`` then ``/**/node``."""
+    with open(CONFIG) as f:
+        doc = yaml.safe_load(f)
+    values = dict(doc['/**']['ros__parameters'])
+    values.update(doc.get(f'/**/{node}', {}).get('ros__parameters', {}))
+    return values
+
+
+AGENT, HWCOMM, ROBOT = node_values('agent'), node_values('hwcomm'), node_values('fake_odometry')
+
+
+def kinematics() -> OmniKinematics:
+    return OmniKinematics(HWCOMM['wheel_angles'], HWCOMM['robot_radius'],
+                          HWCOMM['wheel_radius'])
+
+
+def controller(**kw) -> PoseController:
+    a = AGENT
+    cfg = dict(max_speed=a['max_speed'], max_angular_speed=a['max_angular_speed'],
+               approach_decel=a['approach_decel'],
+               approach_angular_decel=a['approach_angular_decel'])
+    cfg.update(kw)
+    return PoseController(ControllerConfig(PidGains(a['linear_kp']), PidGains(a['angular_kp']),
+                                           **cfg))
+
+
+def agent_cycle(**kw) -> AgentCycle:
+    return AgentCycle(controller(**kw), AGENT['actuation_delay'])
+
+
+def hwcomm_cycle(**kw) -> HwcommCycle:
+    h = HWCOMM
+    cfg = dict(cycle_period=h['cycle_period'], limiter=h['limiter'],
+               limiter_frame=h['limiter_frame'], max_linear_accel=h['max_linear_accel'],
+               max_angular_accel=h['max_angular_accel'], max_wheel_speed=h['max_wheel_speed'])
+    cfg.update(kw)
+    return HwcommCycle(HwcommConfig(**cfg), kinematics())
+
+
+def plant(start=Pose2D()) -> OmniPlant:
+    return OmniPlant(PlantConfig(actuation_delay=ROBOT['actuation_delay'],
+                                 max_wheel_speed=ROBOT['max_wheel_speed']), kinematics(), start)
+
+
+def test_the_agent_and_the_robot_share_one_bus_to_wheel_delay():
+    assert AGENT['actuation_delay'] == ROBOT['actuation_delay']
+
+
+def test_executed_commands_act_from_their_bus_stamp_plus_the_bus_to_wheel_delay():
+    """1 m/s put on the bus at t = 0: at 0.15 s the robot is at 0.15 - d_a; the predictor
+    (agent's lag) must say the same (it said 0.100 m with a lag of 0.05 s)."""
+    d_a = ROBOT['actuation_delay']
+    robot = plant()
+    wheels = kinematics().inverse(1.0, 0.0, 0.0)
+    robot.command(0.0, wheels)
+    true_x = robot.advance_to(0.15).x
+    assert true_x == pytest.approx(0.15 - d_a, abs=1e-9)     # 0.105 m
+    agent = agent_cycle()
+    hist = CommandHistory()
+    hist.add(ExecutedCommand(0.0, *kinematics().forward(wheels)))
+    pred = predict_pose(Pose2D(), 0.0, 0.15, hist, agent.actuation_delay)
+    assert pred.x == pytest.approx(true_x, abs=1e-9)
+
+
+def test_hwcomm_wait_is_counted_once_in_heading():
+    """Rotating at 4 rad/s, a command for world direction 0 computed at t = 1.0 s reaches
+    the bus at HWcomm's cycle 5 ms later: the velocity then points at 0 deg over the floor
+    once it takes effect (it pointed at -1.15 deg with the wait counted twice)."""
+    w = 4.0
+    kin = kinematics()
+    hw = hwcomm_cycle(max_linear_accel=100.0, max_angular_accel=1000.0, limiter='classic')
+    robot = plant()
+    agent = agent_cycle(constant_angular_speed=w, max_speed=0.5, approach_decel=0.0)
+    agent.set_goal(Pose2D(100.0, 0.0, 0.0))
+    t = 0.5
+    hw.set_command(0.0, 0.0, w, t)
+    while t < 0.995:                     # HWcomm cycles at 0.50, 0.51, ..., 0.99
+        out = hw.step(t)
+        robot.command(t, out.setpoints)
+        agent.on_executed(ExecutedCommand(t, *out.executed))
+        hw.set_command(0.0, 0.0, w, t)
+        t = round(t + 0.01, 9)
+    t_sensed = 0.88
+    agent.on_pose(robot.advance_to(t_sensed), t_sensed)
+    now = 1.0
+    cmd = agent.step(now, 0.04).command
+    hw.set_command(*cmd, now)
+    s = 1.005                            # the first HWcomm cycle after the command
+    out = hw.step(s)
+    robot.command(s, out.setpoints)
+    theta = robot.advance_to(s + ROBOT['actuation_delay'] + 1e-9).theta   # when it acts
+    lx, ly = chord_velocity(*out.executed, hw.config.cycle_period)
+    direction = wrap_angle(theta + math.atan2(ly, lx))
+    assert abs(math.degrees(direction)) < 0.02
+
+
+def _line_deviation(trace, start: Pose2D, goal: Pose2D) -> float:
+    dx, dy = goal.x - start.x, goal.y - start.y
+    n = math.hypot(dx, dy)
+    return max(abs((p.x - start.x) * dy - (p.y - start.y) * dx) / n for p in trace.true_pose)
+
+
+def _closed_loop(frame: str, trigger: str, on_cmd: bool, hop: float, offset: float):
+    start, goal = Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(170.0))
+    tr = simulate(agent_cycle(), hwcomm_cycle(limiter_frame=frame), plant(start),
+                  agent_period=AGENT['control_period'], camera_period=1.0 / ROBOT['camera_rate'],
+                  sensing_delay=ROBOT['sensing_delay'], duration=4.0, goal=goal, hop=hop,
+                  hwcomm_offset=offset, agent_trigger=trigger, hwcomm_on_cmd=on_cmd)
+    assert tr.true_pose[-1].distance_to(goal) < 0.02          # it got there
+    errors = [p.distance_to(q) for tt, p, q in tr.predictions if tt > 0.2]
+    headings = [abs(wrap_angle(p.theta - q.theta)) for tt, p, q in tr.predictions if tt > 0.2]
+    return tr, errors, headings, _line_deviation(tr, start, goal)
+
+
+@pytest.mark.parametrize('frame', ['body', 'world'])
+@pytest.mark.parametrize('trigger,on_cmd', [('timer', False), ('odom', True)])
+def test_noise_free_closed_loop_predicts_exactly(frame, trigger, on_cmd):
+    """Agent, HWcomm and the plant in virtual time with a 5 ms HWcomm phase and a 0.5 ms
+    hop per message: the prediction equals the true pose at its stamp (the wrong lag left
+    3.7-7.6 mm at worst here), and with the world-frame limiter the path stays on the line
+    (0.1 mm; 1.9 cm with the wait counted twice)."""
+    _, errors, headings, dev = _closed_loop(frame, trigger, on_cmd, hop=0.0005, offset=0.005)
+    assert len(errors) > 50
+    assert max(errors) < 0.2e-3                      # the hop alone: far below a millimetre
+    assert max(headings) < math.radians(0.05)
+    if frame == 'world':
+        assert dev < 0.001
+
+
+def test_event_driven_loop_puts_each_command_on_the_bus_after_one_hop():
+    tr, *_ = _closed_loop('world', 'odom', True, hop=0.0005, offset=0.005)
+    waits = [bus - t for t, bus in tr.command_to_bus]
+    assert len(waits) > 50 and max(waits) == pytest.approx(0.0005, abs=1e-9)
+    period = HWCOMM['cycle_period']
+    gaps = [b - a for a, b in zip(tr.t, tr.t[1:])]
+    assert max(gaps) <= period + 1e-9                 # the regular cycle goes on
+    assert all(b - a >= period - 1e-9 for a, b in zip(tr.t, tr.t[2:]))  # <= 2 per period
+    tr, *_ = _closed_loop('world', 'timer', False, hop=0.0005, offset=0.005)
+    assert max(bus - t for t, bus in tr.command_to_bus) == pytest.approx(0.005, abs=1e-9)
