@@ -307,6 +307,113 @@ def sustained(executor: str, domain: int, base: str, node: str, period: float,
             'sustained': over == 0 and rate >= 0.97 / period}
 
 
+def _status_values(probe: Probe, since: float) -> dict:
+    """{status name: [(receive time, {key: value}), ...]} of every node on /diagnostics."""
+    out: dict = {}
+    with probe._lock:
+        arrays = list(probe.messages.get(T.DIAGNOSTICS.name, []))
+    for t, arr in arrays:
+        if t >= since:
+            for st in arr.status:
+                out.setdefault(st.name, []).append((t, {kv.key: kv.value for kv in st.values}))
+    return out
+
+
+def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
+    """``n`` robots (namespaces /robot1 .. /robotN, three nodes each) in one domain on this
+    machine, all driving toward a goal 40 m away; over ``seconds`` of driving: CPU and
+    RSS of all nodes, hwcomm's and the agent's cycle overruns, and robot1's odometry-to-CAN
+    latency (each odom frame's publish time, its stamp + sensing_delay, to the first CAN
+    frame stamped at or after the agent's cycle on it: the stamp of its predicted_pose is
+    that cycle's time + actuation_delay)."""
+    import yaml
+    from .launcher import params_file
+    with open(params_file()) as f:
+        cfg = yaml.safe_load(f)
+    sensing = cfg['/**/fake_odometry']['ros__parameters']['sensing_delay']
+    d_a = cfg['/**']['ros__parameters']['actuation_delay']
+    ov = {'fake_odometry': {'initial_x': 40.0}}
+    os.environ[EXECUTOR_ENV] = executor
+    graphs = [RobotGraph(os.path.join(base, f'team{n}_{executor}'), namespace=f'/robot{i}',
+                         domain_id=domain, overrides=ov).start() for i in range(1, n + 1)]
+    probe = Probe('bench_team', namespace='/robot1', domain_id=domain,
+                  topics=(T.ODOM, T.PREDICTED_POSE, T.WHEEL_SETPOINTS, T.DIAGNOSTICS))
+    try:
+        for i, g in enumerate(graphs, 1):     # a goal for each robot, then its probe goes
+            p = probe if i == 1 else Probe(f'bench_goal{i}', namespace=f'/robot{i}',
+                                           domain_id=domain, topics=(T.PREDICTED_POSE,))
+            try:
+                if not (p.wait_for(p.goal_subscribed, 30.0)
+                        and p.send_goal(0.0, 0.0, 0.0, timeout=30.0)):
+                    raise RuntimeError(f'robot{i} did not take its goal (logs: {g.log_dir})')
+            finally:
+                if p is not probe:
+                    p.close()
+        time.sleep(1.5)                        # up to speed
+        procs = [pr for g in graphs for pr in g.processes]
+        t0 = time.monotonic()
+        usage0 = {pr.proc.pid: _proc_stats(pr.proc.pid) for pr in procs}
+        time.sleep(seconds)
+        usage1 = {pr.proc.pid: _proc_stats(pr.proc.pid) for pr in procs}
+        dt = time.monotonic() - t0
+        time.sleep(1.1)
+        alive = all(g.alive() for g in graphs)
+        status = _status_values(probe, t0 - 1.2)
+        with probe._lock:
+            odom = [m for t, m in probe.messages[T.ODOM.name] if t >= t0]
+            cmds = sorted(to_sec(m.header.stamp) - d_a
+                          for _, m in probe.messages[T.PREDICTED_POSE.name])
+            frames = sorted(to_sec(m.header.stamp) for _, m in probe.messages[T.WHEEL_SETPOINTS.name])
+    finally:
+        probe.close()
+        for g in graphs:
+            g.stop()
+    import bisect
+    lat = []
+    for m in odom:
+        pub = to_sec(m.header.stamp) + sensing
+        i = bisect.bisect_left(cmds, pub)
+        if i < len(cmds) and cmds[i] - pub < 0.05:
+            j = bisect.bisect_left(frames, cmds[i])
+            if j < len(frames):
+                lat.append(frames[j] - pub)
+    overruns = {}
+    for name, series in status.items():
+        kind = name.rsplit('/', 1)[-1]
+        if kind in ('agent', 'hwcomm') and len(series) >= 2:
+            overruns[kind] = overruns.get(kind, 0) + int(series[-1][1]['overruns']) \
+                - int(series[0][1]['overruns'])
+    return {'robots': n, 'nodes': len(procs), 'all_alive': alive,
+            'cpu_percent': sum(100.0 * (usage1[k][0] - usage0[k][0]) / dt for k in usage1),
+            'rss_mib': sum(v[1] for v in usage1.values()) / 1024.0,
+            'hwcomm_overruns': overruns.get('hwcomm'), 'agent_overruns': overruns.get('agent'),
+            'odom_to_can': latency_summary(lat)}
+
+
+def run_team(sizes, seconds: float) -> dict:
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
+    base = tempfile.mkdtemp(prefix='benchmark_team_')
+    domain = int(os.environ.get('ROS_DOMAIN_ID') or 50)
+    ex = os.environ.get(EXECUTOR_ENV, 'events')
+    rows = [team(ex, (domain + k) % 100 + 1, base, n, seconds) for k, n in enumerate(sizes, 1)]
+    return {'executor': ex, 'seconds': seconds, 'team': rows, 'logs': base}
+
+
+def report_team(res: dict) -> str:
+    lines = [f"## A team on one machine ({res['executor']} executor, "
+             f"{res['seconds']:g} s of driving each)", '',
+             '| robots | nodes | CPU, % of one core | RSS (MiB) | hwcomm overruns | agent '
+             'overruns | odometry to CAN, median / p99 / max (ms) | all alive |',
+             '|---|---|---|---|---|---|---|---|']
+    for r in res['team']:
+        o = r['odom_to_can']
+        lines.append(f"| {r['robots']} | {r['nodes']} | {r['cpu_percent']:.0f} % | "
+                     f"{r['rss_mib']:.0f} | {r['hwcomm_overruns']} | {r['agent_overruns']} | "
+                     f"{_f(o['median_ms'], 1)} / {_f(o['p99_ms'], 1)} / {_f(o['max_ms'], 1)} "
+                     f"(n={o['count']}) | {'yes' if r['all_alive'] else 'no'} |")
+    return '\n'.join(lines)
+
+
 def run(quick: bool = False) -> dict:
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
     base = tempfile.mkdtemp(prefix='benchmark_')
@@ -415,7 +522,19 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='benchmark', description=__doc__.split('\n\n')[0])
     ap.add_argument('--json', action='store_true', help='print one JSON object')
     ap.add_argument('--quick', action='store_true', help='shorter windows (a smoke test)')
+    ap.add_argument('--robots', metavar='N,N,...', help='only the team benchmark: N '
+                    'namespaced robots driving on this machine, for each N given (1,2,3,5)')
     args = ap.parse_args(argv)
+    if args.robots:
+        try:
+            sizes = [int(v) for v in args.robots.split(',')]
+        except ValueError:
+            ap.error(f'--robots {args.robots!r}: expected numbers like 1,2,3,5')
+        if not sizes or min(sizes) < 1 or max(sizes) > 20:
+            ap.error('--robots: each N in 1..20')
+        res = run_team(sizes, 3.0 if args.quick else 8.0)
+        print(json.dumps(res) if args.json else report_team(res))
+        return 0
     res = run(args.quick)
     print(json.dumps(res) if args.json else report(res))
     return 0
