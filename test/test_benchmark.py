@@ -36,6 +36,8 @@ def test_report_renders_every_figure():
           'hops': {'cmd_vel (agent -> hwcomm)': hop}, 'hop_ratio': 1.2,
           'graph_hop_median_ms': 0.6,
           'odom_to_can': {'median_ms': 20.0, 'p99_ms': 30.0, 'max_ms': 31.0, 'count': 5},
+          'odom_to_can_fixed_rate': {'median_ms': 20.0, 'p99_ms': 30.0, 'max_ms': 31.0,
+                                     'count': 5},
           'jitter': {h: {'rate_hz': 100.0, 'jitter_std_ms': 0.1, 'jitter_p99_ms': 0.2,
                          'jitter_max_ms': 0.3} for h in ('25 Hz', '50 Hz', '100 Hz')},
           'nodes': {n: {'cpu_percent': 5.0, 'rss_mib': 70.0}
@@ -47,3 +49,14 @@ def test_report_renders_every_figure():
     text = benchmark.report(res)
     assert '**1.20**' in text and 'highest sustained 100 Hz' in text
     json.dumps(res)
+
+
+def test_team_of_two_namespaced_robots(tmp_path, domain_id):
+    """benchmark --robots: two robots drive side by side; the figures are there (no
+    timing asserted: that is the benchmark's job)."""
+    r = benchmark.team('events', domain_id, str(tmp_path), 2, 2.0)
+    assert r['robots'] == 2 and r['nodes'] == 6 and r['all_alive']
+    assert r['odom_to_can']['count'] > 20 and r['odom_to_can']['median_ms'] > 0.0
+    assert r['hwcomm_overruns'] is not None and r['agent_overruns'] is not None
+    text = benchmark.report_team({'executor': 'events', 'seconds': 2.0, 'team': [r]})
+    assert '| 2 | 6 |' in text

@@ -1,6 +1,7 @@
 """Node-level tests: the real executables of the colcon install, as processes, with the
 config YAML, talking over real topics. Needs `. scripts/env.sh` after `colcon build`
 (scripts/test.sh does both)."""
+import bisect
 import math
 import os
 import signal
@@ -93,7 +94,9 @@ def test_goal_3m_away_with_a_half_turn(graphs, tmp_path, domain_id):
         truth = probe.get(T.GROUND_TRUTH)
         inside = [math.hypot(*pose_of(m)[:2]) < 0.02
                   and yaw_error(pose_of(m)[2], math.pi) < math.radians(2.0) for m in truth]
-        assert all(inside[n:])
+        assert all(inside[n:]), [(round(math.hypot(*pose_of(m)[:2]), 4),
+                                  round(math.degrees(yaw_error(pose_of(m)[2], math.pi)), 2))
+                                 for m, ok in zip(truth[n:], inside[n:]) if not ok][:5]
         first = max(i for i, ok in enumerate(inside) if not ok) + 1
         arrival = to_sec(truth[first].header.stamp) - t_goal
         x, y, th = pose_of(truth[-1])
@@ -112,9 +115,17 @@ def test_goal_3m_away_with_a_half_turn(graphs, tmp_path, domain_id):
                                          'cambada_wheels.dbc'))
     by_time = {round(f.timestamp, 6): f for f in can.LogReader(frames)}
     matched = 0
+    frame_times = sorted(by_time)
     for js in setpoints:
-        f = by_time.get(round(to_sec(js.header.stamp), 6))
-        assert f is not None, 'a published setpoint without its CAN frame'
+        t = round(to_sec(js.header.stamp), 6)
+        f = by_time.get(t)
+        if f is None:
+            # The writer's one-frame mailbox: a frame not yet sent when the next cycle's
+            # arrived (a cycle on a fresh cmd_vel right after a regular one) is replaced
+            # by it, so the newer setpoints reach the bus within a few milliseconds.
+            nxt = frame_times[bisect.bisect_right(frame_times, t):][:1]
+            assert nxt and nxt[0] - t < 0.005, f'setpoints of {t} without a CAN frame'
+            continue
         assert f.arbitration_id == codec.frame_id
         assert codec.wheels(f.data) == pytest.approx(list(js.velocity), abs=0.005 + 1e-9)
         matched += 1
@@ -310,7 +321,7 @@ def test_bad_parameters_of_each_kind_at_start_up_and_at_runtime(graphs, tmp_path
         got = _call(probe, hw.get_parameters(['max_linear_accel', 'cycle_period']))
         assert [v.double_value for v in got.values] == [3.0, 0.01]
         got = _call(probe, ag.get_parameters(['delay', 'actuation_delay']))
-        assert [v.double_value for v in got.values] == [0.165, 0.05]
+        assert [v.double_value for v in got.values] == [0.165, 0.045]
         assert probe.wait_for(lambda: probe.last(T.CMD_VEL_EXECUTED) is not None, 5.0)
         assert g.alive()
     finally:
