@@ -160,3 +160,17 @@ def test_event_driven_loop_puts_each_command_on_the_bus_after_one_hop():
     assert all(b - a >= period - 1e-9 for a, b in zip(tr.t, tr.t[2:]))  # <= 2 per period
     tr, *_ = _closed_loop('world', 'timer', False, hop=0.0005, offset=0.005)
     assert max(bus - t for t, bus in tr.command_to_bus) == pytest.approx(0.005, abs=1e-9)
+
+
+def test_single_delay_mode_without_stamps():
+    """use_odom_stamps false: the pose taken as true at receipt - (delay - d_a), with the
+    agent's configured delay (the paper's 0.165 s): the prediction is off by the hop alone."""
+    start, goal = Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(170.0))
+    assert AGENT['delay'] == pytest.approx(ROBOT['sensing_delay'] + ROBOT['actuation_delay'])
+    tr = simulate(agent_cycle(), hwcomm_cycle(limiter_frame='world'), plant(start),
+                  agent_period=AGENT['control_period'], camera_period=1.0 / ROBOT['camera_rate'],
+                  sensing_delay=ROBOT['sensing_delay'], duration=4.0, goal=goal, hop=0.0005,
+                  agent_trigger='odom', hwcomm_on_cmd=True, single_delay=AGENT['delay'])
+    errors = [p.distance_to(q) for tt, p, q in tr.predictions if tt > 0.2]
+    assert len(errors) > 50 and max(errors) < 2e-3          # 0.5 ms at up to 2.2 m/s
+    assert tr.true_pose[-1].distance_to(goal) < 0.02

@@ -43,8 +43,13 @@ class SimTrace:
 def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
              agent_period: float, camera_period: float, sensing_delay: float,
              duration: float, goal: Pose2D, hop: float = 0.0, hwcomm_offset: float = 0.0,
-             agent_trigger: str = 'timer', hwcomm_on_cmd: bool = False) -> SimTrace:
-    """Runs ``duration`` seconds of the loop (see the module doc) towards ``goal``."""
+             agent_trigger: str = 'timer', hwcomm_on_cmd: bool = False,
+             single_delay: float | None = None) -> SimTrace:
+    """Runs ``duration`` seconds of the loop (see the module doc) towards ``goal``.
+
+    ``single_delay``: odom without trustworthy stamps (the agent's ``use_odom_stamps:
+    false``): the pose is taken as true at its receipt - (single_delay - actuation_delay),
+    as the agent node does."""
     if agent_trigger not in AGENT_TRIGGERS:
         raise ValueError(f'agent_trigger must be one of {AGENT_TRIGGERS}')
     period = hwcomm.config.cycle_period
@@ -84,6 +89,8 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
             push(t + sensing_delay + hop, _ODOM, (t, plant.advance_to(t)))
         elif kind == _ODOM:
             tc, pose = payload
+            if single_delay is not None:
+                tc = t - (single_delay - agent.actuation_delay)
             if agent.on_pose(pose, tc) and agent_trigger == 'odom':
                 push(t, _AGENT)
         elif kind == _EXECUTED:
