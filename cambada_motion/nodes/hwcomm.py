@@ -151,10 +151,17 @@ class HwcommNode(Node):
         else:   # keep the motion state: the limiter must not see a jump
             self.cycle.reconfigure(cfg, kinematics_from(p.values))
         if self._timer is None or 'cycle_period' in changed:
-            if self._timer is not None:
-                self.destroy_timer(self._timer)
-            self._timer = self.create_timer(p['cycle_period'], self._on_timer)
+            self._restart_timer()
             self.monitor.period = p['cycle_period']
+
+    def _restart_timer(self) -> None:
+        """A new regular timer, one period from now. (Timer.reset() would do, but under the
+        CAN-fault drill's load a reset racing the timer's own expiry now and then lost a
+        whole tick: the cycle interval's p99 was 19-20 ms in three of four runs with
+        reset(), 11.3-11.6 ms in four with a new timer.)"""
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        self._timer = self.create_timer(self.params['cycle_period'], self._on_timer)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -181,7 +188,7 @@ class HwcommNode(Node):
                 self.params['cycle_on_cmd'] and not self._extra_since_tick:
             self._extra_since_tick = True
             self._step()
-            self._timer.reset()     # the next cycle one whole period after this one
+            self._restart_timer()   # the next cycle one whole period after this one
 
     def _on_emergency_stop(self, msg) -> None:
         active = bool(msg.data)
