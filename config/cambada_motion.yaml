@@ -5,29 +5,31 @@
 
 /**:
   ros__parameters:
-    # Robot geometry (shared by hwcomm and fake_odometry): wheels 120 deg apart.
+    # The robot description (cambada_motion/core/robot.py): every physical quantity of the
+    # robot, once. Each node reads the ones it uses; tools (experiment, analyze,
+    # fault_drill, benchmark) read this section too. Set your robot's values here.
     wheel_angles: [1.0471975511965976, 3.141592653589793, 5.235987755982989]  # 60,180,300 deg
     robot_radius: 0.2
     wheel_radius: 0.05
-    # From setpoints put on the bus to the wheels moving (agent's predictor, fake_odometry's
-    # motors); hwcomm's own wait is not part of it (README, "Where the delay lives").
+    max_wheel_speed: 44.0         # C, rad/s: 2.2 m/s at the rim
+    max_linear_accel: 3.0         # a_max, m/s^2
+    max_angular_speed: 4.0        # rad/s
+    max_angular_accel: 10.0       # rad/s^2
+    # From setpoints put on the bus to the wheels moving; hwcomm's own wait is not part of
+    # it (README, "Where the delay lives").
     actuation_delay: 0.045
+    sensing_delay: 0.12           # camera: 0.045 + 0.12 = the paper's 0.165 s
 
 /**/agent:
   ros__parameters:
     control_trigger: odom         # a command per camera frame; timer = every control_period
     control_period: 0.04          # 25 Hz, the camera rate
     use_predictor: true
-    delay: 0.165                  # total, used when use_odom_stamps is false
     use_odom_stamps: true
     strategy: predictive          # or rotate_first, time_optimal
-    plan_linear_accel: 3.0        # time_optimal: speed up at hwcomm max_linear_accel
-    plan_linear_decel: 2.4        # time_optimal: slow down at 0.8 * max_linear_accel
-    plan_angular_accel: 10.0      # time_optimal: hwcomm max_angular_accel
-    plan_angular_decel: 8.0       # time_optimal: 0.8 * max_angular_accel
+    plan_decel_fraction: 0.8      # time_optimal: slow down at 0.8 of the limits
     plan_terminal_gain: 8.0       # time_optimal: 1/s, speed <= gain * distance at the end
     plan_lookahead: 2.0           # time_optimal: command the plan 2 cycles ahead
-    rim_speed_limit: 2.2          # time_optimal: hwcomm max_wheel_speed * wheel_radius
     rotate_first_tolerance: 0.035
     linear_kp: 4.0
     linear_ki: 0.0
@@ -37,10 +39,8 @@
     angular_ki: 0.0
     angular_kd: 0.0
     angular_integral_limit: 0.5
-    max_speed: 2.2
-    max_angular_speed: 4.0
-    approach_decel: 2.4           # 0.8 * a_max
-    approach_angular_decel: 8.0   # 0.8 * max_angular_accel
+    max_speed: 0.0                # 0 = the rim speed C * wheel_radius
+    approach_decel_fraction: 0.8  # braking curves at 0.8 of a_max and max_angular_accel
     constant_angular_speed: 0.0   # nonzero: Fig. 9, rotate constantly while moving
     cmd_vel_stamped: false        # true: TwistStamped on cmd_vel (set hwcomm's alike)
     odom_timeout: 0.25            # s without odom -> command zero (6 frames at 25 fps)
@@ -58,11 +58,8 @@
     cycle_on_cmd: true            # also a cycle at once on a fresh cmd_vel (<= 2 frames/period)
     limiter: direction_priority   # or classic
     limiter_frame: body           # or world
-    max_linear_accel: 3.0
-    max_angular_accel: 10.0
     chord_arc: true
     saturation_scaling: true
-    max_wheel_speed: 44.0         # rad/s = 2.2 m/s at the rim
     cmd_timeout: 0.5              # s without cmd_vel -> brake to zero through the limiter
     max_cmd_linear_speed: 10.0    # m/s; faster cmd_vel is absurd and refused
     max_cmd_angular_speed: 50.0   # rad/s
@@ -77,12 +74,10 @@
 
 /**/fake_odometry:
   ros__parameters:
-    sensing_delay: 0.12           # 0.045 + 0.12 = the paper's 0.165 s
     camera_rate: 25.0
     ground_truth_rate: 100.0
     stamp_mode: capture
     motor_time_constant: 0.0
-    max_wheel_speed: 44.0
     traction_limit: 0.0
     setpoint_timeout: 0.2         # s without setpoints -> the motor boards stop the wheels
     sim_step: 0.001

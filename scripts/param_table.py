@@ -1,9 +1,9 @@
 """Prints the README's parameter and topic tables from the code (the single source)."""
-import msg_defs as T
+import msg_defs
 from cambada_motion.nodes import agent, fake_odometry, hwcomm
 
 print('| topic | type | frame | unit | what |\n|---|---|---|---|---|')
-for t in T.ALL_TOPICS:
+for t in msg_defs.ALL_TOPICS:
     print(f'| `{t.name}` | {t.type_name} | {t.frame or "-"} | {t.unit} | {t.description} |')
 for name, mod in (('agent', agent), ('hwcomm', hwcomm), ('fake_odometry', fake_odometry)):
     print(f'\n#### {name}\n\n| parameter | default | range | what |\n|---|---|---|---|')

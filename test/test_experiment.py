@@ -9,7 +9,7 @@ from rosbags.rosbag2 import Reader
 
 from cambada_motion.analysis.bagio import read_run
 from cambada_motion.analysis.metrics import run_metrics
-from cambada_motion.sim.experiment import DEFAULTS, build_runs, limits_of, parse_settings
+from cambada_motion.sim.experiment import build_runs, limits_of, parse_settings
 from cambada_motion.sim.launcher import executable
 from conftest import EXPERIMENT_DOMAIN
 
@@ -48,7 +48,7 @@ def test_run_plan_and_settings():
     assert abl['no_saturation_scaling']['hwcomm']['saturation_scaling'] is False
     assert abl['no_chord_arc_hwcomm_25hz']['hwcomm']['cycle_period'] == 0.04
     assert abl['full']['hwcomm']['cycle_period'] == 0.01
-    assert abl['full']['hwcomm']['max_wheel_speed'] == pytest.approx(DEFAULTS['v_max'] / 0.05)
+    assert abl['full']['hwcomm']['max_wheel_speed'] == pytest.approx(cfg['v_max'] / 0.05)
     with pytest.raises(SystemExit):
         parse_settings(['nonsense=1'])
 
@@ -98,7 +98,7 @@ def test_runner_end_to_end(tmp_path):
             assert tm['offered_qos_profiles'][0]['reliability'] == 'reliable'
         with Reader(bag) as reader:
             assert reader.message_count == meta['message_count']
-        again = run_metrics(read_run(str(bag)), limits_of(DEFAULTS, r['a_max']))
+        again = run_metrics(read_run(str(bag)), limits_of(parse_settings([])[0], r['a_max']))
         assert again['max_line_deviation_m'] == pytest.approx(r['max_line_deviation_m'])
     # the command-line analysis of a bag gives the same numbers
     cli = subprocess.run([executable('analyze'), str(out / fig8['bag'])], capture_output=True,

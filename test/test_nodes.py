@@ -12,9 +12,9 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-import msg_defs as T
+import msg_defs
 from cambada_motion.can import WheelFrameCodec
-from cambada_motion.nodes.common import quaternion_to_yaw, to_sec
+from msg_defs.conversions import quaternion_to_yaw, to_sec
 from cambada_motion.sim.launcher import NODES, RobotGraph, executable, params_file
 from cambada_motion.sim.probe import Probe
 
@@ -48,9 +48,9 @@ def start(graphs, tmp_path, domain_id, namespace='', **overrides):
 
 
 def ready(probe, timeout=STARTUP):
-    assert probe.wait_for(lambda: probe.goal_subscribed() and probe.last(T.ODOM) is not None
-                          and probe.last(T.GROUND_TRUTH) is not None
-                          and probe.last(T.CMD_VEL_EXECUTED) is not None, timeout)
+    assert probe.wait_for(lambda: probe.goal_subscribed() and probe.last(msg_defs.ODOM) is not None
+                          and probe.last(msg_defs.GROUND_TRUTH) is not None
+                          and probe.last(msg_defs.CMD_VEL_EXECUTED) is not None, timeout)
 
 
 def test_install_layout_through_the_ament_index():
@@ -82,16 +82,16 @@ def test_goal_3m_away_with_a_half_turn(graphs, tmp_path, domain_id):
         assert probe.send_goal(0.0, 0.0, math.pi)
 
         def at_goal():
-            m = probe.last(T.GROUND_TRUTH)
+            m = probe.last(msg_defs.GROUND_TRUTH)
             x, y, th = pose_of(m)
             return math.hypot(x, y) < 0.02 and yaw_error(th, math.pi) < math.radians(2.0)
         # toward the goal first
-        assert probe.wait_for(lambda: pose_of(probe.last(T.GROUND_TRUTH))[0] < 2.5, 5.0)
+        assert probe.wait_for(lambda: pose_of(probe.last(msg_defs.GROUND_TRUTH))[0] < 2.5, 5.0)
         assert probe.wait_for(at_goal, 15.0)
         # stays there for a second
-        n = len(probe.get(T.GROUND_TRUTH))
-        assert probe.wait_for(lambda: len(probe.get(T.GROUND_TRUTH)) > n + 100, 5.0)
-        truth = probe.get(T.GROUND_TRUTH)
+        n = len(probe.get(msg_defs.GROUND_TRUTH))
+        assert probe.wait_for(lambda: len(probe.get(msg_defs.GROUND_TRUTH)) > n + 100, 5.0)
+        truth = probe.get(msg_defs.GROUND_TRUTH)
         inside = [math.hypot(*pose_of(m)[:2]) < 0.02
                   and yaw_error(pose_of(m)[2], math.pi) < math.radians(2.0) for m in truth]
         assert all(inside[n:]), [(round(math.hypot(*pose_of(m)[:2]), 4),
@@ -106,7 +106,7 @@ def test_goal_3m_away_with_a_half_turn(graphs, tmp_path, domain_id):
         # the executed commands reached the agent
         assert probe.wait_for(
             lambda: int(probe.diagnostic('agent', 'executed_commands_received') or 0) > 100, 3.0)
-        setpoints = probe.get(T.WHEEL_SETPOINTS)
+        setpoints = probe.get(msg_defs.WHEEL_SETPOINTS)
     finally:
         probe.close()
     codes = g.stop()
@@ -151,12 +151,12 @@ def test_two_namespaced_robots_without_cross_talk(graphs, tmp_path, domain_id):
         assert p2.send_goal(-1.0, 5.0, math.pi / 2)
 
         def near(p, gx, gy, gth):
-            x, y, th = pose_of(p.last(T.GROUND_TRUTH))
+            x, y, th = pose_of(p.last(msg_defs.GROUND_TRUTH))
             return math.hypot(x - gx, y - gy) < 0.02 and yaw_error(th, gth) < math.radians(2)
         assert p1.wait_for(lambda: near(p1, 1.0, 0.0, 0.0), 15.0)
         assert p2.wait_for(lambda: near(p2, -1.0, 5.0, math.pi / 2), 15.0)
-        assert max(abs(pose_of(m)[1]) for m in p1.get(T.GROUND_TRUTH)) < 0.05
-        assert min(pose_of(m)[1] for m in p2.get(T.GROUND_TRUTH)) > 4.95
+        assert max(abs(pose_of(m)[1]) for m in p1.get(msg_defs.GROUND_TRUTH)) < 0.05
+        assert min(pose_of(m)[1] for m in p2.get(msg_defs.GROUND_TRUTH)) > 4.95
         types = dict(p1.node.get_topic_names_and_types())
         assert types['/robot2/cmd_vel'] == ['geometry_msgs/msg/TwistStamped'] or \
             'geometry_msgs/msg/TwistStamped' in types['/robot2/cmd_vel']
@@ -206,9 +206,9 @@ def test_bad_parameters_are_rejected_and_the_last_good_value_kept(graphs, tmp_pa
         # a new cycle period takes effect while running
         res = _call(probe, client.set_parameters([Parameter('cycle_period', value=0.02)]))
         assert res.results[0].successful
-        n = len(probe.get(T.CMD_VEL_EXECUTED)) + 2
-        assert probe.wait_for(lambda: len(probe.get(T.CMD_VEL_EXECUTED)) > n + 20, 5.0)
-        stamps = [to_sec(m.header.stamp) for m in probe.get(T.CMD_VEL_EXECUTED)[n:]]
+        n = len(probe.get(msg_defs.CMD_VEL_EXECUTED)) + 2
+        assert probe.wait_for(lambda: len(probe.get(msg_defs.CMD_VEL_EXECUTED)) > n + 20, 5.0)
+        stamps = [to_sec(m.header.stamp) for m in probe.get(msg_defs.CMD_VEL_EXECUTED)[n:]]
         gaps = sorted(b - a for a, b in zip(stamps, stamps[1:]))
         assert gaps[len(gaps) // 2] == pytest.approx(0.02, abs=0.003)
     finally:
@@ -223,21 +223,21 @@ def test_stale_cmd_vel_decelerates_to_zero_and_bad_twists_are_ignored(graphs, tm
     probe = Probe(domain_id=domain_id)
     try:
         assert probe.wait_for(lambda: probe.node.count_subscribers('cmd_vel') > 0
-                              and probe.last(T.CMD_VEL_EXECUTED) is not None, STARTUP)
+                              and probe.last(msg_defs.CMD_VEL_EXECUTED) is not None, STARTUP)
         probe.send_twist(float('nan'), 0.0, 0.0)      # refused, not crashed on
         assert probe.wait_for(lambda: probe.diagnostic('hwcomm', 'rejected_cmd_vel') == '1', 3.0)
 
         def speed():
-            return probe.last(T.CMD_VEL_EXECUTED).twist.linear.x
+            return probe.last(msg_defs.CMD_VEL_EXECUTED).twist.linear.x
         for _ in range(200):                            # teleop at 100 Hz until fast
             probe.send_twist(1.0, 0.0, 0.0)
             if probe.wait_for(lambda: speed() > 1.0 - 1e-9, 0.01, period=0.002):
                 break
         assert speed() == pytest.approx(1.0)
-        n = len(probe.get(T.CMD_VEL_EXECUTED))
+        n = len(probe.get(msg_defs.CMD_VEL_EXECUTED))
         # silence: after cmd_timeout it brakes through the limiter, 3 m/s^2 -> ~0.33 s
         assert probe.wait_for(lambda: speed() == 0.0, 0.3 + 0.33 + 1.0)
-        msgs = probe.get(T.CMD_VEL_EXECUTED)[n:]
+        msgs = probe.get(msg_defs.CMD_VEL_EXECUTED)[n:]
         v = [m.twist.linear.x for m in msgs]
         t = [to_sec(m.header.stamp) for m in msgs]
         for i in range(1, len(v)):     # a_max = 3 m/s^2 over the time that really passed
@@ -255,8 +255,8 @@ def test_hwcomm_without_its_can_bus_stays_up_and_says_why(graphs, tmp_path, doma
     try:
         assert probe.wait_for(lambda: any(
             st.level == b'\x02' and 'unavailable' in st.message
-            for arr in probe.get(T.DIAGNOSTICS) for st in arr.status), STARTUP)
-        assert probe.wait_for(lambda: probe.last(T.CMD_VEL_EXECUTED) is not None, 5.0)
+            for arr in probe.get(msg_defs.DIAGNOSTICS) for st in arr.status), STARTUP)
+        assert probe.wait_for(lambda: probe.last(msg_defs.CMD_VEL_EXECUTED) is not None, 5.0)
     finally:
         probe.close()
     assert g.alive()
@@ -292,10 +292,11 @@ def test_a_killed_runner_leaves_no_nodes_behind(tmp_path, domain_id):
 
 def test_bad_parameters_of_each_kind_at_start_up_and_at_runtime(graphs, tmp_path, domain_id):
     """A negative acceleration limit, a zero cycle period, a delay outside the supported
-    range, singular wheel geometry: refused with the reason, last good values kept."""
+    range, a margin above 1, singular wheel geometry: refused with the reason, last good
+    values kept."""
     g = start(graphs, tmp_path, domain_id, only=True,
               hwcomm={'cycle_period': 0.0, 'wheel_angles': [0.0, 0.0, 0.0]},
-              agent={'delay': 5.0})
+              agent={'sensing_delay': 5.0})
     probe = Probe(domain_id=domain_id)
     try:
         hw = AsyncParameterClient(probe.node, 'hwcomm')
@@ -306,26 +307,26 @@ def test_bad_parameters_of_each_kind_at_start_up_and_at_runtime(graphs, tmp_path
         assert got.values[0].double_value == 0.01                   # start-up: defaults
         assert list(got.values[1].double_array_value) == pytest.approx(
             [math.pi / 3, math.pi, 5 * math.pi / 3])
-        assert _call(probe, ag.get_parameters(['delay'])).values[0].double_value == 0.165
+        assert _call(probe, ag.get_parameters(['sensing_delay'])).values[0].double_value == 0.12
         cases = [(hw, Parameter('max_linear_accel', value=-1.0), 'out of range'),
                  (hw, Parameter('cycle_period', value=0.0), 'out of range'),
                  (hw, Parameter('wheel_angles', value=[0.0, 0.0, 0.0]), 'singular'),
                  (hw, Parameter('wheel_angles', value=[0.0, 2.0, 4.0, 5.0]), 'needs 3'),
-                 (ag, Parameter('delay', value=5.0), 'out of range'),
-                 (ag, Parameter('delay', value=-0.1), 'out of range'),
-                 (ag, Parameter('actuation_delay', value=0.3), 'longer than the whole delay')]
+                 (ag, Parameter('sensing_delay', value=5.0), 'out of range'),
+                 (ag, Parameter('actuation_delay', value=-0.1), 'out of range'),
+                 (ag, Parameter('plan_decel_fraction', value=1.5), 'out of range')]
         for client, prm, reason in cases:
             res = _call(probe, client.set_parameters([prm]))
             assert not res.results[0].successful, prm.name
             assert reason in res.results[0].reason, (prm.name, res.results[0].reason)
         got = _call(probe, hw.get_parameters(['max_linear_accel', 'cycle_period']))
         assert [v.double_value for v in got.values] == [3.0, 0.01]
-        got = _call(probe, ag.get_parameters(['delay', 'actuation_delay']))
-        assert [v.double_value for v in got.values] == [0.165, 0.045]
-        assert probe.wait_for(lambda: probe.last(T.CMD_VEL_EXECUTED) is not None, 5.0)
+        got = _call(probe, ag.get_parameters(['sensing_delay', 'actuation_delay']))
+        assert [v.double_value for v in got.values] == [0.12, 0.045]
+        assert probe.wait_for(lambda: probe.last(msg_defs.CMD_VEL_EXECUTED) is not None, 5.0)
         assert g.alive()
     finally:
         probe.close()
     logs = {p.name: p.log() for p in g.processes}
     assert 'cycle_period rejected' in logs['hwcomm']
-    assert 'singular' in logs['hwcomm'] and 'delay rejected' in logs['agent']
+    assert 'singular' in logs['hwcomm'] and 'sensing_delay rejected' in logs['agent']

@@ -4,7 +4,7 @@ import os
 import yaml
 
 from cambada_motion.nodes import agent, fake_odometry, hwcomm
-from cambada_motion.nodes.common import Param, check_value
+from cambada_motion.nodes.params import Param, check_value
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'cambada_motion.yaml')
 
@@ -39,11 +39,11 @@ def test_every_parameter_has_a_description_and_the_config_matches():
 
 
 def test_the_readme_documents_every_parameter_and_topic():
-    import msg_defs as T
+    import msg_defs
     with open(os.path.join(os.path.dirname(__file__), '..', 'README.md')) as f:
         readme = f.read()
     for mod in (agent, hwcomm, fake_odometry):
         for p in mod.PARAMS:
             assert f'| `{p.name}` |' in readme, p.name
-    for t in T.ALL_TOPICS:
+    for t in msg_defs.ALL_TOPICS:
         assert f'| `{t.name}` |' in readme, t.name

@@ -11,7 +11,7 @@ KIN = OmniKinematics()
 
 
 def test_actuation_delay_and_exact_motion():
-    plant = OmniPlant(PlantConfig(actuation_delay=0.1), KIN)
+    plant = OmniPlant(PlantConfig(actuation_delay=0.1, setpoint_timeout=0.0), KIN)
     plant.command(0.0, KIN.inverse(1.0, 0.0, 0.0))
     assert plant.advance_to(0.1) == Pose2D()              # nothing before the delay
     assert plant.advance_to(1.1).x == pytest.approx(1.0)
@@ -21,13 +21,13 @@ def test_actuation_delay_and_exact_motion():
 
 
 def test_motors_clip():
-    plant = OmniPlant(PlantConfig(actuation_delay=0.0, max_wheel_speed=10.0), KIN)
+    plant = OmniPlant(PlantConfig(actuation_delay=0.0, max_wheel_speed=10.0, setpoint_timeout=0.0), KIN)
     plant.command(0.0, KIN.inverse(0.0, 0.0, 5.0))           # 20 rad/s per wheel
     assert plant.advance_to(1.0).theta == pytest.approx(2.5)   # 10 rad/s * 0.05 / 0.2
 
 
 def test_first_order_lag():
-    plant = OmniPlant(PlantConfig(actuation_delay=0.0, motor_time_constant=0.1), KIN)
+    plant = OmniPlant(PlantConfig(actuation_delay=0.0, motor_time_constant=0.1, setpoint_timeout=0.0), KIN)
     plant.command(0.0, KIN.inverse(1.0, 0.0, 0.0))
     plant.advance_to(0.1)
     assert plant.body_twist[0] == pytest.approx(1.0 - math.exp(-1.0), rel=1e-6)
@@ -36,7 +36,7 @@ def test_first_order_lag():
 
 
 def test_traction_limit_slips():
-    plant = OmniPlant(PlantConfig(actuation_delay=0.0, traction_limit=2.0), KIN)
+    plant = OmniPlant(PlantConfig(actuation_delay=0.0, traction_limit=2.0, setpoint_timeout=0.0), KIN)
     plant.command(0.0, KIN.inverse(2.0, 0.0, 0.0))
     plant.advance_to(0.5)
     # the floor gives 2 m/s^2: after 0.5 s the robot does 1 m/s and covered 0.25 m

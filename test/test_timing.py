@@ -3,19 +3,22 @@ counted once, from stamps. The values come from the package's config file, as th
 get them, so a hand-kept copy of a delay fails here."""
 import math
 import os
+from dataclasses import replace
 
 import pytest
 import yaml
 
 from cambada_motion.core.agent_cycle import AgentCycle
 from cambada_motion.core.compensation import chord_velocity
-from cambada_motion.core.controller import ControllerConfig, PidGains, PoseController
+from cambada_motion.core.controller import PoseController
 from cambada_motion.core.geometry import Pose2D, wrap_angle
-from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
+from cambada_motion.core.hwcomm_cycle import HwcommCycle
 from cambada_motion.core.kinematics import OmniKinematics
-from cambada_motion.core.plant import OmniPlant, PlantConfig
+from cambada_motion.core.plant import OmniPlant
 from cambada_motion.core.predictor import CommandHistory, ExecutedCommand, predict_pose
 from cambada_motion.core.simulation import simulate
+from cambada_motion.nodes import agent, fake_odometry, hwcomm
+from cambada_motion.nodes.params import robot_from
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'cambada_motion.yaml')
 
@@ -33,18 +36,11 @@ AGENT, HWCOMM, ROBOT = node_values('agent'), node_values('hwcomm'), node_values(
 
 
 def kinematics() -> OmniKinematics:
-    return OmniKinematics(HWCOMM['wheel_angles'], HWCOMM['robot_radius'],
-                          HWCOMM['wheel_radius'])
+    return robot_from(HWCOMM).kinematics()
 
 
 def controller(**kw) -> PoseController:
-    a = AGENT
-    cfg = dict(max_speed=a['max_speed'], max_angular_speed=a['max_angular_speed'],
-               approach_decel=a['approach_decel'],
-               approach_angular_decel=a['approach_angular_decel'])
-    cfg.update(kw)
-    return PoseController(ControllerConfig(PidGains(a['linear_kp']), PidGains(a['angular_kp']),
-                                           **cfg))
+    return PoseController(replace(agent.controller_config(AGENT), **kw))
 
 
 def agent_cycle(**kw) -> AgentCycle:
@@ -52,17 +48,11 @@ def agent_cycle(**kw) -> AgentCycle:
 
 
 def hwcomm_cycle(**kw) -> HwcommCycle:
-    h = HWCOMM
-    cfg = dict(cycle_period=h['cycle_period'], limiter=h['limiter'],
-               limiter_frame=h['limiter_frame'], max_linear_accel=h['max_linear_accel'],
-               max_angular_accel=h['max_angular_accel'], max_wheel_speed=h['max_wheel_speed'])
-    cfg.update(kw)
-    return HwcommCycle(HwcommConfig(**cfg), kinematics())
+    return HwcommCycle(replace(hwcomm.hwcomm_config(HWCOMM), **kw), kinematics())
 
 
 def plant(start=Pose2D()) -> OmniPlant:
-    return OmniPlant(PlantConfig(actuation_delay=ROBOT['actuation_delay'],
-                                 max_wheel_speed=ROBOT['max_wheel_speed']), kinematics(), start)
+    return OmniPlant(fake_odometry.plant_config(ROBOT), kinematics(), start)
 
 
 def test_the_agent_and_the_robot_share_one_bus_to_wheel_delay():
@@ -166,11 +156,11 @@ def test_single_delay_mode_without_stamps():
     """use_odom_stamps false: the pose taken as true at receipt - (delay - d_a), with the
     agent's configured delay (the paper's 0.165 s): the prediction is off by the hop alone."""
     start, goal = Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(170.0))
-    assert AGENT['delay'] == pytest.approx(ROBOT['sensing_delay'] + ROBOT['actuation_delay'])
+    delay = AGENT['sensing_delay'] + AGENT['actuation_delay']     # the paper's 0.165 s
     tr = simulate(agent_cycle(), hwcomm_cycle(limiter_frame='world'), plant(start),
                   agent_period=AGENT['control_period'], camera_period=1.0 / ROBOT['camera_rate'],
                   sensing_delay=ROBOT['sensing_delay'], duration=4.0, goal=goal, hop=0.0005,
-                  agent_trigger='odom', hwcomm_on_cmd=True, single_delay=AGENT['delay'])
+                  agent_trigger='odom', hwcomm_on_cmd=True, single_delay=delay)
     errors = [p.distance_to(q) for tt, p, q in tr.predictions if tt > 0.2]
     assert len(errors) > 50 and max(errors) < 2e-3          # 0.5 ms at up to 2.2 m/s
     assert tr.true_pose[-1].distance_to(goal) < 0.02

@@ -13,7 +13,7 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-import msg_defs as T
+import msg_defs
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -62,41 +62,41 @@ def _pack(rows: list[tuple], names: tuple[str, ...]) -> Series:
 def read_run(path: str, namespace: str = '') -> RunData:
     ns = namespace.rstrip('/')
 
-    def name(topic: T.TopicDef) -> str:
+    def name(topic: msg_defs.TopicDef) -> str:
         return f'{ns}/{topic.name}' if ns else f'/{topic.name}'
 
-    want = {name(t): t for t in (T.GROUND_TRUTH, T.ODOM, T.CMD_VEL_EXECUTED, T.PREDICTED_POSE,
-                                 T.WHEEL_SETPOINTS, T.GOAL_POSE)}
+    want = {name(t): t for t in (msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.CMD_VEL_EXECUTED, msg_defs.PREDICTED_POSE,
+                                 msg_defs.WHEEL_SETPOINTS, msg_defs.GOAL_POSE)}
     rows: dict[str, list] = {t.name: [] for t in want.values()}
     with Reader(path) as reader:
         conns = [c for c in reader.connections if c.topic in want]
         for conn, _, raw in reader.messages(connections=conns):
             topic = want[conn.topic]
             m = _TYPESTORE.deserialize_cdr(raw, conn.msgtype)
-            if topic in (T.GROUND_TRUTH, T.ODOM):
+            if topic in (msg_defs.GROUND_TRUTH, msg_defs.ODOM):
                 p, tw = m.pose.pose, m.twist.twist
                 rows[topic.name].append((_t(m.header), p.position.x, p.position.y,
                                          _yaw(p.orientation), tw.linear.x, tw.linear.y,
                                          tw.angular.z))
-            elif topic is T.CMD_VEL_EXECUTED:
+            elif topic is msg_defs.CMD_VEL_EXECUTED:
                 rows[topic.name].append((_t(m.header), m.twist.linear.x, m.twist.linear.y,
                                          m.twist.angular.z))
-            elif topic in (T.PREDICTED_POSE, T.GOAL_POSE):
+            elif topic in (msg_defs.PREDICTED_POSE, msg_defs.GOAL_POSE):
                 rows[topic.name].append((_t(m.header), m.pose.position.x, m.pose.position.y,
                                          _yaw(m.pose.orientation)))
-            elif topic is T.WHEEL_SETPOINTS:
+            elif topic is msg_defs.WHEEL_SETPOINTS:
                 rows[topic.name].append((_t(m.header), *list(m.velocity)[:3]))
     pose_cols = ('x', 'y', 'yaw', 'vx', 'vy', 'w')
-    truth = _pack(rows[T.GROUND_TRUTH.name], pose_cols)
-    odom = _pack(rows[T.ODOM.name], pose_cols)
+    truth = _pack(rows[msg_defs.GROUND_TRUTH.name], pose_cols)
+    odom = _pack(rows[msg_defs.ODOM.name], pose_cols)
     truth_is_odom = len(truth) == 0
     if truth_is_odom:
         truth = odom
     return RunData(truth=truth, odom=odom,
-                   executed=_pack(rows[T.CMD_VEL_EXECUTED.name], ('vx', 'vy', 'w')),
-                   predicted=_pack(rows[T.PREDICTED_POSE.name], ('x', 'y', 'yaw')),
-                   setpoints=_pack(rows[T.WHEEL_SETPOINTS.name], ('w0', 'w1', 'w2')),
-                   goals=sorted(rows[T.GOAL_POSE.name]), truth_is_odom=truth_is_odom)
+                   executed=_pack(rows[msg_defs.CMD_VEL_EXECUTED.name], ('vx', 'vy', 'w')),
+                   predicted=_pack(rows[msg_defs.PREDICTED_POSE.name], ('x', 'y', 'yaw')),
+                   setpoints=_pack(rows[msg_defs.WHEEL_SETPOINTS.name], ('w0', 'w1', 'w2')),
+                   goals=sorted(rows[msg_defs.GOAL_POSE.name]), truth_is_odom=truth_is_odom)
 
 
 #: Pose message types estimate_delay reads, and command types (a Twist has no stamp: its

@@ -2,10 +2,13 @@
 
     ros2 bag record /robot1/odom /robot1/goal_pose /robot1/cmd_vel_executed \\
         /robot1/predicted_pose /robot1/wheel_setpoints
-    ros2 run cambada_motion analyze BAG --namespace /robot1 --v-max 2.2 --a-max 3
+    ros2 run cambada_motion analyze BAG --namespace /robot1 [--params-file robot.yaml]
 
-Without ``ground_truth`` (a real robot) the sensed ``odom`` stands in for the true pose.
-Prints one JSON object of the metrics of the last goal in the bag.
+The robot's limits and delay (for the bound and the saturation count) come from the
+robot description of the params file (its ``/**`` section; default: the installed
+config), each changeable by its option. Without ``ground_truth`` (a real robot) the
+sensed ``odom`` stands in for the true pose. Prints one JSON object of the metrics of the
+last goal in the bag.
 """
 from __future__ import annotations
 
@@ -13,27 +16,43 @@ import argparse
 import json
 import sys
 
+from ..core.robot import RobotDescription
+from ..share import config_file
 from .bagio import read_run
 from .metrics import Limits, run_metrics
+
+
+def limits(args) -> Limits:
+    """The bound's limits: the options given, else the params file's robot description."""
+    robot = RobotDescription.from_yaml(args.params_file or config_file())
+
+    def pick(value, default):
+        return default if value is None else value
+    return Limits(pick(args.v_max, robot.rim_speed), pick(args.a_max, robot.max_linear_accel),
+                  pick(args.w_max, robot.max_angular_speed),
+                  pick(args.alpha_max, robot.max_angular_accel), pick(args.delay, robot.delay),
+                  pick(args.wheel_speed_limit, robot.max_wheel_speed))
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='analyze', description=__doc__.split('\n\n')[0])
     ap.add_argument('bag', help='rosbag2 folder (MCAP or sqlite3)')
     ap.add_argument('--namespace', default='', help='robot namespace of the topics, e.g. /robot1')
-    ap.add_argument('--v-max', type=float, default=2.2, help='m/s, for the bound')
-    ap.add_argument('--a-max', type=float, default=3.0, help='m/s^2, for the bound')
-    ap.add_argument('--w-max', type=float, default=4.0, help='rad/s, for the bound')
-    ap.add_argument('--alpha-max', type=float, default=10.0, help='rad/s^2, for the bound')
-    ap.add_argument('--delay', type=float, default=0.165, help='s, for the bound')
-    ap.add_argument('--wheel-speed-limit', type=float, default=44.0,
-                    help='saturation value C, rad/s')
+    ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
+                    'config/cambada_motion.yaml)')
+    ap.add_argument('--v-max', type=float, help='m/s, for the bound (default: C x wheel radius)')
+    ap.add_argument('--a-max', type=float, help='m/s^2, for the bound (max_linear_accel)')
+    ap.add_argument('--w-max', type=float, help='rad/s, for the bound (max_angular_speed)')
+    ap.add_argument('--alpha-max', type=float, help='rad/s^2, for the bound (max_angular_accel)')
+    ap.add_argument('--delay', type=float, help='s, for the bound (actuation + sensing delay)')
+    ap.add_argument('--wheel-speed-limit', type=float,
+                    help='saturation value C, rad/s (max_wheel_speed)')
     ap.add_argument('--no-yaw', action='store_true', help='arrival by position only (Fig. 9)')
     args = ap.parse_args(argv)
     try:
+        lim = limits(args)
         run = read_run(args.bag, args.namespace)
-        m = run_metrics(run, Limits(args.v_max, args.a_max, args.w_max, args.alpha_max,
-                                    args.delay, args.wheel_speed_limit), not args.no_yaw)
+        m = run_metrics(run, lim, not args.no_yaw)
     except (OSError, ValueError) as exc:
         print(f'analyze: {exc}', file=sys.stderr)
         return 2

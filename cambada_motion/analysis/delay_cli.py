@@ -21,7 +21,7 @@ import sys
 
 import numpy as np
 
-import msg_defs as T
+import msg_defs
 from ..core.delay_estimation import estimate_delay
 from .bagio import read_delay_series
 
@@ -37,8 +37,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='estimate_delay', description=__doc__.split('\n\n')[0])
     ap.add_argument('bag', help='rosbag2 folder (MCAP or sqlite3)')
     ap.add_argument('--namespace', default='', help='robot namespace of the topics, e.g. /robot1')
-    ap.add_argument('--pose-topic', default=T.ODOM.name, help='sensed poses (default %(default)s)')
-    ap.add_argument('--cmd-topic', default=T.CMD_VEL_EXECUTED.name,
+    ap.add_argument('--pose-topic', default=msg_defs.ODOM.name, help='sensed poses (default %(default)s)')
+    ap.add_argument('--cmd-topic', default=msg_defs.CMD_VEL_EXECUTED.name,
                     help='executed body twists (default %(default)s)')
     ap.add_argument('--pose-time', choices=('receive', 'stamp'), default='receive',
                     help='time of a pose: when the bag received it (whole delay, default) '

@@ -46,19 +46,26 @@ class AgentCycle:
     def __init__(self, controller: PoseController, actuation_delay: float,
                  use_predictor: bool = True, history_horizon: float = 2.0,
                  feedback_timeout: float = 0.5):
+        self.history = CommandHistory(history_horizon)
+        self.goal: Pose2D | None = None
+        self.sensed: Pose2D | None = None
+        self.t_sensed = -math.inf
+        self.resets = 0
+        self.reconfigure(controller, actuation_delay, use_predictor, feedback_timeout)
+
+    def reconfigure(self, controller: PoseController, actuation_delay: float,
+                    use_predictor: bool = True, feedback_timeout: float = 0.5) -> None:
+        """New settings; what was learned (the executed commands, the sensed pose, the
+        goal) is kept, and the new controller starts on the goal from a clean state."""
         self.controller = controller
         #: d_a, s: from setpoints put on the bus (the executed commands' stamps) to the
         #: wheels moving. Nothing else: HWcomm accounts for its own wait.
         self.actuation_delay = actuation_delay
         self.use_predictor = use_predictor
-        self.history = CommandHistory(history_horizon)
-        self.goal: Pose2D | None = None
-        self.sensed: Pose2D | None = None
-        self.t_sensed = -math.inf
         #: Executed commands older than this (s) mean HWcomm stopped: the motor boards
         #: have stopped the wheels, so the buffer is cleared and the robot predicted still.
         self.feedback_timeout = feedback_timeout
-        self.resets = 0
+        self.controller.reset()
 
     def set_goal(self, goal: Pose2D) -> None:
         self.goal = goal

@@ -24,9 +24,12 @@ import math
 from dataclasses import dataclass
 
 from .geometry import Pose2D, rotate, wrap_angle
+from .robot import DEFAULT_ROBOT as _R
 from .trajectory import plan_step
 
 STRATEGIES = ('predictive', 'rotate_first', 'time_optimal')
+#: The braking margins: slow down at this fraction of the acceleration limits.
+DEFAULT_DECEL_FRACTION = 0.8
 
 
 @dataclass
@@ -66,25 +69,27 @@ class Pid:
 
 @dataclass
 class ControllerConfig:
+    """The defaults are the agent's (the robot description's limits, the 0.8 margins)."""
+
     linear: PidGains
     angular: PidGains
-    max_speed: float = 2.2             # m/s
-    max_angular_speed: float = 6.0     # rad/s
-    approach_decel: float = 2.4        # m/s^2 braking curve; 0 = off
-    approach_angular_decel: float = 12.0  # rad/s^2; 0 = off
+    max_speed: float = _R.rim_speed                # m/s
+    max_angular_speed: float = _R.max_angular_speed  # rad/s
+    approach_decel: float = DEFAULT_DECEL_FRACTION * _R.max_linear_accel   # m/s^2; 0 = off
+    approach_angular_decel: float = DEFAULT_DECEL_FRACTION * _R.max_angular_accel  # rad/s^2
     strategy: str = 'predictive'
-    rotate_first_tolerance: float = math.radians(2.0)
+    rotate_first_tolerance: float = 0.035  # rad
     constant_angular_speed: float = 0.0   # rad/s; nonzero: rotate at it, heading not controlled
     # time_optimal: the plan's accelerations (hwcomm's limits to speed up, a margin below
     # them to slow down), and the wheels' rim speed C*r shared by |v| + R|w|
-    plan_linear_accel: float = 3.0      # m/s^2, speeding up
-    plan_linear_decel: float = 2.4      # m/s^2, slowing down
-    plan_angular_accel: float = 10.0    # rad/s^2
-    plan_angular_decel: float = 8.0     # rad/s^2
+    plan_linear_accel: float = _R.max_linear_accel      # m/s^2, speeding up
+    plan_linear_decel: float = DEFAULT_DECEL_FRACTION * _R.max_linear_accel   # slowing down
+    plan_angular_accel: float = _R.max_angular_accel    # rad/s^2
+    plan_angular_decel: float = DEFAULT_DECEL_FRACTION * _R.max_angular_accel
     plan_terminal_gain: float = 8.0     # 1/s: speed <= gain * distance at the end
     plan_lookahead: float = 2.0         # agent cycles: command the plan's velocity so far ahead
-    rim_speed: float = 2.2              # m/s
-    robot_radius: float = 0.2           # m
+    rim_speed: float = _R.rim_speed     # m/s
+    robot_radius: float = _R.robot_radius   # m
 
 
 def _braking_cap(error: float, decel: float) -> float:

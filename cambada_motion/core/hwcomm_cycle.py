@@ -39,6 +39,7 @@ from .compensation import chord_arc_compensate, chord_velocity
 from .geometry import rotate
 from .kinematics import OmniKinematics
 from .limiters import LIMITERS, angular_limit
+from .robot import DEFAULT_ROBOT as _R
 from .saturation import clip_setpoints, scale_setpoints
 
 
@@ -50,14 +51,16 @@ ABSURD = 1e6
 
 @dataclass
 class HwcommConfig:
+    """The defaults are hwcomm's (the robot description's limits)."""
+
     cycle_period: float = 0.01          # s
     limiter: str = 'direction_priority'  # or 'classic'
     limiter_frame: str = 'body'         # or 'world'
-    max_linear_accel: float = 3.0       # m/s^2 (a_max)
-    max_angular_accel: float = 10.0     # rad/s^2
+    max_linear_accel: float = _R.max_linear_accel    # m/s^2 (a_max)
+    max_angular_accel: float = _R.max_angular_accel  # rad/s^2
     chord_arc: bool = True
     saturation_scaling: bool = True
-    max_wheel_speed: float = 44.0       # rad/s (C)
+    max_wheel_speed: float = _R.max_wheel_speed      # rad/s (C)
     cmd_timeout: float = 0.5            # s without cmd_vel -> decelerate to zero
 
 

@@ -18,16 +18,19 @@ from dataclasses import dataclass
 
 from .geometry import Pose2D, integrate_twist, rotate, wrap_angle
 from .kinematics import OmniKinematics
+from .robot import DEFAULT_ROBOT as _R
 
 
 @dataclass
 class PlantConfig:
-    actuation_delay: float = 0.045
+    """The defaults are fake_odometry's (the robot description's delay and C)."""
+
+    actuation_delay: float = _R.actuation_delay
     motor_time_constant: float = 0.0
-    max_wheel_speed: float = 50.0       # rad/s, motors clip here
+    max_wheel_speed: float = _R.max_wheel_speed   # rad/s, motors clip here
     traction_limit: float = 0.0         # m/s^2, 0 = no slip
     step: float = 0.001                 # s, sub-step when lag or slip is modelled
-    setpoint_timeout: float = 0.0       # s; a setpoint older than this is dropped and the
+    setpoint_timeout: float = 0.2       # s; a setpoint older than this is dropped and the
                                         # wheels stop, as motor boards do (0 = never)
 
 

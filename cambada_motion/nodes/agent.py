@@ -24,21 +24,27 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 
-import msg_defs as T
+import msg_defs
+from msg_defs.conversions import quaternion_to_yaw, to_sec, to_stamp, yaw_to_quaternion
 
 from ..core.agent_cycle import AgentCycle
-from ..core.controller import STRATEGIES, ControllerConfig, PidGains, PoseController
+from ..core.controller import (DEFAULT_DECEL_FRACTION, STRATEGIES, ControllerConfig, PidGains,
+                               PoseController)
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
                                check_quaternion, check_twist)
-from .common import (ACTUATION_DELAY_PARAM, GEOMETRY_PARAMS, Param, ParamSet, diagnostic, main_for,
-                     quaternion_to_yaw, to_sec, to_stamp, yaw_to_quaternion)
+from ..process import main_for
+from .diagnostics import diagnostic
+from .params import Param, ParamSet, robot_from, robot_params
 
 CONTROL_TRIGGERS = ('odom', 'timer')
 
-PARAMS = (
+#: The robot's quantities (the config's /** section) first, then the agent's own.
+PARAMS = robot_params('robot_radius', 'wheel_radius', 'max_wheel_speed', 'max_linear_accel',
+                      'max_angular_speed', 'max_angular_accel', 'actuation_delay',
+                      'sensing_delay') + (
     Param('control_trigger', 'odom', 'odom = compute a command on each odom message (each '
           'camera frame, as the paper\'s agent; the timer only commands zero when odom stops); '
           'timer = every control_period, free-running (the fixed-rate loop)',
@@ -48,32 +54,22 @@ PARAMS = (
           'timer\'s period', lo=0.001, hi=1.0),
     Param('use_predictor', True, 'Act on the pose predicted for when the command takes '
           'effect (paper §3); false = on the sensed pose'),
-    ACTUATION_DELAY_PARAM,  # from the config's shared /** section, as fake_odometry's
-    Param('delay', 0.165, 'Total sensor-to-actuator delay, s (paper §4). Used only when '
-          'use_odom_stamps is false: the pose is then taken as true at receipt - '
-          '(delay - actuation_delay)', lo=0.0, hi=2.0),
-    Param('use_odom_stamps', True, 'Trust odom header stamps as the time the pose was true'),
+    Param('use_odom_stamps', True, 'Trust odom header stamps as the time the pose was true; '
+          'false = the paper\'s single delay: the pose is taken as true at its receipt - '
+          'sensing_delay'),
     Param('strategy', 'predictive', 'predictive = translate and rotate together (the '
           'paper\'s solution); rotate_first = the paper\'s baseline; time_optimal = a '
           'synchronised bang-bang plan, replanned every cycle', choices=STRATEGIES),
-    Param('plan_linear_accel', 3.0, 'time_optimal: the plan speeds up at this, m/s^2 '
-          '(hwcomm\'s max_linear_accel)', lo=0.01, hi=100.0),
-    Param('plan_linear_decel', 2.4, 'time_optimal: the plan slows down at this, m/s^2 (a '
-          'margin below max_linear_accel, so no overshoot)', lo=0.01, hi=100.0),
-    Param('plan_angular_accel', 10.0, 'time_optimal: the plan speeds up the rotation at '
-          'this, rad/s^2 (hwcomm\'s max_angular_accel)', lo=0.01, hi=1000.0),
-    Param('plan_angular_decel', 8.0, 'time_optimal: the plan slows the rotation down at '
-          'this, rad/s^2', lo=0.01, hi=1000.0),
+    Param('plan_decel_fraction', DEFAULT_DECEL_FRACTION, 'time_optimal: the plan slows '
+          'down at this fraction of max_linear_accel and of max_angular_accel (it speeds up '
+          'at the whole of them): a margin, so that a late cycle does not overshoot',
+          lo=0.05, hi=1.0),
     Param('plan_terminal_gain', 8.0, 'time_optimal: in the last centimetres no faster than '
           'this times the distance (and the heading error), 1/s; 0 = ride the braking curve '
           'to the end', lo=0.0, hi=100.0),
     Param('plan_lookahead', 2.0, 'time_optimal: command the plan\'s velocity this many '
           'control periods after the command takes effect (1 = exact; 2 brakes a little '
           'early, so a late cycle does not overshoot)', lo=1.0, hi=10.0),
-    Param('rim_speed_limit', 2.2, 'time_optimal: the wheels\' rim speed C*r (hwcomm '
-          'max_wheel_speed x wheel_radius); the plan keeps |v| + R|w| below it, m/s',
-          lo=0.01, hi=100.0),
-    GEOMETRY_PARAMS[1],     # robot_radius, from the config's shared /** section
     Param('rotate_first_tolerance', 0.035, 'rotate_first: heading error below which the '
           'robot starts to translate, rad', lo=0.0, hi=math.pi),
     Param('linear_kp', 4.0, 'Position PID proportional gain, 1/s', lo=0.0, hi=100.0),
@@ -86,13 +82,11 @@ PARAMS = (
     Param('angular_kd', 0.0, 'Heading PID derivative gain', lo=0.0, hi=10.0),
     Param('angular_integral_limit', 0.5, 'Bound of the heading integral term, rad/s',
           lo=0.0, hi=20.0),
-    Param('max_speed', 2.2, 'Output limit of the linear speed, m/s', lo=0.0, hi=10.0),
-    Param('max_angular_speed', 4.0, 'Output limit of the angular speed, rad/s',
-          lo=0.0, hi=30.0),
-    Param('approach_decel', 2.4, 'Braking curve: speed <= sqrt(2 a d), m/s^2 (0 = off)',
-          lo=0.0, hi=100.0),
-    Param('approach_angular_decel', 8.0, 'Braking curve of the rotation, rad/s^2 (0 = off)',
-          lo=0.0, hi=500.0),
+    Param('max_speed', 0.0, 'Output limit of the linear speed, m/s; 0 = the rim speed '
+          'max_wheel_speed x wheel_radius (what the wheels can do)', lo=0.0, hi=10.0),
+    Param('approach_decel_fraction', DEFAULT_DECEL_FRACTION, 'Braking curves: speed <= '
+          'sqrt(2 f a_max d) and angular speed <= sqrt(2 f max_angular_accel |heading error|) '
+          'with f this fraction (0 = no braking curve)', lo=0.0, hi=1.0),
     Param('constant_angular_speed', 0.0, 'Nonzero: rotate at this angular velocity while '
           'moving and leave the heading uncontrolled (the paper\'s Fig. 9), rad/s',
           lo=-30.0, hi=30.0),
@@ -123,27 +117,44 @@ def _latency_values(prefix: str, w: dict) -> dict:
     return {f'{prefix}_median_ms': f"{w['median_ms']:.3f}", f'{prefix}_p99_ms': f"{w['p99_ms']:.3f}"}
 
 
-def _check(values: dict) -> str | None:
-    if values['actuation_delay'] > values['delay']:
-        return (f"actuation_delay {values['actuation_delay']} s is longer than the whole "
-                f"delay {values['delay']} s")
-    return None
+def controller_config(values: dict) -> ControllerConfig:
+    """The controller's settings from the node's parameter values: the limits from the
+    robot description, the margins and gains from the agent's own parameters."""
+    robot = robot_from(values)
+    decel, approach = values['plan_decel_fraction'], values['approach_decel_fraction']
+    return ControllerConfig(
+        linear=PidGains(values['linear_kp'], values['linear_ki'], values['linear_kd'],
+                        values['linear_integral_limit']),
+        angular=PidGains(values['angular_kp'], values['angular_ki'], values['angular_kd'],
+                         values['angular_integral_limit']),
+        max_speed=values['max_speed'] or robot.rim_speed,
+        max_angular_speed=robot.max_angular_speed,
+        approach_decel=approach * robot.max_linear_accel,
+        approach_angular_decel=approach * robot.max_angular_accel,
+        strategy=values['strategy'], rotate_first_tolerance=values['rotate_first_tolerance'],
+        constant_angular_speed=values['constant_angular_speed'],
+        plan_linear_accel=robot.max_linear_accel,
+        plan_linear_decel=decel * robot.max_linear_accel,
+        plan_angular_accel=robot.max_angular_accel,
+        plan_angular_decel=decel * robot.max_angular_accel,
+        plan_terminal_gain=values['plan_terminal_gain'], plan_lookahead=values['plan_lookahead'],
+        rim_speed=robot.rim_speed, robot_radius=robot.robot_radius)
 
 
 class AgentNode(Node):
     def __init__(self):
         super().__init__('agent')
         self.monitor = CycleMonitor(0.04)
-        self.params = ParamSet(self, PARAMS, check=_check, on_change=self._configure)
+        self.params = ParamSet(self, PARAMS, on_change=self._configure)
         self.core: AgentCycle | None = None
         self._configure(set())
-        self._cmd_topic = T.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else T.CMD_VEL
+        self._cmd_topic = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
         self._cmd_pub = self._cmd_topic.publisher(self)
-        self._pred_pub = T.PREDICTED_POSE.publisher(self)
-        self._diag_pub = T.DIAGNOSTICS.publisher(self)
-        T.ODOM.subscription(self, self._on_odom)
-        T.GOAL_POSE.subscription(self, self._on_goal)
-        T.CMD_VEL_EXECUTED.subscription(self, self._on_executed)
+        self._pred_pub = msg_defs.PREDICTED_POSE.publisher(self)
+        self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
+        msg_defs.ODOM.subscription(self, self._on_odom)
+        msg_defs.GOAL_POSE.subscription(self, self._on_goal)
+        msg_defs.CMD_VEL_EXECUTED.subscription(self, self._on_executed)
         self._timer = self.create_timer(self.params['control_period'], self._on_timer)
         self._last_cycle: float | None = None
         self.create_timer(1.0, self._publish_diagnostics)
@@ -157,30 +168,14 @@ class AgentNode(Node):
 
     def _configure(self, changed: set) -> None:
         p = self.params
-        ctl = PoseController(ControllerConfig(
-            linear=PidGains(p['linear_kp'], p['linear_ki'], p['linear_kd'],
-                            p['linear_integral_limit']),
-            angular=PidGains(p['angular_kp'], p['angular_ki'], p['angular_kd'],
-                             p['angular_integral_limit']),
-            max_speed=p['max_speed'], max_angular_speed=p['max_angular_speed'],
-            approach_decel=p['approach_decel'],
-            approach_angular_decel=p['approach_angular_decel'],
-            strategy=p['strategy'], rotate_first_tolerance=p['rotate_first_tolerance'],
-            constant_angular_speed=p['constant_angular_speed'],
-            plan_linear_accel=p['plan_linear_accel'], plan_linear_decel=p['plan_linear_decel'],
-            plan_angular_accel=p['plan_angular_accel'],
-            plan_angular_decel=p['plan_angular_decel'],
-            plan_terminal_gain=p['plan_terminal_gain'], plan_lookahead=p['plan_lookahead'],
-            rim_speed=p['rim_speed_limit'], robot_radius=p['robot_radius']))
-        old = self.core
-        self.core = AgentCycle(ctl, p['actuation_delay'], p['use_predictor'],
-                               feedback_timeout=p['feedback_timeout'])
+        settings = dict(controller=PoseController(controller_config(p.values)),
+                        actuation_delay=p['actuation_delay'], use_predictor=p['use_predictor'],
+                        feedback_timeout=p['feedback_timeout'])
+        if self.core is None:
+            self.core = AgentCycle(**settings)
+        else:   # keep what was learned across a reconfiguration
+            self.core.reconfigure(**settings)
         self.monitor.period = p['control_period']
-        if old is not None:   # keep what was learned across a reconfiguration
-            self.core.history, self.core.resets = old.history, old.resets
-            self.core.sensed, self.core.t_sensed = old.sensed, old.t_sensed
-            if old.goal is not None:
-                self.core.set_goal(old.goal)
         if 'control_period' in changed:
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(p['control_period'], self._on_timer)
@@ -200,17 +195,17 @@ class AgentNode(Node):
 
     def _on_odom(self, msg) -> None:
         p = msg.pose.pose
-        err = (check_frame(f'{T.ODOM.name}.header', msg.header.frame_id, ('', T.ODOM_FRAME))
-               or self._pose_error(f'{T.ODOM.name}.pose.pose', p.position, p.orientation))
+        err = (check_frame(f'{msg_defs.ODOM.name}.header', msg.header.frame_id, ('', msg_defs.ODOM_FRAME))
+               or self._pose_error(f'{msg_defs.ODOM.name}.pose.pose', p.position, p.orientation))
         if err:
-            self._reject(T.ODOM.name, err)
+            self._reject(msg_defs.ODOM.name, err)
             return
         pose = Pose2D(p.position.x, p.position.y, quaternion_to_yaw(p.orientation))
         now = self._now()
         if self.params['use_odom_stamps']:
             t_sensed = to_sec(msg.header.stamp)
         else:
-            t_sensed = now - (self.params['delay'] - self.params['actuation_delay'])
+            t_sensed = now - self.params['sensing_delay']
         if not self.core.on_pose(pose, t_sensed):
             self._out_of_order += 1
             self.get_logger().warning('odom not newer than the last one (out of order or '
@@ -223,16 +218,16 @@ class AgentNode(Node):
 
     def _on_goal(self, msg: PoseStamped) -> None:
         sensed = self.core.sensed
-        err = (check_frame(f'{T.GOAL_POSE.name}.header', msg.header.frame_id,
-                           ('', T.ODOM_FRAME))
-               or self._pose_error(f'{T.GOAL_POSE.name}.pose', msg.pose.position,
+        err = (check_frame(f'{msg_defs.GOAL_POSE.name}.header', msg.header.frame_id,
+                           ('', msg_defs.ODOM_FRAME))
+               or self._pose_error(f'{msg_defs.GOAL_POSE.name}.pose', msg.pose.position,
                                    msg.pose.orientation)
-               or check_goal_distance(f'{T.GOAL_POSE.name}.pose.position', msg.pose.position.x,
+               or check_goal_distance(f'{msg_defs.GOAL_POSE.name}.pose.position', msg.pose.position.x,
                                       msg.pose.position.y,
                                       (sensed.x, sensed.y) if sensed else None,
                                       self.params['max_goal_distance']))
         if err:
-            self._reject(T.GOAL_POSE.name, err + ' (the current goal is kept)')
+            self._reject(msg_defs.GOAL_POSE.name, err + ' (the current goal is kept)')
             return
         goal = Pose2D(msg.pose.position.x, msg.pose.position.y,
                       quaternion_to_yaw(msg.pose.orientation))
@@ -243,13 +238,13 @@ class AgentNode(Node):
     def _on_executed(self, msg) -> None:
         t = msg.twist
         p = self.params
-        err = check_twist(T.CMD_VEL_EXECUTED.name + '.twist', t.linear.x, t.linear.y,
+        err = check_twist(msg_defs.CMD_VEL_EXECUTED.name + '.twist', t.linear.x, t.linear.y,
                           t.angular.z, p['max_cmd_linear_speed'], p['max_cmd_angular_speed'])
         stamp = to_sec(msg.header.stamp)
         if err is None and not math.isfinite(stamp):
-            err = f'{T.CMD_VEL_EXECUTED.name}.header.stamp is not finite'
+            err = f'{msg_defs.CMD_VEL_EXECUTED.name}.header.stamp is not finite'
         if err:
-            self._reject(T.CMD_VEL_EXECUTED.name, err)
+            self._reject(msg_defs.CMD_VEL_EXECUTED.name, err)
             return
         self.executed_latency.add(self._now() - stamp)
         if self.core.on_executed(ExecutedCommand(stamp, t.linear.x, t.linear.y, t.angular.z)):
@@ -294,7 +289,7 @@ class AgentNode(Node):
         self._publish_cmd(now, out.command)
         pred = PoseStamped()
         pred.header.stamp = to_stamp(out.t_target)
-        pred.header.frame_id = T.ODOM_FRAME
+        pred.header.frame_id = msg_defs.ODOM_FRAME
         pred.pose.position.x, pred.pose.position.y = out.predicted.x, out.predicted.y
         pred.pose.orientation = yaw_to_quaternion(out.predicted.theta)
         self._pred_pub.publish(pred)
@@ -303,7 +298,7 @@ class AgentNode(Node):
         msg = self._cmd_topic.type()
         if isinstance(msg, TwistStamped):
             msg.header.stamp = to_stamp(now)
-            msg.header.frame_id = T.BASE_FRAME
+            msg.header.frame_id = msg_defs.BASE_FRAME
             body = msg.twist
         else:
             body = msg
@@ -322,8 +317,8 @@ class AgentNode(Node):
                   'odom_received': self._odom_count,
                   'goals_received': self._goal_count,
                   'executed_commands_received': self._executed_count,
-                  'rejected_odom': rej[T.ODOM.name], 'rejected_goal_pose': rej[T.GOAL_POSE.name],
-                  'rejected_cmd_vel_executed': rej[T.CMD_VEL_EXECUTED.name],
+                  'rejected_odom': rej[msg_defs.ODOM.name], 'rejected_goal_pose': rej[msg_defs.GOAL_POSE.name],
+                  'rejected_cmd_vel_executed': rej[msg_defs.CMD_VEL_EXECUTED.name],
                   'out_of_order': self._out_of_order,
                   'last_rejection': '; '.join(self.rejections.last.values()),
                   'odom_watchdog': 'fresh' if self._odom_fresh(now) else 'stale',

@@ -12,25 +12,26 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import replace
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
-import msg_defs as T
+import msg_defs
+from msg_defs.conversions import to_sec, to_stamp, yaw_to_quaternion
 
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.cycle_monitor import LatencyWindow
 from ..core.plant import OmniPlant, PlantConfig
 from ..core.validation import Rejections, check_wheels
-from .common import (ACTUATION_DELAY_PARAM, GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnostic,
-                     kinematics_from, main_for, to_sec, to_stamp, yaw_to_quaternion)
+from ..process import main_for
+from .diagnostics import diagnostic
+from .params import Param, ParamSet, check_geometry, robot_from, robot_params
 
-# The simulated robot is built once: its geometry is fixed for the node's life.
-PARAMS = tuple(replace(p, read_only=True) for p in GEOMETRY_PARAMS + (ACTUATION_DELAY_PARAM,)) + (
-    Param('sensing_delay', 0.12, 'From a pose being true to it being published, s '
-          '(actuation + sensing = the paper\'s 0.165 s)', lo=0.0, hi=2.0, read_only=True),
+# The simulated robot is built once: the robot's quantities (the config's /** section:
+# geometry, the motors' C, the delays) are fixed for the node's life.
+PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
+                      'actuation_delay', 'sensing_delay', read_only=True) + (
     Param('camera_rate', 25.0, 'odom publishing rate, Hz (the paper\'s 25 fps)',
           lo=1.0, hi=1000.0, read_only=True),
     Param('ground_truth_rate', 100.0, 'ground_truth publishing rate, Hz',
@@ -39,8 +40,6 @@ PARAMS = tuple(replace(p, read_only=True) for p in GEOMETRY_PARAMS + (ACTUATION_
           'receive = when it was published', choices=('capture', 'receive')),
     Param('motor_time_constant', 0.0, 'First-order lag of the wheel speeds, s (0 = none)',
           lo=0.0, hi=5.0, read_only=True),
-    Param('max_wheel_speed', 44.0, 'The motors clip wheel speeds here, rad/s',
-          lo=0.1, hi=1000.0, read_only=True),
     Param('traction_limit', 0.0, 'Largest linear acceleration the floor transmits, m/s^2; '
           'beyond it the wheels slip (0 = no slip)', lo=0.0, hi=1000.0, read_only=True),
     Param('setpoint_timeout', 0.2, 'The motor boards stop the wheels when no setpoint has '
@@ -59,16 +58,23 @@ PARAMS = tuple(replace(p, read_only=True) for p in GEOMETRY_PARAMS + (ACTUATION_
 )
 
 
+def plant_config(values: dict) -> PlantConfig:
+    """The simulated robot's settings from the node's parameter values."""
+    robot = robot_from(values)
+    return PlantConfig(actuation_delay=robot.actuation_delay,
+                       motor_time_constant=values['motor_time_constant'],
+                       max_wheel_speed=robot.max_wheel_speed,
+                       traction_limit=values['traction_limit'], step=values['sim_step'],
+                       setpoint_timeout=values['setpoint_timeout'])
+
+
 class FakeOdometryNode(Node):
     def __init__(self):
         super().__init__('fake_odometry')
         self.params = ParamSet(self, PARAMS, check=check_geometry)
         p = self.params
-        self._plant_config = PlantConfig(
-            actuation_delay=p['actuation_delay'], motor_time_constant=p['motor_time_constant'],
-            max_wheel_speed=p['max_wheel_speed'], traction_limit=p['traction_limit'],
-            step=p['sim_step'], setpoint_timeout=p['setpoint_timeout'])
-        self._kinematics = kinematics_from(p.values)
+        self._plant_config = plant_config(p.values)
+        self._kinematics = robot_from(p.values).kinematics()
         self._start = Pose2D(p['initial_x'], p['initial_y'], wrap_angle(p['initial_yaw']))
         # Two copies of the same deterministic robot: one at "now", one at the camera's
         # capture time, so both are exact without a pose history. Made at the first tick,
@@ -76,10 +82,10 @@ class FakeOdometryNode(Node):
         self.truth: OmniPlant | None = None
         self.camera: OmniPlant | None = None
         self._rng = random.Random(p['noise_seed'])
-        self._odom_pub = T.ODOM.publisher(self)
-        self._truth_pub = T.GROUND_TRUTH.publisher(self)
-        self._diag_pub = T.DIAGNOSTICS.publisher(self)
-        T.WHEEL_SETPOINTS.subscription(self, self._on_setpoints)
+        self._odom_pub = msg_defs.ODOM.publisher(self)
+        self._truth_pub = msg_defs.GROUND_TRUTH.publisher(self)
+        self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
+        msg_defs.WHEEL_SETPOINTS.subscription(self, self._on_setpoints)
         self.create_timer(1.0 / p['camera_rate'], self._camera)
         self.create_timer(1.0 / p['ground_truth_rate'], self._ground_truth)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -103,10 +109,10 @@ class FakeOdometryNode(Node):
 
     def _on_setpoints(self, msg) -> None:
         v = list(msg.velocity)
-        name = T.WHEEL_SETPOINTS.name
+        name = msg_defs.WHEEL_SETPOINTS.name
         err = check_wheels(f'{name}.velocity', v, 3, 100.0 * self.params['max_wheel_speed'])
-        if err is None and msg.name and list(msg.name) != list(T.WHEEL_JOINTS):
-            err = f'{name}.name is {list(msg.name)}, not {list(T.WHEEL_JOINTS)}'
+        if err is None and msg.name and list(msg.name) != list(msg_defs.WHEEL_JOINTS):
+            err = f'{name}.name is {list(msg.name)}, not {list(msg_defs.WHEEL_JOINTS)}'
         if err:
             self.rejections.add(name, err)
             self.get_logger().error(f'{err}: ignored', throttle_duration_sec=1.0)
@@ -123,8 +129,8 @@ class FakeOdometryNode(Node):
     def _odometry(self, pose: Pose2D, twist, t: float) -> Odometry:
         m = Odometry()
         m.header.stamp = to_stamp(t)
-        m.header.frame_id = T.ODOM_FRAME
-        m.child_frame_id = T.BASE_FRAME
+        m.header.frame_id = msg_defs.ODOM_FRAME
+        m.child_frame_id = msg_defs.BASE_FRAME
         m.pose.pose.position.x, m.pose.pose.position.y = pose.x, pose.y
         m.pose.pose.orientation = yaw_to_quaternion(pose.theta)
         m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z = twist

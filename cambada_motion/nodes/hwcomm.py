@@ -27,17 +27,22 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-import msg_defs as T
+import msg_defs
+from msg_defs.conversions import to_sec, to_stamp
 
 from ..can import WheelBus, WheelFrameCodec
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.hwcomm_cycle import LIMITER_FRAMES, HwcommConfig, HwcommCycle
 from ..core.limiters import LIMITERS
 from ..core.validation import Rejections, check_twist
-from .common import (GEOMETRY_PARAMS, Param, ParamSet, check_geometry, diagnostic,
-                     kinematics_from, main_for, package_share_file, to_sec, to_stamp)
+from ..process import main_for
+from ..share import package_share_file
+from .diagnostics import diagnostic
+from .params import Param, ParamSet, check_geometry, robot_from, robot_params
 
-PARAMS = GEOMETRY_PARAMS + (
+#: The robot's quantities (the config's /** section) first, then hwcomm's own.
+PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
+                      'max_linear_accel', 'max_angular_accel') + (
     Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
           'of chord-arc compensation and of the acceleration limits', lo=0.001, hi=0.5),
     Param('cycle_on_cmd', True, 'Also run a cycle as soon as a fresh cmd_vel arrives and '
@@ -49,13 +54,9 @@ PARAMS = GEOMETRY_PARAMS + (
           'as the paper (what the wheels feel); world = limit the acceleration over the '
           'floor, turning the previous velocity by the executed rotation',
           choices=LIMITER_FRAMES),
-    Param('max_linear_accel', 3.0, 'a_max, m/s^2', lo=0.01, hi=100.0),
-    Param('max_angular_accel', 10.0, 'Angular acceleration limit, rad/s^2', lo=0.01, hi=1000.0),
     Param('chord_arc', True, 'Chord-arc compensation (paper §2.1)'),
     Param('saturation_scaling', True, 'Scale all setpoints by C/|S| on saturation (paper '
           '§2.3); false = each wheel clips on its own'),
-    Param('max_wheel_speed', 44.0, 'Saturation value C of the wheel setpoints, rad/s',
-          lo=0.1, hi=1000.0),
     Param('cmd_timeout', 0.5, 'cmd_vel older than this is stale: decelerate to zero '
           'through the limiter (the dead-agent watchdog), s', lo=0.01, hi=10.0),
     Param('max_cmd_linear_speed', 10.0, 'cmd_vel faster than this is absurd and refused '
@@ -85,11 +86,22 @@ def _check(values: dict) -> str | None:
     if err:
         return err
     # Chord-arc needs |alpha| = |w| dt / 2 < pi/2 for every w the wheels can make.
-    kin = kinematics_from(values)
-    w_max = values['max_wheel_speed'] * kin.wheel_radius / kin.robot_radius
+    robot = robot_from(values)
+    w_max = robot.max_wheel_speed * robot.wheel_radius / robot.robot_radius
     if w_max * values['cycle_period'] / 2.0 >= math.pi / 2.0:
         return 'cycle_period too long for chord-arc compensation at the largest rotation'
     return None
+
+
+def hwcomm_config(values: dict) -> HwcommConfig:
+    """One HWcomm cycle's settings from the node's parameter values."""
+    robot = robot_from(values)
+    return HwcommConfig(
+        cycle_period=values['cycle_period'], limiter=values['limiter'],
+        limiter_frame=values['limiter_frame'], max_linear_accel=robot.max_linear_accel,
+        max_angular_accel=robot.max_angular_accel, chord_arc=values['chord_arc'],
+        saturation_scaling=values['saturation_scaling'],
+        max_wheel_speed=robot.max_wheel_speed, cmd_timeout=values['cmd_timeout'])
 
 
 class HwcommNode(Node):
@@ -104,12 +116,12 @@ class HwcommNode(Node):
         self._bus_error = ''
         self._can_state = ''
         self._open_bus()
-        self._wheel_pub = T.WHEEL_SETPOINTS.publisher(self)
-        self._exec_pub = T.CMD_VEL_EXECUTED.publisher(self)
-        self._diag_pub = T.DIAGNOSTICS.publisher(self)
-        cmd = T.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else T.CMD_VEL
+        self._wheel_pub = msg_defs.WHEEL_SETPOINTS.publisher(self)
+        self._exec_pub = msg_defs.CMD_VEL_EXECUTED.publisher(self)
+        self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
+        cmd = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
         cmd.subscription(self, self._on_cmd_vel)
-        T.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
+        msg_defs.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
         self._last = None
@@ -140,16 +152,11 @@ class HwcommNode(Node):
 
     def _configure(self, changed: set) -> None:
         p = self.params
-        cfg = HwcommConfig(
-            cycle_period=p['cycle_period'], limiter=p['limiter'],
-            limiter_frame=p['limiter_frame'], max_linear_accel=p['max_linear_accel'],
-            max_angular_accel=p['max_angular_accel'], chord_arc=p['chord_arc'],
-            saturation_scaling=p['saturation_scaling'], max_wheel_speed=p['max_wheel_speed'],
-            cmd_timeout=p['cmd_timeout'])
+        cfg, kin = hwcomm_config(p.values), robot_from(p.values).kinematics()
         if self.cycle is None:
-            self.cycle = HwcommCycle(cfg, kinematics_from(p.values))
+            self.cycle = HwcommCycle(cfg, kin)
         else:   # keep the motion state: the limiter must not see a jump
-            self.cycle.reconfigure(cfg, kinematics_from(p.values))
+            self.cycle.reconfigure(cfg, kin)
         if self._timer is None or 'cycle_period' in changed:
             self._restart_timer()
             self.monitor.period = p['cycle_period']
@@ -178,10 +185,10 @@ class HwcommNode(Node):
             msg = msg.twist
         v = (msg.linear.x, msg.linear.y, msg.angular.z)
         p = self.params
-        err = check_twist(T.CMD_VEL.name, *v, p['max_cmd_linear_speed'],
+        err = check_twist(msg_defs.CMD_VEL.name, *v, p['max_cmd_linear_speed'],
                           p['max_cmd_angular_speed'])
         if err:
-            self._reject(T.CMD_VEL.name, err)
+            self._reject(msg_defs.CMD_VEL.name, err)
             return
         self._received += 1
         if self.cycle.set_command(*v, self._now(), stamp=stamp) and \
@@ -214,13 +221,13 @@ class HwcommNode(Node):
             self.bus.submit(out.setpoints, now)
         js = JointState()
         js.header.stamp = stamp
-        js.header.frame_id = T.BASE_FRAME
-        js.name = list(T.WHEEL_JOINTS)
+        js.header.frame_id = msg_defs.BASE_FRAME
+        js.name = list(msg_defs.WHEEL_JOINTS)
         js.velocity = [float(v) for v in out.setpoints]
         self._wheel_pub.publish(js)
         ex = TwistStamped()
         ex.header.stamp = stamp
-        ex.header.frame_id = T.BASE_FRAME
+        ex.header.frame_id = msg_defs.BASE_FRAME
         ex.twist.linear.x, ex.twist.linear.y, ex.twist.angular.z = out.executed
         self._exec_pub.publish(ex)
         self._last = out
@@ -251,8 +258,8 @@ class HwcommNode(Node):
                   'cycle_max_work_ms': f"{timing['max_work_ms']:.2f}",
                   'cycles': timing['cycles'], 'overruns': timing['overruns'],
                   'cmd_vel_received': self._received,
-                  'rejected_cmd_vel': self.rejections.counts[T.CMD_VEL.name],
-                  'last_rejection': self.rejections.last.get(T.CMD_VEL.name, ''),
+                  'rejected_cmd_vel': self.rejections.counts[msg_defs.CMD_VEL.name],
+                  'last_rejection': self.rejections.last.get(msg_defs.CMD_VEL.name, ''),
                   'watchdog': ('emergency_stop' if self.cycle.emergency_stop
                                else 'can_fault_hold_zero' if out is not None and out.stopped
                                else 'stale' if out is None or out.stale else 'fresh'),

@@ -35,10 +35,12 @@ import tempfile
 import time
 import timeit
 
-import msg_defs as T
+import msg_defs
+from msg_defs.conversions import to_sec, to_stamp, yaw_to_quaternion
+
 from ..core.cycle_monitor import latency_summary
-from ..nodes.common import EXECUTOR_ENV, to_sec, to_stamp, yaw_to_quaternion
-from .launcher import RobotGraph, ros_env
+from ..process import EXECUTOR_ENV
+from .launcher import RobotGraph, robot as robot_description, ros_env
 from .probe import Probe
 
 EXECUTORS = ('single', 'events')
@@ -55,30 +57,35 @@ def core_costs() -> dict:
     from ..core.controller import ControllerConfig, PidGains, PoseController
     from ..core.geometry import Pose2D
     from ..core.hwcomm_cycle import HwcommConfig, HwcommCycle
-    from ..core.kinematics import OmniKinematics
     from ..core.limiters import classic_limit, direction_priority_limit
     from ..core.predictor import CommandHistory, ExecutedCommand, predict_pose
     from ..core.saturation import scale_setpoints
 
-    kin = OmniKinematics()
+    robot = robot_description()              # the installed config's robot
+    kin = robot.kinematics()
     hist = CommandHistory()
     for k in range(200):                       # 2 s of 100 Hz executed commands
         hist.add(ExecutedCommand(k * 0.01, 1.5, 0.2, 1.0))
     pose = Pose2D(1.0, 2.0, 0.5)
 
     def ctl(strategy):
-        return PoseController(ControllerConfig(PidGains(4.0), PidGains(6.0), max_speed=2.2,
-                                               max_angular_speed=4.0, strategy=strategy))
+        return PoseController(ControllerConfig(
+            PidGains(4.0), PidGains(6.0), max_speed=robot.rim_speed,
+            max_angular_speed=robot.max_angular_speed, plan_linear_accel=robot.max_linear_accel,
+            plan_angular_accel=robot.max_angular_accel, rim_speed=robot.rim_speed,
+            robot_radius=robot.robot_radius, strategy=strategy))
     pid, to = ctl('predictive'), ctl('time_optimal')
     goal = Pose2D(0.0, 0.0, 3.0)
-    hw = HwcommCycle(HwcommConfig(), kin)
+    hw = HwcommCycle(HwcommConfig(max_linear_accel=robot.max_linear_accel,
+                                  max_angular_accel=robot.max_angular_accel,
+                                  max_wheel_speed=robot.max_wheel_speed), kin)
     hw.set_command(1.5, 0.5, 2.0, 0.0)
     t_hw = [0.0]
 
     def hw_step():
         t_hw[0] += 0.01
         hw.step(t_hw[0])
-    agent = AgentCycle(ctl('predictive'), 0.05)
+    agent = AgentCycle(ctl('predictive'), robot.actuation_delay)
     agent.history = hist
     agent.on_pose(pose, 1.835)
     agent.set_goal(goal)
@@ -89,12 +96,13 @@ def core_costs() -> dict:
         'classic limiter': lambda: classic_limit((1.0, 0.5), (2.0, -0.5), 0.03),
         'direction-priority limiter': lambda: direction_priority_limit((1.0, 0.5), (2.0, -0.5),
                                                                        0.03),
-        'saturation scaling': lambda: scale_setpoints((50.0, -20.0, 10.0), 44.0),
+        'saturation scaling': lambda: scale_setpoints((50.0, -20.0, 10.0),
+                                                      robot.max_wheel_speed),
         'inverse kinematics': lambda: kin.inverse(1.5, 0.5, 2.0),
         'forward kinematics': lambda: kin.forward((10.0, -5.0, 3.0)),
         'inverse kinematics, numpy 3x3': lambda: m @ v,
         'predictor (0.165 s of 100 Hz commands)': lambda: predict_pose(pose, 1.835, 2.0, hist,
-                                                                       0.045),
+                                                                       robot.actuation_delay),
         'PID controller': lambda: pid.compute(pose, goal, 0.04),
         'time-optimal controller': lambda: to.compute(pose, goal, 0.04, (1.5, 0.2, 1.0)),
         'whole hwcomm cycle': hw_step,
@@ -157,11 +165,11 @@ def graph_hops(executor: str, domain: int, base: str, seconds: float) -> dict:
     ov = {'agent': {'cmd_vel_stamped': True}, 'hwcomm': {'cmd_vel_stamped': True},
           'fake_odometry': {'initial_x': 4.0}}
     g = _graph(os.path.join(base, f'hops_{executor}'), domain, executor, ov)
-    probe = Probe('bench', domain_id=domain, topics=(T.CMD_VEL_EXECUTED, T.DIAGNOSTICS,
-                                                      T.ODOM, T.GROUND_TRUTH))
+    probe = Probe('bench', domain_id=domain, topics=(msg_defs.CMD_VEL_EXECUTED, msg_defs.DIAGNOSTICS,
+                                                      msg_defs.ODOM, msg_defs.GROUND_TRUTH))
     try:
-        if not probe.wait_for(lambda: probe.goal_subscribed() and probe.last(T.ODOM)
-                              and probe.last(T.CMD_VEL_EXECUTED), 30.0):
+        if not probe.wait_for(lambda: probe.goal_subscribed() and probe.last(msg_defs.ODOM)
+                              and probe.last(msg_defs.CMD_VEL_EXECUTED), 30.0):
             raise RuntimeError('the graph did not come up')
         probe.send_goal(0.0, 0.0, math.pi / 2)
         time.sleep(1.0)
@@ -207,32 +215,32 @@ def odom_to_can(executor: str, domain: int, base: str, steps: int,
         ov = {n: dict(ov.get(n, {}), **v) for n, v in FIXED_RATE.items()}
     g = _graph(os.path.join(base, f'e2e_{executor}{"_fixed" if fixed_rate else ""}'), domain,
                executor, ov,
-               remaps={'fake_odometry': (f'{T.ODOM.name}:={T.ODOM_UNRELAYED.name}',)})
-    probe = Probe('bench_e2e', domain_id=domain, topics=(T.WHEEL_SETPOINTS, T.PREDICTED_POSE))
+               remaps={'fake_odometry': (f'{msg_defs.ODOM.name}:={msg_defs.ODOM_UNRELAYED.name}',)})
+    probe = Probe('bench_e2e', domain_id=domain, topics=(msg_defs.WHEEL_SETPOINTS, msg_defs.PREDICTED_POSE))
     latencies = []
     try:
-        pub = probe.advertise(T.ODOM)
+        pub = probe.advertise(msg_defs.ODOM)
 
         last = [0.0]
 
         def camera(x):
-            m = T.ODOM.type()
+            m = msg_defs.ODOM.type()
             now = probe.node.get_clock().now().nanoseconds * 1e-9
             last[0] = time.monotonic()
             m.header.stamp = to_stamp(now - 0.12)
-            m.header.frame_id = T.ODOM_FRAME
+            m.header.frame_id = msg_defs.ODOM_FRAME
             m.pose.pose.position.x = x
             m.pose.pose.orientation = yaw_to_quaternion(0.0)
             pub.publish(m)
             return now
         if not probe.wait_for(lambda: probe.goal_subscribed() and pub.get_subscription_count()
-                              and probe.last(T.WHEEL_SETPOINTS), 30.0):
+                              and probe.last(msg_defs.WHEEL_SETPOINTS), 30.0):
             raise RuntimeError('the graph did not come up')
         camera(0.0)
         probe.send_goal(0.0, 0.0, 0.0, timeout=10.0)
 
         def still(since):
-            msgs = [m for m in probe.get(T.WHEEL_SETPOINTS) if to_sec(m.header.stamp) > since]
+            msgs = [m for m in probe.get(msg_defs.WHEEL_SETPOINTS) if to_sec(m.header.stamp) > since]
             return len(msgs) >= 10 and not any(any(m.velocity) for m in msgs[-10:])
         for k in range(steps):
             t_ok = time.monotonic()
@@ -245,10 +253,10 @@ def odom_to_can(executor: str, domain: int, base: str, steps: int,
             time.sleep(max(0.0, last[0] + 0.04 + 0.013 * (k % 3) - time.monotonic()))
             t0 = camera(0.3)
             ok = probe.wait_for(lambda: any(to_sec(m.header.stamp) >= t0 and any(m.velocity)
-                                            for m in probe.get(T.WHEEL_SETPOINTS)), 1.0,
+                                            for m in probe.get(msg_defs.WHEEL_SETPOINTS)), 1.0,
                                 period=0.002)
             if ok:
-                first = min(to_sec(m.header.stamp) for m in probe.get(T.WHEEL_SETPOINTS)
+                first = min(to_sec(m.header.stamp) for m in probe.get(msg_defs.WHEEL_SETPOINTS)
                             if to_sec(m.header.stamp) >= t0 and any(m.velocity))
                 latencies.append(first - t0)
             camera(0.0)
@@ -261,12 +269,12 @@ def odom_to_can(executor: str, domain: int, base: str, steps: int,
 def hwcomm_jitter(executor: str, domain: int, base: str, period: float, seconds: float) -> dict:
     g = _graph(os.path.join(base, f'jitter_{executor}_{period}'), domain, executor,
                {'hwcomm': {'cycle_period': period}}, nodes=('hwcomm',))
-    probe = Probe('bench_jitter', domain_id=domain, topics=(T.CMD_VEL_EXECUTED, T.DIAGNOSTICS))
+    probe = Probe('bench_jitter', domain_id=domain, topics=(msg_defs.CMD_VEL_EXECUTED, msg_defs.DIAGNOSTICS))
     try:
-        probe.wait_for(lambda: len(probe.get(T.CMD_VEL_EXECUTED)) > 10, 30.0)
-        n0 = len(probe.get(T.CMD_VEL_EXECUTED))
+        probe.wait_for(lambda: len(probe.get(msg_defs.CMD_VEL_EXECUTED)) > 10, 30.0)
+        n0 = len(probe.get(msg_defs.CMD_VEL_EXECUTED))
         time.sleep(seconds)
-        stamps = [to_sec(m.header.stamp) for m in probe.get(T.CMD_VEL_EXECUTED)[n0:]]
+        stamps = [to_sec(m.header.stamp) for m in probe.get(msg_defs.CMD_VEL_EXECUTED)[n0:]]
     finally:
         probe.close()
         g.stop()
@@ -286,11 +294,11 @@ def sustained(executor: str, domain: int, base: str, node: str, period: float,
     if node == 'agent':     # on its own timer: on odom it would run at the camera's rate
         ov['agent']['control_trigger'] = 'timer'
     g = _graph(os.path.join(base, f'rate_{executor}_{node}_{period}'), domain, executor, ov)
-    probe = Probe('bench_rate', domain_id=domain, topics=(T.DIAGNOSTICS, T.ODOM,
-                                                           T.CMD_VEL_EXECUTED))
+    probe = Probe('bench_rate', domain_id=domain, topics=(msg_defs.DIAGNOSTICS, msg_defs.ODOM,
+                                                           msg_defs.CMD_VEL_EXECUTED))
     try:
-        probe.wait_for(lambda: probe.goal_subscribed() and probe.last(T.ODOM)
-                       and probe.last(T.CMD_VEL_EXECUTED), 30.0)
+        probe.wait_for(lambda: probe.goal_subscribed() and probe.last(msg_defs.ODOM)
+                       and probe.last(msg_defs.CMD_VEL_EXECUTED), 30.0)
         probe.send_goal(0.0, 0.0, 0.0)
         time.sleep(1.5)
         t0 = time.monotonic()
@@ -311,7 +319,7 @@ def _status_values(probe: Probe, since: float) -> dict:
     """{status name: [(receive time, {key: value}), ...]} of every node on /diagnostics."""
     out: dict = {}
     with probe._lock:
-        arrays = list(probe.messages.get(T.DIAGNOSTICS.name, []))
+        arrays = list(probe.messages.get(msg_defs.DIAGNOSTICS.name, []))
     for t, arr in arrays:
         if t >= since:
             for st in arr.status:
@@ -326,22 +334,18 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
     latency (each odom frame's publish time, its stamp + sensing_delay, to the first CAN
     frame stamped at or after the agent's cycle on it: the stamp of its predicted_pose is
     that cycle's time + actuation_delay)."""
-    import yaml
-    from .launcher import params_file
-    with open(params_file()) as f:
-        cfg = yaml.safe_load(f)
-    sensing = cfg['/**/fake_odometry']['ros__parameters']['sensing_delay']
-    d_a = cfg['/**']['ros__parameters']['actuation_delay']
+    r = robot_description()
+    sensing, d_a = r.sensing_delay, r.actuation_delay
     ov = {'fake_odometry': {'initial_x': 40.0}}
     os.environ[EXECUTOR_ENV] = executor
     graphs = [RobotGraph(os.path.join(base, f'team{n}_{executor}'), namespace=f'/robot{i}',
                          domain_id=domain, overrides=ov).start() for i in range(1, n + 1)]
     probe = Probe('bench_team', namespace='/robot1', domain_id=domain,
-                  topics=(T.ODOM, T.PREDICTED_POSE, T.WHEEL_SETPOINTS, T.DIAGNOSTICS))
+                  topics=(msg_defs.ODOM, msg_defs.PREDICTED_POSE, msg_defs.WHEEL_SETPOINTS, msg_defs.DIAGNOSTICS))
     try:
         for i, g in enumerate(graphs, 1):     # a goal for each robot, then its probe goes
             p = probe if i == 1 else Probe(f'bench_goal{i}', namespace=f'/robot{i}',
-                                           domain_id=domain, topics=(T.PREDICTED_POSE,))
+                                           domain_id=domain, topics=(msg_defs.PREDICTED_POSE,))
             try:
                 if not (p.wait_for(p.goal_subscribed, 30.0)
                         and p.send_goal(0.0, 0.0, 0.0, timeout=30.0)):
@@ -360,10 +364,10 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
         alive = all(g.alive() for g in graphs)
         status = _status_values(probe, t0 - 1.2)
         with probe._lock:
-            odom = [m for t, m in probe.messages[T.ODOM.name] if t >= t0]
+            odom = [m for t, m in probe.messages[msg_defs.ODOM.name] if t >= t0]
             cmds = sorted(to_sec(m.header.stamp) - d_a
-                          for _, m in probe.messages[T.PREDICTED_POSE.name])
-            frames = sorted(to_sec(m.header.stamp) for _, m in probe.messages[T.WHEEL_SETPOINTS.name])
+                          for _, m in probe.messages[msg_defs.PREDICTED_POSE.name])
+            frames = sorted(to_sec(m.header.stamp) for _, m in probe.messages[msg_defs.WHEEL_SETPOINTS.name])
     finally:
         probe.close()
         for g in graphs:

@@ -13,15 +13,17 @@ import tempfile
 
 import numpy as np
 
-import msg_defs as T
+import msg_defs
+from msg_defs.conversions import quaternion_to_yaw, to_sec
+
 from ..analysis.metrics import in_tolerance, time_to_goal
-from ..nodes.common import quaternion_to_yaw, to_sec
+
 from .launcher import RobotGraph, parse_literal
 from .probe import Probe
 
 
 def _truth(probe):
-    msgs = probe.get(T.GROUND_TRUTH)
+    msgs = probe.get(msg_defs.GROUND_TRUTH)
     return (np.array([to_sec(m.header.stamp) for m in msgs]),
             np.array([m.pose.pose.position.x for m in msgs]),
             np.array([m.pose.pose.position.y for m in msgs]),
@@ -50,7 +52,7 @@ def main(argv=None) -> int:
     probe = Probe('demo', domain_id=domain)
     goal = tuple(args.goal)
     try:
-        if not probe.wait_for(lambda: probe.goal_subscribed() and probe.last(T.ODOM), 20.0):
+        if not probe.wait_for(lambda: probe.goal_subscribed() and probe.last(msg_defs.ODOM), 20.0):
             print('the nodes did not come up; logs in', graph.log_dir, file=sys.stderr)
             return 1
         t0 = probe.node.get_clock().now().nanoseconds * 1e-9

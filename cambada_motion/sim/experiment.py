@@ -28,30 +28,45 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-import msg_defs as T
+import msg_defs
+from msg_defs.conversions import quaternion_to_yaw
+
 from ..analysis.bagio import read_delay_series, read_run
 from ..analysis.metrics import Limits, in_tolerance, run_metrics
 from ..core.delay_estimation import estimate_delay, excitation
-from ..nodes.common import quaternion_to_yaw
-from .launcher import NODES, RobotGraph, parse_literal
+from .launcher import NODES, RobotGraph, node_values, parse_literal, robot
 from .probe import Probe
 from .recorder import BagRecorder
 
 EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation', 'moves',
                'identification')
 
-#: Settings of every run; each can be changed with --set name=value.
+#: The settings that describe the robot and its loop: read from the params file (the
+#: robot description in its /** section, the nodes' periods), never typed here.
+ROBOT_SETTINGS = ('delay', 'actuation_delay', 'camera_rate', 'v_max', 'a_max',
+                  'max_angular_speed', 'max_angular_accel', 'wheel_radius', 'agent_period',
+                  'hwcomm_period')
+
+
+def robot_settings(path: str | None = None) -> dict:
+    """:data:`ROBOT_SETTINGS` from the params file ``path`` (default: the installed one)."""
+    r = robot(path)
+    return {
+        'delay': r.delay,                          # s, whole sensor-to-actuator delay
+        'actuation_delay': r.actuation_delay,      # s, bus to wheels (the rest is sensing)
+        'camera_rate': float(node_values('fake_odometry', path)['camera_rate']),   # Hz
+        'v_max': r.rim_speed,                      # m/s, C * wheel radius (paper §2.3)
+        'a_max': r.max_linear_accel,               # m/s^2
+        'max_angular_speed': r.max_angular_speed,  # rad/s
+        'max_angular_accel': r.max_angular_accel,  # rad/s^2
+        'wheel_radius': r.wheel_radius,            # m
+        'agent_period': float(node_values('agent', path)['control_period']),     # s
+        'hwcomm_period': float(node_values('hwcomm', path)['cycle_period']),     # s
+    }
+
+
+#: Settings of every run besides the robot's; each can be changed with --set name=value.
 DEFAULTS = {
-    'delay': 0.165,            # s, total sensor-to-actuator delay (paper §4)
-    'actuation_delay': 0.045,  # s, the part from the bus to the wheels (the rest is sensing)
-    'camera_rate': 25.0,       # Hz (paper: 25 fps)
-    'v_max': 2.2,              # m/s, from wheel saturation (paper §2.3)
-    'a_max': 3.0,              # m/s^2
-    'max_angular_speed': 4.0,  # rad/s
-    'max_angular_accel': 10.0,  # rad/s^2
-    'wheel_radius': 0.05,      # m
-    'agent_period': 0.04,      # s
-    'hwcomm_period': 0.01,     # s
     'start_x': 3.0, 'start_y': 0.0, 'start_yaw_deg': 0.0,
     'goal_x': 0.0, 'goal_y': 0.0,
     'turn_deg': 170.0,         # heading change of the move (sign set per experiment)
@@ -96,32 +111,26 @@ def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', c
     otherwise the agent acts on each camera frame and hwcomm on each fresh command."""
     a = float(a_max if a_max is not None else cfg['a_max'])
     act = min(cfg['actuation_delay'], cfg['delay'])
-    c = cfg['v_max'] / cfg['wheel_radius']          # saturation value C, rad/s
-    geometry = {'wheel_radius': cfg['wheel_radius']}
+    robot = {   # the robot description, as every node reads it
+        'wheel_radius': cfg['wheel_radius'],
+        'max_wheel_speed': cfg['v_max'] / cfg['wheel_radius'],   # saturation value C, rad/s
+        'max_linear_accel': a, 'max_angular_speed': cfg['max_angular_speed'],
+        'max_angular_accel': cfg['max_angular_accel'],
+        'actuation_delay': act, 'sensing_delay': cfg['delay'] - act,
+    }
     return {
-        'agent': {
+        'agent': dict(robot, **{
             'control_period': cfg['agent_period'], 'use_predictor': predictor,
             'control_trigger': 'timer' if fixed_rate else 'odom',
-            'strategy': strategy, 'actuation_delay': act, 'delay': cfg['delay'],
-            'max_speed': cfg['v_max'], 'approach_decel': 0.8 * a,
-            'max_angular_speed': cfg['max_angular_speed'],
-            'approach_angular_decel': 0.8 * cfg['max_angular_accel'],
-            'constant_angular_speed': float(omega),
-            'plan_linear_accel': a, 'plan_linear_decel': 0.8 * a,
-            'plan_angular_accel': cfg['max_angular_accel'],
-            'plan_angular_decel': 0.8 * cfg['max_angular_accel'],
-            'rim_speed_limit': cfg['v_max'],
-        },
-        'hwcomm': dict(geometry, **{
+            'strategy': strategy, 'constant_angular_speed': float(omega),
+        }),
+        'hwcomm': dict(robot, **{
             'cycle_period': cfg['hwcomm_period'], 'cycle_on_cmd': not fixed_rate,
             'limiter': limiter, 'limiter_frame': frame,
-            'max_linear_accel': a, 'max_angular_accel': cfg['max_angular_accel'],
-            'chord_arc': chord_arc, 'saturation_scaling': saturation, 'max_wheel_speed': c,
+            'chord_arc': chord_arc, 'saturation_scaling': saturation,
         }),
-        'fake_odometry': dict(geometry, **{
-            'actuation_delay': act, 'sensing_delay': cfg['delay'] - act,
-            'camera_rate': cfg['camera_rate'], 'max_wheel_speed': c,
-            'traction_limit': float(traction),
+        'fake_odometry': dict(robot, **{
+            'camera_rate': cfg['camera_rate'], 'traction_limit': float(traction),
             'initial_x': cfg['start_x'], 'initial_y': cfg['start_y'], 'initial_yaw': start_yaw,
             'noise_xy_std': cfg['noise_xy'] if noise else 0.0,
             'noise_yaw_std': cfg['noise_yaw'] if noise else 0.0, 'noise_seed': int(seed),
@@ -220,32 +229,34 @@ def limits_of(cfg: dict, a_max: float) -> Limits:
 
 
 @contextlib.contextmanager
-def recorded_graph(spec: RunSpec, out: str, domain: int, nodes=NODES):
+def recorded_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
+                   params: str | None = None):
     """Starts the run's nodes and a probe, waits until they talk, records a bag.
 
     Yields (probe, bag path, exit codes: filled once the graph has stopped)."""
     bag = os.path.join(out, 'bags', spec.label)
     graph = RobotGraph(os.path.join(out, 'logs', spec.label), domain_id=domain,
+                       params=params,
                        overrides=spec.overrides, nodes=tuple(nodes)).start()
-    probe = Probe('experiment', domain_id=domain, topics=(T.GROUND_TRUTH, T.CMD_VEL_EXECUTED,
-                                                          T.ODOM, T.PREDICTED_POSE))
+    probe = Probe('experiment', domain_id=domain, topics=(msg_defs.GROUND_TRUTH, msg_defs.CMD_VEL_EXECUTED,
+                                                          msg_defs.ODOM, msg_defs.PREDICTED_POSE))
     codes: dict = {}
     agent = 'agent' in nodes
     try:
         node = probe.node
-        up = probe.wait_for(lambda: probe.last(T.ODOM) and probe.last(T.CMD_VEL_EXECUTED)
-                            and probe.last(T.GROUND_TRUTH)
+        up = probe.wait_for(lambda: probe.last(msg_defs.ODOM) and probe.last(msg_defs.CMD_VEL_EXECUTED)
+                            and probe.last(msg_defs.GROUND_TRUTH)
                             and (not agent or (probe.goal_subscribed()
-                                               and node.count_publishers(T.CMD_VEL.name) > 0))
-                            and node.count_subscribers(T.CMD_VEL.name) > 0, 30.0)
+                                               and node.count_publishers(msg_defs.CMD_VEL.name) > 0))
+                            and node.count_subscribers(msg_defs.CMD_VEL.name) > 0, 30.0)
         if not up:
             raise RuntimeError(f'{spec.label}: the nodes did not come up (logs: {graph.log_dir})')
         recorder = BagRecorder(node, bag)
         recorder.start()
         full = node.resolve_topic_name
-        if not probe.wait_for(lambda: recorder.counts[full(T.GROUND_TRUTH.name)] > 3
-                              and recorder.counts[full(T.CMD_VEL_EXECUTED.name)] > 3
-                              and (not agent or node.count_subscribers(T.GOAL_POSE.name) >= 2),
+        if not probe.wait_for(lambda: recorder.counts[full(msg_defs.GROUND_TRUTH.name)] > 3
+                              and recorder.counts[full(msg_defs.CMD_VEL_EXECUTED.name)] > 3
+                              and (not agent or node.count_subscribers(msg_defs.GOAL_POSE.name) >= 2),
                               10.0):
             raise RuntimeError(f'{spec.label}: the recorder saw no messages')
         yield probe, bag, codes
@@ -259,7 +270,8 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
     """Runs one spec through the node graph; returns its metrics record."""
     if spec.experiment == 'identification':
         return execute_identification(spec, cfg, out, domain)
-    with recorded_graph(spec, out, domain) as (probe, bag, codes):
+    with recorded_graph(spec, out, domain, params=cfg.get('params_file') or None) as (
+            probe, bag, codes):
         gx, gy, gyaw = spec.goal
         goal = (gx, gy, gyaw)
         if not probe.send_goal(gx, gy, gyaw):
@@ -268,7 +280,7 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
         hold_n = max(1, int(cfg['hold'] * 100))     # ground truth at 100 Hz
 
         def settled():
-            msgs = probe.get(T.GROUND_TRUTH)[-hold_n:]
+            msgs = probe.get(msg_defs.GROUND_TRUTH)[-hold_n:]
             if len(msgs) < hold_n or time.monotonic() - t_sent < cfg['hold']:
                 return False
             xs = [m.pose.pose.position.x for m in msgs]
@@ -289,14 +301,14 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
 def execute_identification(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
     """hwcomm and fake_odometry driven on cmd_vel through :func:`excitation` (no agent),
     recorded, and the bag measured with the delay estimator."""
-    with recorded_graph(spec, out, domain, nodes=('hwcomm', 'fake_odometry')) as (probe, bag,
-                                                                                  codes):
+    with recorded_graph(spec, out, domain, nodes=('hwcomm', 'fake_odometry'),
+                        params=cfg.get('params_file') or None) as (probe, bag, codes):
         t0 = time.monotonic()
         while (t := time.monotonic() - t0) < cfg['ident_duration']:
             probe.send_twist(*(float(v) for v in excitation(t)))
             time.sleep(0.02)                  # a 50 Hz teleop-like command stream
         probe.send_twist(0.0, 0.0, 0.0)
-    series = read_delay_series(bag, '/' + T.ODOM.name, '/' + T.CMD_VEL_EXECUTED.name)
+    series = read_delay_series(bag, '/' + msg_defs.ODOM.name, '/' + msg_defs.CMD_VEL_EXECUTED.name)
     est = estimate_delay(series.cmd_t, *series.cmd.T, series.pose_received, *series.pose.T,
                          d_max=max(0.5, 2.0 * spec.delay))
     rec = {
@@ -313,7 +325,7 @@ def execute_identification(spec: RunSpec, cfg: dict, out: str, domain: int) -> d
     # The middleware's share: ground_truth is stamped when it is published, so its lag
     # behind the bag's receive time is the transport (+ callback) latency, which the
     # estimate rightly includes (the agent sees odom that late too) and the set delay not.
-    gt = read_delay_series(bag, '/' + T.GROUND_TRUTH.name, '/' + T.CMD_VEL_EXECUTED.name)
+    gt = read_delay_series(bag, '/' + msg_defs.GROUND_TRUTH.name, '/' + msg_defs.CMD_VEL_EXECUTED.name)
     rec['transport_latency_s'] = float(np.median(gt.pose_received - gt.pose_stamp))
     return rec
 
@@ -331,16 +343,18 @@ def summary_line(rec: dict) -> str:
             f'{rec["final_error_m"] * 1000:.1f} mm')
 
 
-def parse_settings(items) -> tuple[dict, dict]:
-    """--set values: experiment settings (DEFAULTS) and node.param overrides."""
-    cfg = dict(DEFAULTS)
+def parse_settings(items, params: str | None = None) -> tuple[dict, dict]:
+    """--set values: experiment settings (the robot's from the params file ``params``, and
+    DEFAULTS) and node.param overrides."""
+    base = dict(robot_settings(params), **DEFAULTS)
+    cfg = dict(base)
     nodes: dict = {}
     for item in items:
         key, sep, val = item.partition('=')
         if not sep:
             raise SystemExit(f'--set {item!r}: expected name=value')
         if key in cfg:
-            default = DEFAULTS[key]
+            default = base[key]
             try:
                 cfg[key] = type(default)(val) if not isinstance(default, str) else val
             except ValueError:
@@ -349,7 +363,7 @@ def parse_settings(items) -> tuple[dict, dict]:
             node, _, name = key.partition('.')
             nodes.setdefault(node, {})[name] = parse_literal(val)
         else:
-            raise SystemExit(f'--set {key}: unknown; one of {", ".join(DEFAULTS)} '
+            raise SystemExit(f'--set {key}: unknown; one of {", ".join(base)} '
                              f'or node.parameter')
     explicit = {item.partition('=')[0] for item in items}
     if 'delay' in explicit and 'ident_delays' not in explicit:
@@ -365,10 +379,15 @@ def main(argv=None) -> int:
     ap.add_argument('--only', action='append', choices=EXPERIMENTS, default=[],
                     help='run only this experiment (repeatable)')
     ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                    help='change a setting (' + ', '.join(f'{k}={v}' for k, v in DEFAULTS.items())
+                    help='change a setting (' + ', '.join(ROBOT_SETTINGS) + ' (from the params '
+                    'file), ' + ', '.join(f'{k}={v}' for k, v in DEFAULTS.items())
                     + ') or a node parameter (hwcomm.cycle_period=0.02)')
+    ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
+                    'config/cambada_motion.yaml); its /** section describes the robot')
     args = ap.parse_args(argv)
-    cfg, node_sets = parse_settings(args.set)
+    cfg, node_sets = parse_settings(args.set, args.params_file)
+    cfg['params_file'] = os.path.abspath(args.params_file) if args.params_file else ''
+
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
     out = os.path.abspath(args.out)
     if os.path.exists(os.path.join(out, 'bags')):

@@ -24,17 +24,38 @@ from dataclasses import dataclass, field
 import can
 from geometry_msgs.msg import Quaternion as Q
 
-import msg_defs as T
+import msg_defs
+from msg_defs.conversions import to_sec, to_stamp, yaw_to_quaternion
+
 from ..can import WheelFrameCodec
 from ..core.cycle_monitor import latency_summary
-from ..nodes.common import package_share_file, to_sec, to_stamp, yaw_to_quaternion
-from .launcher import NODES, RobotGraph
+from ..share import package_share_file
+from .launcher import NODES, RobotGraph, node_values, robot
+
+
+def stop_bounds(path: str | None = None) -> dict:
+    """The drills' stop bounds (s), from the params file ``path`` (default: the installed
+    config): the timeouts and periods of the nodes, the delay and the braking time from
+    the robot description, plus a margin of 0.25 s for a late cycle on a shared machine."""
+    r = robot(path)
+    agent, hwcomm = node_values('agent', path), node_values('hwcomm', path)
+    motors = node_values('fake_odometry', path)
+    braking = r.rim_speed / r.max_linear_accel          # v_max / a_max
+    return {
+        # odom_timeout + the agent's period + the actuation + braking + margin
+        'stale_odom': agent['odom_timeout'] + agent['control_period'] + r.actuation_delay
+        + hwcomm['cycle_period'] + braking + 0.25,
+        # cmd_timeout + braking + the actuation and a cycle + margin
+        'dead_agent': hwcomm['cmd_timeout'] + braking + r.actuation_delay
+        + hwcomm['cycle_period'] + 0.25,
+        # the motor boards' setpoint_timeout + the actuation + the last cycle
+        'dead_hwcomm': motors['setpoint_timeout'] + r.actuation_delay + 0.05,
+    }
 from .probe import Probe
 
 GOAL = (6.0, 0.0, 0.0)
 TRIGGER_SPEED = 1.5        # m/s: the fault comes once the robot is this fast
 STOPPED = 0.01             # m/s: at rest below this
-A_MAX = 3.0                # m/s^2, hwcomm's max_linear_accel in the config
 STARTUP = 30.0             # s
 INJECTED_STAMP = 1.0       # s: the stamp of injected wheel setpoints and executed commands
 
@@ -76,7 +97,7 @@ class Drill:
             ov.setdefault('hwcomm', {}).setdefault('can_log_file', self.can_log)
         rm = dict(remaps or {})
         if relay_odom:
-            rm['fake_odometry'] = (f'{T.ODOM.name}:={T.ODOM_UNRELAYED.name}',)
+            rm['fake_odometry'] = (f'{msg_defs.ODOM.name}:={msg_defs.ODOM_UNRELAYED.name}',)
         self.graph = RobotGraph(os.path.join(self.dir, 'logs'), domain_id=domain_id,
                                 overrides=ov, nodes=tuple(nodes), remaps=rm)
         self.nodes = tuple(nodes)
@@ -94,26 +115,26 @@ class Drill:
 
     def _connect(self) -> 'Drill':
         self.probe = Probe(f'drill_{self.result.name}', domain_id=self.domain_id,
-                           topics=(T.GROUND_TRUTH, T.ODOM, T.CMD_VEL_EXECUTED,
-                                   T.WHEEL_SETPOINTS, T.DIAGNOSTICS, T.PREDICTED_POSE))
-        self.odom_relay = (self.probe.relay(T.ODOM_UNRELAYED, T.ODOM) if self.relay_odom
+                           topics=(msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.CMD_VEL_EXECUTED,
+                                   msg_defs.WHEEL_SETPOINTS, msg_defs.DIAGNOSTICS, msg_defs.PREDICTED_POSE))
+        self.odom_relay = (self.probe.relay(msg_defs.ODOM_UNRELAYED, msg_defs.ODOM) if self.relay_odom
                            else None)
         p = self.probe
         # The injection publishers, early, and matched by their readers before any fault.
-        readers = ((T.GOAL_POSE, 'agent'), (T.ODOM, 'agent'), (T.CMD_VEL_EXECUTED, 'agent'),
-                   (T.CMD_VEL, 'hwcomm'), (T.EMERGENCY_STOP, 'hwcomm'),
-                   (T.WHEEL_SETPOINTS, 'fake_odometry'))
+        readers = ((msg_defs.GOAL_POSE, 'agent'), (msg_defs.ODOM, 'agent'), (msg_defs.CMD_VEL_EXECUTED, 'agent'),
+                   (msg_defs.CMD_VEL, 'hwcomm'), (msg_defs.EMERGENCY_STOP, 'hwcomm'),
+                   (msg_defs.WHEEL_SETPOINTS, 'fake_odometry'))
         wanted = [t for t, n in readers if n in self.nodes]
         for topic, _ in readers:
             p.advertise(topic)
 
         def up():
-            ok = p.last(T.GROUND_TRUTH) is not None
+            ok = p.last(msg_defs.GROUND_TRUTH) is not None
             if 'hwcomm' in self.nodes:
-                ok = ok and p.last(T.CMD_VEL_EXECUTED) is not None \
-                    and p.node.count_subscribers(T.CMD_VEL.name) > 0
+                ok = ok and p.last(msg_defs.CMD_VEL_EXECUTED) is not None \
+                    and p.node.count_subscribers(msg_defs.CMD_VEL.name) > 0
             if 'agent' in self.nodes:
-                ok = ok and p.goal_subscribed() and p.last(T.ODOM) is not None
+                ok = ok and p.goal_subscribed() and p.last(msg_defs.ODOM) is not None
             return ok
         if not p.wait_for(lambda: up() and all(p.subscribers(t) for t in wanted), STARTUP):
             raise RuntimeError(f'{self.result.name}: the graph did not come up '
@@ -130,11 +151,11 @@ class Drill:
         return self.probe.node.get_clock().now().nanoseconds * 1e-9
 
     def speed(self) -> float:
-        m = self.probe.last(T.GROUND_TRUTH)
+        m = self.probe.last(msg_defs.GROUND_TRUTH)
         return speed_of(m) if m is not None else 0.0
 
     def pose(self) -> tuple[float, float]:
-        p = self.probe.last(T.GROUND_TRUTH).pose.pose.position
+        p = self.probe.last(msg_defs.GROUND_TRUTH).pose.pose.position
         return p.x, p.y
 
     def go(self, goal=GOAL, timeout: float = 5.0) -> None:
@@ -149,7 +170,7 @@ class Drill:
 
     def wait_at_rest(self, hold: float = 0.3, timeout: float = 5.0) -> bool:
         def rest():
-            msgs = self.probe.get(T.GROUND_TRUTH)[-int(hold * 100):]
+            msgs = self.probe.get(msg_defs.GROUND_TRUTH)[-int(hold * 100):]
             return len(msgs) >= int(hold * 100) and all(speed_of(m) < STOPPED for m in msgs)
         return self.probe.wait_for(rest, timeout)
 
@@ -171,7 +192,7 @@ class Drill:
 
     def stopping(self, t0: float) -> tuple[float | None, float]:
         """(time from t0 until the robot was at rest for good, distance travelled)."""
-        msgs = [m for m in self.probe.get(T.GROUND_TRUTH) if to_sec(m.header.stamp) >= t0]
+        msgs = [m for m in self.probe.get(msg_defs.GROUND_TRUTH) if to_sec(m.header.stamp) >= t0]
         if not msgs:
             return None, 0.0
         moving = [i for i, m in enumerate(msgs) if speed_of(m) >= STOPPED]
@@ -189,7 +210,7 @@ class Drill:
     def setpoints_finite(self) -> bool:
         """hwcomm's setpoints all finite (the drill's own injected ones, stamped
         ``INJECTED_STAMP``, which this probe hears too, left out)."""
-        return all(math.isfinite(v) for m in self.probe.get(T.WHEEL_SETPOINTS)
+        return all(math.isfinite(v) for m in self.probe.get(msg_defs.WHEEL_SETPOINTS)
                    if to_sec(m.header.stamp) > INJECTED_STAMP for v in m.velocity)
 
     def diag(self, node: str, key: str | None = None):
@@ -211,8 +232,10 @@ class Drill:
         return out
 
 
-def _frames_checks(d: Drill, result: DrillResult, c: float = 44.0) -> None:
-    """Every CAN frame finite and within C; the last one motors-off."""
+def _frames_checks(d: Drill, result: DrillResult, c: float | None = None) -> None:
+    """Every CAN frame finite and within C (the robot description's); the last one
+    motors-off."""
+    c = robot().max_wheel_speed if c is None else c
     frames = d.can_frames()
     result.measured['can_frames'] = len(frames)
     result.checks['can_frames_finite_and_within_C'] = bool(frames) and all(
@@ -221,8 +244,8 @@ def _frames_checks(d: Drill, result: DrillResult, c: float = 44.0) -> None:
         and all(v == 0.0 for v in frames[-1][1])
 
 
-def _odom_msg(x: float, y: float, q=None, stamp: float = 0.0, frame: str = T.ODOM_FRAME):
-    m = T.ODOM.type()
+def _odom_msg(x: float, y: float, q=None, stamp: float = 0.0, frame: str = msg_defs.ODOM_FRAME):
+    m = msg_defs.ODOM.type()
     m.header.stamp = to_stamp(stamp)
     m.header.frame_id = frame
     m.pose.pose.position.x, m.pose.pose.position.y = x, y
@@ -230,8 +253,8 @@ def _odom_msg(x: float, y: float, q=None, stamp: float = 0.0, frame: str = T.ODO
     return m
 
 
-def _goal_msg(x, y, q=None, frame=T.ODOM_FRAME):
-    m = T.GOAL_POSE.type()
+def _goal_msg(x, y, q=None, frame=msg_defs.ODOM_FRAME):
+    m = msg_defs.GOAL_POSE.type()
     m.header.frame_id = frame
     m.pose.position.x, m.pose.position.y = x, y
     m.pose.orientation = q if q is not None else yaw_to_quaternion(0.0)
@@ -239,13 +262,13 @@ def _goal_msg(x, y, q=None, frame=T.ODOM_FRAME):
 
 
 def _twist(vx, vy=0.0, w=0.0):
-    m = T.CMD_VEL.type()
+    m = msg_defs.CMD_VEL.type()
     m.linear.x, m.linear.y, m.angular.z = vx, vy, w
     return m
 
 
 def _executed(vx, stamp):
-    m = T.CMD_VEL_EXECUTED.type()
+    m = msg_defs.CMD_VEL_EXECUTED.type()
     m.header.stamp = to_stamp(stamp)
     m.twist.linear.x = vx
     return m
@@ -268,15 +291,15 @@ def drill_bad_messages(base: str, domain_id: int) -> DrillResult:
                      _goal_msg(1.0, 1.0, Q(x=0.0, y=0.0, z=0.0, w=2.0)),
                      _goal_msg(1.0, 1.0, Q(x=0.7071, y=0.0, z=0.0, w=0.7071))]
         bad_cmd = [_twist(nan), _twist(inf), _twist(0.0, -inf), _twist(1e9), _twist(0.0, 0.0, 1e6)]
-        last = p.last(T.ODOM)
+        last = p.last(msg_defs.ODOM)
         bad_odom = [_odom_msg(nan, 0.0, stamp=d.now()), _odom_msg(0.0, 0.0, Q(x=0.0, y=0.0, z=0.0, w=0.0), d.now()),
                     _odom_msg(1e9, 0.0, stamp=d.now()), _odom_msg(0.0, 0.0, stamp=d.now(), frame='map')]
         bad_exec = [_executed(nan, INJECTED_STAMP), _executed(1e9, INJECTED_STAMP)]
         bad_wheels = []
         for v in ([nan, 0.0, 0.0], [1e9, 0.0, 0.0], [1.0, 2.0]):
-            js = T.WHEEL_SETPOINTS.type()
+            js = msg_defs.WHEEL_SETPOINTS.type()
             js.header.stamp = to_stamp(INJECTED_STAMP)
-            js.name, js.velocity = list(T.WHEEL_JOINTS)[:len(v)], v
+            js.name, js.velocity = list(msg_defs.WHEEL_JOINTS)[:len(v)], v
             bad_wheels.append(js)
         injected = {'goal_pose': 0, 'cmd_vel': 0, 'odom': 0, 'cmd_vel_executed': 0,
                     'wheel_setpoints': 0}
@@ -284,18 +307,18 @@ def drill_bad_messages(base: str, domain_id: int) -> DrillResult:
         # messages of a topic, and a node starved of CPU for a moment (2 cores, four
         # processes) must not lose injected messages to that, or the count would not tell.
         for _ in range(3):
-            for topic, msgs in ((T.GOAL_POSE, bad_goals), (T.CMD_VEL, bad_cmd),
-                                (T.ODOM, bad_odom), (T.CMD_VEL_EXECUTED, bad_exec),
-                                (T.WHEEL_SETPOINTS, bad_wheels)):
+            for topic, msgs in ((msg_defs.GOAL_POSE, bad_goals), (msg_defs.CMD_VEL, bad_cmd),
+                                (msg_defs.ODOM, bad_odom), (msg_defs.CMD_VEL_EXECUTED, bad_exec),
+                                (msg_defs.WHEEL_SETPOINTS, bad_wheels)):
                 for m in msgs:
                     p.publish(topic, m)
                     injected[topic.name] += 1
                     time.sleep(0.002)
-            p.publish(T.ODOM, last)      # a duplicate of a real odom (same stamp)
+            p.publish(msg_defs.ODOM, last)      # a duplicate of a real odom (same stamp)
             time.sleep(0.15)
         r.measured['injected'] = dict(injected)
         r.checks['reaches_goal'] = d.reaches()
-        truth = p.get(T.GROUND_TRUTH)
+        truth = p.get(msg_defs.GROUND_TRUTH)
         r.measured['max_deviation_m'] = max(abs(m.pose.pose.position.y) for m in truth)
         r.checks['path_within_5cm_of_line'] = r.measured['max_deviation_m'] < 0.05
         r.checks['setpoints_finite'] = d.setpoints_finite()
@@ -323,8 +346,7 @@ def drill_stale_odom(base: str, domain_id: int) -> DrillResult:
     """The camera goes silent while moving; it comes back after the robot stopped."""
     r = DrillResult('stale_odom', 'odometry stops while moving at 1.5 m/s, returns 1 s later')
     with Drill(r, base, domain_id, relay_odom=True) as d:
-        # agent odom_timeout 0.25 s + its cycle + the actuation + braking v_max/a_max + margin
-        d.fault_at_speed(lambda: d.odom_relay(False), 0.25 + 0.04 + 0.05 + 2.2 / A_MAX + 0.25)
+        d.fault_at_speed(lambda: d.odom_relay(False), stop_bounds()['stale_odom'])
         r.checks['agent_reports_stale_odom'] = d.wait_diag(
             'agent', lambda st: st.level == b'\x02' and 'odom stale' in st.message)
         d.odom_relay(True)
@@ -340,13 +362,14 @@ def drill_dead_agent(base: str, domain_id: int) -> DrillResult:
     r = DrillResult('dead_agent', 'agent killed (SIGKILL) at 1.5 m/s; restarted')
     with Drill(r, base, domain_id) as d:
         # cmd_timeout 0.5 s + braking v_max/a_max + the actuation + margin
-        t0 = d.fault_at_speed(lambda: d.graph.kill('agent'), 0.5 + 2.2 / A_MAX + 0.05 + 0.25)
-        ex = [m for m in d.probe.get(T.CMD_VEL_EXECUTED) if to_sec(m.header.stamp) >= t0]
+        t0 = d.fault_at_speed(lambda: d.graph.kill('agent'), stop_bounds()['dead_agent'])
+        ex = [m for m in d.probe.get(msg_defs.CMD_VEL_EXECUTED) if to_sec(m.header.stamp) >= t0]
         steps = [(a.twist.linear.x - b.twist.linear.x,
                   to_sec(b.header.stamp) - to_sec(a.header.stamp)) for a, b in zip(ex, ex[1:])]
         worst = max((dv / max(dt, 1e-3) for dv, dt in steps if dv > 0), default=0.0)
         r.measured['max_deceleration_m_s2'] = worst
-        r.checks['brakes_through_the_limiter'] = 0.0 < worst <= A_MAX * 1.05 + 0.5
+        r.checks['brakes_through_the_limiter'] = \
+            0.0 < worst <= robot().max_linear_accel * 1.05 + 0.5
         r.checks['hwcomm_reports_stale_cmd_vel'] = d.wait_diag(
             'hwcomm', lambda st: 'no fresh cmd_vel' in st.message)
         d.graph.restart('agent')
@@ -364,12 +387,12 @@ def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
         p = d.probe
         d.go()
         d.wait_fast()
-        stop_msg = T.EMERGENCY_STOP.type(data=True)
-        p.publish(T.EMERGENCY_STOP, stop_msg)
+        stop_msg = msg_defs.EMERGENCY_STOP.type(data=True)
+        p.publish(msg_defs.EMERGENCY_STOP, stop_msg)
         t0 = d.now()
         p.wait_for(lambda: any(to_sec(m.header.stamp) >= t0 and not any(m.velocity)
-                               for m in p.get(T.WHEEL_SETPOINTS)), 2.0)
-        zero = [to_sec(m.header.stamp) for m in p.get(T.WHEEL_SETPOINTS)
+                               for m in p.get(msg_defs.WHEEL_SETPOINTS)), 2.0)
+        zero = [to_sec(m.header.stamp) for m in p.get(msg_defs.WHEEL_SETPOINTS)
                 if to_sec(m.header.stamp) >= t0 and not any(m.velocity)]
         r.measured['first_zero_setpoint_after_s'] = zero[0] - t0 if zero else None
         rest = d.wait_at_rest()
@@ -379,11 +402,11 @@ def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
         r.checks['robot_stopped'] = rest and stop is not None and stop <= 0.3
         t_hold = d.now()
         p.wait_for(lambda: False, 1.0)       # held for a second, the agent still commanding
-        held = [m for m in p.get(T.WHEEL_SETPOINTS) if to_sec(m.header.stamp) >= t_hold]
+        held = [m for m in p.get(msg_defs.WHEEL_SETPOINTS) if to_sec(m.header.stamp) >= t_hold]
         r.checks['held_at_zero'] = bool(held) and all(not any(m.velocity) for m in held)
         r.checks['hwcomm_reports_emergency_stop'] = d.wait_diag(
             'hwcomm', lambda st: 'emergency stop' in st.message)
-        p.publish(T.EMERGENCY_STOP, T.EMERGENCY_STOP.type(data=False))
+        p.publish(msg_defs.EMERGENCY_STOP, msg_defs.EMERGENCY_STOP.type(data=False))
         r.checks['released_reaches_goal'] = d.reaches()
     _frames_checks(d, r)
     return r
@@ -394,8 +417,7 @@ def drill_dead_hwcomm(base: str, domain_id: int) -> DrillResult:
     predictor starts from a clean buffer and the robot goes on."""
     r = DrillResult('dead_hwcomm', 'hwcomm killed (SIGKILL) at 1.5 m/s; restarted 1 s later')
     with Drill(r, base, domain_id) as d:
-        # setpoint_timeout 0.2 s + the actuation + the last cycle
-        d.fault_at_speed(lambda: d.graph.kill('hwcomm'), 0.2 + 0.045 + 0.05,
+        d.fault_at_speed(lambda: d.graph.kill('hwcomm'), stop_bounds()['dead_hwcomm'],
                          'motor_boards_stop_within_bound')
         r.checks['agent_sees_no_feedback'] = d.wait_diag(
             'agent', lambda st: 'hwcomm down' in st.message)
@@ -432,7 +454,7 @@ def drill_can_faults(base: str, domain_id: int) -> DrillResult:
         mode('gone')
         t_gone = d.now()
         p.wait_for(lambda: d.now() > t_gone + 1.5, 2.5)
-        ex = [to_sec(m.header.stamp) for m in p.get(T.CMD_VEL_EXECUTED)
+        ex = [to_sec(m.header.stamp) for m in p.get(msg_defs.CMD_VEL_EXECUTED)
               if to_sec(m.header.stamp) >= t0]
         gaps = latency_summary(b - a for a, b in zip(ex, ex[1:]))
         r.measured['cycle_interval_during_fault'] = gaps
@@ -477,13 +499,13 @@ def drill_load(base: str, domain_id: int, seconds: float = 5.0) -> DrillResult:
                 sent += 1
                 if sent % 50 == 0:                   # every 50 ms a burst of 20 garbage
                     for k in range(20):
-                        p.publish(T.CMD_VEL, junk[k % len(junk)])
+                        p.publish(msg_defs.CMD_VEL, junk[k % len(junk)])
                     garbage += 20
             time.sleep(0.002)
         t1 = d.now()
         p.wait_for(lambda: False, 1.2)       # one more diagnostics period
         rss1 = _rss_kib(pid)
-        ex = [to_sec(m.header.stamp) for m in p.get(T.CMD_VEL_EXECUTED)
+        ex = [to_sec(m.header.stamp) for m in p.get(msg_defs.CMD_VEL_EXECUTED)
               if t0 <= to_sec(m.header.stamp) <= t1]
         r.measured.update(
             cmd_vel_rate_hz=(sent + garbage) / (t1 - t0), garbage_messages=garbage,

@@ -28,9 +28,26 @@ def executable(name: str) -> str:
 
 
 def params_file() -> str:
-    from ament_index_python.packages import get_package_share_directory
-    return os.path.join(get_package_share_directory('cambada_motion'), 'config',
-                        'cambada_motion.yaml')
+    """The installed config (the robot description and the nodes' parameters)."""
+    from ..share import config_file
+    return config_file()
+
+
+def node_values(node: str, path: str | None = None) -> dict:
+    """The parameters ``node`` gets from the params file ``path`` (default: the installed
+    config): its ``/**`` section (the robot description), then its ``/**/node`` section."""
+    import yaml
+    with open(path or params_file()) as f:
+        doc = yaml.safe_load(f) or {}
+    values = dict((doc.get('/**') or {}).get('ros__parameters') or {})
+    values.update((doc.get(f'/**/{node}') or {}).get('ros__parameters') or {})
+    return values
+
+
+def robot(path: str | None = None):
+    """The robot description of the params file ``path`` (default: the installed config)."""
+    from ..core.robot import RobotDescription
+    return RobotDescription.from_yaml(path or params_file())
 
 
 def _die_with_parent() -> None:

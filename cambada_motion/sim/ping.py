@@ -20,9 +20,11 @@ import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-import msg_defs as T
+import msg_defs
+from msg_defs.conversions import to_sec, to_stamp
+
 from ..core.cycle_monitor import latency_summary
-from ..nodes.common import make_executor, to_sec, to_stamp
+from ..process import make_executor
 
 
 def main(argv=None) -> int:
@@ -41,10 +43,10 @@ def main(argv=None) -> int:
     latencies: list[float] = []
     start = time.monotonic()
     if args.role == 'pub':
-        pub = T.PING.publisher(node)
+        pub = msg_defs.PING.publisher(node)
 
         def send():
-            m = T.PING.type()
+            m = msg_defs.PING.type()
             m.header.stamp = to_stamp(clock.now().nanoseconds * 1e-9)
             pub.publish(m)
         node.create_timer(1.0 / args.rate, send)
@@ -52,7 +54,7 @@ def main(argv=None) -> int:
         def receive(m):
             if time.monotonic() - start > args.warmup:
                 latencies.append(clock.now().nanoseconds * 1e-9 - to_sec(m.header.stamp))
-        T.PING.subscription(node, receive)
+        msg_defs.PING.subscription(node, receive)
     deadline = start + args.warmup + args.seconds
     while time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)

@@ -9,8 +9,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-import msg_defs as T
-from ..nodes.common import to_stamp, yaw_to_quaternion
+import msg_defs
+from msg_defs.conversions import to_stamp, yaw_to_quaternion
 
 
 class Probe:
@@ -20,8 +20,8 @@ class Probe:
     """
 
     def __init__(self, name: str = 'probe', namespace: str = '', domain_id: int | None = None,
-                 topics=(T.ODOM, T.GROUND_TRUTH, T.CMD_VEL_EXECUTED, T.WHEEL_SETPOINTS,
-                         T.CMD_VEL, T.PREDICTED_POSE, T.DIAGNOSTICS)):
+                 topics=(msg_defs.ODOM, msg_defs.GROUND_TRUTH, msg_defs.CMD_VEL_EXECUTED, msg_defs.WHEEL_SETPOINTS,
+                         msg_defs.CMD_VEL, msg_defs.PREDICTED_POSE, msg_defs.DIAGNOSTICS)):
         self.context = rclpy.Context()
         kwargs = {'domain_id': domain_id} if domain_id is not None else {}
         rclpy.init(context=self.context, **kwargs)
@@ -30,9 +30,9 @@ class Probe:
         self._lock = threading.Lock()
         for t in topics:
             t.subscription(self.node, self._keeper(t.name))
-        self._goal_pub = T.GOAL_POSE.publisher(self.node)
-        self._cmd_pub = T.CMD_VEL.publisher(self.node)
-        self._pubs: dict = {T.GOAL_POSE.name: self._goal_pub, T.CMD_VEL.name: self._cmd_pub}
+        self._goal_pub = msg_defs.GOAL_POSE.publisher(self.node)
+        self._cmd_pub = msg_defs.CMD_VEL.publisher(self.node)
+        self._pubs: dict = {msg_defs.GOAL_POSE.name: self._goal_pub, msg_defs.CMD_VEL.name: self._cmd_pub}
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -66,7 +66,7 @@ class Probe:
             time.sleep(period)
         return condition()
 
-    def send_goal(self, x: float, y: float, yaw: float, frame: str = T.ODOM_FRAME,
+    def send_goal(self, x: float, y: float, yaw: float, frame: str = msg_defs.ODOM_FRAME,
                   confirm: bool = True, timeout: float = 5.0) -> bool:
         """Publishes a goal; with ``confirm``, re-sends it every 0.5 s until the agent
         answers on ``predicted_pose`` (it only predicts once it has a goal).
@@ -74,7 +74,7 @@ class Probe:
         A volatile message published before the agent's reader has matched this writer is
         lost, even when this side already counts the subscription; hence the check.
         """
-        msg = T.GOAL_POSE.type()
+        msg = msg_defs.GOAL_POSE.type()
         msg.header.frame_id = frame
         msg.pose.position.x, msg.pose.position.y = float(x), float(y)
         msg.pose.orientation = yaw_to_quaternion(yaw)
@@ -85,7 +85,7 @@ class Probe:
             self._goal_pub.publish(msg)
             if not confirm:
                 return True
-            if self.wait_for(lambda: self._received_since(T.PREDICTED_POSE, sent), 0.5):
+            if self.wait_for(lambda: self._received_since(msg_defs.PREDICTED_POSE, sent), 0.5):
                 return True
             if time.monotonic() > deadline:
                 return False
@@ -97,7 +97,7 @@ class Probe:
 
     def send_twist(self, vx: float, vy: float, w: float) -> None:
         """Drive hwcomm directly on cmd_vel, as teleop or Nav2 would."""
-        msg = T.CMD_VEL.type()
+        msg = msg_defs.CMD_VEL.type()
         msg.linear.x, msg.linear.y, msg.angular.z = float(vx), float(vy), float(w)
         self._cmd_pub.publish(msg)
 
@@ -131,7 +131,7 @@ class Probe:
         probe's namespace received after ``since`` (time.monotonic), oldest first."""
         want = f"{self.node.get_namespace().rstrip('/')}/{node_name}"
         with self._lock:
-            arrays = list(self.messages.get(T.DIAGNOSTICS.name, []))
+            arrays = list(self.messages.get(msg_defs.DIAGNOSTICS.name, []))
         return [(t, st) for t, arr in arrays if t >= since for st in arr.status
                 if st.name == want]
 

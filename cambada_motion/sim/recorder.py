@@ -15,7 +15,7 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, Q
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-import msg_defs as T
+import msg_defs
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -42,7 +42,7 @@ class BagRecorder:
     :meth:`close` to write metadata.yaml and the MCAP summary.
     """
 
-    def __init__(self, node: Node, path: str, topics=T.ALL_TOPICS):
+    def __init__(self, node: Node, path: str, topics=msg_defs.ALL_TOPICS):
         self.node = node
         self.path = path
         self.topics = topics
@@ -56,7 +56,7 @@ class BagRecorder:
         for t in self.topics:
             full = self.node.resolve_topic_name(t.name)
             pubs = self.node.get_publishers_info_by_topic(full)
-            for variant in T.VARIANTS.get(t.name, ()):     # record the type on offer
+            for variant in msg_defs.VARIANTS.get(t.name, ()):     # record the type on offer
                 if pubs and pubs[0].topic_type == variant.type_name:
                     t = variant
             offered = [to_bag_qos(i.qos_profile) for i in pubs if i.topic_type == t.type_name]

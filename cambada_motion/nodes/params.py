@@ -1,0 +1,166 @@
+"""Declared-and-validated parameters: the Param table of each node, and the robot's.
+
+Every parameter is declared with its description, range and read-only flag
+(``ros2 param describe``), validated by a callback registered before the declarations, and
+loaded from ``config/*.yaml``. The robot's quantities (:mod:`cambada_motion.core.robot`)
+are declared by each node that uses them, from one definition, and read from the
+config's shared ``/**`` section.
+"""
+from __future__ import annotations
+
+import array
+import math
+from dataclasses import dataclass, replace
+from typing import Any, Callable, Sequence
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.exceptions import (InvalidParameterTypeException,
+                              InvalidParameterValueException)
+from rclpy.node import Node
+
+from ..core.robot import FIELDS, RobotDescription
+
+
+@dataclass(frozen=True)
+class Param:
+    """A declared parameter: default (its type is the parameter's), description, limits."""
+
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None          # inclusive range for numbers (each element of arrays)
+    hi: float | None = None
+    choices: tuple[str, ...] | None = None
+    length: int | None = None        # required array length
+    read_only: bool = False
+
+
+def _descriptor(p: Param) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=p.description, read_only=p.read_only)
+    if p.lo is not None and p.hi is not None and not isinstance(p.default, (bool, list, str)):
+        if isinstance(p.default, int):
+            d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=int(p.hi), step=0)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(p.lo),
+                                                         to_value=float(p.hi), step=0.0)]
+    notes = []
+    if p.choices:
+        notes.append('one of: ' + ', '.join(p.choices))
+    if p.length:
+        notes.append(f'{p.length} elements')
+    if p.lo is not None and isinstance(p.default, list):
+        notes.append(f'each in [{p.lo}, {p.hi}]')
+    d.additional_constraints = '; '.join(notes)
+    return d
+
+
+def _is_array(value: Any) -> bool:
+    """Array parameters arrive as list, tuple or array.array (rclpy's double arrays)."""
+    return isinstance(value, (list, tuple, array.array))
+
+
+def check_value(p: Param, value: Any) -> str | None:
+    """Why ``value`` is not acceptable for ``p``, or None."""
+    items = list(value) if _is_array(value) else [value]
+    if p.length is not None and len(items) != p.length:
+        return f'needs {p.length} elements, got {len(items)}'
+    if p.choices is not None and value not in p.choices:
+        return f'{value!r} is not one of {", ".join(p.choices)}'
+    for v in items:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            continue
+        if not math.isfinite(v):
+            return f'{v} is not a finite number'
+        if p.lo is not None and v < p.lo:
+            return f'{v} is below the minimum {p.lo}'
+        if p.hi is not None and v > p.hi:
+            return f'{v} is above the maximum {p.hi}'
+    return None
+
+
+class ParamSet:
+    """Declares ``specs`` on ``node`` with a validation callback registered first.
+
+    ``values`` always holds the last good set. A bad value (out of range, wrong choice,
+    or failing the node's cross-parameter ``check``) is rejected with its reason and
+    logged; at start-up a bad override falls back to the default. ``on_change`` is
+    called with the names that changed after start-up.
+    """
+
+    def __init__(self, node: Node, specs: Sequence[Param],
+                 check: Callable[[dict], str | None] | None = None,
+                 on_change: Callable[[set], None] | None = None):
+        self._node = node
+        self._specs = {p.name: p for p in specs}
+        self._check = check
+        self._on_change = on_change
+        self._ready = False
+        self.values: dict[str, Any] = {}
+        node.add_on_set_parameters_callback(self._validate)
+        log = node.get_logger()
+        for p in specs:
+            try:
+                node.declare_parameter(p.name, p.default, _descriptor(p))
+            except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+                log.error(f'parameter {p.name} rejected: {exc}; using the default {p.default!r}')
+                node.declare_parameter(p.name, p.default, _descriptor(p), ignore_override=True)
+        err = check(self.values) if check else None
+        if err:
+            log.error(f'parameters rejected together: {err}; using the defaults')
+            self.values = {p.name: p.default for p in specs}
+            node.set_parameters([rclpy.parameter.Parameter(p.name, value=p.default)
+                                 for p in specs if not p.read_only])
+        self._ready = True
+
+    def __getitem__(self, name: str) -> Any:
+        return self.values[name]
+
+    def _validate(self, params) -> SetParametersResult:
+        new = dict(self.values)
+        for prm in params:
+            spec = self._specs.get(prm.name)
+            if spec is None:
+                continue
+            err = check_value(spec, prm.value)
+            if err:
+                return self._reject(f'{prm.name}: {err}')
+            new[prm.name] = list(prm.value) if _is_array(prm.value) else prm.value
+        if self._ready and self._check is not None:
+            err = self._check(new)
+            if err:
+                return self._reject(err)
+        changed = {k for k, v in new.items() if self.values.get(k) != v}
+        self.values = new
+        if self._ready and changed and self._on_change is not None:
+            self._on_change(changed)
+        return SetParametersResult(successful=True)
+
+    def _reject(self, reason: str) -> SetParametersResult:
+        self._node.get_logger().error(f'parameter rejected, keeping the last good value: {reason}')
+        return SetParametersResult(successful=False, reason=reason)
+
+
+def check_geometry(values: dict) -> str | None:
+    """Why the wheel geometry in ``values`` is unusable (singular, non-positive), or None."""
+    try:
+        robot_from(values).kinematics()
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+#: The robot's quantities as parameters, by name (:data:`cambada_motion.core.robot.FIELDS`).
+ROBOT_PARAMS = {f.name: Param(f.name, f.default, f.description, lo=f.lo, hi=f.hi,
+                              length=f.length) for f in FIELDS}
+
+
+def robot_params(*names: str, read_only: bool = False) -> tuple[Param, ...]:
+    """The robot parameters a node uses (read-only where the node cannot change them live)."""
+    return tuple(replace(ROBOT_PARAMS[n], read_only=read_only) for n in names)
+
+
+def robot_from(values: dict) -> RobotDescription:
+    """The robot as a node's parameter values describe it (undeclared fields: defaults)."""
+    return RobotDescription.from_values(values)

@@ -1,0 +1,75 @@
+"""How a node process runs: the executor and a clean main."""
+from __future__ import annotations
+
+import faulthandler
+import os
+import signal
+import threading
+import traceback
+from typing import Callable
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+
+#: Environment variable choosing the nodes' executor: ``events``
+#: (rclpy.experimental.EventsExecutor, the default) or ``single`` (SingleThreadedExecutor).
+#: ``benchmark`` compares the two: EventsExecutor took about half the CPU, with smaller
+#: hop latencies and timer jitter, in two of three runs here (README, Performance).
+EXECUTOR_ENV = 'CAMBADA_MOTION_EXECUTOR'
+
+
+def make_executor():
+    kind = os.environ.get(EXECUTOR_ENV, 'events')
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if kind != 'single':
+        raise SystemExit(f'{EXECUTOR_ENV}={kind!r}: expected single or events')
+    return SingleThreadedExecutor()
+
+
+def main_for(node_factory: Callable[[], Node], args=None) -> int:
+    """Runs a node until Ctrl-C / SIGTERM, then closes it and exits 0.
+
+    The signals only set a flag, checked between callbacks (within 0.1 s): a shutdown
+    never interrupts a callback or rclpy's C++ code half-way (rclpy's own handlers can, and
+    then a message take or publish fails with an unrelated error and exit code 1).
+    ``node.close()`` is called if present. An exception escaping a callback is logged
+    and the node goes on. SIGUSR1 dumps every thread's stack to stderr
+    (the launcher sends it to a node that does not exit in time, before killing it).
+    """
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    executor = make_executor()
+    try:
+        node = node_factory()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:   # a bug in one callback must not take the node down:
+                # log it and go on; the watchdogs keep the robot safe meanwhile
+                node.get_logger().error('callback failed, node goes on:\n'
+                                        + traceback.format_exc(), throttle_duration_sec=1.0)
+    finally:
+        # A C-level watchdog: rarely (about one stop in a hundred here) rcl's node teardown
+        # spins inside the middleware holding the GIL; then dump the stacks to the log and
+        # exit (status 1) after 3 s instead of hanging until someone kills the process.
+        faulthandler.dump_traceback_later(3.0, exit=True)
+        # The executor first: a node it still holds is "in use", and destroy_node then
+        # waits for it for ever.
+        executor.shutdown(timeout_sec=2.0)
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
