@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.geometry import wrap_angle
 from .bagio import RunData
 
 TOL_XY = 0.02
@@ -35,7 +36,8 @@ class Limits:
 
 
 def wrap(a):
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+    """:func:`~cambada_motion.core.geometry.wrap_angle` of an array-like."""
+    return wrap_angle(np.asarray(a))
 
 
 def bang_bang_time(d: float, v_max: float, a_max: float) -> float:

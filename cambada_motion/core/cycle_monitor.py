@@ -1,9 +1,11 @@
 """Timing of a periodic control cycle, for diagnostics: rate, jitter, overruns.
 
-A cycle *overruns* when it starts more than half a period late (the interval since the
-previous start exceeds 1.5 periods) or its own work takes longer than a period. Counts
-are cumulative; rate and the worst interval and work time are over the current window
-(reset by :meth:`window`), so a diagnostics callback reports the last second.
+A cycle is *late* (an overrun) when it starts more than half a period late (the interval
+since the previous start exceeds 1.5 periods) or its own work takes longer than a
+period: the one definition, for the diagnostics, the drills and the benchmark. Counts
+are cumulative; rate, late cycles and the worst interval and work time are over the
+current window (reset by :meth:`window`), so a diagnostics callback reports the last
+second.
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ class CycleMonitor:
         self._w_last: float | None = None
         self._w_max_interval = 0.0
         self._w_max_work = 0.0
+        self._w_late = 0
 
     def restart(self) -> None:
         """The cycle stopped on purpose (no input to act on): the next cycle's interval
@@ -33,6 +36,7 @@ class CycleMonitor:
         over = interval > 1.5 * self.period or work > self.period
         self.cycles += 1
         self.overruns += over
+        self._w_late += over
         self._w_count += 1
         self._w_first = start if self._w_first is None else self._w_first
         self._w_last = start
@@ -47,9 +51,10 @@ class CycleMonitor:
             rate = (self._w_count - 1) / (self._w_last - self._w_first)
         out = {'rate_hz': rate, 'max_interval_ms': self._w_max_interval * 1e3,
                'max_work_ms': self._w_max_work * 1e3, 'cycles': self.cycles,
-               'overruns': self.overruns}
+               'overruns': self.overruns, 'late': self._w_late}
         self._w_count, self._w_first, self._w_last = 0, None, None
         self._w_max_interval = self._w_max_work = 0.0
+        self._w_late = 0
         return out
 
 

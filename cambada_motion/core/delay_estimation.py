@@ -35,6 +35,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .geometry import wrap_angle
+
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 
 
@@ -130,10 +132,6 @@ def command_trajectory(t_cmd, vx, vy, w) -> CommandTrajectory:
     return CommandTrajectory(t, tw, np.column_stack([x, y, th]))
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
 @dataclass
 class _Problem:
     traj: CommandTrajectory
@@ -159,7 +157,7 @@ class _Problem:
         """Squared position error and squared heading error of every pair at delay d."""
         px, py, pth = self.predict(d)
         e_xy = (px - self.pj[:, 0]) ** 2 + (py - self.pj[:, 1]) ** 2
-        return e_xy, _wrap(pth - self.pj[:, 2]) ** 2
+        return e_xy, wrap_angle(pth - self.pj[:, 2]) ** 2
 
     def pair_cost(self, d: float) -> np.ndarray:
         e_xy, e_yaw = self.errors(d)

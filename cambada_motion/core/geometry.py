@@ -9,8 +9,9 @@ import math
 from dataclasses import dataclass
 
 
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
+def wrap_angle(a):
+    """Angle wrapped to [-pi, pi): a float, or elementwise a numpy array (the one
+    definition, for the nodes' floats and the analysis' arrays alike)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 

@@ -343,9 +343,8 @@ class AgentNode(Node):
             reached = d <= self.params['goal_tolerance_xy'] and (
                 e <= self.params['goal_tolerance_yaw'] or self.params['constant_angular_speed'])
             level, text = DiagnosticStatus.OK, 'goal reached' if reached else 'moving to goal'
-        if level == DiagnosticStatus.OK and \
-                timing['max_interval_ms'] > 3e3 * self.params['control_period']:
-            level, text = DiagnosticStatus.WARN, text + '; control cycle overran'
+        if level == DiagnosticStatus.OK and timing['late']:
+            level, text = DiagnosticStatus.WARN, text + f"; {timing['late']} late control cycles"
         self._diag_pub.publish(diagnostic(self, level, text, values))
 
 

@@ -284,8 +284,8 @@ class HwcommNode(Node):
             level, text = DiagnosticStatus.WARN, 'emergency stop: holding zero'
         elif out is None or out.stale:
             level, text = DiagnosticStatus.WARN, 'no fresh cmd_vel: braking to / holding zero'
-        elif timing['rate_hz'] < 0.8 / self.params['cycle_period']:
-            level, text = DiagnosticStatus.WARN, 'control cycle slower than its period'
+        elif timing['late']:
+            level, text = DiagnosticStatus.WARN, f"{timing['late']} late control cycles"
         elif out.saturation_factor < 1.0:
             level, text = DiagnosticStatus.OK, 'saturated: scaled'
         else:

@@ -353,6 +353,9 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
             finally:
                 if p is not probe:
                     p.close()
+        names = {f'/robot{i}/{node}' for i in range(1, n + 1) for node in ('agent', 'hwcomm')}
+        if not probe.wait_for(lambda: names <= set(_status_values(probe, 0.0)), 10.0):
+            raise RuntimeError('no diagnostics from some nodes')
         time.sleep(1.5)                        # up to speed
         procs = [pr for g in graphs for pr in g.processes]
         t0 = time.monotonic()

@@ -17,6 +17,7 @@ import msg_defs
 from msg_defs.conversions import quaternion_to_yaw, to_sec
 
 from ..analysis.metrics import in_tolerance, time_to_goal
+from ..core.geometry import wrap_angle
 
 from .launcher import RobotGraph, parse_literal
 from .probe import Probe
@@ -72,7 +73,7 @@ def main(argv=None) -> int:
         else:
             print(f'reached the goal {ttg:.2f} s after sending it (within 2 cm and 2 deg, '
                   f'and stayed)')
-        err_yaw = abs((yaw[-1] - goal[2] + math.pi) % (2 * math.pi) - math.pi)
+        err_yaw = abs(wrap_angle(yaw[-1] - goal[2]))
         print(f'final error: {math.hypot(x[-1] - goal[0], y[-1] - goal[1]) * 1000:.2f} mm, '
               f'{math.degrees(err_yaw):.3f} deg')
         return 0 if ttg is not None else 1

@@ -7,7 +7,6 @@ import statistics
 
 from ..analysis import plots
 from ..analysis.bagio import read_run
-from ..analysis.metrics import Limits, time_optimal_bound
 
 BOUND_TEXT = (
     'The time-optimal lower bound of a move is `bound = D + max(T(d; v_max, a_max), '
@@ -278,5 +277,3 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
         f.write('\n'.join(md))
     return path
 
-
-__all__ = ['write_report', 'Limits', 'time_optimal_bound']
