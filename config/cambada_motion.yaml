@@ -26,7 +26,7 @@
     control_period: 0.04          # 25 Hz, the camera rate
     use_predictor: true
     use_odom_stamps: true
-    strategy: predictive          # or rotate_first, time_optimal
+    strategy: pid                 # or rotate_first, time_optimal (predictive: old name of pid)
     plan_decel_fraction: 0.8      # time_optimal: slow down at 0.8 of the limits
     plan_terminal_gain: 8.0       # time_optimal: 1/s, speed <= gain * distance at the end
     plan_lookahead: 2.0           # time_optimal: command the plan 2 cycles ahead

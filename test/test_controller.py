@@ -134,3 +134,17 @@ def test_time_optimal_terminal_gain_caps_the_last_centimetres():
     assert capped.v_along == pytest.approx(0.4) and capped.v_along < free.v_along   # 8/s * 5 cm
     far = plan_step(2.0, 0.0, 0.0, 0.0, terminal_gain=8.0, **kw)
     assert far.v_along == pytest.approx(3.0 * 0.04)                 # no effect far away
+
+
+def test_old_strategy_name_still_works_with_a_deprecation_warning():
+    import warnings
+    from cambada_motion.core.controller import ControllerConfig, PidGains, PoseController
+    from cambada_motion.core.geometry import Pose2D
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('always')
+        old = PoseController(ControllerConfig(PidGains(4.0), PidGains(6.0), strategy='predictive'))
+    assert any(issubclass(w.category, DeprecationWarning) for w in caught)
+    new = PoseController(ControllerConfig(PidGains(4.0), PidGains(6.0), strategy='pid'))
+    assert old.config.strategy == 'pid'
+    args = (Pose2D(1.0, 0.5, 0.3), Pose2D(0.0, 0.0, 2.0), 0.04)
+    assert old.compute(*args) == new.compute(*args)

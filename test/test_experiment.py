@@ -25,7 +25,7 @@ def test_run_plan_and_settings():
     assert {r.experiment for r in runs} == {'fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation',
                                             'moves', 'identification'}
     moves = [r for r in runs if r.experiment == 'moves']
-    assert len(moves) == 15 and {r.strategy for r in moves} == {'rotate_first', 'predictive',
+    assert len(moves) == 15 and {r.strategy for r in moves} == {'rotate_first', 'pid',
                                                                  'time_optimal'}
     assert all(r.overrides['hwcomm']['limiter_frame'] == 'world' for r in moves)
     ident = [r for r in runs if r.experiment == 'identification']
@@ -34,7 +34,7 @@ def test_run_plan_and_settings():
     table = build_runs(parse_settings([])[0], ['identification'])
     assert sorted({r.delay for r in table}) == [0.08, 0.12, 0.165, 0.2, 0.25]
     timing = [r for r in runs if r.experiment == 'timing']
-    assert sorted({r.strategy for r in timing}) == ['predictive', 'rotate_first']
+    assert sorted({r.strategy for r in timing}) == ['pid', 'rotate_first']
     assert len(timing) == 6 and len({(r.strategy, r.seed) for r in timing}) == 6
     fig6 = [r.a_max for r in runs if r.experiment == 'fig6']
     assert fig6 == [3.0, 5.0, 7.0, 10.0]

@@ -11,7 +11,9 @@ braking curve ``sqrt(2 * decel * distance)`` (and the same for the heading).
 
 Strategies:
 
-* ``predictive`` — the paper's developed solution: translate and rotate at once.
+* ``pid`` — the paper's developed solution: translate and rotate at once, PID on the
+  (predicted, or with the predictor off the sensed) pose. ``predictive``, its name until
+  this release, still works with a deprecation warning.
 * ``rotate_first`` — the paper's baseline: rotate on the spot until the heading error
   is below ``rotate_first_tolerance``, then move (holding the heading).
 * ``time_optimal`` — beyond the paper: a synchronised bang-bang plan replanned every
@@ -21,13 +23,16 @@ Strategies:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, replace
 
 from .geometry import Pose2D, rotate, wrap_angle
 from .robot import DEFAULT_ROBOT as _R
 from .trajectory import plan_step
 
-STRATEGIES = ('predictive', 'rotate_first', 'time_optimal')
+STRATEGIES = ('pid', 'rotate_first', 'time_optimal')
+#: Old names, accepted for one release with a DeprecationWarning.
+DEPRECATED_STRATEGIES = {'predictive': 'pid'}
 #: The braking margins: slow down at this fraction of the acceleration limits.
 DEFAULT_DECEL_FRACTION = 0.8
 
@@ -77,7 +82,7 @@ class ControllerConfig:
     max_angular_speed: float = _R.max_angular_speed  # rad/s
     approach_decel: float = DEFAULT_DECEL_FRACTION * _R.max_linear_accel   # m/s^2; 0 = off
     approach_angular_decel: float = DEFAULT_DECEL_FRACTION * _R.max_angular_accel  # rad/s^2
-    strategy: str = 'predictive'
+    strategy: str = 'pid'
     rotate_first_tolerance: float = 0.035  # rad
     constant_angular_speed: float = 0.0   # rad/s; nonzero: rotate at it, heading not controlled
     # time_optimal: the plan's accelerations (hwcomm's limits to speed up, a margin below
@@ -100,6 +105,11 @@ class PoseController:
     """Goal pose + (predicted) pose -> body twist (vx, vy, w) in base_link."""
 
     def __init__(self, config: ControllerConfig):
+        new = DEPRECATED_STRATEGIES.get(config.strategy)
+        if new is not None:
+            warnings.warn(f'strategy {config.strategy!r} is deprecated; use {new!r}',
+                          DeprecationWarning, stacklevel=2)
+            config = replace(config, strategy=new)
         if config.strategy not in STRATEGIES:
             raise ValueError(f'unknown strategy {config.strategy!r}; one of {STRATEGIES}')
         self.config = config

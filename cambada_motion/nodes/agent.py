@@ -28,8 +28,8 @@ import msg_defs
 from msg_defs.conversions import quaternion_to_yaw, to_sec, to_stamp, yaw_to_quaternion
 
 from ..core.agent_cycle import AgentCycle
-from ..core.controller import (DEFAULT_DECEL_FRACTION, STRATEGIES, ControllerConfig, PidGains,
-                               PoseController)
+from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, STRATEGIES,
+                               ControllerConfig, PidGains, PoseController)
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
@@ -57,9 +57,10 @@ PARAMS = robot_params('robot_radius', 'wheel_radius', 'max_wheel_speed', 'max_li
     Param('use_odom_stamps', True, 'Trust odom header stamps as the time the pose was true; '
           'false = the paper\'s single delay: the pose is taken as true at its receipt - '
           'sensing_delay'),
-    Param('strategy', 'predictive', 'predictive = translate and rotate together (the '
+    Param('strategy', 'pid', 'pid = translate and rotate together, PID on the pose (the '
           'paper\'s solution); rotate_first = the paper\'s baseline; time_optimal = a '
-          'synchronised bang-bang plan, replanned every cycle', choices=STRATEGIES),
+          'synchronised bang-bang plan, replanned every cycle; predictive = the old name of '
+          'pid (deprecated)', choices=STRATEGIES + tuple(DEPRECATED_STRATEGIES)),
     Param('plan_decel_fraction', DEFAULT_DECEL_FRACTION, 'time_optimal: the plan slows '
           'down at this fraction of max_linear_accel and of max_angular_accel (it speeds up '
           'at the whole of them): a margin, so that a late cycle does not overshoot',
@@ -131,7 +132,8 @@ def controller_config(values: dict) -> ControllerConfig:
         max_angular_speed=robot.max_angular_speed,
         approach_decel=approach * robot.max_linear_accel,
         approach_angular_decel=approach * robot.max_angular_accel,
-        strategy=values['strategy'], rotate_first_tolerance=values['rotate_first_tolerance'],
+        strategy=DEPRECATED_STRATEGIES.get(values['strategy'], values['strategy']),
+        rotate_first_tolerance=values['rotate_first_tolerance'],
         constant_angular_speed=values['constant_angular_speed'],
         plan_linear_accel=robot.max_linear_accel,
         plan_linear_decel=decel * robot.max_linear_accel,
@@ -168,6 +170,10 @@ class AgentNode(Node):
 
     def _configure(self, changed: set) -> None:
         p = self.params
+        if p['strategy'] in DEPRECATED_STRATEGIES:
+            self.get_logger().warning(
+                f"strategy {p['strategy']!r} is deprecated (it is the same as "
+                f"{DEPRECATED_STRATEGIES[p['strategy']]!r}, which replaces it in the next release)")
         settings = dict(controller=PoseController(controller_config(p.values)),
                         actuation_delay=p['actuation_delay'], use_predictor=p['use_predictor'],
                         feedback_timeout=p['feedback_timeout'])

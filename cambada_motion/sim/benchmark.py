@@ -74,7 +74,7 @@ def core_costs() -> dict:
             max_angular_speed=robot.max_angular_speed, plan_linear_accel=robot.max_linear_accel,
             plan_angular_accel=robot.max_angular_accel, rim_speed=robot.rim_speed,
             robot_radius=robot.robot_radius, strategy=strategy))
-    pid, to = ctl('predictive'), ctl('time_optimal')
+    pid, to = ctl('pid'), ctl('time_optimal')
     goal = Pose2D(0.0, 0.0, 3.0)
     hw = HwcommCycle(HwcommConfig(max_linear_accel=robot.max_linear_accel,
                                   max_angular_accel=robot.max_angular_accel,
@@ -85,7 +85,7 @@ def core_costs() -> dict:
     def hw_step():
         t_hw[0] += 0.01
         hw.step(t_hw[0])
-    agent = AgentCycle(ctl('predictive'), robot.actuation_delay)
+    agent = AgentCycle(ctl('pid'), robot.actuation_delay)
     agent.history = hist
     agent.on_pose(pose, 1.835)
     agent.set_goal(goal)
@@ -529,6 +529,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='benchmark', description=__doc__.split('\n\n')[0])
     ap.add_argument('--json', action='store_true', help='print one JSON object')
     ap.add_argument('--quick', action='store_true', help='shorter windows (a smoke test)')
+    ap.add_argument('--results', metavar='FILE', help='also write the tables into the '
+                    'benchmark (or, with --robots, team) section of this results document')
     ap.add_argument('--robots', metavar='N,N,...', help='only the team benchmark: N '
                     'namespaced robots driving on this machine, for each N given (1,2,3,5)')
     args = ap.parse_args(argv)
@@ -541,9 +543,17 @@ def main(argv=None) -> int:
             ap.error('--robots: each N in 1..20')
         res = run_team(sizes, 3.0 if args.quick else 8.0)
         print(json.dumps(res) if args.json else report_team(res))
+        if args.results:
+            from .results import demote, write_section
+            write_section(args.results, 'team', 'A team on one machine (`benchmark --robots`)',
+                          demote(report_team(res), 2), argv)
         return 0
     res = run(args.quick)
     print(json.dumps(res) if args.json else report(res))
+    if args.results:
+        from .results import demote, write_section
+        write_section(args.results, 'benchmark', 'Performance (`benchmark`)',
+                      demote(report(res), 1), argv)
     return 0
 
 

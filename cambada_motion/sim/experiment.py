@@ -78,7 +78,7 @@ DEFAULTS = {
     'fig9_omega': 2.0,         # rad/s
     'timeout': 10.0,           # s after the goal
     'moves': '1:90,2:0,2:90,3:170,4:45',  # m:deg, distance and turn of each standard move
-    'moves_strategies': 'rotate_first,predictive,time_optimal',
+    'moves_strategies': 'rotate_first,pid,time_optimal',
     'moves_limiter_frame': 'world',  # the limiter frame of the moves runs
     'ident_delays': '0.08,0.12,0.165,0.2,0.25',  # s, true delays of the identification
     'ident_sensing': 0.04,     # s, sensing part of its second split (the first: actuation_delay)
@@ -103,7 +103,7 @@ class RunSpec:
 
 
 def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', chord_arc=True,
-                   saturation=True, strategy='predictive', a_max=None, traction=0.0,
+                   saturation=True, strategy='pid', a_max=None, traction=0.0,
                    seed=0, noise=False, omega=0.0, frame='body', start_yaw=0.0,
                    fixed_rate=False) -> dict:
     """The nodes' parameters of one run. ``fixed_rate``: the paper's loop, the agent on
@@ -175,25 +175,25 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
 
     want = set(only) or set(EXPERIMENTS)
     if 'fig3' in want:
-        add('fig3', 'predictive', 'fig3_no_prediction_classic', cw, 'no_prediction',
+        add('fig3', 'pid', 'fig3_no_prediction_classic', cw, 'no_prediction',
             predictor=False, limiter='classic', fixed_rate=True)
     if 'fig6' in want:
         for a in [float(v) for v in str(cfg['fig6_a_max']).split(',')]:
-            add('fig6', 'predictive', f'fig6_a{a:g}', cw, 'classic_limiter', a=a,
+            add('fig6', 'pid', f'fig6_a{a:g}', cw, 'classic_limiter', a=a,
                 limiter='classic', traction=cfg['traction_limit'], fixed_rate=True)
     if 'fig8' in want:
-        add('fig8', 'predictive', 'fig8_predictive', ccw, fixed_rate=True)
+        add('fig8', 'pid', 'fig8_pid', ccw, fixed_rate=True)
     if 'timing' in want:
-        for strategy in ('rotate_first', 'predictive'):
+        for strategy in ('rotate_first', 'pid'):
             for seed in range(int(cfg['runs'])):
                 add('timing', strategy, f'timing_{strategy}_s{seed}', ccw, seed=seed,
                     noise=True, fixed_rate=True)
     if 'fig9' in want:
-        add('fig9', 'predictive', 'fig9_constant_omega', ccw, 'constant_angular_velocity',
+        add('fig9', 'pid', 'fig9_constant_omega', ccw, 'constant_angular_velocity',
             check_yaw=False, omega=cfg['fig9_omega'], fixed_rate=True)
     if 'ablation' in want:
         for variant, kw, settings in ABLATION:
-            add('ablation', 'predictive', f'ablation_{variant}', ccw, variant,
+            add('ablation', 'pid', f'ablation_{variant}', ccw, variant,
                 settings=settings, fixed_rate=True, **kw)
     if 'moves' in want:
         for move in str(cfg['moves']).split(','):
@@ -382,6 +382,10 @@ def main(argv=None) -> int:
                     help='change a setting (' + ', '.join(ROBOT_SETTINGS) + ' (from the params '
                     'file), ' + ', '.join(f'{k}={v}' for k, v in DEFAULTS.items())
                     + ') or a node parameter (hwcomm.cycle_period=0.02)')
+    ap.add_argument('--results', metavar='FILE', help='also write the report into the '
+                    'experiment section of this results document (RESULTS.md)')
+    ap.add_argument('--section', default='experiment', help='the results document\'s section '
+                    'to write (default experiment; another name keeps a second run beside it)')
     ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
                     'config/cambada_motion.yaml); its /** section describes the robot')
     args = ap.parse_args(argv)
@@ -415,7 +419,16 @@ def main(argv=None) -> int:
             json.dump(records, f, indent=1)
     wall = time.monotonic() - t_start
     from .report import write_report
-    write_report(out, records, cfg, wall, argv if argv is not None else sys.argv[1:])
+    path = write_report(out, records, cfg, wall, argv if argv is not None else sys.argv[1:])
+    if args.results:
+        from .results import demote, write_section
+        with open(path) as f:
+            body = f.read().split('\n', 1)[1]     # the report without its title
+        title = 'Experiments (`experiment`)' if args.section == 'experiment' else \
+            f'Experiments: {args.section} (`experiment`)'
+        write_section(args.results, args.section, title,
+                      f'Plots, bags and metrics.json of this run: `{out}`.\n\n'
+                      + demote(body), argv)
     print(f'wrote {os.path.join(out, "report.md")} ({len(records)}/{len(runs)} runs, '
           f'{wall:.0f} s wall time)', flush=True)
     return 0 if len(records) == len(runs) else 1

@@ -572,11 +572,26 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def drill_table(results) -> str:
+    """The drills as a markdown table: what was injected, every measurement, the checks."""
+    lines = [f'{sum(r.ok for r in results)}/{len(results)} drills passed '
+             '(stop = from the fault until the true speed stays below 1 cm/s).', '',
+             '| drill | fault | result | measured | checks that failed |', '|---|---|---|---|---|']
+    for r in results:
+        measured = '; '.join(f'{k} {_fmt(v)}' for k, v in r.measured.items())
+        failed = ', '.join(k for k, ok in r.checks.items() if not ok) or '–'
+        lines.append(f"| {r.name} | {r.fault} | {'pass' if r.ok else 'FAIL'} | {measured} | "
+                     f'{failed} |')
+    return '\n'.join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='fault_drill', description=__doc__.split('\n\n')[0])
     ap.add_argument('--only', action='append', choices=tuple(DRILLS), default=[])
     ap.add_argument('--out', default=None, help='folder for logs and CAN frames')
     ap.add_argument('--json', action='store_true', help='print one JSON object')
+    ap.add_argument('--results', metavar='FILE', help='also write a table of the drills into '
+                    'the fault_drill section of this results document (RESULTS.md)')
     args = ap.parse_args(argv)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
     base = os.path.abspath(args.out or tempfile.mkdtemp(prefix='fault_drill_'))
@@ -599,6 +614,10 @@ def main(argv=None) -> int:
                 print(f'    {"ok " if v else "NOT"} {k}')
             if res.exit_codes and any(res.exit_codes.values()):
                 print(f'    exit codes: {res.exit_codes}')
+    if args.results:
+        from .results import write_section
+        write_section(args.results, 'fault_drill', 'Faults (`fault_drill`)',
+                      drill_table(results), argv)
     if args.json:
         print(json.dumps({'logs': base, 'drills': [r.as_dict() for r in results]}))
     else:

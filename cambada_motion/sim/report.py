@@ -47,8 +47,8 @@ HEADER = ('| run | strategy | variant | a_max | time to goal (s) | bound (s) | m
 def timing_table(records) -> list[str]:
     lines = ['| strategy | runs | arrived | time to goal, mean ± std (s) | bound (s) | paper (s) |',
              '|---|---|---|---|---|---|']
-    paper = {'rotate_first': '3.62 ± 0.11', 'predictive': '3.28 ± 0.16'}
-    for strategy in ('rotate_first', 'predictive'):
+    paper = {'rotate_first': '3.62 ± 0.11', 'pid': '3.28 ± 0.16'}
+    for strategy in ('rotate_first', 'pid'):
         rs = [r for r in records if r['experiment'] == 'timing' and r['strategy'] == strategy]
         if not rs:
             continue
@@ -201,11 +201,11 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
     if 'timing' in by:
         times = {s: [r['time_to_goal_s'] for r in by['timing']
                      if r['strategy'] == s and r['time_to_goal_s'] is not None]
-                 for s in ('rotate_first', 'predictive')}
+                 for s in ('rotate_first', 'pid')}
         plots.timing_figure(os.path.join(out, 'timing.png'), times, by['timing'][0]['bound_s'])
         plots.paths_figure(os.path.join(out, 'timing_paths.png'), [
             (s, [(data[r['run']], r, f"seed {r['seed']}") for r in by['timing']
-                 if r['strategy'] == s][:3]) for s in ('rotate_first', 'predictive')], cols=2)
+                 if r['strategy'] == s][:3]) for s in ('rotate_first', 'pid')], cols=2)
         md += ['## §5 timing — rotate first, then move, against the developed solution', '',
                f"{int(cfg['runs'])} runs each between the same two points, odom noise "
                f"σ = {cfg['noise_xy'] * 1000:g} mm / {cfg['noise_yaw']:g} rad with a different "
