@@ -19,7 +19,8 @@ the same). Each delay is counted once, from stamps:
   alone, and nothing of HWcomm's cycle.
 
 Without trustworthy stamps (``use_odom_stamps: false``) the node takes the pose as true
-at its receipt - (delay - d_a): the paper's single delay D covers the same interval.
+at its receipt - d_s (``sensing_delay``): it then predicts over d_s + d_a, the paper's
+single delay D.
 
 With the predictor on, the controller acts on the pose predicted for ``now + d_a`` from
 the executed commands (:mod:`cambada_motion.core.predictor`); with it off, on the

@@ -49,7 +49,7 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
 
     ``single_delay``: odom without trustworthy stamps (the agent's ``use_odom_stamps:
     false``): the pose is taken as true at its receipt - (single_delay - actuation_delay),
-    as the agent node does."""
+    i.e. receipt - sensing_delay, as the agent node does."""
     if agent_trigger not in AGENT_TRIGGERS:
         raise ValueError(f'agent_trigger must be one of {AGENT_TRIGGERS}')
     period = hwcomm.config.cycle_period

@@ -373,6 +373,21 @@ def parse_settings(items, params: str | None = None) -> tuple[dict, dict]:
     return cfg, nodes
 
 
+def report(out: str, records: list, cfg: dict, wall: float | None, args, argv) -> None:
+    """report.md in ``out``, and with ``--results`` the results document's section."""
+    from .report import write_report
+    path = write_report(out, records, cfg, wall, argv if argv is not None else sys.argv[1:])
+    if args.results:
+        from .results import demote, write_section
+        with open(path) as f:
+            body = f.read().split('\n', 1)[1]     # the report without its title
+        title = 'Experiments (`experiment`)' if args.section == 'experiment' else \
+            f'Experiments: {args.section} (`experiment`)'
+        write_section(args.results, args.section, title,
+                      f'Plots, bags and metrics.json of this run: `{os.path.relpath(out)}`.\n\n'
+                      + demote(body), argv)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='experiment', description=__doc__.split('\n\n')[0])
     ap.add_argument('--out', required=True, help='results folder (bags, plots, report.md)')
@@ -384,6 +399,8 @@ def main(argv=None) -> int:
                     + ') or a node parameter (hwcomm.cycle_period=0.02)')
     ap.add_argument('--results', metavar='FILE', help='also write the report into the '
                     'experiment section of this results document (RESULTS.md)')
+    ap.add_argument('--report-only', action='store_true', help='run nothing: write report.md '
+                    '(and, with --results, the section) again from --out\'s metrics.json and bags')
     ap.add_argument('--section', default='experiment', help='the results document\'s section '
                     'to write (default experiment; another name keeps a second run beside it)')
     ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
@@ -394,6 +411,11 @@ def main(argv=None) -> int:
 
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
     out = os.path.abspath(args.out)
+    if args.report_only:
+        with open(os.path.join(out, 'metrics.json')) as f:
+            records = json.load(f)
+        report(out, records, cfg, None, args, argv)
+        return 0
     if os.path.exists(os.path.join(out, 'bags')):
         raise SystemExit(f'{out} already holds results; choose a new --out')
     os.makedirs(out, exist_ok=True)
@@ -418,17 +440,7 @@ def main(argv=None) -> int:
         with open(os.path.join(out, 'metrics.json'), 'w') as f:
             json.dump(records, f, indent=1)
     wall = time.monotonic() - t_start
-    from .report import write_report
-    path = write_report(out, records, cfg, wall, argv if argv is not None else sys.argv[1:])
-    if args.results:
-        from .results import demote, write_section
-        with open(path) as f:
-            body = f.read().split('\n', 1)[1]     # the report without its title
-        title = 'Experiments (`experiment`)' if args.section == 'experiment' else \
-            f'Experiments: {args.section} (`experiment`)'
-        write_section(args.results, args.section, title,
-                      f'Plots, bags and metrics.json of this run: `{out}`.\n\n'
-                      + demote(body), argv)
+    report(out, records, cfg, wall, args, argv)
     print(f'wrote {os.path.join(out, "report.md")} ({len(records)}/{len(runs)} runs, '
           f'{wall:.0f} s wall time)', flush=True)
     return 0 if len(records) == len(runs) else 1

@@ -36,12 +36,12 @@ def _row(r):
             f"{_f(r['max_line_deviation_m'], 100, 1)} | {_f(r['rms_line_deviation_m'], 100, 1)} | "
             f"{_f(r['overshoot_m'], 100, 1)} | {_f(r['final_error_m'], 1000, 1)} | "
             f"{_f(r['final_error_rad'], 57.29577951308232, 2)} | "
-            f"{_f(r['prediction_error_m'], 100, 2)} |")
+            f"{_f(r['prediction_error_m'], 1000, 2)} |")
 
 
 HEADER = ('| run | strategy | variant | a_max | time to goal (s) | bound (s) | max dev (cm) | '
           'RMS dev (cm) | overshoot (cm) | final error (mm) | final error (°) | '
-          'prediction error (cm) |\n|' + '---|' * 12)
+          'prediction error (mm) |\n|' + '---|' * 12)
 
 
 def timing_table(records) -> list[str]:
@@ -63,20 +63,21 @@ def timing_table(records) -> list[str]:
 
 def ablation_table(records) -> list[str]:
     lines = ['| variant | time to goal (s) | max dev (cm) | RMS dev (cm) | overshoot (cm) | '
-             'prediction error (cm) | saturated cycles |', '|---|---|---|---|---|---|---|']
+             'prediction error (mm) | saturated cycles |', '|---|---|---|---|---|---|---|']
     for r in records:
         if r['experiment'] == 'ablation':
             lines.append(f"| {r['variant']} | {_f(r['time_to_goal_s'])} | "
                          f"{_f(r['max_line_deviation_m'], 100, 1)} | "
                          f"{_f(r['rms_line_deviation_m'], 100, 1)} | "
-                         f"{_f(r['overshoot_m'], 100, 1)} | {_f(r['prediction_error_m'], 100, 2)} | "
+                         f"{_f(r['overshoot_m'], 100, 1)} | {_f(r['prediction_error_m'], 1000, 2)} | "
                          f"{r['saturated_fraction'] * 100:.0f} % |")
     return lines
 
 
 def moves_table(records) -> list[str]:
     lines = ['| move | strategy | time to goal (s) | bound (s) | time / bound | max dev (cm) | '
-             'overshoot (cm) | saturated cycles |', '|---|---|---|---|---|---|---|---|']
+             'overshoot (cm) | saturated cycles | prediction error, mean / max (mm) |',
+             '|---|---|---|---|---|---|---|---|---|']
     for r in records:
         if r['experiment'] != 'moves':
             continue
@@ -84,7 +85,9 @@ def moves_table(records) -> list[str]:
         ratio = '–' if ttg is None else f"{ttg / r['bound_s']:.2f}"
         lines.append(f"| {r['variant']} | {r['strategy']} | {_f(ttg)} | {_f(r['bound_s'])} | "
                      f"{ratio} | {_f(r['max_line_deviation_m'], 100, 1)} | "
-                     f"{_f(r['overshoot_m'], 100, 1)} | {r['saturated_fraction'] * 100:.0f} % |")
+                     f"{_f(r['overshoot_m'], 100, 1)} | {r['saturated_fraction'] * 100:.0f} % | "
+                     f"{_f(r['prediction_error_m'], 1000, 2)} / "
+                     f"{_f(r['prediction_error_max_m'], 1000, 2)} |")
     return lines
 
 
@@ -116,7 +119,7 @@ def identification_table(records) -> list[str]:
     return lines
 
 
-def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) -> str:
+def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None, argv) -> str:
     by = {}
     for r in records:
         by.setdefault(r['experiment'], []).append(r)
@@ -129,8 +132,9 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float, argv) 
 
     md = ['# cambada_motion: the paper\'s experiments through the node graph', '',
           f"Generated {datetime.datetime.now().isoformat(timespec='seconds')} by "
-          f"`experiment {' '.join(argv)}`: {len(records)} runs, {wall_s:.0f} s wall time. "
-          'Each run started agent, hwcomm and fake_odometry as separate processes on real '
+          f"`experiment {' '.join(argv)}`: {len(records)} runs"
+          + (f", {wall_s:.0f} s wall time. " if wall_s is not None else " (report regenerated). ")
+          + 'Each run started agent, hwcomm and fake_odometry as separate processes on real '
           'topics (wall clock), recorded a rosbag2 (MCAP) under `bags/`, and was measured from '
           'that bag. Per-run numbers are in `metrics.json`.', '',
           'Settings: ' + ', '.join(f'`{k}={v}`' for k, v in cfg.items()) + '.', '']
