@@ -13,8 +13,8 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 import msg_defs
-from cambada_motion.can import WheelFrameCodec
 from msg_defs.conversions import quaternion_to_yaw, to_sec
+from cambada_motion.can import WheelFrameCodec
 from cambada_motion.sim.launcher import NODES, RobotGraph, executable, params_file
 from cambada_motion.sim.probe import Probe
 
@@ -330,3 +330,28 @@ def test_bad_parameters_of_each_kind_at_start_up_and_at_runtime(graphs, tmp_path
     logs = {p.name: p.log() for p in g.processes}
     assert 'cycle_period rejected' in logs['hwcomm']
     assert 'singular' in logs['hwcomm'] and 'sensing_delay rejected' in logs['agent']
+
+
+def test_every_node_reads_the_robot_from_the_params_files_shared_section(graphs, tmp_path,
+                                                                         domain_id):
+    """A params file with a_max 5 m/s^2 and C 40 rad/s in /** (test_robot.py checks the
+    tools): each node that uses them declares them with those values."""
+    import yaml
+    with open(params_file()) as f:
+        doc = yaml.safe_load(f)
+    doc['/**']['ros__parameters'].update(max_linear_accel=5.0, max_wheel_speed=40.0)
+    path = tmp_path / 'robot.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    g = RobotGraph(str(tmp_path / 'logs'), domain_id=domain_id, params=str(path)).start()
+    graphs.append(g)
+    probe = Probe(domain_id=domain_id)
+    try:
+        for node, names in (('agent', ['max_linear_accel', 'max_wheel_speed']),
+                            ('hwcomm', ['max_linear_accel', 'max_wheel_speed']),
+                            ('fake_odometry', ['max_wheel_speed'])):
+            client = AsyncParameterClient(probe.node, node)
+            assert client.wait_for_services(timeout_sec=STARTUP), node
+            got = _call(probe, client.get_parameters(names))
+            assert [v.double_value for v in got.values] == [5.0, 40.0][-len(names):], node
+    finally:
+        probe.close()

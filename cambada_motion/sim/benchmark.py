@@ -44,6 +44,8 @@ from .launcher import RobotGraph, robot as robot_description, ros_env
 from .probe import Probe
 
 EXECUTORS = ('single', 'events')
+#: The robot's params file (``--params-file``; None = the installed config).
+PARAMS_FILE: str | None = None
 
 
 # --- core stages -----------------------------------------------------------------------
@@ -61,7 +63,7 @@ def core_costs() -> dict:
     from ..core.predictor import CommandHistory, ExecutedCommand, predict_pose
     from ..core.saturation import scale_setpoints
 
-    robot = robot_description()              # the installed config's robot
+    robot = robot_description(PARAMS_FILE)   # the config's robot
     kin = robot.kinematics()
     hist = CommandHistory()
     for k in range(200):                       # 2 s of 100 Hz executed commands
@@ -150,6 +152,7 @@ def _graph(log_dir, domain, executor, overrides, nodes=('agent', 'hwcomm', 'fake
            remaps=None) -> RobotGraph:
     os.environ[EXECUTOR_ENV] = executor       # ros_env copies os.environ into the nodes
     return RobotGraph(log_dir, domain_id=domain, overrides=overrides, nodes=nodes,
+                      params=PARAMS_FILE,
                       remaps=remaps or {}).start()
 
 
@@ -334,12 +337,13 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
     latency (each odom frame's publish time, its stamp + sensing_delay, to the first CAN
     frame stamped at or after the agent's cycle on it: the stamp of its predicted_pose is
     that cycle's time + actuation_delay)."""
-    r = robot_description()
+    r = robot_description(PARAMS_FILE)
     sensing, d_a = r.sensing_delay, r.actuation_delay
     ov = {'fake_odometry': {'initial_x': 40.0}}
     os.environ[EXECUTOR_ENV] = executor
     graphs = [RobotGraph(os.path.join(base, f'team{n}_{executor}'), namespace=f'/robot{i}',
-                         domain_id=domain, overrides=ov).start() for i in range(1, n + 1)]
+                         domain_id=domain, overrides=ov, params=PARAMS_FILE).start()
+              for i in range(1, n + 1)]
     probe = Probe('bench_team', namespace='/robot1', domain_id=domain,
                   topics=(msg_defs.ODOM, msg_defs.PREDICTED_POSE, msg_defs.WHEEL_SETPOINTS, msg_defs.DIAGNOSTICS))
     try:
@@ -531,9 +535,13 @@ def main(argv=None) -> int:
     ap.add_argument('--quick', action='store_true', help='shorter windows (a smoke test)')
     ap.add_argument('--results', metavar='FILE', help='also write the tables into the '
                     'benchmark (or, with --robots, team) section of this results document')
+    ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
+                    'config); its /** section describes the robot')
     ap.add_argument('--robots', metavar='N,N,...', help='only the team benchmark: N '
                     'namespaced robots driving on this machine, for each N given (1,2,3,5)')
     args = ap.parse_args(argv)
+    global PARAMS_FILE
+    PARAMS_FILE = os.path.abspath(args.params_file) if args.params_file else None
     if args.robots:
         try:
             sizes = [int(v) for v in args.robots.split(',')]

@@ -58,6 +58,8 @@ TRIGGER_SPEED = 1.5        # m/s: the fault comes once the robot is this fast
 STOPPED = 0.01             # m/s: at rest below this
 STARTUP = 30.0             # s
 INJECTED_STAMP = 1.0       # s: the stamp of injected wheel setpoints and executed commands
+#: The robot's params file (``--params-file``; None = the installed config).
+PARAMS_FILE: str | None = None
 
 
 @dataclass
@@ -99,6 +101,7 @@ class Drill:
         if relay_odom:
             rm['fake_odometry'] = (f'{msg_defs.ODOM.name}:={msg_defs.ODOM_UNRELAYED.name}',)
         self.graph = RobotGraph(os.path.join(self.dir, 'logs'), domain_id=domain_id,
+                                params=PARAMS_FILE,
                                 overrides=ov, nodes=tuple(nodes), remaps=rm)
         self.nodes = tuple(nodes)
         self.relay_odom = relay_odom
@@ -235,7 +238,7 @@ class Drill:
 def _frames_checks(d: Drill, result: DrillResult, c: float | None = None) -> None:
     """Every CAN frame finite and within C (the robot description's); the last one
     motors-off."""
-    c = robot().max_wheel_speed if c is None else c
+    c = robot(PARAMS_FILE).max_wheel_speed if c is None else c
     frames = d.can_frames()
     result.measured['can_frames'] = len(frames)
     result.checks['can_frames_finite_and_within_C'] = bool(frames) and all(
@@ -346,7 +349,7 @@ def drill_stale_odom(base: str, domain_id: int) -> DrillResult:
     """The camera goes silent while moving; it comes back after the robot stopped."""
     r = DrillResult('stale_odom', 'odometry stops while moving at 1.5 m/s, returns 1 s later')
     with Drill(r, base, domain_id, relay_odom=True) as d:
-        d.fault_at_speed(lambda: d.odom_relay(False), stop_bounds()['stale_odom'])
+        d.fault_at_speed(lambda: d.odom_relay(False), stop_bounds(PARAMS_FILE)['stale_odom'])
         r.checks['agent_reports_stale_odom'] = d.wait_diag(
             'agent', lambda st: st.level == b'\x02' and 'odom stale' in st.message)
         d.odom_relay(True)
@@ -362,14 +365,14 @@ def drill_dead_agent(base: str, domain_id: int) -> DrillResult:
     r = DrillResult('dead_agent', 'agent killed (SIGKILL) at 1.5 m/s; restarted')
     with Drill(r, base, domain_id) as d:
         # cmd_timeout 0.5 s + braking v_max/a_max + the actuation + margin
-        t0 = d.fault_at_speed(lambda: d.graph.kill('agent'), stop_bounds()['dead_agent'])
+        t0 = d.fault_at_speed(lambda: d.graph.kill('agent'), stop_bounds(PARAMS_FILE)['dead_agent'])
         ex = [m for m in d.probe.get(msg_defs.CMD_VEL_EXECUTED) if to_sec(m.header.stamp) >= t0]
         steps = [(a.twist.linear.x - b.twist.linear.x,
                   to_sec(b.header.stamp) - to_sec(a.header.stamp)) for a, b in zip(ex, ex[1:])]
         worst = max((dv / max(dt, 1e-3) for dv, dt in steps if dv > 0), default=0.0)
         r.measured['max_deceleration_m_s2'] = worst
         r.checks['brakes_through_the_limiter'] = \
-            0.0 < worst <= robot().max_linear_accel * 1.05 + 0.5
+            0.0 < worst <= robot(PARAMS_FILE).max_linear_accel * 1.05 + 0.5
         r.checks['hwcomm_reports_stale_cmd_vel'] = d.wait_diag(
             'hwcomm', lambda st: 'no fresh cmd_vel' in st.message)
         d.graph.restart('agent')
@@ -417,7 +420,7 @@ def drill_dead_hwcomm(base: str, domain_id: int) -> DrillResult:
     predictor starts from a clean buffer and the robot goes on."""
     r = DrillResult('dead_hwcomm', 'hwcomm killed (SIGKILL) at 1.5 m/s; restarted 1 s later')
     with Drill(r, base, domain_id) as d:
-        d.fault_at_speed(lambda: d.graph.kill('hwcomm'), stop_bounds()['dead_hwcomm'],
+        d.fault_at_speed(lambda: d.graph.kill('hwcomm'), stop_bounds(PARAMS_FILE)['dead_hwcomm'],
                          'motor_boards_stop_within_bound')
         r.checks['agent_sees_no_feedback'] = d.wait_diag(
             'agent', lambda st: 'hwcomm down' in st.message)
@@ -592,7 +595,11 @@ def main(argv=None) -> int:
     ap.add_argument('--json', action='store_true', help='print one JSON object')
     ap.add_argument('--results', metavar='FILE', help='also write a table of the drills into '
                     'the fault_drill section of this results document (RESULTS.md)')
+    ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
+                    'config); the stop bounds follow its robot description and timeouts')
     args = ap.parse_args(argv)
+    global PARAMS_FILE
+    PARAMS_FILE = os.path.abspath(args.params_file) if args.params_file else None
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
     base = os.path.abspath(args.out or tempfile.mkdtemp(prefix='fault_drill_'))
     domain0 = int(os.environ.get('ROS_DOMAIN_ID') or 40)
