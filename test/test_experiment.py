@@ -15,7 +15,7 @@ from conftest import EXPERIMENT_DOMAIN
 
 KEYS = ('experiment', 'strategy', 'seed', 'a_max', 'delay_s', 'time_to_goal_s',
         'max_line_deviation_m', 'rms_line_deviation_m', 'overshoot_m', 'final_error_m',
-        'final_error_rad', 'bound_s', 'prediction_error_m')
+        'final_error_rad', 'optimum_s', 'line_optimum_s', 'prediction_error_m')
 
 
 def test_run_plan_and_settings():
@@ -78,7 +78,9 @@ def test_runner_end_to_end(tmp_path):
     assert fig8['max_line_deviation_m'] < 0.08
     assert fig3['max_line_deviation_m'] > 0.2
     assert fig8['time_to_goal_s'] is not None and fig8['time_to_goal_s'] < 4.0
-    assert fig8['time_to_goal_s'] > fig8['bound_s']
+    assert fig8['time_to_goal_s'] > fig8['optimum_s']
+    for r in records:                  # no run ever beats the true optimum of its move
+        assert r['time_to_goal_s'] is None or r['time_to_goal_s'] >= r['optimum_s'], r
     assert fig8['prediction_error_m'] < 0.02 < fig3['prediction_error_m']
     # the report and its figures
     report = (out / 'report.md').read_text()
@@ -130,11 +132,12 @@ def test_identification_through_the_nodes(tmp_path):
 
 def test_time_optimal_move_through_the_nodes(tmp_path):
     """One standard move with the time-optimal strategy through the real graph: near the
-    bound, straight, no overshoot."""
+    true optimum but never below it, straight, no overshoot."""
     out = tmp_path / 'moves'
     (rec,) = run_experiment(out, EXPERIMENT_DOMAIN + 5, '--only', 'moves', '--set', 'moves=2:90',
                             '--set', 'moves_strategies=time_optimal', '--set', 'hold=0.3')
     assert rec['strategy'] == 'time_optimal' and rec['time_to_goal_s'] is not None
-    assert rec['time_to_goal_s'] <= 1.15 * rec['bound_s'], rec
+    assert rec['optimum_s'] <= rec['line_optimum_s'] <= rec['time_to_goal_s'] \
+        <= 1.4 * rec['line_optimum_s'], rec
     assert rec['max_line_deviation_m'] <= 0.02 and rec['overshoot_m'] < 0.01, rec
     assert '## Moves' in (out / 'report.md').read_text()

@@ -6,7 +6,7 @@ import pytest
 
 from cambada_motion.analysis.bagio import RunData, Series
 from cambada_motion.analysis.metrics import (Limits, bang_bang_time, line_deviation, overshoot,
-                                             prediction_errors, run_metrics, time_optimal_bound,
+                                             prediction_errors, run_metrics,
                                              time_to_goal)
 
 
@@ -18,13 +18,6 @@ def test_bang_bang_by_hand():
     # pi rad at 4 rad/s, 10 rad/s^2: 16/10 = 1.6 < pi, so pi/4 + 0.4
     assert bang_bang_time(math.pi, 4.0, 10.0) == pytest.approx(1.185398, abs=1e-6)
     assert bang_bang_time(0.0, 1.0, 1.0) == 0.0
-
-
-def test_bound_takes_the_slower_axis_plus_the_delay():
-    lim = Limits(2.2, 3.0, 4.0, 10.0, 0.165)
-    assert time_optimal_bound((3, 0, 0), (0, 0, math.pi), lim) == pytest.approx(0.165 + 2.09697, abs=1e-5)
-    # a short move with a half turn: the rotation dominates
-    assert time_optimal_bound((0.3, 0, 0), (0, 0, math.pi), lim) == pytest.approx(0.165 + 1.185398, abs=1e-6)
 
 
 def test_line_deviation_and_overshoot_by_hand():
@@ -70,7 +63,8 @@ def test_run_metrics_on_a_hand_made_run():
     empty = _series([], vx=[], vy=[], w=[])
     run = RunData(truth, truth, empty, pred, _series([], w0=[], w1=[], w2=[]),
                   goals=[(10.0, 0.0, 0.0, 0.0)])
-    m = run_metrics(run, Limits(2.2, 3.0, 4.0, 10.0, 0.165))
+    m = run_metrics(run, Limits(2.2, 3.0, 4.0, 10.0, 0.165),
+                    optimum=lambda start, goal: {'optimum_s': 1.5, 'start': start, 'goal': goal})
     assert m['max_line_deviation_m'] == pytest.approx(0.1, abs=1e-4)
     # the bump is a half sine: RMS over the move 0.1/sqrt(2) (arrival ends the window)
     assert m['rms_line_deviation_m'] == pytest.approx(0.1 / math.sqrt(2), rel=0.03)
@@ -78,8 +72,7 @@ def test_run_metrics_on_a_hand_made_run():
     # within 2 cm once x < 0.02: s > 0.99, t > 11.98
     assert m['time_to_goal_s'] == pytest.approx(1.98, abs=0.011)
     assert m['prediction_error_m'] == pytest.approx(0.01, abs=1e-9)
-    # 2 m > v^2/a = 1.613 m: accelerate, coast at 2.2 m/s, brake; plus the delay
-    assert m['bound_s'] == pytest.approx(0.165 + 2 / 2.2 + 2.2 / 3.0, abs=1e-6)
+    assert m['optimum_s'] == 1.5 and m['start'] == (2.0, 0.0, 0.0)   # the move handed over
 
 
 def test_a_robot_bag_without_ground_truth_in_a_namespace(tmp_path):
@@ -120,6 +113,7 @@ def test_a_robot_bag_without_ground_truth_in_a_namespace(tmp_path):
             w.write(odom_c, int(t * 1e9), ts.serialize_cdr(m, 'nav_msgs/msg/Odometry'))
     run = read_run(str(path), '/robot1')
     assert run.truth_is_odom and len(run.truth) == 101
-    m = run_metrics(run, Limits(2.2, 3.0, 4.0, 10.0, 0.165))
+    m = run_metrics(run, Limits(2.2, 3.0, 4.0, 10.0, 0.165),
+                    optimum=lambda start, goal: {'optimum_s': 1.5, 'start': start, 'goal': goal})
     assert m['time_to_goal_s'] == pytest.approx(1.96, abs=0.041)   # x < 2 cm from t = 101.96
     assert m['max_line_deviation_m'] == 0.0 and m['prediction_error_m'] is None

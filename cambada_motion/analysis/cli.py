@@ -4,7 +4,7 @@
         /robot1/predicted_pose /robot1/wheel_setpoints
     ros2 run cambada_motion analyze BAG --namespace /robot1 [--params-file robot.yaml]
 
-The robot's limits and delay (for the bound and the saturation count) come from the
+The robot's limits and delay (for the optimum and the saturation count) come from the
 robot description of the params file (its ``/**`` section; default: the installed
 config), each changeable by its option. Without ``ground_truth`` (a real robot) the
 sensed ``odom`` stands in for the true pose. Prints one JSON object of the metrics of the
@@ -23,7 +23,7 @@ from .metrics import Limits, run_metrics
 
 
 def limits(args) -> Limits:
-    """The bound's limits: the options given, else the params file's robot description."""
+    """The limits of the metrics: the options given, else the params file's robot."""
     robot = RobotDescription.from_yaml(args.params_file or config_file())
 
     def pick(value, default):
@@ -34,25 +34,42 @@ def limits(args) -> Limits:
                   pick(args.wheel_speed_limit, robot.max_wheel_speed))
 
 
+def optimum_for(args):
+    """(start, goal) -> the move's true optimum under the params file's robot, hwcomm's
+    limiter frame and cycle."""
+    import yaml
+    from .optimum import move_optimum
+    path = args.params_file or config_file()
+    robot = RobotDescription.from_yaml(path)
+    with open(path) as f:
+        hw = (yaml.safe_load(f).get('/**/hwcomm') or {}).get('ros__parameters') or {}
+    frame = args.frame or hw.get('limiter_frame', 'body')
+    return lambda start, goal: move_optimum(start, goal, robot, frame,
+                                            hw.get('cycle_period', 0.01),
+                                            check_yaw=not args.no_yaw)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='analyze', description=__doc__.split('\n\n')[0])
     ap.add_argument('bag', help='rosbag2 folder (MCAP or sqlite3)')
     ap.add_argument('--namespace', default='', help='robot namespace of the topics, e.g. /robot1')
     ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
                     'config/cambada_motion.yaml)')
-    ap.add_argument('--v-max', type=float, help='m/s, for the bound (default: C x wheel radius)')
-    ap.add_argument('--a-max', type=float, help='m/s^2, for the bound (max_linear_accel)')
-    ap.add_argument('--w-max', type=float, help='rad/s, for the bound (max_angular_speed)')
-    ap.add_argument('--alpha-max', type=float, help='rad/s^2, for the bound (max_angular_accel)')
-    ap.add_argument('--delay', type=float, help='s, for the bound (actuation + sensing delay)')
+    ap.add_argument('--v-max', type=float, help='m/s (default: C x wheel radius)')
+    ap.add_argument('--a-max', type=float, help='m/s^2, (max_linear_accel)')
+    ap.add_argument('--w-max', type=float, help='rad/s, (max_angular_speed)')
+    ap.add_argument('--alpha-max', type=float, help='rad/s^2, (max_angular_accel)')
+    ap.add_argument('--delay', type=float, help='s, (actuation + sensing delay)')
     ap.add_argument('--wheel-speed-limit', type=float,
                     help='saturation value C, rad/s (max_wheel_speed)')
     ap.add_argument('--no-yaw', action='store_true', help='arrival by position only (Fig. 9)')
+    ap.add_argument('--frame', choices=('body', 'world'), help='the limiter frame of the '
+                    'optimum (default: hwcomm\'s limiter_frame in the params file)')
     args = ap.parse_args(argv)
     try:
         lim = limits(args)
         run = read_run(args.bag, args.namespace)
-        m = run_metrics(run, lim, not args.no_yaw)
+        m = run_metrics(run, lim, not args.no_yaw, optimum=optimum_for(args))
     except (OSError, ValueError) as exc:
         print(f'analyze: {exc}', file=sys.stderr)
         return 2

@@ -1,15 +1,13 @@
 """Run metrics: time to goal, distance from the straight line, overshoot, final error,
-predictor error, and the time-optimal lower bound. Plain numpy on arrays.
+predictor error. Plain numpy on arrays. What a run's time is compared to, the true time
+optimum of its move, is :mod:`cambada_motion.analysis.optimum`'s.
 
-The bound: a rest-to-rest move of length d under a speed limit v and an acceleration limit
-a takes at least (bang-bang, or bang-coast-bang once v is reached)
+The rest-to-rest bang-bang time of a move of length d under a speed limit v and an
+acceleration limit a (bang-bang, or bang-coast-bang once v is reached), the closed form
+the optimum is checked against:
 
     T(d; v, a) = 2 sqrt(d / a)          if d <= v^2 / a
                = d / v + v / a          otherwise
-
-and no command can show before the delay D, so
-
-    bound = D + max(T(|goal - start|; v_max, a_max), T(|yaw error|; w_max, alpha_max)).
 """
 from __future__ import annotations
 
@@ -47,13 +45,6 @@ def bang_bang_time(d: float, v_max: float, a_max: float) -> float:
     if d <= v_max * v_max / a_max:
         return 2.0 * math.sqrt(d / a_max)
     return d / v_max + v_max / a_max
-
-
-def time_optimal_bound(start: tuple, goal: tuple, lim: Limits) -> float:
-    d = math.hypot(goal[0] - start[0], goal[1] - start[1])
-    dth = abs(float(wrap(goal[2] - start[2])))
-    return lim.delay + max(bang_bang_time(d, lim.v_max, lim.a_max),
-                           bang_bang_time(dth, lim.w_max, lim.alpha_max))
 
 
 def line_deviation(x, y, start: tuple, goal: tuple) -> np.ndarray:
@@ -104,8 +95,9 @@ def prediction_errors(pred_t, pred_x, pred_y, truth_t, truth_x, truth_y) -> np.n
     return np.hypot(np.asarray(pred_x)[inside] - tx, np.asarray(pred_y)[inside] - ty)
 
 
-def run_metrics(run: RunData, lim: Limits, check_yaw: bool = True) -> dict:
-    """The metrics of the last goal of a run (see the module doc)."""
+def run_metrics(run: RunData, lim: Limits, check_yaw: bool = True, optimum=None) -> dict:
+    """The metrics of the last goal of a run (see the module doc). ``optimum``: a function
+    (start, goal) -> {'optimum_s': ..., 'line_optimum_s': ...} whose figures are added."""
     if not run.goals:
         raise ValueError('no goal_pose in the bag')
     t0, gx, gy, gyaw = run.goals[-1]
@@ -135,7 +127,6 @@ def run_metrics(run: RunData, lim: Limits, check_yaw: bool = True) -> dict:
         'overshoot_m': overshoot(x, y, start, goal),
         'final_error_m': float(math.hypot(x[-1] - gx, y[-1] - gy)),
         'final_error_rad': float(abs(wrap(yaw[-1] - gyaw))),
-        'bound_s': time_optimal_bound(start, goal, lim),
         'prediction_error_m': float(perr.mean()) if len(perr) else None,
         'prediction_error_max_m': float(perr.max()) if len(perr) else None,
         # share of the move's cycles with a wheel at the saturation value C
@@ -143,4 +134,5 @@ def run_metrics(run: RunData, lim: Limits, check_yaw: bool = True) -> dict:
         if len(peak) else 0.0,
         'start': start,
         'goal': goal,
+        **(optimum(start, goal) if optimum is not None else {}),
     }

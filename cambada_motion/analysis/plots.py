@@ -120,14 +120,14 @@ def velocity_figure(path: str, items: list[tuple[RunData, dict, str]], v_max: fl
     plt.close(fig)
 
 
-def timing_figure(path: str, times: dict[str, list[float]], bound: float) -> None:
+def timing_figure(path: str, times: dict[str, list[float]], optimum: float) -> None:
     fig, ax = plt.subplots(figsize=(6.0, 2.8))
     for i, (name, ts) in enumerate(times.items()):
         ax.plot(ts, [i] * len(ts), 'o', alpha=0.6)
         if ts:
             ax.errorbar([np.mean(ts)], [i], xerr=[np.std(ts, ddof=1) if len(ts) > 1 else 0],
                         fmt='k|', capsize=6, ms=20)
-    ax.axvline(bound, color='r', ls='--', lw=1.0, label='time-optimal bound')
+    ax.axvline(optimum, color='r', ls='--', lw=1.0, label='time optimum')
     ax.set_yticks(range(len(times)), list(times))
     ax.set_xlabel('time to goal (s)')
     ax.set_ylim(-0.7, len(times) - 0.3)

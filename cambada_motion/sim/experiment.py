@@ -222,6 +222,26 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
     return runs
 
 
+def robot_of(spec: RunSpec, cfg: dict):
+    """The robot description of a run: the params file's, with the run's settings."""
+    act = min(cfg['actuation_delay'], cfg['delay'])
+    return robot(cfg.get('params_file') or None).replace(
+        wheel_radius=cfg['wheel_radius'], max_wheel_speed=cfg['v_max'] / cfg['wheel_radius'],
+        max_linear_accel=spec.a_max, max_angular_speed=cfg['max_angular_speed'],
+        max_angular_accel=cfg['max_angular_accel'], actuation_delay=act,
+        sensing_delay=cfg['delay'] - act)
+
+
+def optimum_of(spec: RunSpec, cfg: dict):
+    """(start, goal) -> the true optimum of the run's move (:mod:`..analysis.optimum`),
+    under the run's robot, limiter frame and hwcomm cycle."""
+    from ..analysis.optimum import move_optimum
+    hw = spec.overrides['hwcomm']
+    return lambda start, goal: move_optimum(start, goal, robot_of(spec, cfg),
+                                            hw['limiter_frame'], hw['cycle_period'],
+                                            check_yaw=spec.check_yaw)
+
+
 def limits_of(cfg: dict, a_max: float) -> Limits:
     return Limits(v_max=cfg['v_max'], a_max=a_max, w_max=cfg['max_angular_speed'],
                   alpha_max=cfg['max_angular_accel'], delay=cfg['delay'],
@@ -294,7 +314,8 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
         'variant': spec.variant, 'seed': spec.seed, 'a_max': spec.a_max,
         'delay_s': cfg['delay'], 'bag': os.path.relpath(bag, out), 'exit_codes': codes,
     }
-    rec.update(run_metrics(data, limits_of(cfg, spec.a_max), spec.check_yaw))
+    rec.update(run_metrics(data, limits_of(cfg, spec.a_max), spec.check_yaw,
+                           optimum=optimum_of(spec, cfg)))
     return rec
 
 

@@ -8,12 +8,15 @@ import statistics
 from ..analysis import plots
 from ..analysis.bagio import read_run
 
-BOUND_TEXT = (
-    'The time-optimal lower bound of a move is `bound = D + max(T(d; v_max, a_max), '
-    'T(|Δψ|; ω_max, α_max))` with the rest-to-rest bang-bang time `T(d; v, a) = 2·sqrt(d/a)` '
-    'if `d ≤ v²/a`, else `d/v + v/a` (accelerate at the limit, coast at the speed limit, brake '
-    'at the limit), `d` the start–goal distance, `Δψ` the heading change and `D` the delay: '
-    'no command shows before it.')
+OPTIMUM_TEXT = (
+    'The optimum of a move (`optimum_s`) is its true minimum time under the constraints the '
+    'nodes and the simulated robot enforce — every wheel within C with the real wheel '
+    'geometry, the limiter\'s acceleration disc in its frame, the angular speed and '
+    'acceleration limits, the actuation delay, arrival within 2 cm / 2° at a speed from '
+    'which the robot can stop there — solved by direct optimal control (CasADi + IPOPT, '
+    '`cambada_motion/analysis/optimum.py`), less one hwcomm cycle for the limiter\'s '
+    'velocity steps; `line_optimum_s` also keeps the path within 2 cm of the straight line. '
+    'No run can beat `optimum_s`.')
 
 METRICS_TEXT = (
     '*time to goal*: from the goal message until the true pose is within 2 cm and 2° and stays '
@@ -32,20 +35,20 @@ def _f(v, scale=1.0, digits=2, unit=''):
 def _row(r):
     note = ' (did not settle)' if r['time_to_goal_s'] is None else ''
     return (f"| {r['run']}{note} | {r['strategy']} | {r['variant']} | {r['a_max']:g} | "
-            f"{_f(r['time_to_goal_s'])} | {_f(r['bound_s'])} | "
+            f"{_f(r['time_to_goal_s'])} | {_f(r.get('optimum_s'))} | "
             f"{_f(r['max_line_deviation_m'], 100, 1)} | {_f(r['rms_line_deviation_m'], 100, 1)} | "
             f"{_f(r['overshoot_m'], 100, 1)} | {_f(r['final_error_m'], 1000, 1)} | "
             f"{_f(r['final_error_rad'], 57.29577951308232, 2)} | "
             f"{_f(r['prediction_error_m'], 1000, 2)} |")
 
 
-HEADER = ('| run | strategy | variant | a_max | time to goal (s) | bound (s) | max dev (cm) | '
+HEADER = ('| run | strategy | variant | a_max | time to goal (s) | optimum (s) | max dev (cm) | '
           'RMS dev (cm) | overshoot (cm) | final error (mm) | final error (°) | '
           'prediction error (mm) |\n|' + '---|' * 12)
 
 
 def timing_table(records) -> list[str]:
-    lines = ['| strategy | runs | arrived | time to goal, mean ± std (s) | bound (s) | paper (s) |',
+    lines = ['| strategy | runs | arrived | time to goal, mean ± std (s) | optimum (s) | paper (s) |',
              '|---|---|---|---|---|---|']
     paper = {'rotate_first': '3.62 ± 0.11', 'pid': '3.28 ± 0.16'}
     for strategy in ('rotate_first', 'pid'):
@@ -56,7 +59,7 @@ def timing_table(records) -> list[str]:
         mean = statistics.mean(ts) if ts else None
         std = statistics.stdev(ts) if len(ts) > 1 else 0.0
         lines.append(f"| {strategy} | {len(rs)} | {len(ts)} | "
-                     f"{_f(mean)} ± {_f(std if ts else None)} | {_f(rs[0]['bound_s'])} | "
+                     f"{_f(mean)} ± {_f(std if ts else None)} | {_f(rs[0].get('optimum_s'))} | "
                      f"{paper[strategy]} |")
     return lines
 
@@ -75,16 +78,18 @@ def ablation_table(records) -> list[str]:
 
 
 def moves_table(records) -> list[str]:
-    lines = ['| move | strategy | time to goal (s) | bound (s) | time / bound | max dev (cm) | '
-             'overshoot (cm) | saturated cycles | prediction error, mean / max (mm) |',
-             '|---|---|---|---|---|---|---|---|---|']
+    lines = ['| move | strategy | time to goal (s) | optimum (s) | time / optimum | line optimum '
+             '(s) | time / line optimum | max dev (cm) | overshoot (cm) | saturated cycles | '
+             'prediction error, mean / max (mm) |', '|---|---|---|---|---|---|---|---|---|---|---|']
     for r in records:
         if r['experiment'] != 'moves':
             continue
         ttg = r['time_to_goal_s']
-        ratio = '–' if ttg is None else f"{ttg / r['bound_s']:.2f}"
-        lines.append(f"| {r['variant']} | {r['strategy']} | {_f(ttg)} | {_f(r['bound_s'])} | "
-                     f"{ratio} | {_f(r['max_line_deviation_m'], 100, 1)} | "
+        ratio = '–' if ttg is None else f"{ttg / r['optimum_s']:.2f}"
+        line = '–' if ttg is None else f"{ttg / r['line_optimum_s']:.2f}"
+        lines.append(f"| {r['variant']} | {r['strategy']} | {_f(ttg)} | {_f(r.get('optimum_s'))} | "
+                     f"{ratio} | {_f(r.get('line_optimum_s'))} | {line} | "
+                     f"{_f(r['max_line_deviation_m'], 100, 1)} | "
                      f"{_f(r['overshoot_m'], 100, 1)} | {r['saturated_fraction'] * 100:.0f} % | "
                      f"{_f(r['prediction_error_m'], 1000, 2)} / "
                      f"{_f(r['prediction_error_max_m'], 1000, 2)} |")
@@ -92,16 +97,16 @@ def moves_table(records) -> list[str]:
 
 
 def moves_summary(records) -> list[str]:
-    """Per strategy: moves within 10 % of the bound, 2 cm of the line, 1 cm of overshoot."""
+    """Per strategy: moves within 10 % of the optimum, 2 cm of the line, 1 cm of overshoot."""
     out = []
     for strategy in dict.fromkeys(r['strategy'] for r in records if r['experiment'] == 'moves'):
         rs = [r for r in records if r['experiment'] == 'moves' and r['strategy'] == strategy]
-        ratios = [r['time_to_goal_s'] / r['bound_s'] for r in rs if r['time_to_goal_s']]
+        ratios = [r['time_to_goal_s'] / r['optimum_s'] for r in rs if r['time_to_goal_s']]
         fast = sum(1 for q in ratios if q <= 1.10)
         straight = sum(1 for r in rs if r['max_line_deviation_m'] <= 0.02)
         tidy = sum(1 for r in rs if r['overshoot_m'] < 0.01)
         worst = f'{max(ratios):.2f}' if ratios else '–'
-        out.append(f'{strategy}: {fast}/{len(rs)} moves within 10 % of the bound (worst '
+        out.append(f'{strategy}: {fast}/{len(rs)} moves within 10 % of the optimum (worst '
                    f'{worst}× it), {straight}/{len(rs)} within 2 cm of the line, '
                    f'{tidy}/{len(rs)} with overshoot under 1 cm')
     return out
@@ -206,7 +211,7 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
         times = {s: [r['time_to_goal_s'] for r in by['timing']
                      if r['strategy'] == s and r['time_to_goal_s'] is not None]
                  for s in ('rotate_first', 'pid')}
-        plots.timing_figure(os.path.join(out, 'timing.png'), times, by['timing'][0]['bound_s'])
+        plots.timing_figure(os.path.join(out, 'timing.png'), times, by['timing'][0]['optimum_s'])
         plots.paths_figure(os.path.join(out, 'timing_paths.png'), [
             (s, [(data[r['run']], r, f"seed {r['seed']}") for r in by['timing']
                  if r['strategy'] == s][:3]) for s in ('rotate_first', 'pid')], cols=2)
@@ -245,7 +250,7 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
                f"Standard moves (distance and turn) with each strategy, limiter frame "
                f"`{cfg['moves_limiter_frame']}`. `time_optimal` plans a synchronised bang-bang "
                'motion every cycle from the predicted pose and the executed velocity '
-               '(`cambada_motion/core/trajectory.py`). Goal: within 10 % of the bound, 2 cm of '
+               '(`cambada_motion/core/trajectory.py`). Goal: within 10 % of the optimum, 2 cm of '
                'the line, overshoot under 1 cm.', ''] + \
             [f'- {line}' for line in moves_summary(records)] + [''] + moves_table(records) + \
             ['', '![moves](moves.png)', '']
@@ -270,7 +275,7 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
             if r['estimate_warnings']:
                 md.append(f"- {r['run']}: " + '; '.join(r['estimate_warnings']))
         md.append('')
-    md += ['## Method', '', METRICS_TEXT, '', BOUND_TEXT, '',
+    md += ['## Method', '', METRICS_TEXT, '', OPTIMUM_TEXT, '',
            'Bags: `bags/<run>/` (rosbag2, MCAP storage, metadata version 9, offered QoS and type '
            'hashes) open in `ros2 bag info`, `ros2 bag play` and Foxglove. The analysis '
            '(`cambada_motion.analysis`) reads them with rosbags and works the same on a bag '
