@@ -1,5 +1,6 @@
 """The experiment runner end to end on two short experiments, through the real graph."""
 import json
+import math
 import os
 import subprocess
 
@@ -25,9 +26,15 @@ def test_run_plan_and_settings():
     assert {r.experiment for r in runs} == {'fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation',
                                             'moves', 'identification'}
     moves = [r for r in runs if r.experiment == 'moves']
-    assert len(moves) == 15 and {r.strategy for r in moves} == {'rotate_first', 'pid',
+    assert len(moves) == 24 and {r.strategy for r in moves} == {'rotate_first', 'pid',
                                                                  'time_optimal'}
     assert all(r.overrides['hwcomm']['limiter_frame'] == 'world' for r in moves)
+    side = [r for r in moves if r.variant == '3 m, 0 deg, from 90 deg']   # m:deg:heading
+    assert len(side) == 3 and all(r.goal[2] == pytest.approx(math.pi / 2) and
+                                  r.overrides['fake_odometry']['initial_yaw'] ==
+                                  pytest.approx(math.pi / 2) for r in side)
+    with pytest.raises(SystemExit):
+        build_runs(parse_settings(['moves=1:2:3:4'])[0], ['moves'])
     ident = [r for r in runs if r.experiment == 'identification']
     assert {r.delay for r in ident} == {0.2}         # --set delay=… is the identified delay
     assert sorted(r.actuation for r in ident) == [0.045, pytest.approx(0.16)]

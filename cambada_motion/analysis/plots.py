@@ -120,6 +120,35 @@ def velocity_figure(path: str, items: list[tuple[RunData, dict, str]], v_max: fl
     plt.close(fig)
 
 
+def profiles_figure(path: str, moves: list[tuple[str, list[tuple[RunData, dict, str]], object]]
+                    ) -> None:
+    """Per move a row: speed and heading against time since the goal, one line per
+    strategy, and the move's time optimum (``analysis.optimum.Optimum``) dashed."""
+    fig, axes = plt.subplots(len(moves), 2, figsize=(10.0, 2.2 * len(moves)), squeeze=False)
+    for (title, items, opt), (ax_v, ax_h) in zip(moves, axes):
+        for run, rec, label in items:
+            t0, sel = _window(run, rec)
+            tr = run.truth
+            t = tr.t[sel] - t0
+            line, = ax_v.plot(t, np.hypot(tr['vx'][sel], tr['vy'][sel]), lw=1.3, label=label)
+            ax_h.plot(t, np.degrees(np.unwrap(tr['yaw'][sel])), lw=1.3, color=line.get_color(),
+                      label=label)
+        if opt is not None:
+            ax_v.plot(opt.t, opt.speed, 'k--', lw=1.1, label='optimum')
+            ax_h.plot(opt.t, np.degrees(opt.theta), 'k--', lw=1.1, label='optimum')
+        ax_v.set_title(f'{title}: speed', fontsize=9)
+        ax_h.set_title(f'{title}: heading', fontsize=9)
+        ax_v.set_ylabel('m/s')
+        ax_h.set_ylabel('deg')
+        for ax in (ax_v, ax_h):
+            ax.grid(True, alpha=0.3)
+            ax.set_xlabel('time since the goal (s)')
+        ax_v.legend(fontsize=7, loc='upper right')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def timing_figure(path: str, times: dict[str, list[float]], optimum: float) -> None:
     fig, ax = plt.subplots(figsize=(6.0, 2.8))
     for i, (name, ts) in enumerate(times.items()):

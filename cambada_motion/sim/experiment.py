@@ -77,7 +77,8 @@ DEFAULTS = {
     'traction_limit': 4.0,     # m/s^2 floor traction in fig6 (wheels slip beyond)
     'fig9_omega': 2.0,         # rad/s
     'timeout': 10.0,           # s after the goal
-    'moves': '1:90,2:0,2:90,3:170,4:45',  # m:deg, distance and turn of each standard move
+    # m:deg[:start_heading_deg], distance, turn (and start heading) of each standard move
+    'moves': '1:90,2:0,2:90,3:170,4:45,1.5:180,3:0:90,5:90',
     'moves_strategies': 'rotate_first,pid,time_optimal',
     'moves_limiter_frame': 'world',  # the limiter frame of the moves runs
     'ident_delays': '0.08,0.12,0.165,0.2,0.25',  # s, true delays of the identification
@@ -156,6 +157,21 @@ ABLATION = (
 )
 
 
+def parse_move(text: str) -> tuple[float, float, float | None]:
+    """``m:deg[:start_heading_deg]`` -> (distance m, turn rad, start heading rad or None).
+    The robot starts ``m`` along +x from the goal, so it travels along -x."""
+    parts = text.split(':')
+    try:
+        if not 1 <= len(parts) <= 3:
+            raise ValueError
+        dist = float(parts[0])
+        turn = math.radians(float(parts[1])) if len(parts) > 1 and parts[1] else 0.0
+        heading = math.radians(float(parts[2])) if len(parts) > 2 and parts[2] else None
+    except ValueError:
+        raise SystemExit(f'--set moves: {text!r} is not m:deg[:start_heading_deg]')
+    return dist, turn, heading
+
+
 def build_runs(cfg: dict, only=()) -> list[RunSpec]:
     """The runs of the chosen experiments (all when ``only`` is empty)."""
     yaw0 = math.radians(cfg['start_yaw_deg'])
@@ -197,18 +213,22 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
                 settings=settings, fixed_rate=True, **kw)
     if 'moves' in want:
         for move in str(cfg['moves']).split(','):
-            dist, _, turn = move.partition(':')
-            dist, turn = float(dist), math.radians(float(turn or 0.0))
+            dist, turn, heading = parse_move(move)
+            h0 = yaw0 if heading is None else heading
+            name = f'{dist:g} m, {math.degrees(turn):.0f} deg'
+            tag = f'{dist:g}m_{math.degrees(turn):.0f}deg'
+            if heading is not None:
+                name += f', from {math.degrees(heading):.0f} deg'
+                tag += f'_from{math.degrees(heading):.0f}deg'
             for strategy in str(cfg['moves_strategies']).split(','):
-                label = f'moves_{dist:g}m_{math.degrees(turn):.0f}deg_{strategy}'
-                runs.append(RunSpec('moves', strategy, label, f'{dist:g} m, '
-                                    f'{math.degrees(turn):.0f} deg', 0, float(cfg['a_max']),
-                                    True, (cfg['goal_x'], cfg['goal_y'], yaw0 + turn),
+                runs.append(RunSpec('moves', strategy, f'moves_{tag}_{strategy}', name, 0,
+                                    float(cfg['a_max']), True,
+                                    (cfg['goal_x'], cfg['goal_y'], h0 + turn),
                                     node_overrides(dict(cfg, start_x=cfg['goal_x'] + dist,
                                                         start_y=cfg['goal_y']),
                                                    strategy=strategy,
                                                    frame=cfg['moves_limiter_frame'],
-                                                   start_yaw=yaw0)))
+                                                   start_yaw=h0)))
     if 'identification' in want:
         for k, delay in enumerate(float(v) for v in str(cfg['ident_delays']).split(',')):
             splits = {round(min(cfg['actuation_delay'], delay), 6),
@@ -222,12 +242,12 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
     return runs
 
 
-def robot_of(spec: RunSpec, cfg: dict):
+def robot_of(a_max: float, cfg: dict):
     """The robot description of a run: the params file's, with the run's settings."""
     act = min(cfg['actuation_delay'], cfg['delay'])
     return robot(cfg.get('params_file') or None).replace(
         wheel_radius=cfg['wheel_radius'], max_wheel_speed=cfg['v_max'] / cfg['wheel_radius'],
-        max_linear_accel=spec.a_max, max_angular_speed=cfg['max_angular_speed'],
+        max_linear_accel=a_max, max_angular_speed=cfg['max_angular_speed'],
         max_angular_accel=cfg['max_angular_accel'], actuation_delay=act,
         sensing_delay=cfg['delay'] - act)
 
@@ -237,7 +257,7 @@ def optimum_of(spec: RunSpec, cfg: dict):
     under the run's robot, limiter frame and hwcomm cycle."""
     from ..analysis.optimum import move_optimum
     hw = spec.overrides['hwcomm']
-    return lambda start, goal: move_optimum(start, goal, robot_of(spec, cfg),
+    return lambda start, goal: move_optimum(start, goal, robot_of(spec.a_max, cfg),
                                             hw['limiter_frame'], hw['cycle_period'],
                                             check_yaw=spec.check_yaw)
 
@@ -397,7 +417,11 @@ def parse_settings(items, params: str | None = None) -> tuple[dict, dict]:
 def report(out: str, records: list, cfg: dict, wall: float | None, args, argv) -> None:
     """report.md in ``out``, and with ``--results`` the results document's section."""
     from .report import write_report
-    path = write_report(out, records, cfg, wall, argv if argv is not None else sys.argv[1:])
+    from ..analysis.optimum import cached_minimum_time
+    path = write_report(out, records, cfg, wall, argv if argv is not None else sys.argv[1:],
+                        optimum_profile=lambda r: cached_minimum_time(
+                            r['start'], r['goal'], robot_of(r['a_max'], cfg),
+                            cfg['moves_limiter_frame']))
     if args.results:
         from .results import demote, write_section
         with open(path) as f:

@@ -124,7 +124,10 @@ def identification_table(records) -> list[str]:
     return lines
 
 
-def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None, argv) -> str:
+def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None, argv,
+                 optimum_profile=None) -> str:
+    """report.md of ``records`` in ``out``; ``optimum_profile(record)``: the time optimum
+    of a move (``analysis.optimum.Optimum``), drawn dashed in the moves' profiles."""
     by = {}
     for r in records:
         by.setdefault(r['experiment'], []).append(r)
@@ -254,6 +257,13 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
                'the line, overshoot under 1 cm.', ''] + \
             [f'- {line}' for line in moves_summary(records)] + [''] + moves_table(records) + \
             ['', '![moves](moves.png)', '']
+        variants = list(dict.fromkeys(r['variant'] for r in by['moves']))
+        first = {v: next(r for r in by['moves'] if r['variant'] == v) for v in variants}
+        plots.profiles_figure(os.path.join(out, 'moves_profiles.png'), [
+            (v, [(data[r['run']], r, r['strategy']) for r in by['moves'] if r['variant'] == v],
+             optimum_profile(first[v]) if optimum_profile else None) for v in variants])
+        md += ['Speed and heading against time, each strategy, with the free optimum of the '
+               'move dashed:', '', '![moves profiles](moves_profiles.png)', '']
     dev_panels = [(name, items(name)) for name in ('fig3', 'fig8', 'fig9', 'ablation')
                   if name in by]
     if dev_panels:
