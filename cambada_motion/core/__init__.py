@@ -14,6 +14,9 @@ paper                  module
 §3.1 new limiter       :mod:`cambada_motion.core.limiters` (``direction_priority_limit``)
 PID / rotate-first     :mod:`cambada_motion.core.controller`
 one HWcomm cycle       :mod:`cambada_motion.core.hwcomm_cycle`
+one agent cycle        :mod:`cambada_motion.core.agent_cycle` (and the timing model)
+the robot description  :mod:`cambada_motion.core.robot` (every physical quantity, once)
+the loop, virtual time :mod:`cambada_motion.core.simulation`
 §4   the delay         :mod:`cambada_motion.core.delay_estimation` (from a recording)
 the robot (simulated)  :mod:`cambada_motion.core.plant`
 SE(2) helpers          :mod:`cambada_motion.core.geometry`
