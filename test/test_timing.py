@@ -131,7 +131,7 @@ def test_noise_free_closed_loop_predicts_exactly(frame, trigger, on_cmd):
     """Agent, HWcomm and the plant in virtual time with a 5 ms HWcomm phase and a 0.5 ms
     hop per message: the prediction equals the true pose at its stamp (the wrong lag left
     3.7-7.6 mm at worst here), and with the world-frame limiter the path stays on the line
-    (0.1 mm; 1.9 cm with the wait counted twice)."""
+    (0.1 mm; 1.8 cm with the wait counted twice)."""
     _, errors, headings, dev = _closed_loop(frame, trigger, on_cmd, hop=0.0005, offset=0.005)
     assert len(errors) > 50
     assert max(errors) < 0.2e-3                      # the hop alone: far below a millimetre
