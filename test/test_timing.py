@@ -80,7 +80,6 @@ def test_hwcomm_wait_is_counted_once_in_heading():
     the bus at HWcomm's cycle 5 ms later: the velocity then points at 0 deg over the floor
     once it takes effect (it pointed at -1.15 deg with the wait counted twice)."""
     w = 4.0
-    kin = kinematics()
     hw = hwcomm_cycle(max_linear_accel=100.0, max_angular_accel=1000.0, limiter='classic')
     robot = plant()
     agent = agent_cycle(constant_angular_speed=w, max_speed=0.5, approach_decel=0.0)

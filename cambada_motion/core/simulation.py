@@ -15,7 +15,6 @@ and restarts its period there, at most once per period, as the nodes do.
 from __future__ import annotations
 
 import heapq
-import math
 from dataclasses import dataclass, field
 
 from .agent_cycle import AgentCycle
