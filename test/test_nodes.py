@@ -351,7 +351,8 @@ def test_every_node_reads_the_robot_from_the_params_files_shared_section(graphs,
                             ('fake_odometry', ['max_wheel_speed'])):
             client = AsyncParameterClient(probe.node, node)
             assert client.wait_for_services(timeout_sec=STARTUP), node
-            got = _call(probe, client.get_parameters(names))
-            assert [v.double_value for v in got.values] == [5.0, 40.0][-len(names):], node
+            got = _call(probe, client.get_parameters(names), timeout=STARTUP)
+            assert [v.double_value for v in got.values] == [5.0, 40.0][-len(names):], \
+                (node, got.values)
     finally:
         probe.close()
