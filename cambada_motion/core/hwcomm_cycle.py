@@ -130,9 +130,9 @@ class HwcommCycle:
     def is_stale(self, now: float) -> bool:
         return self._cmd is None or now - self._cmd_time > self.config.cmd_timeout
 
-    def _wheels_for(self, vx: float, vy: float, w: float, dt: float) -> tuple[float, float, float]:
+    def _wheels_for(self, vx: float, vy: float, w: float) -> tuple[float, float, float]:
         if self.config.chord_arc:
-            vx, vy = chord_arc_compensate(vx, vy, w, dt)
+            vx, vy = chord_arc_compensate(vx, vy, w, self.config.cycle_period)
         return self.kinematics.inverse(vx, vy, w)
 
     def step(self, now: float, hold_zero: bool = False) -> CycleOutput:
@@ -169,7 +169,7 @@ class HwcommCycle:
         vx, vy = self._limit(v_cur, (des[0], des[1]), cfg.max_linear_accel * elapsed)
         w = angular_limit(self._w, des[2], cfg.max_angular_accel * elapsed)
 
-        wheels = self._wheels_for(vx, vy, w, dt)
+        wheels = self._wheels_for(vx, vy, w)
         c = cfg.max_wheel_speed
         k = 1.0
         if cfg.saturation_scaling:
@@ -178,7 +178,7 @@ class HwcommCycle:
                 if s <= c and (k == 1.0 or s >= c * (1.0 - 1e-9)):
                     break
                 k = min(1.0, k * c / s)
-                wheels = self._wheels_for(k * vx, k * vy, k * w, dt)
+                wheels = self._wheels_for(k * vx, k * vy, k * w)
             wheels, guard = scale_setpoints(wheels, c)
             k *= guard
         else:

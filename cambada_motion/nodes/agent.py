@@ -132,7 +132,7 @@ def controller_config(values: dict) -> ControllerConfig:
         max_angular_speed=robot.max_angular_speed,
         approach_decel=approach * robot.max_linear_accel,
         approach_angular_decel=approach * robot.max_angular_accel,
-        strategy=DEPRECATED_STRATEGIES.get(values['strategy'], values['strategy']),
+        strategy=values['strategy'],   # an old name: PoseController maps it and warns
         rotate_first_tolerance=values['rotate_first_tolerance'],
         constant_angular_speed=values['constant_angular_speed'],
         plan_linear_accel=robot.max_linear_accel,

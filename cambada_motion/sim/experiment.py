@@ -34,6 +34,7 @@ from msg_defs.conversions import quaternion_to_yaw
 from ..analysis.bagio import read_delay_series, read_run
 from ..analysis.metrics import Limits, in_tolerance, run_metrics
 from ..core.delay_estimation import estimate_delay, excitation
+from ..core.robot import FIELD_NAMES
 from .launcher import NODES, RobotGraph, node_values, parse_literal, robot
 from .probe import Probe
 from .recorder import BagRecorder
@@ -111,14 +112,9 @@ def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', c
     its 25 Hz timer and hwcomm on its 100 Hz timer only (the figures of the paper);
     otherwise the agent acts on each camera frame and hwcomm on each fresh command."""
     a = float(a_max if a_max is not None else cfg['a_max'])
-    act = min(cfg['actuation_delay'], cfg['delay'])
-    robot = {   # the robot description, as every node reads it
-        'wheel_radius': cfg['wheel_radius'],
-        'max_wheel_speed': cfg['v_max'] / cfg['wheel_radius'],   # saturation value C, rad/s
-        'max_linear_accel': a, 'max_angular_speed': cfg['max_angular_speed'],
-        'max_angular_accel': cfg['max_angular_accel'],
-        'actuation_delay': act, 'sensing_delay': cfg['delay'] - act,
-    }
+    r = robot_of(a, cfg)     # the robot description, as every node reads it
+    robot = {f: (list(getattr(r, f)) if f == 'wheel_angles' else getattr(r, f))
+             for f in FIELD_NAMES}
     return {
         'agent': dict(robot, **{
             'control_period': cfg['agent_period'], 'use_predictor': predictor,
