@@ -66,7 +66,6 @@ def minimum_time(start, goal, robot: RobotDescription, frame: str = 'world',
     if frame not in ('world', 'body'):
         raise ValueError("frame must be 'world' or 'body'")
     kin = robot.kinematics()
-    m = np.array(kin._m)                         # wheel speeds = m @ (vx_b, vy_b, w)
     x0, y0, th0 = (float(v) for v in start)
     gx, gy, gth = (float(v) for v in goal)
     dth = math.atan2(math.sin(gth - th0), math.cos(gth - th0))
@@ -97,8 +96,7 @@ def minimum_time(start, goal, robot: RobotDescription, frame: str = 'world',
         xk = X[:, k]
         c_, s_ = ca.cos(xk[2]), ca.sin(xk[2])
         vbx, vby = c_ * xk[3] + s_ * xk[4], -s_ * xk[3] + c_ * xk[4]
-        for i in range(3):
-            wheel = m[i, 0] * vbx + m[i, 1] * vby + m[i, 2] * xk[5]
+        for wheel in kin.inverse(vbx, vby, xk[5]):    # the nodes' kinematics, symbolic
             opti.subject_to(opti.bounded(-c, wheel, c))
         opti.subject_to(opti.bounded(-w_max, xk[5], w_max))
         if line_tolerance is not None and d > 1e-9:
