@@ -9,9 +9,9 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import EnvironmentVariable, LaunchConfiguration
 from launch_ros.actions import Node
 
 
@@ -33,6 +33,11 @@ def generate_launch_description():
                               description='Start fake_odometry (no robot)'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='Follow /clock'),
+        # Fast DDS over UDP on loopback, no shared memory, unless the user chose otherwise:
+        # with shared memory a crashed node can stall the others' publishing for a second.
+        SetEnvironmentVariable('FASTDDS_BUILTIN_TRANSPORTS',
+                               EnvironmentVariable('FASTDDS_BUILTIN_TRANSPORTS',
+                                                   default_value='UDPv4')),
         Node(executable='agent', name='agent', **common),
         Node(executable='hwcomm', name='hwcomm', **common),
         Node(executable='fake_odometry', name='fake_odometry',

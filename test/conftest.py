@@ -4,8 +4,9 @@ import os
 import random
 
 # The network rule, before anything imports rclpy: discovery on localhost only.
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+from cambada_motion import dds_env  # noqa: E402  (imports no ROS)
+
+dds_env.apply()
 #: Domains of this session: node tests take BASE .. BASE+19, the experiment runner's runs
 #: BASE+21 ... (see test_experiment), so no test sees another's (departed) participants.
 _BASE_DOMAIN = random.Random(os.getpid()).randrange(10, 70)

@@ -39,6 +39,7 @@ import msg_defs
 from msg_defs.conversions import to_sec, to_stamp, yaw_to_quaternion
 
 from ..core.cycle_monitor import latency_summary
+from .. import dds_env
 from ..process import EXECUTOR_ENV
 from .launcher import RobotGraph, robot as robot_description, ros_env
 from .probe import Probe
@@ -402,7 +403,7 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
 
 
 def run_team(sizes, seconds: float) -> dict:
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
+    dds_env.apply()   # the network rule
     base = tempfile.mkdtemp(prefix='benchmark_team_')
     domain = int(os.environ.get('ROS_DOMAIN_ID') or 50)
     ex = os.environ.get(EXECUTOR_ENV, 'events')
@@ -426,7 +427,7 @@ def report_team(res: dict) -> str:
 
 
 def run(quick: bool = False) -> dict:
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
+    dds_env.apply()   # the network rule
     base = tempfile.mkdtemp(prefix='benchmark_')
     domain = int(os.environ.get('ROS_DOMAIN_ID') or 50)
     seconds = 3.0 if quick else 6.0

@@ -16,6 +16,7 @@ import numpy as np
 import msg_defs
 from msg_defs.conversions import quaternion_to_yaw, to_sec
 
+from .. import dds_env
 from ..analysis.metrics import in_tolerance, time_to_goal
 from ..core.geometry import wrap_angle
 
@@ -40,7 +41,7 @@ def main(argv=None) -> int:
     ap.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE')
     ap.add_argument('--timeout', type=float, default=15.0)
     args = ap.parse_args(argv)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
+    dds_env.apply()   # the network rule
     overrides = {'fake_odometry': {'initial_x': args.start[0], 'initial_y': args.start[1],
                                    'initial_yaw': args.start[2]}}
     for item in args.set:

@@ -31,6 +31,7 @@ import numpy as np
 import msg_defs
 from msg_defs.conversions import quaternion_to_yaw
 
+from .. import dds_env
 from ..analysis.bagio import read_delay_series, read_run
 from ..analysis.metrics import Limits, in_tolerance, run_metrics
 from ..core.delay_estimation import estimate_delay, excitation
@@ -450,7 +451,7 @@ def main(argv=None) -> int:
     cfg, node_sets = parse_settings(args.set, args.params_file)
     cfg['params_file'] = os.path.abspath(args.params_file) if args.params_file else ''
 
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
+    dds_env.apply()   # the network rule
     out = os.path.abspath(args.out)
     if args.report_only:
         with open(os.path.join(out, 'metrics.json')) as f:

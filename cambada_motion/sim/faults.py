@@ -27,6 +27,7 @@ from geometry_msgs.msg import Quaternion as Q
 import msg_defs
 from msg_defs.conversions import to_sec, to_stamp, yaw_to_quaternion
 
+from .. import dds_env
 from ..can import WheelFrameCodec
 from ..core.cycle_monitor import latency_summary
 from ..share import package_share_file
@@ -600,7 +601,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     global PARAMS_FILE
     PARAMS_FILE = os.path.abspath(args.params_file) if args.params_file else None
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # the network rule
+    dds_env.apply()   # the network rule
     base = os.path.abspath(args.out or tempfile.mkdtemp(prefix='fault_drill_'))
     domain0 = int(os.environ.get('ROS_DOMAIN_ID') or 40)
     results = []

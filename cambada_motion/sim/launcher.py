@@ -15,6 +15,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Mapping
 
+from .. import dds_env
+
 NODES = ('agent', 'hwcomm', 'fake_odometry')
 
 
@@ -60,9 +62,7 @@ def _die_with_parent() -> None:
 
 
 def ros_env(domain_id: int | None = None) -> dict:
-    env = dict(os.environ)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env = dds_env.apply(dict(os.environ))
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     env['PYTHONUNBUFFERED'] = '1'
