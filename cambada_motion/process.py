@@ -31,13 +31,19 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+class StartupError(Exception):
+    """Raised by a node's constructor when it must not run (a parameter given at
+    start-up that it cannot accept): :func:`main_for` logs it and exits with status 2."""
+
+
 def main_for(node_factory: Callable[[], Node], args=None) -> int:
     """Runs a node until Ctrl-C / SIGTERM, then closes it and exits 0.
 
     The signals only set a flag, checked between callbacks (within 0.1 s): a shutdown
     never interrupts a callback or rclpy's C++ code half-way (rclpy's own handlers can, and
     then a message take or publish fails with an unrelated error and exit code 1).
-    ``node.close()`` is called if present. An exception escaping a callback is logged
+    A :class:`StartupError` from the constructor ends the process with status 2 and
+    its reason (logged FATAL). ``node.close()`` is called if present. An exception escaping a callback is logged
     and the node goes on. SIGUSR1 dumps every thread's stack to stderr
     (the launcher sends it to a node that does not exit in time, before killing it).
     """
@@ -49,7 +55,12 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
     node = None
     executor = make_executor()
     try:
-        node = node_factory()
+        try:
+            node = node_factory()
+        except StartupError as exc:
+            # A value nobody chose must not drive the robot: say why and exit non-zero.
+            rclpy.logging.get_logger('cambada_motion').fatal(f'not started: {exc}')
+            return 2
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             try:

@@ -89,8 +89,10 @@ PREDICTED_POSE = TopicDef(
     'The pose the agent predicted for the instant its command takes effect (the stamp).')
 EMERGENCY_STOP = TopicDef(
     'emergency_stop', Bool, RELIABLE, '', 'true = stop',
-    'true: hwcomm sends zero setpoints at once (no limiter) and holds them until false; '
-    'reliable and volatile, so `ros2 topic pub` and any publisher match.')
+    'true: hwcomm sends zero setpoints at once (no limiter) and holds them until false, '
+    'and the agent drops its goal and refuses new ones until false (after the release the '
+    'robot moves only on a new goal or a fresh cmd_vel); reliable and volatile, so '
+    '`ros2 topic pub` and any publisher match.')
 DIAGNOSTICS = TopicDef(
     '/diagnostics', DiagnosticArray, RELIABLE, '', '-',
     'Node health, on the standard aggregate topic (absolute, as diagnostic_aggregator and '

@@ -184,13 +184,11 @@ def _call(probe, future, timeout=5.0):
 
 
 def test_bad_parameters_are_rejected_and_the_last_good_value_kept(graphs, tmp_path, domain_id):
-    g = start(graphs, tmp_path, domain_id, hwcomm={'max_linear_accel': -5.0}, only=True)
+    g = start(graphs, tmp_path, domain_id, hwcomm={}, only=True)
     probe = Probe(domain_id=domain_id)
     try:
         client = AsyncParameterClient(probe.node, 'hwcomm')
         assert client.wait_for_services(timeout_sec=STARTUP)
-        got = _call(probe, client.get_parameters(['max_linear_accel', 'limiter']))
-        assert got.values[0].double_value == 3.0           # the bad file value fell back
         res = _call(probe, client.set_parameters([Parameter('limiter', value='magic')]))
         assert not res.results[0].successful and 'not one of' in res.results[0].reason
         res = _call(probe, client.set_parameters([Parameter('cycle_period', value=5.0)]))
@@ -214,8 +212,41 @@ def test_bad_parameters_are_rejected_and_the_last_good_value_kept(graphs, tmp_pa
     finally:
         probe.close()
     assert g.alive()
-    assert 'max_linear_accel rejected' in g.processes[0].log()
+    assert 'cycle_period rejected' not in g.processes[0].log()
 
+
+#: (node, the value given in its params file, what the exit's reason must say)
+BAD_AT_START_UP = [
+    ('hwcomm', {'max_linear_accel': -5.0},
+     'parameter max_linear_accel = -5.0 refused: -5.0 is below the minimum 0.01 '
+     '(range [0.01, 100.0])'),
+    ('hwcomm', {'cycle_period': 0.0}, 'parameter cycle_period = 0.0 refused'),
+    ('hwcomm', {'wheel_angles': [0.0, 0.0, 0.0]}, 'singular'),
+    ('hwcomm', {'cycle_period': 0.5}, 'cycle_period 0.5 s too long for chord-arc'),
+    ('agent', {'sensing_delay': 5.0}, 'parameter sensing_delay = 5.0 refused: 5.0 is above '
+     'the maximum'),
+    ('agent', {'strategy': 'fastest'}, "parameter strategy = 'fastest' refused"),
+    ('fake_odometry', {'max_wheel_speed': -1.0}, 'parameter max_wheel_speed = -1.0 refused'),
+]
+
+
+def test_a_bad_value_at_start_up_stops_the_node_with_the_reason(tmp_path, domain_id):
+    """No node runs on defaults nobody chose: exit status 2, the field, value and range."""
+    runs = []
+    for k, (node, values, _) in enumerate(BAD_AT_START_UP):
+        g = RobotGraph(str(tmp_path / f'logs{k}'), domain_id=domain_id,
+                       overrides={node: values}, nodes=(node,)).start()
+        runs.append(g)
+    for g, (node, values, reason) in zip(runs, BAD_AT_START_UP):
+        p = g.process(node)
+        try:
+            code = p.proc.wait(STARTUP)
+        finally:
+            g.stop()
+        log = p.log()
+        assert code == 2, (node, values, log)
+        assert 'not started' in log and reason in log, (node, values, log)
+        assert 'Traceback' not in log, log
 
 def test_stale_cmd_vel_decelerates_to_zero_and_bad_twists_are_ignored(graphs, tmp_path, domain_id):
     g = start(graphs, tmp_path, domain_id, hwcomm={'cmd_timeout': 0.3}, fake_odometry={},
@@ -290,28 +321,22 @@ def test_a_killed_runner_leaves_no_nodes_behind(tmp_path, domain_id):
     assert all(map(gone, pids))
 
 
-def test_bad_parameters_of_each_kind_at_start_up_and_at_runtime(graphs, tmp_path, domain_id):
+def test_bad_parameters_of_each_kind_are_refused_live(graphs, tmp_path, domain_id):
     """A negative acceleration limit, a zero cycle period, a delay outside the supported
-    range, a margin above 1, singular wheel geometry: refused with the reason, last good
-    values kept."""
-    g = start(graphs, tmp_path, domain_id, only=True,
-              hwcomm={'cycle_period': 0.0, 'wheel_angles': [0.0, 0.0, 0.0]},
-              agent={'sensing_delay': 5.0})
+    range, a margin above 1, singular wheel geometry, a wrong type, through ``ros2 param
+    set``: refused with the reason, last good values kept, the nodes go on."""
+    g = start(graphs, tmp_path, domain_id, only=True, hwcomm={}, agent={})
     probe = Probe(domain_id=domain_id)
     try:
         hw = AsyncParameterClient(probe.node, 'hwcomm')
         ag = AsyncParameterClient(probe.node, 'agent')
         assert hw.wait_for_services(timeout_sec=STARTUP)
         assert ag.wait_for_services(timeout_sec=STARTUP)
-        got = _call(probe, hw.get_parameters(['cycle_period', 'wheel_angles']))
-        assert got.values[0].double_value == 0.01                   # start-up: defaults
-        assert list(got.values[1].double_array_value) == pytest.approx(
-            [math.pi / 3, math.pi, 5 * math.pi / 3])
-        assert _call(probe, ag.get_parameters(['sensing_delay'])).values[0].double_value == 0.12
         cases = [(hw, Parameter('max_linear_accel', value=-1.0), 'out of range'),
                  (hw, Parameter('cycle_period', value=0.0), 'out of range'),
                  (hw, Parameter('wheel_angles', value=[0.0, 0.0, 0.0]), 'singular'),
                  (hw, Parameter('wheel_angles', value=[0.0, 2.0, 4.0, 5.0]), 'needs 3'),
+                 (hw, Parameter('cycle_period', value='fast'), ''),
                  (ag, Parameter('sensing_delay', value=5.0), 'out of range'),
                  (ag, Parameter('actuation_delay', value=-0.1), 'out of range'),
                  (ag, Parameter('plan_decel_fraction', value=1.5), 'out of range')]
@@ -328,8 +353,7 @@ def test_bad_parameters_of_each_kind_at_start_up_and_at_runtime(graphs, tmp_path
     finally:
         probe.close()
     logs = {p.name: p.log() for p in g.processes}
-    assert 'cycle_period rejected' in logs['hwcomm']
-    assert 'singular' in logs['hwcomm'] and 'sensing_delay rejected' in logs['agent']
+    assert 'singular' in logs['hwcomm']   # (out-of-range values rclpy refuses itself)
 
 
 def test_every_node_reads_the_robot_from_the_params_files_shared_section(graphs, tmp_path,

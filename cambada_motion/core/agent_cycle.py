@@ -52,6 +52,7 @@ class AgentCycle:
         self.sensed: Pose2D | None = None
         self.t_sensed = -math.inf
         self.resets = 0
+        self.emergency_stop = False
         self.reconfigure(controller, actuation_delay, use_predictor, feedback_timeout)
 
     def reconfigure(self, controller: PoseController, actuation_delay: float,
@@ -68,9 +69,24 @@ class AgentCycle:
         self.feedback_timeout = feedback_timeout
         self.controller.reset()
 
-    def set_goal(self, goal: Pose2D) -> None:
+    def set_goal(self, goal: Pose2D) -> bool:
+        """A new goal; refused (False) while the emergency stop is engaged."""
+        if self.emergency_stop:
+            return False
         self.goal = goal
         self.controller.reset()
+        return True
+
+    def set_emergency_stop(self, active: bool) -> Pose2D | None:
+        """Engaged: the goal is dropped (returned, None if there was none) and new goals
+        are refused until the release. Released: the agent stays idle until a new goal,
+        so the robot never resumes an old one on its own."""
+        dropped = None
+        if active:
+            dropped, self.goal = self.goal, None
+            self.controller.reset()
+        self.emergency_stop = active
+        return dropped
 
     def on_pose(self, pose: Pose2D, t_sensed: float) -> bool:
         """A sensed pose; one not newer than the last (out of order, duplicated) is refused."""

@@ -157,6 +157,7 @@ class AgentNode(Node):
         msg_defs.ODOM.subscription(self, self._on_odom)
         msg_defs.GOAL_POSE.subscription(self, self._on_goal)
         msg_defs.CMD_VEL_EXECUTED.subscription(self, self._on_executed)
+        msg_defs.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
         self._timer = self.create_timer(self.params['control_period'], self._on_timer)
         self._last_cycle: float | None = None
         self.create_timer(1.0, self._publish_diagnostics)
@@ -237,9 +238,26 @@ class AgentNode(Node):
             return
         goal = Pose2D(msg.pose.position.x, msg.pose.position.y,
                       quaternion_to_yaw(msg.pose.orientation))
-        self.core.set_goal(goal)
+        if not self.core.set_goal(goal):
+            self._reject(msg_defs.GOAL_POSE.name, 'emergency stop engaged: goal refused '
+                         '(send it again after the release)')
+            return
         self._goal_count += 1
         self.get_logger().info(f'new goal x={goal.x:.3f} y={goal.y:.3f} yaw={goal.theta:.3f}')
+
+    def _on_emergency_stop(self, msg) -> None:
+        active = bool(msg.data)
+        if active == self.core.emergency_stop:
+            return
+        dropped = self.core.set_emergency_stop(active)
+        log = self.get_logger()
+        if active:
+            self._last_cycle = None
+            what = (f'goal x={dropped.x:.3f} y={dropped.y:.3f} yaw={dropped.theta:.3f} dropped'
+                    if dropped is not None else 'no goal to drop')
+            log.error(f'emergency stop: {what}; goals are refused until the release')
+        else:
+            log.info('emergency stop released: idle until a new goal')
 
     def _on_executed(self, msg) -> None:
         t = msg.twist
@@ -334,8 +352,11 @@ class AgentNode(Node):
                   **_latency_values('executed_latency', self.executed_latency.window()),
                   'strategy': self.params['strategy'],
                   'control_trigger': self.params['control_trigger'],
-                  'use_predictor': self.params['use_predictor']}
-        if core.goal is None:
+                  'use_predictor': self.params['use_predictor'],
+                  'emergency_stop': core.emergency_stop}
+        if core.emergency_stop:
+            level, text = DiagnosticStatus.WARN, 'emergency stop: goal dropped, goals refused'
+        elif core.goal is None:
             level, text = DiagnosticStatus.OK, 'idle: no goal'
         elif not self._odom_fresh(now):
             level, text = DiagnosticStatus.ERROR, 'odom stale: commanding zero'

@@ -89,7 +89,9 @@ def _check(values: dict) -> str | None:
     robot = robot_from(values)
     w_max = robot.max_wheel_speed * robot.wheel_radius / robot.robot_radius
     if w_max * values['cycle_period'] / 2.0 >= math.pi / 2.0:
-        return 'cycle_period too long for chord-arc compensation at the largest rotation'
+        return (f"cycle_period {values['cycle_period']} s too long for chord-arc "
+                f"compensation: at the largest rotation C r / R = {w_max:.3g} rad/s a cycle "
+                f"turns {w_max * values['cycle_period']:.3g} rad, which must stay below pi")
     return None
 
 

@@ -13,7 +13,6 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Sequence
 
-import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.exceptions import (InvalidParameterTypeException,
@@ -21,6 +20,7 @@ from rclpy.exceptions import (InvalidParameterTypeException,
 from rclpy.node import Node
 
 from ..core.robot import FIELDS, RobotDescription
+from ..process import StartupError
 
 
 @dataclass(frozen=True)
@@ -64,6 +64,10 @@ def _is_array(value: Any) -> bool:
 def check_value(p: Param, value: Any) -> str | None:
     """Why ``value`` is not acceptable for ``p``, or None."""
     items = list(value) if _is_array(value) else [value]
+    want = p.default[0] if isinstance(p.default, list) and p.default else p.default
+    if isinstance(p.default, list) != _is_array(value) or not all(
+            _same_kind(want, v) for v in items):
+        return _type_reason(p, value)
     if p.length is not None and len(items) != p.length:
         return f'needs {p.length} elements, got {len(items)}'
     if p.choices is not None and value not in p.choices:
@@ -74,19 +78,26 @@ def check_value(p: Param, value: Any) -> str | None:
         if not math.isfinite(v):
             return f'{v} is not a finite number'
         if p.lo is not None and v < p.lo:
-            return f'{v} is below the minimum {p.lo}'
+            return f'{v} is below the minimum {p.lo} (range [{p.lo}, {p.hi}])'
         if p.hi is not None and v > p.hi:
-            return f'{v} is above the maximum {p.hi}'
+            return f'{v} is above the maximum {p.hi} (range [{p.lo}, {p.hi}])'
     return None
+
+
+class ParameterError(StartupError):
+    """A value given at start-up (params file, ``-p``) that the node cannot accept: the
+    node does not start (:func:`cambada_motion.process.main_for` exits non-zero with it)."""
 
 
 class ParamSet:
     """Declares ``specs`` on ``node`` with a validation callback registered first.
 
-    ``values`` always holds the last good set. A bad value (out of range, wrong choice,
-    or failing the node's cross-parameter ``check``) is rejected with its reason and
-    logged; at start-up a bad override falls back to the default. ``on_change`` is
-    called with the names that changed after start-up.
+    ``values`` always holds the last good set. At start-up a bad value (out of range, wrong
+    type or choice, or failing the node's cross-parameter ``check``) raises
+    :class:`ParameterError` with the field, the value and the reason: a robot never runs
+    on defaults nobody chose for it. Later (``ros2 param set``) a bad value is refused with
+    its reason and logged, and the last good one stays. ``on_change`` is called with the
+    names that changed after start-up.
     """
 
     def __init__(self, node: Node, specs: Sequence[Param],
@@ -99,19 +110,17 @@ class ParamSet:
         self._ready = False
         self.values: dict[str, Any] = {}
         node.add_on_set_parameters_callback(self._validate)
-        log = node.get_logger()
         for p in specs:
             try:
                 node.declare_parameter(p.name, p.default, _descriptor(p))
             except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
-                log.error(f'parameter {p.name} rejected: {exc}; using the default {p.default!r}')
-                node.declare_parameter(p.name, p.default, _descriptor(p), ignore_override=True)
+                given = _override(node, p.name)
+                reason = (check_value(p, given) if given is not None else None) or str(exc)
+                raise ParameterError(f'{node.get_name()}: parameter {p.name} = {given!r} '
+                                     f'refused: {reason}') from None
         err = check(self.values) if check else None
         if err:
-            log.error(f'parameters rejected together: {err}; using the defaults')
-            self.values = {p.name: p.default for p in specs}
-            node.set_parameters([rclpy.parameter.Parameter(p.name, value=p.default)
-                                 for p in specs if not p.read_only])
+            raise ParameterError(f'{node.get_name()}: parameters refused together: {err}')
         self._ready = True
 
     def __getitem__(self, name: str) -> Any:
@@ -138,8 +147,32 @@ class ParamSet:
         return SetParametersResult(successful=True)
 
     def _reject(self, reason: str) -> SetParametersResult:
-        self._node.get_logger().error(f'parameter rejected, keeping the last good value: {reason}')
+        if self._ready:   # at start-up the ParameterError says it
+            self._node.get_logger().error(
+                f'parameter rejected, keeping the last good value: {reason}')
         return SetParametersResult(successful=False, reason=reason)
+
+
+def _override(node: Node, name: str) -> Any:
+    """The value given for ``name`` at start-up (params file, ``-p``), or None."""
+    prm = node._parameter_overrides.get(name)   # rclpy keeps them here (no public API)
+    return None if prm is None else prm.value
+
+
+def _same_kind(default: Any, v: Any) -> bool:
+    """``v`` is of the default's type (an integer where a float is expected is fine)."""
+    if isinstance(default, bool) or isinstance(v, bool):
+        return isinstance(default, bool) and isinstance(v, bool)
+    if isinstance(default, float):
+        return isinstance(v, (int, float))
+    return isinstance(v, type(default))
+
+
+def _type_reason(p: Param, given: Any) -> str:
+    want = type(p.default).__name__
+    if isinstance(p.default, list):
+        want = f'a list of {type(p.default[0]).__name__}' if p.default else 'a list'
+    return f'expected {want} (as the default {p.default!r}), got {type(given).__name__}'
 
 
 def check_geometry(values: dict) -> str | None:

@@ -385,14 +385,15 @@ def drill_dead_agent(base: str, domain_id: int) -> DrillResult:
 
 
 def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
-    """emergency_stop true while moving: zero setpoints at once, held; released, it goes on."""
-    r = DrillResult('emergency_stop', 'emergency_stop true at 1.5 m/s, released 1 s later')
+    """emergency_stop true while moving: zero setpoints at once, held; the agent drops its
+    goal and refuses one sent during the stop; released, nothing moves until a new goal."""
+    r = DrillResult('emergency_stop', 'emergency_stop true at 1.5 m/s, a goal sent during '
+                    'the stop, released 1 s later, a new goal 1 s after the release')
     with Drill(r, base, domain_id) as d:
         p = d.probe
         d.go()
         d.wait_fast()
-        stop_msg = msg_defs.EMERGENCY_STOP.type(data=True)
-        p.publish(msg_defs.EMERGENCY_STOP, stop_msg)
+        p.publish(msg_defs.EMERGENCY_STOP, msg_defs.EMERGENCY_STOP.type(data=True))
         t0 = d.now()
         p.wait_for(lambda: any(to_sec(m.header.stamp) >= t0 and not any(m.velocity)
                                for m in p.get(msg_defs.WHEEL_SETPOINTS)), 2.0)
@@ -404,14 +405,37 @@ def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
         r.measured.update(stop_time_s=stop, stop_distance_m=dist)
         r.checks['zero_setpoints_within_50ms'] = bool(zero) and zero[0] - t0 <= 0.05
         r.checks['robot_stopped'] = rest and stop is not None and stop <= 0.3
+        r.checks['agent_drops_goal'] = d.wait_diag(
+            'agent', lambda st: 'emergency stop' in st.message)
+        # a goal during the stop: refused, exactly once, and never taken
+        refused0 = int(d.diag('agent', 'rejected_goal_pose') or 0)
+        taken0 = int(d.diag('agent', 'goals_received') or 0)
+        p.send_goal(*GOAL[:2], 0.5, confirm=False)
+        r.checks['goal_during_stop_refused'] = p.wait_for(
+            lambda: int(d.diag('agent', 'rejected_goal_pose') or 0) == refused0 + 1, 3.0) \
+            and int(d.diag('agent', 'goals_received') or 0) == taken0
         t_hold = d.now()
-        p.wait_for(lambda: False, 1.0)       # held for a second, the agent still commanding
+        p.wait_for(lambda: False, 1.0)       # held for a second
         held = [m for m in p.get(msg_defs.WHEEL_SETPOINTS) if to_sec(m.header.stamp) >= t_hold]
         r.checks['held_at_zero'] = bool(held) and all(not any(m.velocity) for m in held)
         r.checks['hwcomm_reports_emergency_stop'] = d.wait_diag(
             'hwcomm', lambda st: 'emergency stop' in st.message)
         p.publish(msg_defs.EMERGENCY_STOP, msg_defs.EMERGENCY_STOP.type(data=False))
-        r.checks['released_reaches_goal'] = d.reaches()
+        t_rel, mono_rel = d.now(), time.monotonic()
+        r.checks['agent_idle_after_release'] = p.wait_for(lambda: any(
+            'idle' in st.message for _, st in p.diagnostics('agent', since=mono_rel)), 3.0)
+        p.wait_for(lambda: d.now() > t_rel + 1.0, 2.0)
+        after = [m for m in p.get(msg_defs.GROUND_TRUTH) if to_sec(m.header.stamp) >= t_rel]
+        cmds = [m for m in p.get(msg_defs.CMD_VEL_EXECUTED) if to_sec(m.header.stamp) >= t_rel]
+        r.measured['moved_after_release_m'] = max(
+            (math.dist((m.pose.pose.position.x, m.pose.pose.position.y),
+                       (after[0].pose.pose.position.x, after[0].pose.pose.position.y))
+             for m in after), default=None)
+        r.checks['released_stays_at_rest'] = bool(after) and all(
+            speed_of(m) < STOPPED for m in after) and all(
+            not (m.twist.linear.x or m.twist.linear.y or m.twist.angular.z) for m in cmds)
+        d.go()
+        r.checks['new_goal_after_release_reached'] = d.reaches()
     _frames_checks(d, r)
     return r
 
