@@ -163,3 +163,80 @@ def test_fuzz_hwcomm_cycle_outputs_only_finite_bounded_setpoints(cmds, limiter, 
         out = c.step(t)
         assert all(math.isfinite(v) and abs(v) <= 44.0 + 1e-9 for v in out.setpoints)
         assert all(math.isfinite(v) for v in out.executed)
+
+
+# --- the HWcomm cycle over the parameter ranges the node accepts ---------------------------
+
+def _hwcomm_specs():
+    from cambada_motion.nodes import hwcomm as node   # the declared ranges (imports rclpy)
+    return node, {p.name: p for p in node.PARAMS}
+
+
+@st.composite
+def accepted_hwcomm_values(draw):
+    """A parameter set hwcomm accepts: every number drawn from its declared range (the
+    ends included), the choices and switches at random, then the node's combination
+    check (which refuses what the cycle cannot run)."""
+    from hypothesis import assume
+    node, spec = _hwcomm_specs()
+    values = {p.name: p.default for p in spec.values()}
+    for name in ('cycle_period', 'max_linear_accel', 'max_angular_accel', 'max_wheel_speed',
+                 'robot_radius', 'wheel_radius', 'cmd_timeout'):
+        p = spec[name]
+        values[name] = draw(st.floats(p.lo, p.hi))
+    p = spec['wheel_angles']
+    values['wheel_angles'] = draw(st.lists(st.floats(p.lo, p.hi), min_size=3, max_size=3))
+    for name in ('limiter', 'limiter_frame'):
+        values[name] = draw(st.sampled_from(spec[name].choices))
+    for name in ('chord_arc', 'saturation_scaling'):
+        values[name] = draw(st.booleans())
+    assume(node._check(values) is None)
+    return values
+
+
+finite_cmd = st.floats(-1e4, 1e4)   # beyond every accepted max_cmd_*_speed
+
+
+@settings(max_examples=FUZZ_EXAMPLES, deadline=None)
+@given(values=accepted_hwcomm_values(),
+       cmds=st.lists(st.tuples(finite_cmd, finite_cmd, finite_cmd, st.floats(0.0, 1.0),
+                               st.booleans()), min_size=1, max_size=30))
+def test_fuzz_hwcomm_cycle_never_raises_over_the_accepted_parameters(values, cmds):
+    """Any accepted parameter set, any finite input, any timing (late cycles, extra
+    cycles): no exception, setpoints finite and within C."""
+    from cambada_motion.nodes.params import robot_from
+    node, _ = _hwcomm_specs()
+    cfg = node.hwcomm_config(values)
+    cycle = HwcommCycle(cfg, robot_from(values).kinematics())
+    bound = cfg.max_wheel_speed * (1.0 + 1e-9)
+    t = 0.0
+    for vx, vy, w, gap, fresh in cmds:
+        if fresh:
+            cycle.set_command(vx, vy, w, t)
+        t += gap * cfg.cycle_period * 3.0
+        out = cycle.step(t)
+        assert all(math.isfinite(v) and abs(v) <= bound for v in out.setpoints), out
+        assert all(math.isfinite(v) for v in out.executed)
+
+
+def test_a_long_cycle_with_a_large_angular_budget_stays_defined():
+    """The review's reproducer: cycle_period 0.1 and max_angular_accel 1000 are accepted;
+    the limiter then allows w = 40 rad/s, alpha would be 2.0. The rotation is scaled back to
+    what the wheels can make (C r / R = 11 rad/s) with the whole command."""
+    node, _ = _hwcomm_specs()
+    values = {p.name: p.default for p in node.PARAMS}
+    values.update(cycle_period=0.1, max_angular_accel=1000.0)
+    assert node._check(values) is None
+    c = HwcommCycle(node.hwcomm_config(values), OmniKinematics())
+    c.set_command(0.0, 0.0, 40.0, 0.0)
+    out = c.step(0.0)
+    assert out.executed[2] == pytest.approx(44.0 * 0.05 / 0.2)
+    assert out.saturation_factor == pytest.approx(11.0 / 40.0)
+    c.set_command(1.0, 0.0, 40.0, 0.05)   # with translation: scaled together, within C
+    out = c.step(0.1)
+    assert max(abs(v) for v in out.setpoints) <= 44.0 + 1e-9
+    # a period the compensation cannot take is refused by the core and by the node alike
+    values['cycle_period'] = 0.3
+    assert 'chord-arc' in node._check(values)
+    with pytest.raises(ValueError, match='chord-arc'):
+        HwcommCycle(node.hwcomm_config(values), OmniKinematics())

@@ -74,6 +74,28 @@ class CycleOutput:
     stopped: bool = False                   # emergency stop: zero at once
 
 
+def max_rotation(config: HwcommConfig, kinematics: OmniKinematics) -> float:
+    """The fastest rotation the wheels can make, rad/s: C over the largest wheel speed
+    of a pure rotation at 1 rad/s (C r / R with equal wheel radii)."""
+    return config.max_wheel_speed / max(abs(v) for v in kinematics.inverse(0.0, 0.0, 1.0))
+
+
+def config_error(config: HwcommConfig, kinematics: OmniKinematics) -> str | None:
+    """Why the cycle cannot run with these settings, or None. Chord-arc compensation
+    needs |alpha| = |w| dt / 2 < pi/2 for every w the cycle passes it, and the cycle
+    passes it at most :func:`max_rotation` (faster rotations are scaled back first)."""
+    if config.limiter not in LIMITERS:
+        return f'unknown limiter {config.limiter!r}; one of {tuple(LIMITERS)}'
+    if config.limiter_frame not in LIMITER_FRAMES:
+        return f'unknown limiter_frame {config.limiter_frame!r}; one of {LIMITER_FRAMES}'
+    w_max, dt = max_rotation(config, kinematics), config.cycle_period
+    if config.chord_arc and w_max * dt / 2.0 >= math.pi / 2.0:
+        return (f'cycle_period {dt} s too long for chord-arc compensation: at the largest '
+                f'rotation C r / R = {w_max:.3g} rad/s a cycle turns {w_max * dt:.3g} rad, '
+                f'which must stay below pi')
+    return None
+
+
 class HwcommCycle:
     def __init__(self, config: HwcommConfig, kinematics: OmniKinematics):
         self.reconfigure(config, kinematics)
@@ -86,15 +108,15 @@ class HwcommCycle:
         self.emergency_stop = False
 
     def reconfigure(self, config: HwcommConfig, kinematics: OmniKinematics) -> None:
-        """New settings; the motion state (current velocity, held command) is kept."""
-        if config.limiter not in LIMITERS:
-            raise ValueError(f'unknown limiter {config.limiter!r}; one of {tuple(LIMITERS)}')
-        if config.limiter_frame not in LIMITER_FRAMES:
-            raise ValueError(f'unknown limiter_frame {config.limiter_frame!r}; '
-                             f'one of {LIMITER_FRAMES}')
+        """New settings; the motion state (current velocity, held command) is kept.
+        Raises ValueError for settings the cycle cannot run (:func:`config_error`)."""
+        err = config_error(config, kinematics)
+        if err:
+            raise ValueError(err)
         self.config = config
         self.kinematics = kinematics
         self._limit = LIMITERS[config.limiter]
+        self._w_cap = max_rotation(config, kinematics)
 
     def set_command(self, vx: float, vy: float, w: float, now: float,
                     stamp: float | None = None) -> bool:
@@ -169,15 +191,19 @@ class HwcommCycle:
         vx, vy = self._limit(v_cur, (des[0], des[1]), cfg.max_linear_accel * elapsed)
         w = angular_limit(self._w, des[2], cfg.max_angular_accel * elapsed)
 
-        wheels = self._wheels_for(vx, vy, w)
+        # A rotation faster than the wheels can make (a large angular acceleration budget
+        # over a long cycle) is scaled back with the whole command before compensation:
+        # saturation would scale it at least as far, and chord-arc stays defined.
+        k_max = min(1.0, self._w_cap / abs(w)) if w else 1.0
+        k = k_max
+        wheels = self._wheels_for(k * vx, k * vy, k * w)
         c = cfg.max_wheel_speed
-        k = 1.0
         if cfg.saturation_scaling:
             for _ in range(6):   # converges in 2-3 steps: chord-arc is nearly linear in k
                 s = max(abs(v) for v in wheels)
-                if s <= c and (k == 1.0 or s >= c * (1.0 - 1e-9)):
+                if s <= c and (k == k_max or s >= c * (1.0 - 1e-9)):
                     break
-                k = min(1.0, k * c / s)
+                k = min(k_max, k * c / s)
                 wheels = self._wheels_for(k * vx, k * vy, k * w)
             wheels, guard = scale_setpoints(wheels, c)
             k *= guard

@@ -19,7 +19,6 @@ true sends zero at once until false. CAN sends never block the cycle
 """
 from __future__ import annotations
 
-import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -32,7 +31,7 @@ from msg_defs.conversions import to_sec, to_stamp
 
 from ..can import WheelBus, WheelFrameCodec
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
-from ..core.hwcomm_cycle import LIMITER_FRAMES, HwcommConfig, HwcommCycle
+from ..core.hwcomm_cycle import LIMITER_FRAMES, HwcommConfig, HwcommCycle, config_error
 from ..core.limiters import LIMITERS
 from ..core.validation import Rejections, check_twist
 from ..process import main_for
@@ -82,17 +81,9 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
 
 
 def _check(values: dict) -> str | None:
-    err = check_geometry(values)
-    if err:
-        return err
-    # Chord-arc needs |alpha| = |w| dt / 2 < pi/2 for every w the wheels can make.
-    robot = robot_from(values)
-    w_max = robot.max_wheel_speed * robot.wheel_radius / robot.robot_radius
-    if w_max * values['cycle_period'] / 2.0 >= math.pi / 2.0:
-        return (f"cycle_period {values['cycle_period']} s too long for chord-arc "
-                f"compensation: at the largest rotation C r / R = {w_max:.3g} rad/s a cycle "
-                f"turns {w_max * values['cycle_period']:.3g} rad, which must stay below pi")
-    return None
+    """The combination check: usable wheel geometry, and settings the cycle can run."""
+    return check_geometry(values) or config_error(hwcomm_config(values),
+                                                  robot_from(values).kinematics())
 
 
 def hwcomm_config(values: dict) -> HwcommConfig:
