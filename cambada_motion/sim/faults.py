@@ -337,10 +337,10 @@ def drill_bad_messages(base: str, domain_id: int) -> DrillResult:
             r.measured['rejected'] = {k: int(v or 0) for k, v in got.items()}
             return all(r.measured['rejected'][k] == injected[k] for k in injected)
         r.checks['every_bad_message_rejected_and_counted'] = p.wait_for(counted, 3.0)
-        out_of_order = d.probe.wait_for(lambda: int(d.diag('agent', 'out_of_order') or 0) >= 3,
-                                        3.0)
+        # exactly the three duplicates injected (real odom and feedback come in order)
+        d.probe.wait_for(lambda: int(d.diag('agent', 'out_of_order') or 0) >= 3, 3.0)
         r.measured['out_of_order'] = int(d.diag('agent', 'out_of_order') or 0)
-        r.checks['duplicated_odom_refused'] = out_of_order
+        r.checks['duplicated_odom_refused'] = r.measured['out_of_order'] == 3
         r.checks['nodes_alive'] = d.graph.alive()
     _frames_checks(d, r)
     return r
@@ -372,8 +372,8 @@ def drill_dead_agent(base: str, domain_id: int) -> DrillResult:
                   to_sec(b.header.stamp) - to_sec(a.header.stamp)) for a, b in zip(ex, ex[1:])]
         worst = max((dv / max(dt, 1e-3) for dv, dt in steps if dv > 0), default=0.0)
         r.measured['max_deceleration_m_s2'] = worst
-        r.checks['brakes_through_the_limiter'] = \
-            0.0 < worst <= robot(PARAMS_FILE).max_linear_accel * 1.05 + 0.5
+        a_max = robot(PARAMS_FILE).max_linear_accel   # at a_max: no step to zero, no crawl
+        r.checks['brakes_through_the_limiter'] = 0.9 * a_max <= worst <= 1.01 * a_max
         r.checks['hwcomm_reports_stale_cmd_vel'] = d.wait_diag(
             'hwcomm', lambda st: 'no fresh cmd_vel' in st.message)
         d.graph.restart('agent')
@@ -455,7 +455,7 @@ def drill_dead_hwcomm(base: str, domain_id: int) -> DrillResult:
         d.graph.restart('hwcomm')
         r.checks['restarted_hwcomm_reaches_goal'] = d.reaches(timeout=STARTUP)
         r.measured['predictor_resets'] = resets
-        r.checks['predictor_buffer_cleared'] = resets >= 1
+        r.checks['predictor_buffer_cleared'] = resets == 1   # one kill, one reset
         r.checks['setpoints_finite'] = d.setpoints_finite()
     _frames_checks(d, r)
     return r
@@ -495,8 +495,9 @@ def drill_can_faults(base: str, domain_id: int) -> DrillResult:
         r.measured['recovery_s'] = d.now() - t_ok
         r.measured['send_errors'] = int(d.diag('hwcomm', 'can_send_errors') or 0)
         r.measured['reopens'] = int(d.diag('hwcomm', 'can_reopens') or 0)
-        r.checks['errors_counted_and_bus_reopened'] = r.measured['send_errors'] > 0 \
-            and r.measured['reopens'] >= 1
+        # the bus is reopened after can_reopen_after failed sends in a row: so many at least
+        r.checks['errors_counted_and_bus_reopened'] = r.measured['send_errors'] >= \
+            node_values('hwcomm', PARAMS_FILE)['can_reopen_after'] and r.measured['reopens'] >= 1
         r.checks['reaches_goal'] = d.reaches()
         r.checks['nodes_alive'] = d.graph.alive()
     _frames_checks(d, r)
@@ -504,53 +505,72 @@ def drill_can_faults(base: str, domain_id: int) -> DrillResult:
 
 
 def drill_load(base: str, domain_id: int, seconds: float = 5.0) -> DrillResult:
-    """cmd_vel at 1 kHz with bursts of garbage: the cycle keeps its period, memory flat."""
-    r = DrillResult('load', f'cmd_vel at 1 kHz with garbage bursts for {seconds:g} s')
+    """cmd_vel at 1 kHz, every tenth message garbage: the cycle keeps its period, every bad
+    message that reached hwcomm is refused, memory flat."""
+    r = DrillResult('load', f'cmd_vel at 1 kHz, one in ten garbage, for {seconds:g} s')
     with Drill(r, base, domain_id, nodes=('hwcomm', 'fake_odometry')) as d:
         p = d.probe
         pid = d.graph.process('hwcomm').proc.pid
         for _ in range(100):                 # warm up: 1 s of normal teleop
             p.send_twist(0.5, 0.0, 0.5)
             time.sleep(0.01)
+
+        def counts():
+            return (int(d.diag('hwcomm', 'cmd_vel_received') or 0),
+                    int(d.diag('hwcomm', 'rejected_cmd_vel') or 0))
+        # the warm-up fully counted before the baseline (diagnostics come once a second)
+        p.wait_for(lambda: counts()[0] >= 100, 3.0)
+        good0, bad0 = counts()
         rss0 = _rss_kib(pid)
         cycles0 = int(d.diag('hwcomm', 'cycles') or 0)
         over0 = int(d.diag('hwcomm', 'overruns') or 0)
         t0 = d.now()
-        sent = garbage = 0
+        good = garbage = 0
         nan = float('nan')
-        junk = [_twist(nan), _twist(1e300), _twist(0.0, float('inf')), _twist(1e9)]
+        junk = [_twist(nan), _twist(1e300), _twist(0.0, float('inf')), _twist(1e9),
+                _twist(0.0, 0.0, 1e6)]
         start = time.monotonic()
         while (elapsed := time.monotonic() - start) < seconds:
             due = int(elapsed * 1000.0) + 1          # messages due at 1 kHz
-            while sent < due:
-                p.send_twist(0.5 + 0.1 * math.sin(sent * 0.01), 0.0, 0.5)
-                sent += 1
-                if sent % 50 == 0:                   # every 50 ms a burst of 20 garbage
-                    for k in range(20):
-                        p.publish(msg_defs.CMD_VEL, junk[k % len(junk)])
-                    garbage += 20
+            while good + garbage < due:
+                if (good + garbage) % 10 == 9:
+                    p.publish(msg_defs.CMD_VEL, junk[garbage % len(junk)])
+                    garbage += 1
+                else:
+                    p.send_twist(0.5 + 0.1 * math.sin(good * 0.01), 0.0, 0.5)
+                    good += 1
             time.sleep(0.002)
         t1 = d.now()
-        p.wait_for(lambda: False, 1.2)       # one more diagnostics period
+        sent = good + garbage
+        # every message hwcomm took is counted, as accepted or refused: wait for the count
+        p.wait_for(lambda: sum(counts()) - good0 - bad0 >= sent, 2.5)
+        p.wait_for(lambda: False, 1.2)       # one more diagnostics period (nothing more)
         rss1 = _rss_kib(pid)
+        accepted, refused = counts()[0] - good0, counts()[1] - bad0
+        lost = sent - accepted - refused     # overwritten in the KEEP_LAST reader queue
         ex = [to_sec(m.header.stamp) for m in p.get(msg_defs.CMD_VEL_EXECUTED)
               if t0 <= to_sec(m.header.stamp) <= t1]
         r.measured.update(
-            cmd_vel_rate_hz=(sent + garbage) / (t1 - t0), garbage_messages=garbage,
+            cmd_vel_rate_hz=sent / (t1 - t0), good_messages=good, garbage_messages=garbage,
+            accepted=accepted, rejected=refused, lost_in_queue=lost,
             cycle_rate_hz=(len(ex) - 1) / (ex[-1] - ex[0]),
             cycle_interval=latency_summary(b - a for a, b in zip(ex, ex[1:])),
             overruns=int(d.diag('hwcomm', 'overruns') or 0) - over0,
             cycles=int(d.diag('hwcomm', 'cycles') or 0) - cycles0,
-            rss_kib_before=rss0, rss_kib_after=rss1,
-            rejected=int(d.diag('hwcomm', 'rejected_cmd_vel') or 0))
+            rss_kib_before=rss0, rss_kib_after=rss1)
         r.checks['cmd_vel_at_1khz'] = r.measured['cmd_vel_rate_hz'] >= 900
         # the cycle keeps its period on average (rate), and no cycle comes two periods late
         # but in the rarest 1 % (2 cores shared by five processes and the flood)
         r.checks['cycle_keeps_its_period'] = r.measured['cycle_rate_hz'] >= 98.0 and \
             r.measured['cycle_interval']['p99_ms'] <= 20.0
-        # KEEP_LAST 10 readers may drop some of a burst; none may reach a wheel.
-        r.checks['garbage_rejected_never_executed'] = 0 < r.measured['rejected'] <= garbage \
-            and d.setpoints_finite()
+        # Exact: of what reached hwcomm, every garbage message refused and every good one
+        # taken. A message the reader queue overwrote (lost) reached nobody; the counts
+        # are exact when none was lost, and within the lost count otherwise.
+        r.checks['every_garbage_message_refused'] = lost >= 0 and \
+            garbage - lost <= refused <= garbage and good - lost <= accepted <= good
+        r.checks['garbage_never_executed'] = d.setpoints_finite() and all(
+            abs(m.twist.linear.x) <= 0.6 + 1e-3 and abs(m.twist.angular.z) <= 0.5 + 1e-3
+            for m in p.get(msg_defs.CMD_VEL_EXECUTED) if t0 <= to_sec(m.header.stamp))
         r.checks['memory_flat'] = rss1 - rss0 < 2048
         r.checks['nodes_alive'] = d.graph.alive()
     _frames_checks(d, r)
