@@ -16,3 +16,17 @@ def test_fault_drill(name, tmp_path, domain_id):
     assert not failed, f'{name}: failed checks {failed}; measured {result.measured}'
     assert result.exit_codes and all(c == 0 for c in result.exit_codes.values()), \
         result.exit_codes
+
+
+def test_chaos_drill_for_a_minute(tmp_path, domain_id):
+    """The short version of ``fault_drill --chaos 600``: a minute of random goals with
+    every fault of the table at random times (a new seed each run; the result names it),
+    every invariant held throughout."""
+    from cambada_motion.sim.chaos import KINDS, chaos_table, run_chaos
+    result = run_chaos(60.0, str(tmp_path), domain_id)
+    print('\n' + chaos_table(result))
+    failed = [k for k, ok in result.checks.items() if not ok]
+    assert not failed, f'{result.fault}: failed {failed}; {result.measured}'
+    assert result.ok
+    # a minute holds most of the deck (each kind once before any repeats)
+    assert result.measured['faults'] >= min(6, len(KINDS))

@@ -55,3 +55,21 @@ def test_motor_boards_stop_without_setpoints():
     plant.command(1.0, kin.inverse(1.0, 0.0, 0.0))     # a new one moves it again
     plant.command(1.1, kin.inverse(1.0, 0.0, 0.0))     # and keeps it moving past 1.25
     assert plant.advance_to(1.3).x == pytest.approx(0.2 + 0.25, abs=1e-9)
+
+
+def test_a_late_setpoint_acts_on_receipt_in_both_of_fake_odometrys_plants():
+    """fake_odometry runs the robot twice: at now (truth) and sensing_delay behind (camera).
+    A setpoint received later than its stamp + actuation delay acts on receipt in both, so
+    the camera sees exactly what the truth did (before, the truth plant, already past the
+    effect time, started it late: the camera then saw the robot 4 cm further than it was)."""
+    k = OmniKinematics()
+    cfg = PlantConfig(actuation_delay=0.045, setpoint_timeout=0.0)
+    truth, camera = OmniPlant(cfg, k, t0=10.0), OmniPlant(cfg, k, t0=10.0 - 0.12)
+    wheels = k.inverse(1.0, 0.0, 0.0)
+    truth.advance_to(10.1)
+    camera.advance_to(10.1 - 0.12)
+    # stamped 10.0, due at 10.045, received at 10.1 (55 ms late)
+    for p in (truth, camera):
+        p.command(10.0, wheels, t_received=10.1)
+    assert truth.advance_to(11.0).x == pytest.approx(0.9)
+    assert camera.advance_to(11.0).x == pytest.approx(truth.pose.x, abs=1e-12)

@@ -44,8 +44,11 @@ class AgentOutput:
 
 
 class AgentCycle:
+    #: s of executed commands kept for the predictor (far more than any delay).
+    HISTORY_HORIZON = 2.0
+
     def __init__(self, controller: PoseController, actuation_delay: float,
-                 use_predictor: bool = True, history_horizon: float = 2.0,
+                 use_predictor: bool = True, history_horizon: float = HISTORY_HORIZON,
                  feedback_timeout: float = 0.5):
         self.history = CommandHistory(history_horizon)
         self.goal: Pose2D | None = None

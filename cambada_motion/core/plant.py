@@ -52,11 +52,14 @@ class OmniPlant:
     def body_twist(self) -> tuple[float, float, float]:
         return self.kinematics.forward(self._wheels)
 
-    def command(self, t_applied: float, wheels) -> None:
-        """Setpoints put on the bus at ``t_applied`` (s)."""
+    def command(self, t_applied: float, wheels, t_received: float = -math.inf) -> None:
+        """Setpoints put on the bus at ``t_applied`` (s) and received by the motor boards
+        at ``t_received``: they act at ``t_applied + actuation_delay``, or on receipt if
+        they came later than that (a board cannot act on a setpoint it has not got). Two
+        plants given the same arguments stay identical whatever their own clocks."""
         c = self.config.max_wheel_speed
         sp = tuple(max(-c, min(c, float(v))) for v in wheels)
-        te = t_applied + self.config.actuation_delay
+        te = max(t_applied + self.config.actuation_delay, t_received)
         i = bisect.bisect_right(self._effect_times, te)
         self._effect_times.insert(i, te)
         self._setpoints.insert(i, sp)

@@ -117,14 +117,16 @@ class FakeOdometryNode(Node):
             self.rejections.add(name, err)
             self.get_logger().error(f'{err}: ignored', throttle_duration_sec=1.0)
             return
-        t = to_sec(msg.header.stamp)
-        self.setpoint_latency.add(self._now() - t)
-        if not self._plants(self._now()):
+        t, now = to_sec(msg.header.stamp), self._now()
+        self.setpoint_latency.add(now - t)
+        if not self._plants(now):
             return
-        self.truth.command(t, v)
-        self.camera.command(t, v)
+        # Both plants act on it at the same instant, also when it came late: the truth
+        # plant has already run to its last tick, the camera's is sensing_delay behind.
+        self.truth.command(t, v, t_received=now)
+        self.camera.command(t, v, t_received=now)
         self._received += 1
-        self._last_setpoint_at = self._now()
+        self._last_setpoint_at = now
 
     def _odometry(self, pose: Pose2D, twist, t: float) -> Odometry:
         m = Odometry()

@@ -322,9 +322,7 @@ def sustained(executor: str, domain: int, base: str, node: str, period: float,
 def _status_values(probe: Probe, since: float) -> dict:
     """{status name: [(receive time, {key: value}), ...]} of every node on /diagnostics."""
     out: dict = {}
-    with probe._lock:
-        arrays = list(probe.messages.get(msg_defs.DIAGNOSTICS.name, []))
-    for t, arr in arrays:
+    for t, arr in probe.received(msg_defs.DIAGNOSTICS):
         if t >= since:
             for st in arr.status:
                 out.setdefault(st.name, []).append((t, {kv.key: kv.value for kv in st.values}))
@@ -371,11 +369,11 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
         time.sleep(1.1)
         alive = all(g.alive() for g in graphs)
         status = _status_values(probe, t0 - 1.2)
-        with probe._lock:
-            odom = [m for t, m in probe.messages[msg_defs.ODOM.name] if t >= t0]
-            cmds = sorted(to_sec(m.header.stamp) - d_a
-                          for _, m in probe.messages[msg_defs.PREDICTED_POSE.name])
-            frames = sorted(to_sec(m.header.stamp) for _, m in probe.messages[msg_defs.WHEEL_SETPOINTS.name])
+        odom = [m for t, m in probe.received(msg_defs.ODOM) if t >= t0]
+        cmds = sorted(to_sec(m.header.stamp) - d_a
+                      for _, m in probe.received(msg_defs.PREDICTED_POSE))
+        frames = sorted(to_sec(m.header.stamp)
+                        for _, m in probe.received(msg_defs.WHEEL_SETPOINTS))
     finally:
         probe.close()
         for g in graphs:

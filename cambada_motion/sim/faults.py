@@ -51,6 +51,10 @@ def stop_bounds(path: str | None = None) -> dict:
         + hwcomm['cycle_period'] + 0.25,
         # the motor boards' setpoint_timeout + the actuation + the last cycle
         'dead_hwcomm': motors['setpoint_timeout'] + r.actuation_delay + 0.05,
+        # zero from the next cycle, without the limiter: a cycle + the actuation + margin
+        'emergency_stop': hwcomm['cycle_period'] + r.actuation_delay + 0.25,
+        # zero once three sends in a row failed: three cycles + the actuation + margin
+        'can_fault': 3 * hwcomm['cycle_period'] + r.actuation_delay + 0.25,
     }
 from .probe import Probe
 
@@ -90,7 +94,7 @@ class Drill:
     """A graph, a probe and the measurements of one drill (a context manager)."""
 
     def __init__(self, result: DrillResult, base: str, domain_id: int, overrides=None,
-                 nodes=NODES, remaps=None, relay_odom: bool = False):
+                 nodes=NODES, remaps=None, relay_odom: bool = False, keep: int | None = None):
         self.result = result
         self.dir = os.path.join(base, result.name)
         os.makedirs(self.dir, exist_ok=True)
@@ -108,6 +112,7 @@ class Drill:
         self.relay_odom = relay_odom
         self.domain_id = domain_id
         self.stop_signal = signal.SIGINT
+        self.keep = keep
 
     def __enter__(self) -> 'Drill':
         self.graph.start()
@@ -120,7 +125,8 @@ class Drill:
     def _connect(self) -> 'Drill':
         self.probe = Probe(f'drill_{self.result.name}', domain_id=self.domain_id,
                            topics=(msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.CMD_VEL_EXECUTED,
-                                   msg_defs.WHEEL_SETPOINTS, msg_defs.DIAGNOSTICS, msg_defs.PREDICTED_POSE))
+                                   msg_defs.WHEEL_SETPOINTS, msg_defs.DIAGNOSTICS, msg_defs.PREDICTED_POSE),
+                           keep=self.keep)
         self.odom_relay = (self.probe.relay(msg_defs.ODOM_UNRELAYED, msg_defs.ODOM) if self.relay_odom
                            else None)
         p = self.probe
@@ -404,7 +410,9 @@ def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
         stop, dist = d.stopping(t0)
         r.measured.update(stop_time_s=stop, stop_distance_m=dist)
         r.checks['zero_setpoints_within_50ms'] = bool(zero) and zero[0] - t0 <= 0.05
-        r.checks['robot_stopped'] = rest and stop is not None and stop <= 0.3
+        bound = stop_bounds(PARAMS_FILE)['emergency_stop']
+        r.measured['stop_bound_s'] = bound
+        r.checks['robot_stopped'] = rest and stop is not None and stop <= bound
         r.checks['agent_drops_goal'] = d.wait_diag(
             'agent', lambda st: 'emergency stop' in st.message)
         # a goal during the stop: refused, exactly once, and never taken
@@ -475,7 +483,8 @@ def drill_can_faults(base: str, domain_id: int) -> DrillResult:
             f.write(word)
     with Drill(r, base, domain_id, overrides=ov) as d:
         p = d.probe
-        t0 = d.fault_at_speed(lambda: mode('full'), 0.3, 'robot_stops')
+        t0 = d.fault_at_speed(lambda: mode('full'), stop_bounds(PARAMS_FILE)['can_fault'],
+                              'robot_stops')
         r.checks['hwcomm_reports_can_error'] = d.wait_diag(
             'hwcomm', lambda st: st.level == b'\x02' and 'CAN' in st.message)
         p.wait_for(lambda: d.now() > t0 + 1.0, 2.0)
@@ -642,12 +651,18 @@ def main(argv=None) -> int:
                     'the fault_drill section of this results document (RESULTS.md)')
     ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
                     'config); the stop bounds follow its robot description and timeouts')
+    ap.add_argument('--chaos', type=float, metavar='SECONDS', help='instead of the drills: '
+                    'random goals with every fault at random times for SECONDS, the safety '
+                    'invariants checked throughout (cambada_motion.sim.chaos)')
+    ap.add_argument('--seed', type=int, help='--chaos: the random seed (default: a new one)')
     args = ap.parse_args(argv)
     global PARAMS_FILE
     PARAMS_FILE = os.path.abspath(args.params_file) if args.params_file else None
     dds_env.apply()   # the network rule
     base = os.path.abspath(args.out or tempfile.mkdtemp(prefix='fault_drill_'))
     domain0 = int(os.environ.get('ROS_DOMAIN_ID') or 40)
+    if args.chaos is not None:
+        return _chaos_main(args, base, domain0 % 100 + 1, argv)
     results = []
     for i, name in enumerate(args.only or DRILLS):
         t = time.monotonic()
@@ -675,6 +690,21 @@ def main(argv=None) -> int:
     else:
         print(f'{sum(r.ok for r in results)}/{len(results)} drills passed; logs in {base}')
     return 0 if all(r.ok for r in results) else 1
+
+
+def _chaos_main(args, base: str, domain_id: int, argv) -> int:
+    from .chaos import chaos_table, run_chaos
+    res = run_chaos(args.chaos, base, domain_id, args.seed)
+    if args.results:
+        from .results import write_section
+        write_section(args.results, 'chaos', 'Chaos (`fault_drill --chaos`)',
+                      chaos_table(res), argv)
+    if args.json:
+        print(json.dumps({'logs': base, 'chaos': res.as_dict()}))
+    else:
+        print(chaos_table(res))
+        print(f'logs in {base}')
+    return 0 if res.ok else 1
 
 
 if __name__ == '__main__':

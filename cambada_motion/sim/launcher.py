@@ -174,7 +174,8 @@ class RobotGraph:
         return p
 
     def alive(self) -> bool:
-        return all(p.proc.poll() is None for p in self.processes)
+        """Every node running (its newest process: a killed one may have been restarted)."""
+        return all(self.process(n).proc.poll() is None for n in {p.name for p in self.processes})
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> dict[str, int]:
         """Signals the nodes one after the other (agent first, so the commands stop

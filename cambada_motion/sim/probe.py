@@ -1,6 +1,7 @@
 """An in-process rclpy node that talks to the graph over real topics (tests, runner)."""
 from __future__ import annotations
 
+import collections
 import threading
 import time
 from typing import Callable
@@ -21,12 +22,15 @@ class Probe:
 
     def __init__(self, name: str = 'probe', namespace: str = '', domain_id: int | None = None,
                  topics=(msg_defs.ODOM, msg_defs.GROUND_TRUTH, msg_defs.CMD_VEL_EXECUTED, msg_defs.WHEEL_SETPOINTS,
-                         msg_defs.CMD_VEL, msg_defs.PREDICTED_POSE, msg_defs.DIAGNOSTICS)):
+                         msg_defs.CMD_VEL, msg_defs.PREDICTED_POSE, msg_defs.DIAGNOSTICS),
+                 keep: int | None = None):
+        """``keep``: the newest messages kept per topic (None = all; long runs bound it)."""
         self.context = rclpy.Context()
         kwargs = {'domain_id': domain_id} if domain_id is not None else {}
         rclpy.init(context=self.context, **kwargs)
         self.node = Node(name, namespace=namespace or '', context=self.context)
-        self.messages: dict[str, list] = {t.name: [] for t in topics}
+        self.messages: dict[str, collections.deque] = {
+            t.name: collections.deque(maxlen=keep) for t in topics}
         self._lock = threading.Lock()
         for t in topics:
             t.subscription(self.node, self._keeper(t.name))
@@ -49,6 +53,11 @@ class Probe:
             with self._lock:
                 self.messages[name].append((time.monotonic(), msg))
         return keep
+
+    def received(self, topic) -> list:
+        """(receive time, message) of every kept message of ``topic``, oldest first."""
+        with self._lock:
+            return list(self.messages[topic.name])
 
     def get(self, topic) -> list:
         with self._lock:
