@@ -240,3 +240,16 @@ def test_a_long_cycle_with_a_large_angular_budget_stays_defined():
     assert 'chord-arc' in node._check(values)
     with pytest.raises(ValueError, match='chord-arc'):
         HwcommCycle(node.hwcomm_config(values), OmniKinematics())
+
+
+def test_the_agent_drops_its_goal_on_an_emergency_stop_and_refuses_goals_until_the_release():
+    a = AgentCycle(PoseController(ControllerConfig(PidGains(4.0), PidGains(6.0))), 0.045)
+    a.on_pose(Pose2D(), 1.0)
+    assert a.set_goal(Pose2D(9.0, 0.0, 0.0))
+    assert a.step(1.01, 0.04).command[0] > 0.0
+    assert a.set_emergency_stop(True) == Pose2D(9.0, 0.0, 0.0)   # dropped, and said which
+    assert a.goal is None and a.step(1.05, 0.04) is None
+    assert not a.set_goal(Pose2D(5.0, 0.0, 0.0)) and a.goal is None
+    assert a.set_emergency_stop(False) is None
+    assert a.step(1.1, 0.04) is None          # released: idle, the old goal does not return
+    assert a.set_goal(Pose2D(5.0, 0.0, 0.0)) and a.step(1.15, 0.04).command[0] > 0.0
