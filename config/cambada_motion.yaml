@@ -64,11 +64,11 @@
     max_cmd_linear_speed: 10.0    # m/s; faster cmd_vel is absurd and refused
     max_cmd_angular_speed: 50.0   # rad/s
     cmd_vel_stamped: false        # true: take TwistStamped (Nav2 enable_stamped_cmd_vel)
-    can_interface: virtual        # socketcan on a robot
-    can_channel: cambada_motion   # can0 on a robot
-    can_bitrate: 500000
+    # The bus is per robot and not set here, so that -p wins (a section like this one
+    # beats -p): can_interface (default virtual; socketcan on a robot), can_channel
+    # (cambada_motion; can0), can_bitrate (500000), can_log_file ("" = off). Give them
+    # with -p can_interface:=socketcan -p can_channel:=can0, or in a robot params file.
     can_dbc: ""                   # "" = share/cambada_motion/config/cambada_wheels.dbc
-    can_log_file: ""
     can_send_timeout: 0.005       # s per send, in the writer thread (never the cycle)
     can_reopen_after: 10          # consecutive failed sends -> close and reopen the bus
 

@@ -1,36 +1,72 @@
 """ros2 launch cambada_motion cambada_motion.launch.py [namespace:=/robot1] [sim:=true]
-   [params_file:=...] [use_sim_time:=false]
+   [params_file:=a.yaml[,b.yaml...]] [can_interface:=socketcan] [can_channel:=can0]
+   [frame_prefix:=robot1/] [use_sim_time:=false]
 
 Starts agent and hwcomm (and, with sim:=true, fake_odometry in place of the robot) with
-the package's config/cambada_motion.yaml. The same executables and parameters as the
-runner of this repository (cambada_motion.sim.launcher), for a full ROS 2 install.
+the package's config/cambada_motion.yaml, then each file of ``params_file`` (a comma-separated
+list; later files win). The same executables and parameters as the runner of this
+repository (cambada_motion.sim.launcher), for a full ROS 2 install.
+
+The CAN bus: with sim:=true the simulated robot's ``virtual`` bus; with sim:=false
+``socketcan`` on ``can0`` unless ``can_interface``/``can_channel`` say otherwise (they go
+to hwcomm last, so they win over every params file).
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
-from launch.conditions import IfCondition
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
 from launch.substitutions import EnvironmentVariable, LaunchConfiguration
 from launch_ros.actions import Node
 
+PACKAGE = 'cambada_motion'
+
+
+def _nodes(context):
+    def arg(name):
+        return LaunchConfiguration(name).perform(context)
+
+    share = get_package_share_directory(PACKAGE)
+    params = [os.path.join(share, 'config', 'cambada_motion.yaml')]
+    params += [p.strip() for p in arg('params_file').split(',') if p.strip()]
+    sim = arg('sim').lower() in ('true', '1', 'yes')
+    common = {'use_sim_time': arg('use_sim_time').lower() in ('true', '1', 'yes')}
+    if arg('frame_prefix'):
+        common['frame_prefix'] = arg('frame_prefix')
+    bus = {}
+    if arg('can_interface') or not sim:
+        bus['can_interface'] = arg('can_interface') or 'socketcan'
+    if arg('can_channel') or not sim:
+        bus['can_channel'] = arg('can_channel') or 'can0'
+    namespace = arg('namespace')
+
+    def node(name, extra=None):
+        return Node(package=PACKAGE, executable=name, name=name, namespace=namespace,
+                    output='screen', emulate_tty=True,
+                    parameters=[*params, common, *([extra] if extra else [])])
+    nodes = [node('agent'), node('hwcomm', bus)]
+    if sim:
+        nodes.append(node('fake_odometry'))
+    return nodes
+
 
 def generate_launch_description():
-    default_params = os.path.join(get_package_share_directory('cambada_motion'), 'config',
-                                  'cambada_motion.yaml')
-    namespace = LaunchConfiguration('namespace')
-    params = LaunchConfiguration('params_file')
-    use_sim_time = LaunchConfiguration('use_sim_time')
-    common = dict(package='cambada_motion', namespace=namespace, output='screen',
-                  emulate_tty=True,
-                  parameters=[params, {'use_sim_time': use_sim_time}])
     return LaunchDescription([
         DeclareLaunchArgument('namespace', default_value='',
                               description='Robot namespace, e.g. /robot2'),
-        DeclareLaunchArgument('params_file', default_value=default_params,
-                              description='Parameters YAML of the three nodes'),
+        DeclareLaunchArgument('params_file', default_value='',
+                              description='Extra parameter files after the package config, '
+                              'comma-separated (later ones win), e.g. the robot\'s own'),
         DeclareLaunchArgument('sim', default_value='true',
-                              description='Start fake_odometry (no robot)'),
+                              description='Start fake_odometry (no robot) on a virtual bus'),
+        DeclareLaunchArgument('can_interface', default_value='',
+                              description='python-can interface of hwcomm ("" = virtual '
+                              'with sim:=true, socketcan without)'),
+        DeclareLaunchArgument('can_channel', default_value='',
+                              description='CAN channel ("" = the virtual one with sim:=true, '
+                              'can0 without)'),
+        DeclareLaunchArgument('frame_prefix', default_value='',
+                              description='Prefix of the TF frames ("" = from the namespace)'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='Follow /clock'),
         # Fast DDS over UDP on loopback, no shared memory, unless the user chose otherwise:
@@ -38,8 +74,5 @@ def generate_launch_description():
         SetEnvironmentVariable('FASTDDS_BUILTIN_TRANSPORTS',
                                EnvironmentVariable('FASTDDS_BUILTIN_TRANSPORTS',
                                                    default_value='UDPv4')),
-        Node(executable='agent', name='agent', **common),
-        Node(executable='hwcomm', name='hwcomm', **common),
-        Node(executable='fake_odometry', name='fake_odometry',
-             condition=IfCondition(LaunchConfiguration('sim')), **common),
+        OpaqueFunction(function=_nodes),
     ])

@@ -110,12 +110,15 @@ def test_runner_end_to_end(tmp_path):
         again = run_metrics(read_run(str(bag)), limits_of(parse_settings([])[0], r['a_max']))
         assert again['max_line_deviation_m'] == pytest.approx(r['max_line_deviation_m'])
     # the command-line analysis of a bag gives the same numbers
-    cli = subprocess.run([executable('analyze'), str(out / fig8['bag'])], capture_output=True,
-                         text=True, timeout=60)
+    cli = subprocess.run([executable('analyze'), str(out / fig8['bag']), '--json'],
+                         capture_output=True, text=True, timeout=60)
     assert cli.returncode == 0, cli.stderr
     m = json.loads(cli.stdout)
     assert m['time_to_goal_s'] == pytest.approx(fig8['time_to_goal_s'])
     assert m['pose_source'] == 'ground_truth'
+    text = subprocess.run([executable('analyze'), str(out / fig8['bag'])], capture_output=True,
+                          text=True, timeout=60).stdout       # the readable summary
+    assert 'time_to_goal_s' in text and not text.lstrip().startswith('{')
 
 
 def test_identification_through_the_nodes(tmp_path):

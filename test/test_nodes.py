@@ -294,6 +294,43 @@ def test_hwcomm_without_its_can_bus_stays_up_and_says_why(graphs, tmp_path, doma
     assert 'unavailable' in g.processes[0].log()
 
 
+def test_the_readmes_robot_command_opens_the_bus_given_with_p(tmp_path, domain_id):
+    """``hwcomm --ros-args --params-file <installed config> -p can_interface:=socketcan
+    -p can_channel:=can0``, as the README gives it: the bus named on the command line is
+    the one hwcomm opens (here there is no can0, so it says that, naming it), it says which
+    bus at start, and a virtual bus with no simulated robot is a WARN, never a silent OK."""
+    import subprocess
+    from cambada_motion import dds_env
+    env = dds_env.apply(dict(os.environ))
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    runs = {}
+    for name, extra in (('can0', ['-p', 'can_interface:=socketcan', '-p', 'can_channel:=can0']),
+                        ('virtual', [])):
+        log = open(tmp_path / f'{name}.log', 'w')
+        runs[name] = (subprocess.Popen([executable('hwcomm'), '--ros-args', '--params-file',
+                                        params_file(), *extra, '-r', f'__ns:=/{name}'],
+                                       env=env, stdout=log, stderr=subprocess.STDOUT), log)
+    probe = Probe(domain_id=domain_id, namespace='/can0')
+    other = Probe(domain_id=domain_id, namespace='/virtual')
+    try:
+        assert probe.wait_for(lambda: probe.diagnostic('hwcomm', 'can_interface') == 'socketcan'
+                              and probe.diagnostic('hwcomm', 'can_channel') == 'can0', STARTUP)
+        assert probe.wait_for(lambda: (st := probe.diagnostic('hwcomm')) is not None
+                              and st.level == b'\x02' and 'can0' in st.message, 5.0)
+        assert other.wait_for(lambda: (st := other.diagnostic('hwcomm')) is not None
+                              and st.level == b'\x01' and 'virtual' in st.message, STARTUP)
+    finally:
+        probe.close()
+        other.close()
+        for proc, log in runs.values():
+            proc.send_signal(signal.SIGINT)
+            assert proc.wait(10.0) == 0
+            log.close()
+    text = (tmp_path / 'can0.log').read_text()
+    assert 'CAN bus: interface socketcan, channel can0' in text, text
+    assert 'CAN bus: interface virtual' in (tmp_path / 'virtual.log').read_text()
+
+
 def test_a_killed_runner_leaves_no_nodes_behind(tmp_path, domain_id):
     import subprocess
     import sys
@@ -380,3 +417,19 @@ def test_every_node_reads_the_robot_from_the_params_files_shared_section(graphs,
                 (node, got.values)
     finally:
         probe.close()
+
+
+def test_a_twist_publisher_to_a_stamped_hwcomm_is_reported(graphs, tmp_path, domain_id):
+    """hwcomm set for TwistStamped never receives a plain Twist (DDS matches by type): it
+    says so, naming the publisher, instead of ignoring it silently."""
+    g = start(graphs, tmp_path, domain_id, hwcomm={'cmd_vel_stamped': True},
+              fake_odometry={}, only=True)
+    probe = Probe('teleop', domain_id=domain_id)     # publishes a plain Twist on cmd_vel
+    try:
+        assert probe.wait_for(lambda: (st := probe.diagnostic('hwcomm')) is not None
+                              and st.level == b'\x01' and 'other type' in st.message
+                              and '/teleop' in st.message, STARTUP)
+    finally:
+        probe.close()
+    assert 'publishes /cmd_vel, but hwcomm takes geometry_msgs/msg/TwistStamped' in \
+        g.process('hwcomm').log()

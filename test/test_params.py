@@ -30,6 +30,9 @@ def test_every_parameter_has_a_description_and_the_config_matches():
         section.update(cfg[f'/**/{node}']['ros__parameters'])
         for p in mod.PARAMS:
             assert p.description
+            if p.per_robot:     # must stay out, or it would beat -p
+                assert p.name not in section, f'{node}.{p.name} is per robot: not in config'
+                continue
             assert p.name in section, f'{node}.{p.name} missing from config'
             assert check_value(p, section[p.name]) is None, p.name
             assert type(section[p.name]) is type(p.default), f'{node}.{p.name} type'

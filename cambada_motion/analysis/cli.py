@@ -65,6 +65,8 @@ def main(argv=None) -> int:
     ap.add_argument('--no-yaw', action='store_true', help='arrival by position only (Fig. 9)')
     ap.add_argument('--frame', choices=('body', 'world'), help='the limiter frame of the '
                     'optimum (default: hwcomm\'s limiter_frame in the params file)')
+    ap.add_argument('--json', action='store_true', help='print the metrics as one JSON '
+                    'object (default: a readable summary)')
     args = ap.parse_args(argv)
     try:
         lim = limits(args)
@@ -74,8 +76,26 @@ def main(argv=None) -> int:
         print(f'analyze: {exc}', file=sys.stderr)
         return 2
     m['pose_source'] = 'odom' if run.truth_is_odom else 'ground_truth'
-    print(json.dumps(m, indent=1))
+    print(json.dumps(m, indent=1) if args.json else summary(m))
     return 0
+
+
+def _value(v) -> str:
+    if isinstance(v, bool) or v is None:
+        return str(v)
+    if isinstance(v, float):
+        return f'{v:.4g}'
+    if isinstance(v, dict):
+        return ', '.join(f'{k} {_value(x)}' for k, x in v.items())
+    if isinstance(v, (list, tuple)):
+        return f'{len(v)} values' if len(v) > 6 else ', '.join(_value(x) for x in v)
+    return str(v)
+
+
+def summary(m: dict) -> str:
+    """The metrics, one per line, names aligned (``--json`` gives them all as JSON)."""
+    width = max(len(k) for k in m)
+    return '\n'.join(f'{k:<{width}}  {_value(v)}' for k, v in m.items())
 
 
 if __name__ == '__main__':

@@ -64,15 +64,17 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           lo=0.1, hi=10000.0),
     Param('cmd_vel_stamped', False, 'Take cmd_vel as geometry_msgs/TwistStamped (Nav2 with '
           'enable_stamped_cmd_vel, teleop stamped:=true) instead of Twist', read_only=True),
-    Param('can_interface', 'virtual', 'python-can interface (socketcan on a robot)',
-          read_only=True),
-    Param('can_channel', 'cambada_motion', 'python-can channel (can0 on a robot)',
-          read_only=True),
-    Param('can_bitrate', 500000, 'CAN bitrate, bit/s', lo=10000, hi=1000000, read_only=True),
+    Param('can_interface', 'virtual', 'python-can interface (socketcan on a robot); per '
+          'robot: give it with -p or a robot params file (not in the package config)',
+          read_only=True, per_robot=True),
+    Param('can_channel', 'cambada_motion', 'python-can channel (can0 on a robot); per robot',
+          read_only=True, per_robot=True),
+    Param('can_bitrate', 500000, 'CAN bitrate, bit/s; per robot', lo=10000, hi=1000000,
+          read_only=True, per_robot=True),
     Param('can_dbc', '', 'DBC file of the setpoint frame ("" = the installed '
           'config/cambada_wheels.dbc)', read_only=True),
     Param('can_log_file', '', 'Also write every frame sent to this file (.log candump, '
-          '.asc, .blf, .csv); "" = off', read_only=True),
+          '.asc, .blf, .csv); "" = off; per run', read_only=True, per_robot=True),
     Param('can_send_timeout', 0.005, 'Longest wait of one CAN send (in the writer thread, '
           'never in the cycle), s', lo=0.0, hi=0.1, read_only=True),
     Param('can_reopen_after', 10, 'Consecutive failed sends after which the bus is closed '
@@ -113,7 +115,9 @@ class HwcommNode(Node):
         self._exec_pub = msg_defs.CMD_VEL_EXECUTED.publisher(self)
         self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
         cmd = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
-        cmd.subscription(self, self._on_cmd_vel)
+        self._cmd_sub = cmd.subscription(self, self._on_cmd_vel)
+        self._cmd_type = cmd.type_name
+        self._mismatched: set[str] = set()
         msg_defs.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
@@ -130,6 +134,12 @@ class HwcommNode(Node):
         writer (:class:`WheelBus`) until it works. A bad DBC is reported and retried."""
         p = self.params
         dbc = p['can_dbc'] or package_share_file('config', 'cambada_wheels.dbc')
+        if self._bus_error == '':   # the first attempt: say which bus, so a wrong one shows
+            self.get_logger().info(
+                f"CAN bus: interface {p['can_interface']}, channel {p['can_channel']}, "
+                f"{p['can_bitrate']} bit/s, frames from {dbc}"
+                + (' (virtual: no motor boards; only a simulated robot moves)'
+                   if p['can_interface'] == 'virtual' else ''))
         try:
             self.bus = WheelBus(WheelFrameCodec(dbc), p['can_interface'], p['can_channel'],
                                 p['can_bitrate'], p['can_log_file'],
@@ -262,7 +272,9 @@ class HwcommNode(Node):
                   'can_frames_dropped': bus.frames_dropped if bus else 0,
                   'can_send_errors': bus.send_errors if bus else 0,
                   'can_reopens': bus.reopens if bus else 0,
-                  'can_frames_clamped': bus.clamped if bus else 0}
+                  'can_frames_clamped': bus.clamped if bus else 0,
+                  'can_interface': self.params['can_interface'],
+                  'can_channel': self.params['can_channel']}
         lat = self.cmd_latency.window()
         if lat['count']:     # stamped cmd_vel only
             values.update(cmd_vel_latency_median_ms=f"{lat['median_ms']:.3f}",
@@ -275,15 +287,46 @@ class HwcommNode(Node):
             level, text = DiagnosticStatus.ERROR, f'CAN: {bus.last_error}'
         elif self.cycle.emergency_stop:
             level, text = DiagnosticStatus.WARN, 'emergency stop: holding zero'
+        elif (others := self._other_type_publishers()):
+            level, text = DiagnosticStatus.WARN, (
+                f'cmd_vel of the other type ignored: {", ".join(others)}; hwcomm takes '
+                f'{self._cmd_type}')
+        elif self.params['can_interface'] == 'virtual' and not self._simulated_robot():
+            level, text = DiagnosticStatus.WARN, (
+                'CAN interface virtual and no simulated robot (fake_odometry) listening: '
+                'nothing moves; set can_interface and can_channel for the robot')
         elif out is None or out.stale:
             level, text = DiagnosticStatus.WARN, 'no fresh cmd_vel: braking to / holding zero'
         elif timing['late']:
             level, text = DiagnosticStatus.WARN, f"{timing['late']} late control cycles"
         elif out.saturation_factor < 1.0:
             level, text = DiagnosticStatus.OK, 'saturated: scaled'
+        elif not any(out.executed):
+            level, text = DiagnosticStatus.OK, 'at rest: commanded zero'
         else:
             level, text = DiagnosticStatus.OK, 'driving'
         self._diag_pub.publish(diagnostic(self, level, text, values))
+
+    def _other_type_publishers(self) -> list[str]:
+        """Publishers on cmd_vel of the other type (Twist vs TwistStamped): DDS never
+        delivers their messages here. Each is logged once."""
+        out = []
+        for i in self.get_publishers_info_by_topic(self._cmd_sub.topic_name):
+            if i.topic_type != self._cmd_type:
+                who = f'{i.node_namespace.rstrip("/")}/{i.node_name} ({i.topic_type})'
+                out.append(who)
+                if who not in self._mismatched:
+                    self._mismatched.add(who)
+                    self.get_logger().warning(
+                        f'{who} publishes {self._cmd_sub.topic_name}, but hwcomm takes '
+                        f'{self._cmd_type} (cmd_vel_stamped: {self.params["cmd_vel_stamped"]}): '
+                        'its commands never arrive; set cmd_vel_stamped to match')
+        return out
+
+    def _simulated_robot(self) -> bool:
+        """A simulated robot (fake_odometry) subscribes to this hwcomm's wheel setpoints."""
+        return any(i.node_name == 'fake_odometry' for i in
+                   self.get_subscriptions_info_by_topic(self._wheel_pub.topic_name))
 
     def close(self) -> None:
         if self.bus is not None:

@@ -35,6 +35,10 @@ class Param:
     choices: tuple[str, ...] | None = None
     length: int | None = None        # required array length
     read_only: bool = False
+    #: Set per robot or per run (``-p``, a robot's own params file), never in the package's
+    #: config: a node-specific section of a params file beats ``-p`` (rcl applies the
+    #: more specific section last), so a value there would silently win over the command line.
+    per_robot: bool = False
 
 
 def _descriptor(p: Param) -> ParameterDescriptor:

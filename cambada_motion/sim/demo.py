@@ -35,11 +35,15 @@ def _truth(probe):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='demo', description=__doc__.splitlines()[0])
     ap.add_argument('--start', nargs=3, type=float, default=(3.0, 0.0, 0.0),
-                    metavar=('X', 'Y', 'YAW'))
+                    metavar=('X', 'Y', 'YAW'), help='start pose in odom: m, m, rad '
+                    '(default 3 0 0)')
     ap.add_argument('--goal', nargs=3, type=float, default=(0.0, 0.0, math.pi),
-                    metavar=('X', 'Y', 'YAW'))
-    ap.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE')
-    ap.add_argument('--timeout', type=float, default=15.0)
+                    metavar=('X', 'Y', 'YAW'), help='goal pose in odom: m, m, rad '
+                    '(default 0 0 3.14159: 3 m and a half turn)')
+    ap.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                    help='a node parameter, e.g. hwcomm.limiter=classic (repeatable)')
+    ap.add_argument('--timeout', type=float, default=15.0,
+                    help='s to wait for the goal before giving up (default 15)')
     args = ap.parse_args(argv)
     dds_env.apply()   # the network rule
     overrides = {'fake_odometry': {'initial_x': args.start[0], 'initial_y': args.start[1],

@@ -434,7 +434,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='experiment', description=__doc__.split('\n\n')[0])
     ap.add_argument('--out', required=True, help='results folder (bags, plots, report.md)')
     ap.add_argument('--only', action='append', choices=EXPERIMENTS, default=[],
-                    help='run only this experiment (repeatable)')
+                    metavar='NAME', help='run only this experiment (repeatable): '
+                    + ', '.join(EXPERIMENTS))
     ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                     help='change a setting (' + ', '.join(ROBOT_SETTINGS) + ' (from the params '
                     'file), ' + ', '.join(f'{k}={v}' for k, v in DEFAULTS.items())
@@ -447,7 +448,13 @@ def main(argv=None) -> int:
                     'to write (default experiment; another name keeps a second run beside it)')
     ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
                     'config/cambada_motion.yaml); its /** section describes the robot')
+    ap.add_argument('--domain', type=int, metavar='ID', help='run everything in this '
+                    'ROS_DOMAIN_ID (0-101). Default: run k in ROS_DOMAIN_ID + k (mod 100, '
+                    'plus 1), a fresh domain per run, so that no run hears the departed '
+                    'participants of the one before')
     args = ap.parse_args(argv)
+    if args.domain is not None and not 0 <= args.domain <= 101:
+        ap.error(f'--domain {args.domain}: a ROS_DOMAIN_ID is 0..101 on Linux')
     cfg, node_sets = parse_settings(args.set, args.params_file)
     cfg['params_file'] = os.path.abspath(args.params_file) if args.params_file else ''
 
@@ -472,7 +479,8 @@ def main(argv=None) -> int:
     for i, spec in enumerate(runs, 1):
         t0 = time.monotonic()
         try:
-            rec = execute(spec, cfg, out, (base_domain + i) % 100 + 1)
+            domain = args.domain if args.domain is not None else (base_domain + i) % 100 + 1
+            rec = execute(spec, cfg, out, domain)
         except Exception as exc:     # one broken run must not lose the others
             print(f'[{i}/{len(runs)}] {spec.label}: FAILED: {exc}', flush=True)
             continue

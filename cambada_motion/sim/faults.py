@@ -644,7 +644,9 @@ def drill_table(results) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='fault_drill', description=__doc__.split('\n\n')[0])
-    ap.add_argument('--only', action='append', choices=tuple(DRILLS), default=[])
+    ap.add_argument('--only', action='append', choices=tuple(DRILLS), default=[],
+                    metavar='NAME', help='run only this drill (repeatable): '
+                    + ', '.join(DRILLS))
     ap.add_argument('--out', default=None, help='folder for logs and CAN frames')
     ap.add_argument('--json', action='store_true', help='print one JSON object')
     ap.add_argument('--results', metavar='FILE', help='also write a table of the drills into '
