@@ -105,8 +105,12 @@ def test_runner_end_to_end(tmp_path):
             assert topics[name]['message_count'] > 0, name
             assert tm['type_description_hash'].startswith('RIHS01_')
             assert tm['offered_qos_profiles'][0]['reliability'] == 'reliable'
+        assert meta['ros_distro'] == 'jazzy'
+        assert all(t['message_count'] > 0 or t['topic_metadata']['offered_qos_profiles']
+                   for t in meta['topics_with_message_count'])    # no invented QoS
         with Reader(bag) as reader:
             assert reader.message_count == meta['message_count']
+        assert_independent_mcap_reader_decodes(bag, meta)
         again = run_metrics(read_run(str(bag)), limits_of(parse_settings([])[0], r['a_max']))
         assert again['max_line_deviation_m'] == pytest.approx(r['max_line_deviation_m'])
     # the command-line analysis of a bag gives the same numbers
@@ -119,6 +123,32 @@ def test_runner_end_to_end(tmp_path):
     text = subprocess.run([executable('analyze'), str(out / fig8['bag'])], capture_output=True,
                           text=True, timeout=60).stdout       # the readable summary
     assert 'time_to_goal_s' in text and not text.lstrip().startswith('{')
+
+
+def assert_independent_mcap_reader_decodes(bag, meta):
+    """The bag through ``mcap`` + ``mcap-ros2-support`` alone (no metadata.yaml, no ROS, no
+    rosbags): every message decodes; each channel carries rosbag2's metadata."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    (path,) = bag.glob('*.mcap')
+    counts = {}
+    with open(path, 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        header = reader.get_header()
+        assert header.profile == 'ros2'
+        channels = reader.get_summary().channels.values()
+        for ch in channels:
+            assert ch.metadata['topic_type_hash'].startswith('RIHS01_'), ch.topic
+            qos = yaml.safe_load(ch.metadata['offered_qos_profiles'])
+            assert qos and qos[0]['reliability'] in ('reliable', 'best_effort'), ch.topic
+        for _, channel, message, decoded in reader.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            assert decoded is not None
+        distro = [m for m in reader.iter_metadata() if m.name == 'rosbag2']
+        assert distro and 'ros_distro: jazzy' in distro[0].metadata['serialized_metadata']
+    want = {t['topic_metadata']['name']: t['message_count']
+            for t in meta['topics_with_message_count'] if t['message_count']}
+    assert counts == want
 
 
 def test_identification_through_the_nodes(tmp_path):

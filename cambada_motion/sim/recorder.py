@@ -1,11 +1,20 @@
 """Record topics to a rosbag2 (MCAP, metadata version 9) with rosbags, from raw subscriptions.
 
-Each topic's connection carries the QoS its publishers offer and the type hash, as
-``ros2 bag record`` writes them, so ``ros2 bag info``/``play`` and Foxglove open the bag.
+Written as ``ros2 bag record`` with rosbag2's MCAP storage writes it, so that ``ros2 bag
+info``/``play``, Foxglove and a plain MCAP reader without metadata.yaml open it:
+
+- each MCAP channel's metadata holds ``offered_qos_profiles`` (the QoS the topic's
+  publishers offer, from the graph) and ``topic_type_hash`` (RIHS01);
+- ``ros_distro`` (metadata.yaml and the MCAP's own copy of it) is the distribution,
+  ``$ROS_DISTRO`` or ``jazzy``, not the writing library;
+- a topic enters the bag when it has a publisher, with that publisher's QoS: at start, or
+  with its first message. A topic nobody publishes is not in the bag (no invented QoS).
 """
 from __future__ import annotations
 
+import os
 import threading
+from io import BytesIO
 
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -35,6 +44,37 @@ def to_bag_qos(q: QoSProfile) -> Qos:
                avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions))
 
 
+def ros_distro() -> str:
+    return os.environ.get('ROS_DISTRO') or 'jazzy'
+
+
+def _patch_storage(writer: Writer) -> None:
+    """rosbag2's MCAP channel metadata and ros_distro on rosbags' MCAP storage (opened)."""
+    from rosbags.rosbag2 import storage_mcap as sm
+    storage = writer.storage
+    if not isinstance(storage, sm.McapWriter):
+        return
+
+    def add_connection(connection, offered_qos_profiles: str) -> None:
+        body = BytesIO()      # an MCAP map<string, string>: the pairs, length-prefixed
+        for k, v in (('offered_qos_profiles', offered_qos_profiles),
+                     ('topic_type_hash', connection.digest)):
+            sm.write_string(body, k)
+            sm.write_string(body, v)
+        storage.channels.append(sm.Channel(
+            connection.id, connection.msgtype, connection.topic,
+            connection.ext.serialization_format, body.getvalue()))
+        storage.channel_stats[connection.id] = 0
+        sm.write_channel(storage.chunk.bio, storage.channels[-1], storage.schemas)
+
+    close = storage.close
+
+    def close_with_distro(version: int, metadata: str) -> None:
+        close(version, metadata.replace('ros_distro: rosbags', f'ros_distro: {ros_distro()}'))
+    storage.add_connection = add_connection
+    storage.close = close_with_distro
+
+
 class BagRecorder:
     """Subscribes raw to ``topics`` on ``node`` and writes every message to ``path``.
 
@@ -53,27 +93,42 @@ class BagRecorder:
 
     def start(self) -> None:
         self.writer.open()
+        _patch_storage(self.writer)
         for t in self.topics:
             full = self.node.resolve_topic_name(t.name)
             pubs = self.node.get_publishers_info_by_topic(full)
             for variant in msg_defs.VARIANTS.get(t.name, ()):     # record the type on offer
                 if pubs and pubs[0].topic_type == variant.type_name:
                     t = variant
-            offered = [to_bag_qos(i.qos_profile) for i in pubs if i.topic_type == t.type_name]
-            conn = self.writer.add_connection(full, t.type_name, typestore=_TYPESTORE,
-                                              offered_qos_profiles=offered or [to_bag_qos(t.qos)])
-            self.counts[full] = 0
+            conn = {'c': self._connect(full, t)}      # None until a publisher is known
             qos = QoSProfile(depth=200, reliability=t.qos.reliability,
                              durability=t.qos.durability)
             self._subs.append(self.node.create_subscription(
-                t.type, t.name, self._writer_for(conn, full), qos, raw=True))
+                t.type, t.name, self._writer_for(conn, full, t), qos, raw=True))
 
-    def _writer_for(self, conn, full: str):
+    def _connect(self, full: str, t):
+        """The topic's connection, with its publishers' QoS; None while it has none."""
+        offered = [to_bag_qos(i.qos_profile) for i in self.node.get_publishers_info_by_topic(full)
+                   if i.topic_type == t.type_name]
+        if not offered:
+            return None
+        with self._lock:
+            if self.writer is None:
+                return None
+            self.counts[full] = 0
+            return self.writer.add_connection(full, t.type_name, typestore=_TYPESTORE,
+                                              offered_qos_profiles=offered)
+
+    def _writer_for(self, conn: dict, full: str, t):
         def write(raw: bytes) -> None:
             stamp = self.node.get_clock().now().nanoseconds
+            if conn['c'] is None:     # the first message of a topic discovered late
+                conn['c'] = self._connect(full, t)
+                if conn['c'] is None:
+                    return
             with self._lock:
                 if self.writer is not None:
-                    self.writer.write(conn, stamp, raw)
+                    self.writer.write(conn['c'], stamp, raw)
                     self.counts[full] += 1
         return write
 
@@ -85,3 +140,9 @@ class BagRecorder:
             if self.writer is not None:
                 self.writer.close()
                 self.writer = None
+        meta = os.path.join(self.path, 'metadata.yaml')    # rosbags writes its own name
+        if os.path.exists(meta):
+            with open(meta) as f:
+                text = f.read()
+            with open(meta, 'w') as f:
+                f.write(text.replace('ros_distro: rosbags', f'ros_distro: {ros_distro()}'))
