@@ -19,9 +19,13 @@
     # it (README, "Where the delay lives").
     actuation_delay: 0.045
     sensing_delay: 0.12           # camera: 0.045 + 0.12 = the paper's 0.165 s
+    # Frame ids: frame_prefix is per robot and not set here (a node section would beat
+    # -p); "" = from the namespace (/robot2 -> robot2/odom, robot2/base_link).
 
 /**/agent:
   ros__parameters:
+    publish_tf: false             # true: odom -> base_link on /tf from odom (fake_odometry does)
+    tf_max_age: 1.0               # s; goals in other frames (map) through /tf and /tf_static
     control_trigger: odom         # a command per camera frame; timer = every control_period
     control_period: 0.04          # 25 Hz, the camera rate
     use_predictor: true
@@ -74,6 +78,7 @@
 
 /**/fake_odometry:
   ros__parameters:
+    publish_tf: true              # odom -> base_link on /tf with each odom message
     camera_rate: 25.0
     ground_truth_rate: 100.0
     stamp_mode: capture

@@ -1,6 +1,6 @@
 """ros2 launch cambada_motion cambada_motion.launch.py [namespace:=/robot1] [sim:=true]
    [params_file:=a.yaml[,b.yaml...]] [can_interface:=socketcan] [can_channel:=can0]
-   [frame_prefix:=robot1/] [use_sim_time:=false]
+   [frame_prefix:=robot1/] [rviz:=false] [use_sim_time:=false]
 
 Starts agent and hwcomm (and, with sim:=true, fake_odometry in place of the robot) with
 the package's config/cambada_motion.yaml, then each file of ``params_file`` (a comma-separated
@@ -47,6 +47,10 @@ def _nodes(context):
     nodes = [node('agent'), node('hwcomm', bus)]
     if sim:
         nodes.append(node('fake_odometry'))
+    if arg('rviz').lower() in ('true', '1', 'yes'):
+        nodes.append(Node(package='rviz2', executable='rviz2', name='rviz2', output='screen',
+                          arguments=['-d', os.path.join(share, 'rviz', 'cambada_motion.rviz')],
+                          parameters=[{'use_sim_time': common['use_sim_time']}]))
     return nodes
 
 
@@ -67,6 +71,8 @@ def generate_launch_description():
                               'can0 without)'),
         DeclareLaunchArgument('frame_prefix', default_value='',
                               description='Prefix of the TF frames ("" = from the namespace)'),
+        DeclareLaunchArgument('rviz', default_value='false',
+                              description='Also start RViz with rviz/cambada_motion.rviz'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='Follow /clock'),
         # Fast DDS over UDP on loopback, no shared memory, unless the user chose otherwise:

@@ -22,10 +22,38 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from tf2_msgs.msg import TFMessage
 
-#: REP 105 frames.
+#: REP 105 frames (unprefixed: a robot's frames are ``frame_prefix + name``, see
+#: :func:`frame_prefix`).
 ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
+
+
+def frame_prefix(value: str, namespace: str) -> str:
+    """A robot's TF frame prefix: ``value`` when set ('/' = none), else its namespace
+    ('/robot2' -> 'robot2/', the root namespace -> ''), as robot_state_publisher's
+    frame_prefix and Nav2's multi-robot setups spell frames."""
+    if value:
+        value = value.strip('/')
+        return f'{value}/' if value else ''
+    ns = namespace.strip('/')
+    return f'{ns}/' if ns else ''
+
+
+@dataclass(frozen=True)
+class Frames:
+    """The frame ids of one robot."""
+
+    prefix: str = ''
+
+    @property
+    def odom(self) -> str:
+        return self.prefix + ODOM_FRAME
+
+    @property
+    def base(self) -> str:
+        return self.prefix + BASE_FRAME
 
 #: Joint names of the three wheels in JointState (index = wheel index of the kinematics).
 WHEEL_JOINTS = ('wheel_0_joint', 'wheel_1_joint', 'wheel_2_joint')
@@ -63,7 +91,8 @@ class TopicDef:
 
 GOAL_POSE = TopicDef(
     'goal_pose', PoseStamped, RELIABLE, ODOM_FRAME, 'm; yaw as quaternion',
-    'Target pose, as RViz "2D Goal Pose" sends it (frame odom, or empty = odom).')
+    'Target pose, as RViz "2D Goal Pose" sends it: in the robot\'s odom (empty = odom) or '
+    'in any frame /tf and /tf_static connect to it (e.g. map); transformed once, on arrival.')
 CMD_VEL = TopicDef(
     'cmd_vel', Twist, RELIABLE, BASE_FRAME, 'm/s (linear.x, linear.y), rad/s (angular.z)',
     'Desired body twist in base_link; the agent publishes it, Nav2 or teleop may instead.')
@@ -109,8 +138,27 @@ CLOCK = TopicDef(
     '/clock', Clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), '', 's',
     'Simulated time, when nodes run with use_sim_time (absolute by ROS convention).')
 
+#: As tf2_ros's TransformBroadcaster and TransformListener: reliable, volatile, last 100.
+TF_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+#: As tf2_ros's static broadcaster and listener: reliable, transient local (latched).
+TF_STATIC_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TF = TopicDef(
+    '/tf', TFMessage, TF_QOS, ODOM_FRAME, 'm; rotation as quaternion',
+    'odom -> base_link (REP 105) from the node that publishes the pose (fake_odometry, or '
+    'the agent with publish_tf), at the camera rate, stamped as odom, frames with the '
+    'robot\'s frame_prefix; the agent also reads it to take goals in other frames. '
+    'Absolute, as tf2 expects.')
+TF_STATIC = TopicDef(
+    '/tf_static', TFMessage, TF_STATIC_QOS, '', 'm; rotation as quaternion',
+    'Read by the agent: static transforms such as map -> odom, for goals in other frames. '
+    'Absolute and latched, as tf2 expects.')
+
 ALL_TOPICS = (GOAL_POSE, CMD_VEL, CMD_VEL_EXECUTED, WHEEL_SETPOINTS, ODOM, GROUND_TRUTH,
-              PREDICTED_POSE, EMERGENCY_STOP, DIAGNOSTICS)
+              PREDICTED_POSE, EMERGENCY_STOP, DIAGNOSTICS, TF, TF_STATIC)
 
 
 #: Other types a topic may carry, by name (the recorder records what is offered).

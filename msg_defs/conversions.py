@@ -27,3 +27,18 @@ def yaw_to_quaternion(yaw: float) -> Quaternion:
 
 def quaternion_to_yaw(q: Quaternion) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def odom_to_tf(odom):
+    """The TFMessage (parent = header.frame_id, child = child_frame_id) of an Odometry's
+    pose, stamped as it: what a pose source publishes on /tf (REP 105 odom -> base_link)."""
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+    t = TransformStamped()
+    t.header = odom.header
+    t.child_frame_id = odom.child_frame_id
+    p = odom.pose.pose
+    t.transform.translation.x, t.transform.translation.y = p.position.x, p.position.y
+    t.transform.translation.z = p.position.z
+    t.transform.rotation = p.orientation
+    return TFMessage(transforms=[t])

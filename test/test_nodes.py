@@ -13,7 +13,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 import msg_defs
-from msg_defs.conversions import quaternion_to_yaw, to_sec
+from msg_defs.conversions import quaternion_to_yaw, to_sec, yaw_to_quaternion
 from cambada_motion.can import WheelFrameCodec
 from cambada_motion.sim.launcher import NODES, RobotGraph, executable, params_file
 from cambada_motion.sim.probe import Probe
@@ -433,3 +433,42 @@ def test_a_twist_publisher_to_a_stamped_hwcomm_is_reported(graphs, tmp_path, dom
         probe.close()
     assert 'publishes /cmd_vel, but hwcomm takes geometry_msgs/msg/TwistStamped' in \
         g.process('hwcomm').log()
+
+
+def test_tf_in_a_namespace_and_a_goal_in_map(graphs, tmp_path, domain_id):
+    """/tf carries robot2/odom -> robot2/base_link at the camera rate (25 Hz) or faster,
+    stamped as odom; a goal given in ``map``, with map -> robot2/odom on /tf_static, is
+    taken into odom and reached; a goal in a frame /tf does not know is refused."""
+    from geometry_msgs.msg import TransformStamped
+    g = start(graphs, tmp_path, domain_id, namespace='/robot2')
+    probe = Probe('probe2', '/robot2', domain_id,
+                  topics=(msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.TF, msg_defs.DIAGNOSTICS,
+                          msg_defs.CMD_VEL_EXECUTED, msg_defs.PREDICTED_POSE))
+    try:
+        ready(probe)
+        static = TransformStamped()          # map -> robot2/odom: 2 m ahead, turned 90 deg
+        static.header.frame_id, static.child_frame_id = 'map', 'robot2/odom'
+        static.transform.translation.x = 2.0
+        static.transform.rotation = yaw_to_quaternion(math.pi / 2)
+        probe.publish(msg_defs.TF_STATIC, msg_defs.TF_STATIC.type(transforms=[static]))
+        def ours():
+            return [(to_sec(t.header.stamp), t) for m in probe.get(msg_defs.TF)
+                    for t in m.transforms if t.header.frame_id == 'robot2/odom'
+                    and t.child_frame_id == 'robot2/base_link']
+        t0 = probe.node.get_clock().now().nanoseconds * 1e-9
+        assert probe.wait_for(lambda: any(s >= t0 + 2.0 for s, _ in ours()), 5.0)
+        recent = [s for s, _ in ours() if s >= t0]
+        assert len(recent) / (max(recent) - min(recent)) >= 24.0       # >= the camera rate
+        odom_stamps = {to_sec(m.header.stamp) for m in probe.get(msg_defs.ODOM)}
+        assert all(s in odom_stamps for s, _ in ours()[-20:])      # stamped as the odom
+        assert probe.last(msg_defs.ODOM).header.frame_id == 'robot2/odom'
+        # map (0, 1) with yaw 0 is robot2/odom (1, 2) with yaw -90 deg
+        assert probe.send_goal(0.0, 1.0, 0.0, frame='map', timeout=10.0)
+        assert probe.wait_for(lambda: math.dist(pose_of(probe.last(msg_defs.GROUND_TRUTH))[:2],
+                                                (1.0, 2.0)) < 0.02, 10.0)
+        assert yaw_error(pose_of(probe.last(msg_defs.GROUND_TRUTH))[2], -math.pi / 2) < 0.05
+        probe.send_goal(0.0, 0.0, 0.0, frame='nowhere', confirm=False)
+        assert probe.wait_for(lambda: 'nowhere' in (probe.diagnostic('agent', 'last_rejection')
+                                                    or ''), 3.0)
+    finally:
+        probe.close()

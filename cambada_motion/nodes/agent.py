@@ -25,19 +25,21 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 
 import msg_defs
-from msg_defs.conversions import quaternion_to_yaw, to_sec, to_stamp, yaw_to_quaternion
+from msg_defs.conversions import (odom_to_tf, quaternion_to_yaw, to_sec, to_stamp,
+                                  yaw_to_quaternion)
 
 from ..core.agent_cycle import AgentCycle
 from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, STRATEGIES,
                                ControllerConfig, PidGains, PoseController)
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
+from ..core.frames import Transform, TransformTree
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
                                check_quaternion, check_twist)
 from ..process import main_for
 from .diagnostics import diagnostic
-from .params import Param, ParamSet, robot_from, robot_params
+from .params import FRAME_PREFIX, Param, ParamSet, frames_of, robot_from, robot_params
 
 CONTROL_TRIGGERS = ('odom', 'timer')
 
@@ -45,6 +47,13 @@ CONTROL_TRIGGERS = ('odom', 'timer')
 PARAMS = robot_params('robot_radius', 'wheel_radius', 'max_wheel_speed', 'max_linear_accel',
                       'max_angular_speed', 'max_angular_accel', 'actuation_delay',
                       'sensing_delay') + (
+    FRAME_PREFIX,
+    Param('publish_tf', False, 'Publish odom -> base_link on /tf from each odom message '
+          '(when the pose source, e.g. a localisation, does not; fake_odometry does)',
+          read_only=True),
+    Param('tf_max_age', 1.0, 'A goal in another frame is taken into odom through /tf only '
+          'if every moving transform on the way is at most this old (static ones never '
+          'age), s', lo=0.01, hi=3600.0),
     Param('control_trigger', 'odom', 'odom = compute a command on each odom message (each '
           'camera frame, as the paper\'s agent; the timer only commands zero when odom stops); '
           'timer = every control_period, free-running (the fixed-rate loop)',
@@ -158,6 +167,11 @@ class AgentNode(Node):
         msg_defs.GOAL_POSE.subscription(self, self._on_goal)
         msg_defs.CMD_VEL_EXECUTED.subscription(self, self._on_executed)
         msg_defs.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
+        self.frames = frames_of(self, self.params.values)
+        self.tf = TransformTree()
+        msg_defs.TF.subscription(self, lambda m: self._on_tf(m, static=False))
+        msg_defs.TF_STATIC.subscription(self, lambda m: self._on_tf(m, static=True))
+        self._tf_pub = msg_defs.TF.publisher(self) if self.params['publish_tf'] else None
         self._timer = self.create_timer(self.params['control_period'], self._on_timer)
         self._last_cycle: float | None = None
         self.create_timer(1.0, self._publish_diagnostics)
@@ -202,7 +216,7 @@ class AgentNode(Node):
 
     def _on_odom(self, msg) -> None:
         p = msg.pose.pose
-        err = (check_frame(f'{msg_defs.ODOM.name}.header', msg.header.frame_id, ('', msg_defs.ODOM_FRAME))
+        err = (check_frame(f'{msg_defs.ODOM.name}.header', msg.header.frame_id, ('', self.frames.odom))
                or self._pose_error(f'{msg_defs.ODOM.name}.pose.pose', p.position, p.orientation))
         if err:
             self._reject(msg_defs.ODOM.name, err)
@@ -220,30 +234,59 @@ class AgentNode(Node):
             return
         self._odom_count += 1
         self._odom_received_at = now
+        if self._tf_pub is not None:
+            msg.header.frame_id, msg.child_frame_id = self.frames.odom, self.frames.base
+            self._tf_pub.publish(odom_to_tf(msg))
         if self.params['control_trigger'] == 'odom':
             self._cycle()
 
     def _on_goal(self, msg: PoseStamped) -> None:
+        name = msg_defs.GOAL_POSE.name
+        err = self._pose_error(f'{name}.pose', msg.pose.position, msg.pose.orientation)
+        goal = None
+        if err is None:
+            goal = Pose2D(msg.pose.position.x, msg.pose.position.y,
+                          quaternion_to_yaw(msg.pose.orientation))
+            goal, err = self._in_odom(goal, msg.header.frame_id)
         sensed = self.core.sensed
-        err = (check_frame(f'{msg_defs.GOAL_POSE.name}.header', msg.header.frame_id,
-                           ('', msg_defs.ODOM_FRAME))
-               or self._pose_error(f'{msg_defs.GOAL_POSE.name}.pose', msg.pose.position,
-                                   msg.pose.orientation)
-               or check_goal_distance(f'{msg_defs.GOAL_POSE.name}.pose.position', msg.pose.position.x,
-                                      msg.pose.position.y,
-                                      (sensed.x, sensed.y) if sensed else None,
-                                      self.params['max_goal_distance']))
+        err = err or check_goal_distance(f'{name}.pose.position', goal.x, goal.y,
+                                         (sensed.x, sensed.y) if sensed else None,
+                                         self.params['max_goal_distance'])
         if err:
-            self._reject(msg_defs.GOAL_POSE.name, err + ' (the current goal is kept)')
+            self._reject(name, err + ' (the current goal is kept)')
             return
-        goal = Pose2D(msg.pose.position.x, msg.pose.position.y,
-                      quaternion_to_yaw(msg.pose.orientation))
         if not self.core.set_goal(goal):
-            self._reject(msg_defs.GOAL_POSE.name, 'emergency stop engaged: goal refused '
+            self._reject(name, 'emergency stop engaged: goal refused '
                          '(send it again after the release)')
             return
         self._goal_count += 1
-        self.get_logger().info(f'new goal x={goal.x:.3f} y={goal.y:.3f} yaw={goal.theta:.3f}')
+        where = '' if msg.header.frame_id in ('', self.frames.odom) else \
+            f' (given in {msg.header.frame_id})'
+        self.get_logger().info(f'new goal x={goal.x:.3f} y={goal.y:.3f} yaw={goal.theta:.3f}'
+                               f' in {self.frames.odom}{where}')
+
+    def _in_odom(self, goal: Pose2D, frame: str) -> tuple[Pose2D | None, str | None]:
+        """The goal in this robot's odom frame, through /tf when given in another frame."""
+        if frame in ('', self.frames.odom):
+            return goal, None
+        try:
+            t = self.tf.lookup(self.frames.odom, frame, self._now(), self.params['tf_max_age'])
+        except LookupError as exc:
+            return None, f'{msg_defs.GOAL_POSE.name}.header.frame_id {frame!r}: {exc}'
+        return t.apply(goal), None
+
+    def _on_tf(self, msg, static: bool) -> None:
+        for t in msg.transforms:
+            tr, r = t.transform.translation, t.transform.rotation
+            try:
+                tf = Transform.checked(tr.x, tr.y, tr.z, r.x, r.y, r.z, r.w)
+            except ValueError as exc:
+                self._reject(msg_defs.TF.name, f'{t.header.frame_id} -> {t.child_frame_id}: {exc}')
+                continue
+            err = self.tf.set(t.header.frame_id, t.child_frame_id, tf,
+                              to_sec(t.header.stamp), static)
+            if err:
+                self._reject(msg_defs.TF.name, err)
 
     def _on_emergency_stop(self, msg) -> None:
         active = bool(msg.data)
@@ -313,7 +356,7 @@ class AgentNode(Node):
         self._publish_cmd(now, out.command)
         pred = PoseStamped()
         pred.header.stamp = to_stamp(out.t_target)
-        pred.header.frame_id = msg_defs.ODOM_FRAME
+        pred.header.frame_id = self.frames.odom
         pred.pose.position.x, pred.pose.position.y = out.predicted.x, out.predicted.y
         pred.pose.orientation = yaw_to_quaternion(out.predicted.theta)
         self._pred_pub.publish(pred)
@@ -322,7 +365,7 @@ class AgentNode(Node):
         msg = self._cmd_topic.type()
         if isinstance(msg, TwistStamped):
             msg.header.stamp = to_stamp(now)
-            msg.header.frame_id = msg_defs.BASE_FRAME
+            msg.header.frame_id = self.frames.base
             body = msg.twist
         else:
             body = msg
@@ -343,6 +386,8 @@ class AgentNode(Node):
                   'executed_commands_received': self._executed_count,
                   'rejected_odom': rej[msg_defs.ODOM.name], 'rejected_goal_pose': rej[msg_defs.GOAL_POSE.name],
                   'rejected_cmd_vel_executed': rej[msg_defs.CMD_VEL_EXECUTED.name],
+                  'rejected_tf': rej[msg_defs.TF.name], 'tf_frames': len(self.tf.frames()),
+                  'odom_frame': self.frames.odom,
                   'out_of_order': self._out_of_order,
                   'last_rejection': '; '.join(self.rejections.last.values()),
                   'odom_watchdog': 'fresh' if self._odom_fresh(now) else 'stale',

@@ -18,7 +18,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
 import msg_defs
-from msg_defs.conversions import to_sec, to_stamp, yaw_to_quaternion
+from msg_defs.conversions import odom_to_tf, to_sec, to_stamp, yaw_to_quaternion
 
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.cycle_monitor import LatencyWindow
@@ -26,12 +26,16 @@ from ..core.plant import OmniPlant, PlantConfig
 from ..core.validation import Rejections, check_wheels
 from ..process import main_for
 from .diagnostics import diagnostic
-from .params import Param, ParamSet, check_geometry, robot_from, robot_params
+from .params import (FRAME_PREFIX, Param, ParamSet, check_geometry, frames_of, robot_from,
+                     robot_params)
 
 # The simulated robot is built once: the robot's quantities (the config's /** section:
 # geometry, the motors' C, the delays) are fixed for the node's life.
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
                       'actuation_delay', 'sensing_delay', read_only=True) + (
+    FRAME_PREFIX,
+    Param('publish_tf', True, 'Publish odom -> base_link on /tf with each odom message (the '
+          'simulated camera is the pose source)', read_only=True),
     Param('camera_rate', 25.0, 'odom publishing rate, Hz (the paper\'s 25 fps)',
           lo=1.0, hi=1000.0, read_only=True),
     Param('ground_truth_rate', 100.0, 'ground_truth publishing rate, Hz',
@@ -82,6 +86,8 @@ class FakeOdometryNode(Node):
         self.truth: OmniPlant | None = None
         self.camera: OmniPlant | None = None
         self._rng = random.Random(p['noise_seed'])
+        self.frames = frames_of(self, p.values)
+        self._tf_pub = msg_defs.TF.publisher(self) if p['publish_tf'] else None
         self._odom_pub = msg_defs.ODOM.publisher(self)
         self._truth_pub = msg_defs.GROUND_TRUTH.publisher(self)
         self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
@@ -131,8 +137,8 @@ class FakeOdometryNode(Node):
     def _odometry(self, pose: Pose2D, twist, t: float) -> Odometry:
         m = Odometry()
         m.header.stamp = to_stamp(t)
-        m.header.frame_id = msg_defs.ODOM_FRAME
-        m.child_frame_id = msg_defs.BASE_FRAME
+        m.header.frame_id = self.frames.odom
+        m.child_frame_id = self.frames.base
         m.pose.pose.position.x, m.pose.pose.position.y = pose.x, pose.y
         m.pose.pose.orientation = yaw_to_quaternion(pose.theta)
         m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z = twist
@@ -155,6 +161,8 @@ class FakeOdometryNode(Node):
         cov[35] = syaw * syaw
         m.pose.covariance = cov
         self._odom_pub.publish(m)
+        if self._tf_pub is not None:
+            self._tf_pub.publish(odom_to_tf(m))
 
     def _ground_truth(self) -> None:
         now = self._now()

@@ -37,11 +37,13 @@ from ..core.validation import Rejections, check_twist
 from ..process import main_for
 from ..share import package_share_file
 from .diagnostics import diagnostic
-from .params import Param, ParamSet, check_geometry, robot_from, robot_params
+from .params import (FRAME_PREFIX, Param, ParamSet, check_geometry, frames_of, robot_from,
+                     robot_params)
 
 #: The robot's quantities (the config's /** section) first, then hwcomm's own.
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
                       'max_linear_accel', 'max_angular_accel') + (
+    FRAME_PREFIX,
     Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
           'of chord-arc compensation and of the acceleration limits', lo=0.001, hi=0.5),
     Param('cycle_on_cmd', True, 'Also run a cycle as soon as a fresh cmd_vel arrives and '
@@ -103,6 +105,7 @@ class HwcommNode(Node):
     def __init__(self):
         super().__init__('hwcomm')
         self.params = ParamSet(self, PARAMS, check=_check, on_change=self._configure)
+        self.frames = frames_of(self, self.params.values)
         self.cycle: HwcommCycle | None = None
         self._timer = None
         self.monitor = CycleMonitor(self.params['cycle_period'])
@@ -224,13 +227,13 @@ class HwcommNode(Node):
             self.bus.submit(out.setpoints, now)
         js = JointState()
         js.header.stamp = stamp
-        js.header.frame_id = msg_defs.BASE_FRAME
+        js.header.frame_id = self.frames.base
         js.name = list(msg_defs.WHEEL_JOINTS)
         js.velocity = [float(v) for v in out.setpoints]
         self._wheel_pub.publish(js)
         ex = TwistStamped()
         ex.header.stamp = stamp
-        ex.header.frame_id = msg_defs.BASE_FRAME
+        ex.header.frame_id = self.frames.base
         ex.twist.linear.x, ex.twist.linear.y, ex.twist.angular.z = out.executed
         self._exec_pub.publish(ex)
         self._last = out

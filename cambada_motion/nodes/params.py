@@ -193,6 +193,18 @@ ROBOT_PARAMS = {f.name: Param(f.name, f.default, f.description, lo=f.lo, hi=f.hi
                               length=f.length) for f in FIELDS}
 
 
+#: The TF frame prefix, declared by every node (per robot: -p or the launch argument).
+FRAME_PREFIX = Param('frame_prefix', '', 'Prefix of this robot\'s frame ids (odom, base_link) '
+                     'in its messages and on /tf: "" = from the namespace (/robot2 -> '
+                     'robot2/), "/" = none; per robot', read_only=True, per_robot=True)
+
+
+def frames_of(node: Node, values: dict):
+    """The robot's frame ids (msg_defs.Frames) for ``node`` with these parameters."""
+    import msg_defs
+    return msg_defs.Frames(msg_defs.frame_prefix(values['frame_prefix'], node.get_namespace()))
+
+
 def robot_params(*names: str, read_only: bool = False) -> tuple[Param, ...]:
     """The robot parameters a node uses (read-only where the node cannot change them live)."""
     return tuple(replace(ROBOT_PARAMS[n], read_only=read_only) for n in names)

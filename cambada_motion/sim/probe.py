@@ -75,16 +75,18 @@ class Probe:
             time.sleep(period)
         return condition()
 
-    def send_goal(self, x: float, y: float, yaw: float, frame: str = msg_defs.ODOM_FRAME,
+    def send_goal(self, x: float, y: float, yaw: float, frame: str | None = None,
                   confirm: bool = True, timeout: float = 5.0) -> bool:
-        """Publishes a goal; with ``confirm``, re-sends it every 0.5 s until the agent
-        answers on ``predicted_pose`` (it only predicts once it has a goal).
+        """Publishes a goal (in ``frame``; default: the odom frame of the robot in this
+        probe's namespace, e.g. ``robot2/odom``); with ``confirm``, re-sends it every 0.5 s
+        until the agent answers on ``predicted_pose`` (it only predicts once it has a goal).
 
         A volatile message published before the agent's reader has matched this writer is
         lost, even when this side already counts the subscription; hence the check.
         """
         msg = msg_defs.GOAL_POSE.type()
-        msg.header.frame_id = frame
+        msg.header.frame_id = frame if frame is not None else msg_defs.Frames(
+            msg_defs.frame_prefix('', self.node.get_namespace())).odom
         msg.pose.position.x, msg.pose.position.y = float(x), float(y)
         msg.pose.orientation = yaw_to_quaternion(yaw)
         deadline = time.monotonic() + timeout
