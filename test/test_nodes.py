@@ -5,6 +5,7 @@ import bisect
 import math
 import os
 import signal
+import time
 
 import can
 import pytest
@@ -470,5 +471,45 @@ def test_tf_in_a_namespace_and_a_goal_in_map(graphs, tmp_path, domain_id):
         probe.send_goal(0.0, 0.0, 0.0, frame='nowhere', confirm=False)
         assert probe.wait_for(lambda: 'nowhere' in (probe.diagnostic('agent', 'last_rejection')
                                                     or ''), 3.0)
+    finally:
+        probe.close()
+
+
+def test_the_agent_measures_its_delay_while_driving(graphs, tmp_path, domain_id):
+    """A robot of 0.200 s whole delay, an agent configured for 0.165 s, a camera stamping
+    on receipt: driving random goals, the agent's diagnostics report the measured delay
+    within 3 ms (plus the ~1 ms hop the delay really includes), with its interval and
+    state; with adapt, the delay in use follows."""
+    import random
+    g = start(graphs, tmp_path, domain_id,
+              fake_odometry={'sensing_delay': 0.155, 'stamp_mode': 'receive'},
+              agent={'delay_estimation': 'adapt', 'use_odom_stamps': False})
+    probe = Probe(domain_id=domain_id)
+    rng = random.Random(3)
+    try:
+        ready(probe)
+
+        def state():
+            return {k: probe.diagnostic('agent', k) for k in (
+                'estimated_delay_s', 'estimated_delay_ci_s', 'delay_estimate_state',
+                'delay_in_use_s')}
+        deadline = time.monotonic() + 40.0
+        while time.monotonic() < deadline:
+            x, y, _ = pose_of(probe.last(msg_defs.GROUND_TRUTH))
+            a = rng.uniform(-math.pi, math.pi)
+            goal = (max(-3, min(3, x + 2 * math.cos(a))), max(-3, min(3, y + 2 * math.sin(a))),
+                    rng.uniform(-math.pi, math.pi))
+            probe.send_goal(*goal)
+            probe.wait_for(lambda: math.dist(pose_of(probe.last(msg_defs.GROUND_TRUTH))[:2],
+                                             goal[:2]) < 0.03, 6.0)
+            s = state()
+            if s['delay_estimate_state'] == 'locked' and s['delay_in_use_s'] and \
+                    abs(float(s['delay_in_use_s']) - 0.2) < 0.004:
+                break
+        s = state()
+        assert s['delay_estimate_state'] in ('converging', 'locked'), s
+        assert abs(float(s['estimated_delay_s']) - 0.2) <= 0.003 + 0.002, s
+        assert 0.0 <= float(s['estimated_delay_ci_s']) <= 0.003, s
+        assert abs(float(s['delay_in_use_s']) - 0.2) < 0.004, s     # adapted from 0.165
     finally:
         probe.close()

@@ -73,3 +73,26 @@ def test_a_late_setpoint_acts_on_receipt_in_both_of_fake_odometrys_plants():
         p.command(10.0, wheels, t_received=10.1)
     assert truth.advance_to(11.0).x == pytest.approx(0.9)
     assert camera.advance_to(11.0).x == pytest.approx(truth.pose.x, abs=1e-12)
+
+
+def test_history_gives_the_exact_past_pose():
+    """The camera of fake_odometry looks into the plant's past: pose_at is exact (constant
+    twist pieces integrated), also across setpoint changes and when the delay changes."""
+    k = OmniKinematics()
+    cfg = PlantConfig(actuation_delay=0.0, setpoint_timeout=0.0)
+    p = OmniPlant(cfg, k, t0=0.0, history=0.5)
+    ref = OmniPlant(cfg, k, t0=0.0)
+    for plant in (p, ref):
+        plant.command(0.0, k.inverse(1.0, 0.0, 2.0))
+        plant.command(0.3, k.inverse(0.0, 1.0, -1.0))
+    p.advance_to(1.0)
+    for t in (0.55, 0.7, 0.95, 1.0):
+        want = ref.advance_to(t)
+        got, _ = p.pose_at(t)
+        assert (got.x, got.y, got.theta) == pytest.approx((want.x, want.y, want.theta), abs=1e-12)
+    assert p.pose_at(-1.0)[0] == Pose2D()          # before the start: at the start
+    for k_ in range(1, 5):                          # more pieces: the oldest ones go
+        p.command(1.0 + 0.1 * k_, k.inverse(0.5, 0.0, 0.0))
+    p.advance_to(2.0)
+    with pytest.raises(ValueError):
+        p.pose_at(0.2)                              # older than the history kept

@@ -9,10 +9,16 @@ which is the paper's explanation for the degradation at high a_max (Fig. 6).
 
 Without lag and slip the motion is integrated exactly, piecewise constant twist; with
 either, in fixed sub-steps of ``step`` seconds.
+
+With ``history`` > 0 the plant keeps the last ``history`` seconds of its motion (the start
+pose and twist of every constant-twist piece), and :meth:`OmniPlant.pose_at` gives the
+pose of any instant in it exactly: a camera that sees the robot ``sensing_delay`` late
+looks into this past (fake_odometry), so a delay changed at run time is followed at once.
 """
 from __future__ import annotations
 
 import bisect
+import collections
 import math
 from dataclasses import dataclass
 
@@ -36,11 +42,15 @@ class PlantConfig:
 
 class OmniPlant:
     def __init__(self, config: PlantConfig, kinematics: OmniKinematics,
-                 pose: Pose2D = Pose2D(), t0: float = 0.0):
+                 pose: Pose2D = Pose2D(), t0: float = 0.0, history: float = 0.0):
         self.config = config
         self.kinematics = kinematics
         self.pose = pose
         self.t = t0
+        self.history = history
+        #: (start time, start pose, body twist) of each piece of constant twist
+        self._pieces: collections.deque = collections.deque()
+        self._t0, self._start = t0, pose
         self._effect_times: list[float] = []   # when each setpoint reaches the wheels
         self._setpoints: list[tuple[float, float, float]] = []
         self._target = (0.0, 0.0, 0.0)          # setpoint currently in effect
@@ -91,15 +101,40 @@ class OmniPlant:
     def _substepping(self) -> bool:
         return self.config.motor_time_constant > 0.0 or self.config.traction_limit > 0.0
 
+    def _record(self, twist, t: float | None = None) -> None:
+        if self.history <= 0.0:
+            return
+        t = self.t if t is None else t
+        self._pieces.append((t, self.pose, twist))
+        while len(self._pieces) > 1 and self._pieces[1][0] < t - self.history:
+            self._pieces.popleft()
+
+    def pose_at(self, t: float) -> tuple[Pose2D, tuple[float, float, float]]:
+        """(pose, body twist) at an instant of the kept past (``history`` s) up to
+        :attr:`t`; ValueError before it."""
+        if t > self.t + 1e-9:
+            raise ValueError(f'{t} is in the plant\'s future (now {self.t})')
+        if t < self._t0:     # before the simulation: the robot stood at its start
+            return self._start, (0.0, 0.0, 0.0)
+        if not self._pieces:
+            return self.pose, self.body_twist     # no motion recorded yet
+        if t < self._pieces[0][0] - 1e-9:
+            raise ValueError(f'{t} is older than the history kept ({self.history} s)')
+        i = bisect.bisect_right([p[0] for p in self._pieces], t) - 1
+        i = max(i, 0)
+        t0, pose, (vx, vy, w) = self._pieces[i]
+        return integrate_twist(pose, vx, vy, w, max(0.0, t - t0)), (vx, vy, w)
+
     def _run(self, duration: float) -> None:
         if not self._substepping:
             vx, vy, w = self.kinematics.forward(self._wheels)
+            self._record((vx, vy, w))
             self.pose = integrate_twist(self.pose, vx, vy, w, duration)
             return
         cfg = self.config
         n = max(1, math.ceil(duration / cfg.step - 1e-9))
         h = duration / n
-        for _ in range(n):
+        for k in range(n):
             if cfg.motor_time_constant > 0.0:
                 # exact first-order step; the pose uses the mean wheel speed over it
                 tau = cfg.motor_time_constant
@@ -110,6 +145,7 @@ class OmniPlant:
             else:
                 self._wheels = mean = self._target
             vx, vy, w = self.kinematics.forward(mean)
+            self._record((vx, vy, w), self.t + k * h)
             if cfg.traction_limit > 0.0:
                 th_mid = self.pose.theta + 0.5 * w * h
                 cmd_wx, cmd_wy = rotate(vx, vy, th_mid)

@@ -33,6 +33,8 @@ from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, ST
                                ControllerConfig, PidGains, PoseController)
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.frames import Transform, TransformTree
+from ..core.online_delay import MODES as ONLINE_MODES
+from ..core.online_delay import OnlineDelayConfig, OnlineDelayEstimator, estimate_window
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
@@ -66,6 +68,14 @@ PARAMS = robot_params('robot_radius', 'wheel_radius', 'max_wheel_speed', 'max_li
     Param('use_odom_stamps', True, 'Trust odom header stamps as the time the pose was true; '
           'false = the paper\'s single delay: the pose is taken as true at its receipt - '
           'sensing_delay'),
+    Param('delay_estimation', 'monitor', 'The delay measured while driving (core/'
+          'online_delay.py, in a worker process): off; monitor = report it in diagnostics; '
+          'adapt = also drive the predictor with it (gradually, within the delays\' ranges)',
+          choices=ONLINE_MODES),
+    Param('delay_window', 10.0, 'Seconds of odom and executed commands per estimate',
+          lo=2.0, hi=120.0, read_only=True),
+    Param('delay_adapt_rate', 0.005, 'adapt: the delay in use changes by at most this many '
+          'seconds per second', lo=0.0001, hi=0.1),
     Param('strategy', 'pid', 'pid = translate and rotate together, PID on the pose (the '
           'paper\'s solution); rotate_first = the paper\'s baseline; time_optimal = a '
           'synchronised bang-bang plan, replanned every cycle; predictive = the old name of '
@@ -123,6 +133,19 @@ PARAMS = robot_params('robot_radius', 'wheel_radius', 'max_wheel_speed', 'max_li
 )
 
 
+#: (lo, hi) of the declared parameters: adaptation stays within them.
+PARAM_RANGES = {p.name: (p.lo, p.hi) for p in PARAMS if p.lo is not None}
+
+
+def _nice() -> None:
+    """The estimation worker yields the CPU to the control processes."""
+    import os
+    try:
+        os.nice(10)
+    except OSError:
+        pass
+
+
 def _latency_values(prefix: str, w: dict) -> dict:
     return {f'{prefix}_median_ms': f"{w['median_ms']:.3f}", f'{prefix}_p99_ms': f"{w['p99_ms']:.3f}"}
 
@@ -175,6 +198,14 @@ class AgentNode(Node):
         self._timer = self.create_timer(self.params['control_period'], self._on_timer)
         self._last_cycle: float | None = None
         self.create_timer(1.0, self._publish_diagnostics)
+        r = robot_from(self.params.values)
+        self.delay = OnlineDelayEstimator(OnlineDelayConfig(window=self.params['delay_window']),
+                                          r.delay)
+        self._delay_job = None          # the worker's pending estimate
+        self._delay_pool = None
+        self._sensing_in_use = self.params['sensing_delay']
+        self._delay_tick: float | None = None
+        self.create_timer(1.0, self._on_delay_timer)
         self._odom_received_at: float | None = None
         self._executed_count = 0
         self._odom_count = 0
@@ -185,6 +216,8 @@ class AgentNode(Node):
 
     def _configure(self, changed: set) -> None:
         p = self.params
+        if 'sensing_delay' in changed:
+            self._sensing_in_use = p['sensing_delay']
         if p['strategy'] in DEPRECATED_STRATEGIES:
             self.get_logger().warning(
                 f"strategy {p['strategy']!r} is deprecated (it is the same as "
@@ -226,7 +259,7 @@ class AgentNode(Node):
         if self.params['use_odom_stamps']:
             t_sensed = to_sec(msg.header.stamp)
         else:
-            t_sensed = now - self.params['sensing_delay']
+            t_sensed = now - self._sensing_in_use
         if not self.core.on_pose(pose, t_sensed):
             self._out_of_order += 1
             self.get_logger().warning('odom not newer than the last one (out of order or '
@@ -234,6 +267,8 @@ class AgentNode(Node):
             return
         self._odom_count += 1
         self._odom_received_at = now
+        if self.params['delay_estimation'] != 'off':
+            self.delay.add_pose(now, to_sec(msg.header.stamp), pose.x, pose.y, pose.theta)
         if self._tf_pub is not None:
             msg.header.frame_id, msg.child_frame_id = self.frames.odom, self.frames.base
             self._tf_pub.publish(odom_to_tf(msg))
@@ -314,10 +349,87 @@ class AgentNode(Node):
             self._reject(msg_defs.CMD_VEL_EXECUTED.name, err)
             return
         self.executed_latency.add(self._now() - stamp)
+        resets = self.core.resets
         if self.core.on_executed(ExecutedCommand(stamp, t.linear.x, t.linear.y, t.angular.z)):
             self._executed_count += 1
+            if self.core.resets != resets:     # hwcomm restarted: a gap in the commands
+                self.delay.clear_commands()
+            if self.params['delay_estimation'] != 'off':
+                self.delay.add_command(stamp, t.linear.x, t.linear.y, t.angular.z)
         else:
             self._out_of_order += 1
+
+    # --- the delay measured while driving (core/online_delay.py) ---------------------------
+    def _on_delay_timer(self) -> None:
+        """Once a second: collect the worker's estimate, start the next, and (adapt) move
+        the delay in use. The estimate runs in a separate process: a control cycle never
+        waits for it, not even for the GIL."""
+        mode = self.params['delay_estimation']
+        now = self._now()
+        dt = 0.0 if self._delay_tick is None else now - self._delay_tick
+        self._delay_tick = now
+        if mode == 'off':
+            return
+        job = self._delay_job
+        if job is not None and job.done():
+            self._delay_job = None
+            try:
+                self.delay.update(job.result())
+            except Exception as exc:     # a broken worker: say so, try a new one later
+                self.get_logger().error(f'delay estimation failed: {exc}',
+                                        throttle_duration_sec=10.0)
+                self._delay_pool = None
+        if self._delay_job is None:
+            snap = self.delay.snapshot()
+            if snap is not None:
+                self._delay_job = self._pool().submit(estimate_window, snap)
+        if mode == 'adapt':
+            self._adapt(dt)
+
+    def _pool(self):
+        if self._delay_pool is None:
+            import concurrent.futures
+            import multiprocessing
+            # spawn, not fork: a forked copy of this process would carry DDS's threads
+            self._delay_pool = concurrent.futures.ProcessPoolExecutor(
+                1, mp_context=multiprocessing.get_context('spawn'), initializer=_nice)
+        return self._delay_pool
+
+    def _adapt(self, dt: float) -> None:
+        """The predictor follows the estimated whole delay D: with trusted stamps the
+        stamps carry the sensing part, so d_a = D - (receipt - stamp); without, the pose is
+        taken as true at receipt - (D - d_a)."""
+        p = self.params
+        lo = PARAM_RANGES['actuation_delay'][0] + PARAM_RANGES['sensing_delay'][0]
+        hi = PARAM_RANGES['actuation_delay'][1] + PARAM_RANGES['sensing_delay'][1]
+        applied = self.delay.step_applied(dt, lo, hi)
+        if p['use_odom_stamps']:
+            s = self.delay.sensing if self.delay.sensing is not None else p['sensing_delay']
+            d_a = min(max(applied - s, PARAM_RANGES['actuation_delay'][0]),
+                      PARAM_RANGES['actuation_delay'][1])
+            if abs(d_a - self.core.actuation_delay) > 1e-6:
+                self.core.actuation_delay = d_a
+        else:
+            self._sensing_in_use = min(max(applied - p['actuation_delay'],
+                                           PARAM_RANGES['sensing_delay'][0]),
+                                       PARAM_RANGES['sensing_delay'][1])
+
+    def _delay_values(self) -> dict:
+        d = self.delay
+        values = {'delay_estimate_state': d.state if self.params['delay_estimation'] != 'off'
+                  else 'off',
+                  'estimated_delay_s': '' if d.estimate is None else f'{d.estimate:.4f}',
+                  'estimated_delay_ci_s': '' if d.ci_half is None else f'{d.ci_half:.4f}',
+                  'delay_in_use_s': f'{self.core.actuation_delay + self._sensing_in_use:.4f}'
+                  if not self.params['use_odom_stamps'] or d.sensing is None
+                  else f'{self.core.actuation_delay + d.sensing:.4f}',
+                  'delay_windows': d.windows, 'delay_windows_used': d.used}
+        values['delay_estimate_note'] = d.reason
+        return values
+
+    def close(self) -> None:
+        if self._delay_pool is not None:
+            self._delay_pool.shutdown(wait=False, cancel_futures=True)
 
     def _odom_fresh(self, now: float) -> bool:
         return (self._odom_received_at is not None
@@ -398,7 +510,7 @@ class AgentNode(Node):
                   'strategy': self.params['strategy'],
                   'control_trigger': self.params['control_trigger'],
                   'use_predictor': self.params['use_predictor'],
-                  'emergency_stop': core.emergency_stop}
+                  'emergency_stop': core.emergency_stop, **self._delay_values()}
         if core.emergency_stop:
             level, text = DiagnosticStatus.WARN, 'emergency stop: goal dropped, goals refused'
         elif core.goal is None:

@@ -26,13 +26,15 @@ from ..core.plant import OmniPlant, PlantConfig
 from ..core.validation import Rejections, check_wheels
 from ..process import main_for
 from .diagnostics import diagnostic
-from .params import (FRAME_PREFIX, Param, ParamSet, check_geometry, frames_of, robot_from,
-                     robot_params)
+from .params import (FRAME_PREFIX, ROBOT_PARAMS, Param, ParamSet, check_geometry, frames_of,
+                     robot_from, robot_params)
+
+SENSING_DELAY = ROBOT_PARAMS['sensing_delay']
 
 # The simulated robot is built once: the robot's quantities (the config's /** section:
 # geometry, the motors' C, the delays) are fixed for the node's life.
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
-                      'actuation_delay', 'sensing_delay', read_only=True) + (
+                      'actuation_delay', read_only=True) + robot_params('sensing_delay') + (
     FRAME_PREFIX,
     Param('publish_tf', True, 'Publish odom -> base_link on /tf with each odom message (the '
           'simulated camera is the pose source)', read_only=True),
@@ -80,11 +82,9 @@ class FakeOdometryNode(Node):
         self._plant_config = plant_config(p.values)
         self._kinematics = robot_from(p.values).kinematics()
         self._start = Pose2D(p['initial_x'], p['initial_y'], wrap_angle(p['initial_yaw']))
-        # Two copies of the same deterministic robot: one at "now", one at the camera's
-        # capture time, so both are exact without a pose history. Made at the first tick,
-        # when the clock (maybe /clock) is running.
+        # The simulated robot; the camera sees its pose of sensing_delay ago (exactly, from
+        # the plant's history). Made at the first tick, when the clock (maybe /clock) runs.
         self.truth: OmniPlant | None = None
-        self.camera: OmniPlant | None = None
         self._rng = random.Random(p['noise_seed'])
         self.frames = frames_of(self, p.values)
         self._tf_pub = msg_defs.TF.publisher(self) if p['publish_tf'] else None
@@ -108,9 +108,10 @@ class FakeOdometryNode(Node):
         if self.truth is None:
             if now <= 0.0:
                 return False
-            self.truth = OmniPlant(self._plant_config, self._kinematics, self._start, now)
-            self.camera = OmniPlant(self._plant_config, self._kinematics, self._start,
-                                    now - self.params['sensing_delay'])
+            # The camera looks into the robot's past: it keeps as much of it as the
+            # largest sensing_delay (settable while running) needs.
+            self.truth = OmniPlant(self._plant_config, self._kinematics, self._start, now,
+                                   history=SENSING_DELAY.hi + 0.1)
         return True
 
     def _on_setpoints(self, msg) -> None:
@@ -127,10 +128,8 @@ class FakeOdometryNode(Node):
         self.setpoint_latency.add(now - t)
         if not self._plants(now):
             return
-        # Both plants act on it at the same instant, also when it came late: the truth
-        # plant has already run to its last tick, the camera's is sensing_delay behind.
+        # It acts on receipt if it came later than its stamp + the actuation delay.
         self.truth.command(t, v, t_received=now)
-        self.camera.command(t, v, t_received=now)
         self._received += 1
         self._last_setpoint_at = now
 
@@ -149,13 +148,14 @@ class FakeOdometryNode(Node):
         if not self._plants(now):
             return
         t_true = now - self.params['sensing_delay']
-        pose = self.camera.advance_to(t_true)
+        self.truth.advance_to(now)
+        pose, twist = self.truth.pose_at(t_true)
         sxy, syaw = self.params['noise_xy_std'], self.params['noise_yaw_std']
         if sxy > 0.0 or syaw > 0.0:
             pose = Pose2D(pose.x + self._rng.gauss(0.0, sxy), pose.y + self._rng.gauss(0.0, sxy),
                           wrap_angle(pose.theta + self._rng.gauss(0.0, syaw)))
         stamp = t_true if self.params['stamp_mode'] == 'capture' else now
-        m = self._odometry(pose, self.camera.body_twist, stamp)
+        m = self._odometry(pose, twist, stamp)
         cov = [0.0] * 36
         cov[0] = cov[7] = sxy * sxy
         cov[35] = syaw * syaw

@@ -42,6 +42,9 @@ from .recorder import BagRecorder
 
 EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation', 'moves',
                'identification')
+#: Run only when named (--only): the online delay estimator (cambada_motion.sim.adaptation,
+#: about 6 minutes of driving).
+EXTRA_EXPERIMENTS = ('adaptation',)
 
 #: The settings that describe the robot and its loop: read from the params file (the
 #: robot description in its /** section, the nodes' periods), never typed here.
@@ -433,9 +436,10 @@ def report(out: str, records: list, cfg: dict, wall: float | None, args, argv) -
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='experiment', description=__doc__.split('\n\n')[0])
     ap.add_argument('--out', required=True, help='results folder (bags, plots, report.md)')
-    ap.add_argument('--only', action='append', choices=EXPERIMENTS, default=[],
-                    metavar='NAME', help='run only this experiment (repeatable): '
-                    + ', '.join(EXPERIMENTS))
+    ap.add_argument('--only', action='append', choices=EXPERIMENTS + EXTRA_EXPERIMENTS,
+                    default=[], metavar='NAME', help='run only this experiment (repeatable): '
+                    + ', '.join(EXPERIMENTS) + '; and, only when named, '
+                    + ', '.join(EXTRA_EXPERIMENTS))
     ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                     help='change a setting (' + ', '.join(ROBOT_SETTINGS) + ' (from the params '
                     'file), ' + ', '.join(f'{k}={v}' for k, v in DEFAULTS.items())
@@ -468,6 +472,26 @@ def main(argv=None) -> int:
     if os.path.exists(os.path.join(out, 'bags')):
         raise SystemExit(f'{out} already holds results; choose a new --out')
     os.makedirs(out, exist_ok=True)
+    if 'adaptation' in args.only:
+        from . import adaptation
+        base_domain = args.domain if args.domain is not None else \
+            int(os.environ.get('ROS_DOMAIN_ID') or random.randrange(1, 60))
+        recs = adaptation.run(os.path.join(out, 'adaptation'), base_domain)
+        body = adaptation.table(recs) + '\n\n![adaptation](adaptation/adaptation.png)\n'
+        with open(os.path.join(out, 'adaptation.md'), 'w') as f:
+            f.write('# The delay measured while driving (`experiment --only adaptation`)\n\n'
+                    + body)
+        print(adaptation.table(recs), flush=True)
+        if args.results:
+            from .results import write_section
+            write_section(args.results, 'adaptation', 'Online delay estimation '
+                          '(`experiment --only adaptation`)',
+                          'The estimate against time (adaptation.png) and adaptation.json '
+                          f'of this run: `{os.path.relpath(out)}/adaptation`.\n\n'
+                          + adaptation.table(recs), argv)
+        args.only = [n for n in args.only if n != 'adaptation']
+        if not args.only:
+            return 0
     runs = build_runs(cfg, args.only)
     for spec in runs:
         for node, values in node_sets.items():

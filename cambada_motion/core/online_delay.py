@@ -1,0 +1,166 @@
+"""The delay measured while driving: :mod:`.delay_estimation` run over a sliding window of
+the agent's own odometry and executed commands (numpy; no rclpy).
+
+- **Data.** Each odom message as the agent received it (receipt time, header stamp, pose)
+  and each executed command (bus stamp, body twist), the last ``window`` seconds.
+- **Estimate.** :func:`estimate_window` (run in a worker process, never in the control
+  cycle) fits the *whole* sensor-to-actuator delay D = d_a + d_s against the receipt
+  times, exactly as ``estimate_delay`` does on a bag; its 95 % bootstrap interval gives the
+  half-width. The sensing part as the stamps tell it, the median of receipt - stamp, comes
+  with it. Once an estimate exists the search narrows to +-50 ms around it (cheaper), and
+  widens again when the minimum lands on that edge.
+- **Excitation.** A window counts only if the robot moved in at least ``min_moving`` of
+  the pose pairs, the prediction error depends on the delay (accelerations and turns;
+  constant velocity or standing still does not excite it) and the interval is at most
+  ``max_ci`` wide. Otherwise the state is ``no_excitation`` and the estimate is frozen:
+  standing still or cruising never drifts it.
+- **State.** ``converging`` while the interval is wider than ``lock_ci`` or the last
+  estimates disagree by more than that; ``locked`` when two in a row agree within it.
+- **Adaptation** (:meth:`OnlineDelayEstimator.step_applied`): the delay the predictor uses
+  moves toward the estimate by at most ``adapt_rate`` seconds per second, only from
+  excited windows, and stays within the parameter's range, so one bad window cannot throw
+  the predictor off.
+"""
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .delay_estimation import estimate_delay
+
+MODES = ('off', 'monitor', 'adapt')
+STATES = ('no_excitation', 'converging', 'locked')
+
+
+@dataclass(frozen=True)
+class OnlineDelayConfig:
+    window: float = 10.0        # s of data per estimate
+    d_min: float = 0.02         # s, the search range of the whole delay
+    d_max: float = 0.5
+    narrow: float = 0.05        # s: the search around an existing estimate
+    lock_ci: float = 0.003      # s: interval half-width (and agreement) that locks
+    max_ci: float = 0.015       # s: a window with a wider half-width is not used
+    min_moving: float = 0.4     # share of the pose pairs in which the robot moved
+    adapt_rate: float = 0.005   # s of change of the delay in use per second, at most
+    bootstrap: int = 100
+    horizon: float = 0.4        # s between the poses of a pair
+
+
+@dataclass(frozen=True)
+class WindowResult:
+    """One window's estimate, as the worker returns it."""
+
+    delay_s: float              # the whole delay (receipt-time fit), s; nan if none
+    ci_half_s: float            # half-width of the 95 % interval, s
+    sensing_s: float            # median receipt - stamp over the window, s
+    excited: bool
+    reason: str                 # why not excited ('' if it is)
+    pairs: int
+    edge: bool = False          # the minimum lay on the edge of the search range
+
+
+def estimate_window(snap: dict) -> WindowResult:
+    """The estimate of one snapshot (:meth:`OnlineDelayEstimator.snapshot`). Plain data in
+    and out, so it runs in a worker process."""
+    cfg: OnlineDelayConfig = snap['config']
+    sensing = float(np.median(snap['t_recv'] - snap['t_stamp'])) if len(snap['t_recv']) else \
+        math.nan
+    try:
+        est = estimate_delay(snap['t_cmd'], snap['vx'], snap['vy'], snap['w'], snap['t_recv'],
+                             snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],
+                             d_max=snap['d_max'], horizon=cfg.horizon,
+                             bootstrap=cfg.bootstrap)
+    except ValueError as exc:
+        return WindowResult(math.nan, math.nan, sensing, False, str(exc), 0)
+    half = 0.5 * (est.ci_high_s - est.ci_low_s)
+    edge = any('edge of the search range' in w for w in est.warnings)
+    reason = ''
+    if est.moving_fraction < cfg.min_moving:
+        reason = f'the robot moved in only {est.moving_fraction:.0%} of the window'
+    elif any('hardly changes with the delay' in w for w in est.warnings):
+        reason = 'no accelerations or turns in the window (constant velocity or at rest)'
+    elif edge:
+        reason = 'the minimum lies on the edge of the search range'
+    elif half > cfg.max_ci:
+        reason = f'interval +-{1e3 * half:.1f} ms wider than +-{1e3 * cfg.max_ci:.0f} ms'
+    return WindowResult(est.delay_s, half, sensing, not reason, reason, est.pairs, edge)
+
+
+class OnlineDelayEstimator:
+    """The window, the state and the delay in use (see the module's description)."""
+
+    def __init__(self, config: OnlineDelayConfig, initial_delay: float):
+        self.config = config
+        self._poses: collections.deque = collections.deque()    # (t_recv, t_stamp, x, y, yaw)
+        self._cmds: collections.deque = collections.deque()     # (stamp, vx, vy, w)
+        self.estimate: float | None = None
+        self.ci_half: float | None = None
+        self.sensing: float | None = None
+        self.state = 'no_excitation'
+        self.reason = 'no window estimated yet'
+        self.applied = initial_delay
+        self.windows = 0            # windows estimated
+        self.used = 0               # of them, excited ones
+        self._recent: collections.deque = collections.deque(maxlen=2)
+        self._widen = True
+
+    # --- data -----------------------------------------------------------------------------
+    def add_pose(self, t_recv: float, t_stamp: float, x: float, y: float, yaw: float) -> None:
+        self._poses.append((t_recv, t_stamp, x, y, yaw))
+        self._trim(self._poses, t_recv)
+
+    def add_command(self, stamp: float, vx: float, vy: float, w: float) -> None:
+        self._cmds.append((stamp, vx, vy, w))
+        self._trim(self._cmds, stamp)
+
+    def _trim(self, q: collections.deque, newest: float) -> None:
+        while q and q[0][0] < newest - self.config.window - 1.0:
+            q.popleft()
+
+    def clear_commands(self) -> None:
+        """HWcomm restarted: the commands before the gap say nothing about the ones after."""
+        self._cmds.clear()
+
+    def snapshot(self) -> dict | None:
+        """The window as plain arrays for :func:`estimate_window`; None with too little."""
+        if len(self._poses) < 20 or len(self._cmds) < 20:
+            return None
+        t_end = self._poses[-1][0]
+        poses = np.array([p for p in self._poses if p[0] >= t_end - self.config.window])
+        cmds = np.array([c for c in self._cmds if c[0] >= t_end - self.config.window - 1.0])
+        cfg = self.config
+        lo, hi = cfg.d_min, cfg.d_max
+        if self.estimate is not None and not self._widen:
+            lo, hi = max(lo, self.estimate - cfg.narrow), min(hi, self.estimate + cfg.narrow)
+        return {'config': cfg, 'd_min': lo, 'd_max': hi,
+                't_recv': poses[:, 0], 't_stamp': poses[:, 1], 'x': poses[:, 2],
+                'y': poses[:, 3], 'yaw': poses[:, 4], 't_cmd': cmds[:, 0], 'vx': cmds[:, 1],
+                'vy': cmds[:, 2], 'w': cmds[:, 3]}
+
+    # --- the result -----------------------------------------------------------------------
+    def update(self, r: WindowResult) -> None:
+        """Takes one window's result: frozen unless it was excited."""
+        self.windows += 1
+        self._widen = r.edge or self.estimate is None and not r.excited
+        if not r.excited:
+            self.state, self.reason = 'no_excitation', r.reason
+            return
+        self.used += 1
+        self.reason = ''
+        self.estimate, self.ci_half, self.sensing = r.delay_s, r.ci_half_s, r.sensing_s
+        self._recent.append(r.delay_s)
+        agree = len(self._recent) == 2 and \
+            abs(self._recent[0] - self._recent[1]) <= self.config.lock_ci
+        self.state = 'locked' if agree and r.ci_half_s <= self.config.lock_ci else 'converging'
+
+    def step_applied(self, dt: float, lo: float, hi: float) -> float:
+        """The delay in use after ``dt`` more seconds: toward the estimate at most
+        ``adapt_rate`` s per s, within [lo, hi]; unchanged without an excited estimate."""
+        if self.estimate is not None and self.state != 'no_excitation':
+            step = self.config.adapt_rate * max(0.0, dt)
+            self.applied += max(-step, min(step, self.estimate - self.applied))
+        self.applied = max(lo, min(hi, self.applied))
+        return self.applied

@@ -1,0 +1,75 @@
+"""core/online_delay.py: the delay measured while driving, on synthetic data (no ROS)."""
+import numpy as np
+import pytest
+
+from cambada_motion.core.delay_estimation import command_trajectory, excitation
+from cambada_motion.core.online_delay import (OnlineDelayConfig, OnlineDelayEstimator,
+                                              estimate_window)
+
+CFG = OnlineDelayConfig(window=10.0, bootstrap=50)
+
+
+def feed(est, t0, t1, delay, motion):
+    """Commands at 100 Hz, poses at 25 Hz received ``delay`` after the commands moved the
+    robot, stamped on receipt - 0.1 (the sensing part the stamps tell)."""
+    t_cmd = np.arange(t0, t1, 0.01)
+    vx, vy, w = motion(t_cmd)
+    for t, a, b, c in zip(t_cmd, vx, vy, w):
+        est.add_command(float(t), float(a), float(b), float(c))
+    return t_cmd, (vx, vy, w)
+
+
+def poses_for(est, t_all, vel, t0, t1, delay):
+    traj = command_trajectory(t_all, *vel)
+    for t in np.arange(t0, t1, 0.04):
+        x, y, th = traj.at(np.array([t - delay]))
+        est.add_pose(float(t), float(t) - 0.1, float(x[0]), float(y[0]), float(th[0]))
+
+
+def still(t):
+    z = np.zeros_like(t)
+    return z, z, z
+
+
+def cruise(t):
+    return np.full_like(t, 1.0), np.zeros_like(t), np.zeros_like(t)
+
+
+def test_locks_on_an_excited_window_and_freezes_at_rest_and_cruising():
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    t, vel = feed(est, 0.0, 12.0, 0.2, excitation)
+    poses_for(est, t, vel, 0.5, 12.0, 0.2)
+    for _ in range(2):
+        est.update(estimate_window(est.snapshot()))
+    assert est.state == 'locked'
+    assert est.estimate == pytest.approx(0.2, abs=1e-3)
+    assert est.ci_half < 0.003 and est.sensing == pytest.approx(0.1)
+    locked = est.estimate
+    # 30 s at rest, then 20 s at constant velocity: no window excites the delay
+    for motion, (a, b) in ((still, (12.0, 42.0)), (cruise, (42.0, 62.0))):
+        t2, vel2 = feed(est, a, b, 0.2, motion)
+        t_all = np.concatenate([t, t2])
+        vel = tuple(np.concatenate([u, v]) for u, v in zip(vel, vel2))
+        t = t_all
+        poses_for(est, t, vel, a, b, 0.2)
+        r = estimate_window(est.snapshot())
+        est.update(r)
+        assert not r.excited and est.state == 'no_excitation', r
+        assert est.estimate == locked                 # frozen, not drifted
+
+
+def test_adaptation_is_gradual_and_bounded():
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    est.estimate, est.state = 0.200, 'converging'
+    assert est.step_applied(1.0, 0.0, 4.0) == pytest.approx(0.170)   # 5 ms per second
+    assert est.step_applied(10.0, 0.0, 4.0) == pytest.approx(0.200)  # never past it
+    est.estimate = 9.0                                              # a wild estimate
+    assert est.step_applied(1000.0, 0.0, 0.25) == 0.25              # the range holds
+    est.state = 'no_excitation'
+    assert est.step_applied(100.0, 0.0, 4.0) == 0.25                # frozen
+
+
+def test_too_little_data_gives_no_snapshot():
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    est.add_pose(0.0, 0.0, 0.0, 0.0, 0.0)
+    assert est.snapshot() is None
