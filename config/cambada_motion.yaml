@@ -26,6 +26,9 @@
   ros__parameters:
     publish_tf: false             # true: odom -> base_link on /tf from odom (fake_odometry does)
     tf_max_age: 1.0               # s; goals in other frames (map) through /tf and /tf_static
+    delay_estimation: monitor     # off | monitor | adapt: the delay measured while driving
+    delay_window: 10.0            # s of odom and executed commands per estimate
+    delay_adapt_rate: 0.005       # s/s: adapt changes the delay in use at most this fast
     control_trigger: odom         # a command per camera frame; timer = every control_period
     control_period: 0.04          # 25 Hz, the camera rate
     use_predictor: true
