@@ -205,13 +205,16 @@ def _check(name: str, *arrays) -> None:
 def estimate_delay(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float = 0.0,
                    d_max: float = 0.5, horizon: float = 0.4, yaw_weight: float = 0.25,
                    bootstrap: int = 200, block: float = 1.0, seed: int = 0,
-                   moving_speed: float = 0.05) -> DelayEstimate:
+                   moving_speed: float = 0.05, fine_span: float = 0.03,
+                   fine_step: float = 1e-4) -> DelayEstimate:
     """The delay that best maps the executed commands onto the sensed poses.
 
     ``t_cmd, vx, vy, w``: executed body twists (m/s, rad/s) and the times they were
     applied (s). ``t_pose, x, y, yaw``: sensed poses (m, rad) and the times they were
     available (or captured: then the result is the actuation part alone). ``horizon``:
     seconds between the poses of a pair; ``yaw_weight``: metres per radian of heading error.
+    ``fine_span``, ``fine_step``: the bootstrap's grid around the estimate (+-span, s), which
+    bounds the interval it can report.
     """
     t_cmd, vx, vy, w = (np.asarray(a, dtype=float) for a in (t_cmd, vx, vy, w))
     t_pose, x, y, yaw = (np.asarray(a, dtype=float) for a in (t_pose, x, y, yaw))
@@ -248,7 +251,8 @@ def estimate_delay(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float = 0.0,
         d_hat = float(grid[k])
 
     # Bootstrap on a fine grid around the estimate; moving blocks of pairs.
-    fine = np.arange(max(d_min, d_hat - 0.03), min(d_max, d_hat + 0.03) + 0.5e-4, 1e-4)
+    fine = np.arange(max(d_min, d_hat - fine_span), min(d_max, d_hat + fine_span)
+                     + 0.5 * fine_step, fine_step)
     pc = np.stack([prob.pair_cost(d) for d in fine])         # (F, N)
     n = len(i)
     dt_pose = float(np.median(np.diff(t_pose)))

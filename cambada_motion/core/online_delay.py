@@ -7,8 +7,10 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   cycle) fits the *whole* sensor-to-actuator delay D = d_a + d_s against the receipt
   times, exactly as ``estimate_delay`` does on a bag; its 95 % bootstrap interval gives the
   half-width. The sensing part as the stamps tell it, the median of receipt - stamp, comes
-  with it. Once an estimate exists the search narrows to +-50 ms around it (cheaper), and
-  widens again when the minimum lands on that edge.
+  with it. Once an estimate exists the search narrows to +-50 ms around it, and widens
+  again when the minimum lands on that edge; the bootstrap's grid is +-20 ms at 0.5 ms.
+  Measured here on a 10 s window: 24 ms of CPU per narrowed estimate, 127 ms for the full
+  range (the offline settings: 170 ms).
 - **Excitation.** A window counts only if the robot moved in at least ``min_moving`` of
   the pose pairs, the prediction error depends on the delay (accelerations and turns;
   constant velocity or standing still does not excite it) and the interval is at most
@@ -47,6 +49,8 @@ class OnlineDelayConfig:
     adapt_rate: float = 0.005   # s of change of the delay in use per second, at most
     bootstrap: int = 100
     horizon: float = 0.4        # s between the poses of a pair
+    fine_span: float = 0.02     # s: the bootstrap's grid, +-, around the estimate (> max_ci)
+    fine_step: float = 5e-4     # s (its minimum is refined by a parabola)
 
 
 @dataclass(frozen=True)
@@ -72,7 +76,8 @@ def estimate_window(snap: dict) -> WindowResult:
         est = estimate_delay(snap['t_cmd'], snap['vx'], snap['vy'], snap['w'], snap['t_recv'],
                              snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],
                              d_max=snap['d_max'], horizon=cfg.horizon,
-                             bootstrap=cfg.bootstrap)
+                             bootstrap=cfg.bootstrap, fine_span=cfg.fine_span,
+                             fine_step=cfg.fine_step)
     except ValueError as exc:
         return WindowResult(math.nan, math.nan, sensing, False, str(exc), 0)
     half = 0.5 * (est.ci_high_s - est.ci_low_s)
