@@ -73,3 +73,16 @@ def test_too_little_data_gives_no_snapshot():
     est = OnlineDelayEstimator(CFG, initial_delay=0.165)
     est.add_pose(0.0, 0.0, 0.0, 0.0, 0.0)
     assert est.snapshot() is None
+
+
+def test_a_window_of_constant_commands_is_judged_without_the_estimate():
+    from cambada_motion.core.online_delay import quick_verdict
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    t, vel = feed(est, 0.0, 12.0, 0.2, cruise)
+    poses_for(est, t, vel, 0.5, 12.0, 0.2)
+    v = quick_verdict(est.snapshot())
+    assert v is not None and not v.excited and 'constant velocity' in v.reason
+    est2 = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    t, vel = feed(est2, 0.0, 12.0, 0.2, excitation)
+    poses_for(est2, t, vel, 0.5, 12.0, 0.2)
+    assert quick_verdict(est2.snapshot()) is None       # varying: the estimate runs

@@ -51,6 +51,9 @@ class OnlineDelayConfig:
     horizon: float = 0.4        # s between the poses of a pair
     fine_span: float = 0.02     # s: the bootstrap's grid, +-, around the estimate (> max_ci)
     fine_step: float = 5e-4     # s (its minimum is refined by a parabola)
+    #: commands varying less than this over the window (each of vx, vy in m/s, w in rad/s)
+    #: cannot excite the delay: the window is judged without running the estimate
+    min_variation: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,20 @@ class WindowResult:
     reason: str                 # why not excited ('' if it is)
     pairs: int
     edge: bool = False          # the minimum lay on the edge of the search range
+
+
+def quick_verdict(snap: dict) -> WindowResult | None:
+    """A window whose commands barely vary (at rest, cruising at constant velocity) is
+    not excited, whatever the fit would say: judged here in microseconds, so the worker
+    only runs on windows that can tell something. None = run the estimate."""
+    cfg: OnlineDelayConfig = snap['config']
+    spread = max(float(np.ptp(snap[k])) for k in ('vx', 'vy', 'w'))
+    if spread >= cfg.min_variation:
+        return None
+    still = max(float(np.max(np.abs(snap[k]))) for k in ('vx', 'vy', 'w')) < cfg.min_variation
+    return WindowResult(math.nan, math.nan, math.nan, False,
+                        'the robot stood still' if still else
+                        'constant velocity: no accelerations or turns in the window', 0)
 
 
 def estimate_window(snap: dict) -> WindowResult:

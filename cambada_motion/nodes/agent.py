@@ -34,7 +34,8 @@ from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, ST
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.frames import Transform, TransformTree
 from ..core.online_delay import MODES as ONLINE_MODES
-from ..core.online_delay import OnlineDelayConfig, OnlineDelayEstimator, estimate_window
+from ..core.online_delay import (OnlineDelayConfig, OnlineDelayEstimator, estimate_window,
+                                 quick_verdict)
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
@@ -381,7 +382,10 @@ class AgentNode(Node):
                 self._delay_pool = None
         if self._delay_job is None:
             snap = self.delay.snapshot()
-            if snap is not None:
+            verdict = None if snap is None else quick_verdict(snap)
+            if verdict is not None:          # at rest or cruising: nothing to estimate
+                self.delay.update(verdict)
+            elif snap is not None:
                 self._delay_job = self._pool().submit(estimate_window, snap)
         if mode == 'adapt':
             self._adapt(dt)
