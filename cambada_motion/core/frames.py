@@ -111,7 +111,7 @@ class TransformTree:
             out.append(frame)
         return out
 
-    def _to_root(self, frame: str, now: float, max_age: float):
+    def _to_root(self, frame: str):
         """(root, T_root_frame, the oldest dynamic stamp used)."""
         t = Transform()
         oldest = math.inf
@@ -129,8 +129,8 @@ class TransformTree:
         ``max_age`` s."""
         if target == source:
             return Transform()
-        root_t, t_t, old_t = self._to_root(target, now, max_age)
-        root_s, t_s, old_s = self._to_root(source, now, max_age)
+        root_t, t_t, old_t = self._to_root(target)
+        root_s, t_s, old_s = self._to_root(source)
         if root_t != root_s:
             raise LookupError(f'no transform from {source!r} to {target!r} on /tf or '
                               f'/tf_static')

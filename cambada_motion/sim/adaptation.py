@@ -32,7 +32,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 import msg_defs
-from msg_defs.conversions import quaternion_to_yaw, to_sec
+from msg_defs.conversions import to_sec
 
 from . import faults
 from .faults import Drill, DrillResult

@@ -82,8 +82,8 @@ class Fault:
 
 
 class Chaos:
-    def __init__(self, d: Drill, rng: random.Random, control: str, base: str):
-        self.d, self.rng, self.control, self.base = d, rng, control, base
+    def __init__(self, d: Drill, rng: random.Random, control: str):
+        self.d, self.rng, self.control = d, rng, control
         self.p = d.probe
         self.bounds = stop_bounds(faults.PARAMS_FILE)
         self.faults: list[Fault] = []
@@ -349,7 +349,7 @@ def run_chaos(seconds: float, base: str, domain_id: int, seed: int | None = None
     ov = {'hwcomm': {'can_interface': 'fault_injection', 'can_channel': control}}
     started = time.monotonic()
     with Drill(r, base, domain_id, overrides=ov, relay_odom=True, keep=6000) as d:
-        ch = Chaos(d, rng, control, base)
+        ch = Chaos(d, rng, control)
         ch.run(seconds)
         r.checks['no_node_left_dead'] = d.graph.alive()
     fs = ch.faults
