@@ -495,7 +495,12 @@ def drill_can_faults(base: str, domain_id: int) -> DrillResult:
               if to_sec(m.header.stamp) >= t0]
         gaps = latency_summary(b - a for a, b in zip(ex, ex[1:]))
         r.measured['cycle_interval_during_fault'] = gaps
-        r.checks['control_cycle_not_blocked'] = gaps['p99_ms'] < 20.0
+        # A cycle that waited for its sends (5 ms timeout each) would run every 15 ms or
+        # slower: the median says so. The p99 allows two or three stalls of this shared
+        # machine (one CI run: a 77 ms stall, p99 20.1 ms, median 10.0 ms).
+        period_ms = 1e3 * node_values('hwcomm', PARAMS_FILE)['cycle_period']
+        r.checks['control_cycle_not_blocked'] = gaps['median_ms'] <= 1.1 * period_ms \
+            and gaps['p99_ms'] < 2.5 * period_ms
         mode('ok')
         t_ok = d.now()
         r.checks['frames_flow_again'] = p.wait_for(
