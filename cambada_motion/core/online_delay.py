@@ -8,9 +8,8 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   times, exactly as ``estimate_delay`` does on a bag; its 95 % bootstrap interval gives the
   half-width. The sensing part as the stamps tell it, the median of receipt - stamp, comes
   with it. Once an estimate exists the search narrows to +-50 ms around it, and widens
-  again when the minimum lands on that edge; the bootstrap's grid is +-20 ms at 0.5 ms.
-  Measured here on a 10 s window: 24 ms of CPU per narrowed estimate, 127 ms for the full
-  range (the offline settings: 170 ms).
+  again when the minimum lands on that edge; the bootstrap's grid is +-20 ms at 0.5 ms
+  (the offline default: +-30 ms at 0.1 ms). Both cut the cost several-fold.
 - **Excitation.** A window counts only if the robot moved in at least ``min_moving`` of
   the pose pairs, the prediction error depends on the delay (accelerations and turns;
   constant velocity or standing still does not excite it) and the interval is at most
