@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import faulthandler
+import gc
 import os
 import signal
 import threading
@@ -29,6 +30,33 @@ def make_executor():
     if kind != 'single':
         raise SystemExit(f'{EXECUTOR_ENV}={kind!r}: expected single or events')
     return SingleThreadedExecutor()
+
+
+def set_thread_priority(priority: int) -> str | None:
+    """Runs every thread of this process (the executor's, the middleware's, the CAN
+    writer's, and those started later, which inherit it) under SCHED_FIFO at ``priority``
+    (1-99), as ros2_control's controller_manager does with its ``thread_priority``; 0 =
+    the normal scheduler. Returns why it could not, or None. It needs root, CAP_SYS_NICE
+    or an rtprio limit (``/etc/security/limits.conf``); the kernel's RT throttling
+    (``sched_rt_runtime_us``) keeps 5 % of each second for everything else."""
+    policy = os.SCHED_FIFO if priority > 0 else os.SCHED_OTHER
+    param = os.sched_param(priority if priority > 0 else 0)
+    try:
+        tids = [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        tids = [0]
+    main = threading.get_native_id()
+    for tid in tids:
+        # the executor's thread (the control cycle) above the others of the process (the
+        # middleware's), so that it also preempts their work in other such processes
+        prio = priority if tid == main or priority <= 1 else priority - 1
+        try:
+            os.sched_setscheduler(tid, policy, os.sched_param(prio) if priority > 0 else param)
+        except ProcessLookupError:   # a thread that ended meanwhile
+            continue
+        except OSError as exc:
+            return f'{exc.strerror or exc}'
+    return None
 
 
 class StartupError(Exception):
@@ -62,6 +90,9 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
             rclpy.logging.get_logger('cambada_motion').fatal(f'not started: {exc}')
             return 2
         executor.add_node(node)
+        # Everything built at start-up (modules, messages' classes, the node) never dies:
+        # out of the collector's generations, a full collection in a cycle stays short.
+        gc.freeze()
         while not stop.is_set() and rclpy.ok():
             try:
                 executor.spin_once(timeout_sec=0.1)

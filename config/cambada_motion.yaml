@@ -75,6 +75,8 @@
     # beats -p): can_interface (default virtual; socketcan on a robot), can_channel
     # (cambada_motion; can0), can_bitrate (500000), can_log_file ("" = off). Give them
     # with -p can_interface:=socketcan -p can_channel:=can0, or in a robot params file.
+    # thread_priority (default 50: SCHED_FIFO, as ros2_control; 0 = the normal scheduler)
+    # is per computer too: -p thread_priority:=0 where the user may not use SCHED_FIFO.
     can_dbc: ""                   # "" = share/cambada_motion/config/cambada_wheels.dbc
     can_send_timeout: 0.005       # s per send, in the writer thread (never the cycle)
     can_reopen_after: 10          # consecutive failed sends -> close and reopen the bus

@@ -228,6 +228,7 @@ BAD_AT_START_UP = [
      'the maximum'),
     ('agent', {'strategy': 'fastest'}, "parameter strategy = 'fastest' refused"),
     ('fake_odometry', {'max_wheel_speed': -1.0}, 'parameter max_wheel_speed = -1.0 refused'),
+    ('hwcomm', {'thread_priority': 120}, 'parameter thread_priority = 120 refused'),
 ]
 
 
@@ -306,7 +307,7 @@ def test_the_readmes_robot_command_opens_the_bus_given_with_p(tmp_path, domain_i
     env['ROS_DOMAIN_ID'] = str(domain_id)
     runs = {}
     for name, extra in (('can0', ['-p', 'can_interface:=socketcan', '-p', 'can_channel:=can0']),
-                        ('virtual', [])):
+                        ('virtual', ['-p', 'thread_priority:=0'])):
         log = open(tmp_path / f'{name}.log', 'w')
         runs[name] = (subprocess.Popen([executable('hwcomm'), '--ros-args', '--params-file',
                                         params_file(), *extra, '-r', f'__ns:=/{name}'],
@@ -320,6 +321,12 @@ def test_the_readmes_robot_command_opens_the_bus_given_with_p(tmp_path, domain_i
                               and st.level == b'\x02' and 'can0' in st.message, 5.0)
         assert other.wait_for(lambda: (st := other.diagnostic('hwcomm')) is not None
                               and st.level == b'\x01' and 'virtual' in st.message, STARTUP)
+        # the default thread_priority 50: SCHED_FIFO where this user may, else a WARN and
+        # the normal scheduler; -p thread_priority:=0 is the normal scheduler, silently
+        fifo = probe.diagnostic('hwcomm', 'scheduling')
+        assert fifo == 'SCHED_FIFO 50' if os.geteuid() == 0 else \
+            fifo.startswith('normal (SCHED_FIFO 50 refused'), fifo
+        assert other.diagnostic('hwcomm', 'scheduling') == 'normal'
     finally:
         probe.close()
         other.close()

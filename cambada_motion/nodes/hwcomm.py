@@ -34,7 +34,7 @@ from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.hwcomm_cycle import LIMITER_FRAMES, HwcommConfig, HwcommCycle, config_error
 from ..core.limiters import LIMITERS
 from ..core.validation import Rejections, check_twist
-from ..process import main_for
+from ..process import main_for, set_thread_priority
 from ..share import package_share_file
 from .diagnostics import diagnostic
 from .params import (FRAME_PREFIX, Param, ParamSet, check_geometry, frames_of, robot_from,
@@ -66,6 +66,11 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           lo=0.1, hi=10000.0),
     Param('cmd_vel_stamped', False, 'Take cmd_vel as geometry_msgs/TwistStamped (Nav2 with '
           'enable_stamped_cmd_vel, teleop stamped:=true) instead of Twist', read_only=True),
+    Param('thread_priority', 50, 'SCHED_FIFO priority (1-99) of this process\'s threads, '
+          'so that other work on the computer cannot delay the 100 Hz cycle, as '
+          'ros2_control\'s thread_priority; 0 = the normal scheduler. Needs root, '
+          'CAP_SYS_NICE or an rtprio limit; without them a WARN and the normal scheduler; '
+          'per computer (-p thread_priority:=0)', lo=0, hi=99, read_only=True, per_robot=True),
     Param('can_interface', 'virtual', 'python-can interface (socketcan on a robot); per '
           'robot: give it with -p or a robot params file (not in the package config)',
           read_only=True, per_robot=True),
@@ -114,6 +119,7 @@ class HwcommNode(Node):
         self._bus_error = ''
         self._can_state = ''
         self._open_bus()
+        self._priority = self._set_priority()
         self._wheel_pub = msg_defs.WHEEL_SETPOINTS.publisher(self)
         self._exec_pub = msg_defs.CMD_VEL_EXECUTED.publisher(self)
         self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
@@ -131,6 +137,21 @@ class HwcommNode(Node):
         self.cmd_latency = LatencyWindow()
         self._saturated = 0
         self._limited = 0
+
+    def _set_priority(self) -> str:
+        """Applies thread_priority; the scheduling it got, for the diagnostics."""
+        prio = self.params['thread_priority']
+        if prio <= 0:
+            return 'normal'
+        err = set_thread_priority(prio)
+        if err:
+            self.get_logger().warning(
+                f'thread_priority {prio}: SCHED_FIFO refused ({err}); running with the '
+                'normal scheduler, where other work can delay the cycle (give this user an '
+                'rtprio limit, or set thread_priority 0 to silence this)')
+            return f'normal (SCHED_FIFO {prio} refused: {err})'
+        self.get_logger().info(f'threads run under SCHED_FIFO priority {prio}')
+        return f'SCHED_FIFO {prio}'
 
     def _open_bus(self) -> None:
         """Loads the DBC and starts the CAN writer; the bus itself is (re)opened by the
@@ -223,8 +244,10 @@ class HwcommNode(Node):
         cut_off = self.bus is None or not self.bus.delivering()
         out = self.cycle.step(now, hold_zero=cut_off)
         stamp = to_stamp(now)
+        t_cycle = time.monotonic()
         if self.bus is not None:
             self.bus.submit(out.setpoints, now)
+        t_bus = time.monotonic()
         js = JointState()
         js.header.stamp = stamp
         js.header.frame_id = self.frames.base
@@ -239,7 +262,12 @@ class HwcommNode(Node):
         self._last = out
         self._saturated += out.saturation_factor < 1.0
         self._limited += out.limited
-        self.monitor.record(start, time.monotonic())
+        end = time.monotonic()
+        if self.monitor.record(start, end) and end - start > self.monitor.period:
+            self.get_logger().warning(
+                f'cycle overran its period: {1e3 * (end - start):.1f} ms of work (cycle '
+                f'{1e3 * (t_cycle - start):.1f}, CAN submit {1e3 * (t_bus - t_cycle):.1f}, '
+                f'publishing {1e3 * (end - t_bus):.1f})', throttle_duration_sec=1.0)
 
     def _log_can_state(self, bus: WheelBus) -> None:
         """Logs each change of the CAN state (checked once a second)."""
@@ -263,6 +291,7 @@ class HwcommNode(Node):
                   'cycle_max_interval_ms': f"{timing['max_interval_ms']:.1f}",
                   'cycle_max_work_ms': f"{timing['max_work_ms']:.2f}",
                   'cycles': timing['cycles'], 'overruns': timing['overruns'],
+                  'scheduling': self._priority,
                   'cmd_vel_received': self._received,
                   'rejected_cmd_vel': self.rejections.counts[msg_defs.CMD_VEL.name],
                   'last_rejection': self.rejections.last.get(msg_defs.CMD_VEL.name, ''),

@@ -134,6 +134,52 @@ def _proc_stats(pid: int) -> tuple[float, int]:
     return cpu, rss
 
 
+#: A cyclictest-like probe, run as its own process under SCHED_FIFO 99 (above every node):
+#: it sleeps 1 ms at a time and records each wake-up more than 4 ms late, with its
+#: monotonic time. Such a wake-up means nothing on this machine could run then: the host
+#: of this virtual machine took the cores, or the kernel did. Prints JSON at the end.
+_STALL_PROBE = '''
+import json, os, sys, time
+seconds = float(sys.argv[1])
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(99))
+    fifo = True
+except OSError:
+    fifo = False
+stalls, end = [], time.monotonic() + seconds
+t = time.monotonic()
+while t < end:
+    time.sleep(0.001)
+    now = time.monotonic()
+    if now - t > 0.005:
+        stalls.append((t, now - t - 0.001))
+    t = now
+print(json.dumps({'fifo': fifo, 'stalls': stalls}))
+'''
+
+
+def _stall_probe(seconds: float) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, '-c', _STALL_PROBE, str(seconds)],
+                            stdout=subprocess.PIPE, text=True)
+
+
+def _stall_result(proc: subprocess.Popen) -> dict:
+    out, _ = proc.communicate(timeout=30)
+    res = json.loads(out)
+    lat = [d for _, d in res['stalls']]
+    return {'fifo': res['fifo'], 'stalls': len(lat),
+            'longest_ms': 1e3 * max(lat) if lat else 0.0,
+            'times': [t for t, _ in res['stalls']]}
+
+
+def _steal() -> float:
+    """CPU seconds this (virtual) machine's cores have lost to its host so far: time in
+    which nothing here can run, whatever its priority."""
+    with open('/proc/stat') as f:
+        fields = f.readline().split()
+    return int(fields[8]) / os.sysconf('SC_CLK_TCK') if len(fields) > 8 else 0.0
+
+
 def raw_ping(executor: str, domain: int, seconds: float) -> dict:
     env = dict(ros_env(domain), **{EXECUTOR_ENV: executor})
     cmd = [sys.executable, '-m', 'cambada_motion.sim.ping']
@@ -363,9 +409,13 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
         procs = [pr for g in graphs for pr in g.processes]
         t0 = time.monotonic()
         usage0 = {pr.proc.pid: _proc_stats(pr.proc.pid) for pr in procs}
+        steal0 = _steal()
+        stall_probe = _stall_probe(seconds)
         time.sleep(seconds)
         usage1 = {pr.proc.pid: _proc_stats(pr.proc.pid) for pr in procs}
+        steal1 = _steal()
         dt = time.monotonic() - t0
+        stalls = _stall_result(stall_probe)
         time.sleep(1.1)
         alive = all(g.alive() for g in graphs)
         status = _status_values(probe, t0 - 1.2)
@@ -387,16 +437,36 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
             j = bisect.bisect_left(frames, cmds[i])
             if j < len(frames):
                 lat.append(frames[j] - pub)
-    overruns = {}
+    overruns, worst, late_windows = {}, {}, []
     for name, series in status.items():
         kind = name.rsplit('/', 1)[-1]
         if kind in ('agent', 'hwcomm') and len(series) >= 2:
             overruns[kind] = overruns.get(kind, 0) + int(series[-1][1]['overruns']) \
                 - int(series[0][1]['overruns'])
+            if kind == 'hwcomm':   # each window (the second before t) with late cycles
+                for (_, a), (t, b) in zip(series, series[1:]):
+                    if int(b['overruns']) > int(a['overruns']):
+                        late_windows.append(t)
+            for key in ('cycle_max_interval_ms', 'cycle_max_work_ms'):
+                for _, v in series[1:]:
+                    if key in v:
+                        worst[f'{kind}_{key}'] = max(worst.get(f'{kind}_{key}', 0.0),
+                                                     float(v[key]))
+    # a late hwcomm window that a machine stall explains: one within it (1 s + slack)
+    stalls['late_hwcomm_windows'] = len(late_windows)
+    stalls['late_hwcomm_windows_with_a_stall'] = sum(
+        any(t - 1.3 <= ts <= t for ts in stalls['times']) for t in late_windows)
+    kinds = {}
+    for g in graphs:
+        for pr in g.processes:
+            k = pr.proc.pid
+            kinds[pr.name] = kinds.get(pr.name, 0.0) + 100.0 * (usage1[k][0] - usage0[k][0]) / dt
     return {'robots': n, 'nodes': len(procs), 'all_alive': alive,
             'cpu_percent': sum(100.0 * (usage1[k][0] - usage0[k][0]) / dt for k in usage1),
             'rss_mib': sum(v[1] for v in usage1.values()) / 1024.0,
             'hwcomm_overruns': overruns.get('hwcomm'), 'agent_overruns': overruns.get('agent'),
+            'cpu_percent_by_node': kinds, 'worst_ms': worst,
+            'steal_percent': 100.0 * (steal1 - steal0) / dt, 'machine_stalls': stalls,
             'odom_to_can': latency_summary(lat)}
 
 
@@ -412,15 +482,28 @@ def run_team(sizes, seconds: float) -> dict:
 def report_team(res: dict) -> str:
     lines = [f"## A team on one machine ({res['executor']} executor, "
              f"{res['seconds']:g} s of driving each)", '',
-             '| robots | nodes | CPU, % of one core | RSS (MiB) | hwcomm overruns | agent '
-             'overruns | odometry to CAN, median / p99 / max (ms) | all alive |',
-             '|---|---|---|---|---|---|---|---|']
+             '| robots | nodes | CPU, % of one core (agents / hwcomms / fake_odometry) | '
+             'RSS (MiB) | hwcomm overruns | agent overruns | worst hwcomm cycle interval / '
+             'work (ms) | odometry to CAN, median / p99 / max (ms) | machine stalls > 4 ms '
+             '(longest) | all alive |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     for r in res['team']:
-        o = r['odom_to_can']
-        lines.append(f"| {r['robots']} | {r['nodes']} | {r['cpu_percent']:.0f} % | "
-                     f"{r['rss_mib']:.0f} | {r['hwcomm_overruns']} | {r['agent_overruns']} | "
-                     f"{_f(o['median_ms'], 1)} / {_f(o['p99_ms'], 1)} / {_f(o['max_ms'], 1)} "
-                     f"(n={o['count']}) | {'yes' if r['all_alive'] else 'no'} |")
+        o, by, w = r['odom_to_can'], r.get('cpu_percent_by_node', {}), r.get('worst_ms', {})
+        st = r.get('machine_stalls', {})
+        lines.append(
+            f"| {r['robots']} | {r['nodes']} | {r['cpu_percent']:.0f} % ("
+            + ' / '.join(f"{by.get(k, 0.0):.0f}" for k in ('agent', 'hwcomm', 'fake_odometry'))
+            + f") | {r['rss_mib']:.0f} | {r['hwcomm_overruns']} | {r['agent_overruns']} | "
+            f"{_f(w.get('hwcomm_cycle_max_interval_ms'), 1)} / "
+            f"{_f(w.get('hwcomm_cycle_max_work_ms'), 1)} | "
+            f"{_f(o['median_ms'], 1)} / {_f(o['p99_ms'], 1)} / {_f(o['max_ms'], 1)} "
+            f"(n={o['count']}) | {st.get('stalls', '-')} ({_f(st.get('longest_ms'), 1)}) | "
+            f"{'yes' if r['all_alive'] else 'no'} |")
+    lines += ['', 'hwcomm runs under SCHED_FIFO (its `thread_priority`, default 50) when this '
+              'user may; the machine-stall probe is a SCHED_FIFO 99 process that sleeps 1 ms '
+              'at a time and counts wake-ups more than 4 ms late (nothing here could run '
+              'then). An overrun: a cycle starting more than half a period late, or working '
+              'longer than a period.']
     return '\n'.join(lines)
 
 
