@@ -34,9 +34,11 @@
     use_predictor: true
     use_odom_stamps: true
     strategy: pid                 # or rotate_first, time_optimal (predictive: old name of pid)
-    plan_decel_fraction: 0.8      # time_optimal: slow down at 0.8 of the limits
-    plan_terminal_gain: 8.0       # time_optimal: 1/s, speed <= gain * distance at the end
-    plan_lookahead: 2.0           # time_optimal: command the plan 2 cycles ahead
+    plan_output: plan             # time_optimal: the whole plan on motion_plan, or cmd_vel
+    plan_horizon: 0.6             # time_optimal + plan: s of the plan per message (bridges late cycles)
+    plan_decel_fraction: 0.8      # time_optimal + cmd_vel: slow down at 0.8 of the limits
+    plan_terminal_gain: 8.0       # time_optimal + cmd_vel: 1/s, speed <= gain * distance
+    plan_lookahead: 2.0           # time_optimal + cmd_vel: command the plan 2 cycles ahead
     rotate_first_tolerance: 0.035
     linear_kp: 4.0
     linear_ki: 0.0

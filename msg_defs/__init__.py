@@ -23,6 +23,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from tf2_msgs.msg import TFMessage
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 #: REP 105 frames (unprefixed: a robot's frames are ``frame_prefix + name``, see
 #: :func:`frame_prefix`).
@@ -100,6 +101,15 @@ CMD_VEL = TopicDef(
 #: agent and hwcomm take it with their parameter ``cmd_vel_stamped``.
 CMD_VEL_STAMPED = replace(CMD_VEL, type=TwistStamped,
                           description=CMD_VEL.description + ' Stamped variant.')
+MOTION_PLAN = TopicDef(
+    'motion_plan', MultiDOFJointTrajectory, RELIABLE, ODOM_FRAME,
+    'm, rad (transforms); m/s, rad/s over the floor in odom (velocities); s',
+    'The agent\'s time_optimal plan (plan_output plan), replanned on each camera frame: '
+    'header.stamp = when the first point is in effect at the wheels, joint_names = '
+    '[base_link]; per point transforms[0] = planned pose, velocities[0] = planned twist '
+    '(linear in odom, angular.z), time_from_start. hwcomm evaluates it at its own cycle '
+    '(linear between points, rest after the last) while it is its newest input; a later '
+    'cmd_vel takes over, and a later plan from cmd_vel.')
 CMD_VEL_EXECUTED = TopicDef(
     'cmd_vel_executed', TwistStamped, RELIABLE, BASE_FRAME, 'm/s, rad/s',
     'Body twist HWcomm really applied (after limiter, chord-arc, saturation), '
@@ -157,7 +167,7 @@ TF_STATIC = TopicDef(
     'Read by the agent: static transforms such as map -> odom, for goals in other frames. '
     'Absolute and latched, as tf2 expects.')
 
-ALL_TOPICS = (GOAL_POSE, CMD_VEL, CMD_VEL_EXECUTED, WHEEL_SETPOINTS, ODOM, GROUND_TRUTH,
+ALL_TOPICS = (GOAL_POSE, CMD_VEL, MOTION_PLAN, CMD_VEL_EXECUTED, WHEEL_SETPOINTS, ODOM, GROUND_TRUTH,
               PREDICTED_POSE, EMERGENCY_STOP, DIAGNOSTICS, TF, TF_STATIC)
 
 

@@ -42,3 +42,54 @@ def odom_to_tf(odom):
     t.transform.translation.z = p.position.z
     t.transform.rotation = p.orientation
     return TFMessage(transforms=[t])
+
+
+def plan_to_trajectory(t0: float, times, x, y, theta, vx, vy, w, frame_id: str,
+                       child_frame_id: str):
+    """A planar motion plan as trajectory_msgs/MultiDOFJointTrajectory (the ``motion_plan``
+    topic's layout): header.stamp = t0, the instant the first point is in effect at the
+    wheels; joint_names = [child_frame_id]; per point transforms[0] = the planned pose in
+    frame_id, velocities[0] = the planned twist over the floor (linear in frame_id,
+    angular.z), time_from_start = t - t0."""
+    from builtin_interfaces.msg import Duration
+    from geometry_msgs.msg import Transform, Twist
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = to_stamp(t0)
+    msg.header.frame_id = frame_id
+    msg.joint_names = [child_frame_id]
+    points = []
+    for k, tk in enumerate(times):
+        tf = Transform()
+        tf.translation.x, tf.translation.y = float(x[k]), float(y[k])
+        tf.rotation = yaw_to_quaternion(float(theta[k]))
+        tw = Twist()
+        tw.linear.x, tw.linear.y, tw.angular.z = float(vx[k]), float(vy[k]), float(w[k])
+        sec = math.floor(tk)
+        points.append(MultiDOFJointTrajectoryPoint(
+            transforms=[tf], velocities=[tw],
+            time_from_start=Duration(sec=int(sec), nanosec=min(999_999_999, int(round(
+                (tk - sec) * 1e9))))))
+    msg.points = points
+    return msg
+
+
+def trajectory_to_plan(msg) -> dict:
+    """The fields of a ``motion_plan`` message as numbers: t0 (s), times (s after t0), x,
+    y, theta (rad, wrapped), vx, vy, w. Raises ValueError for a point without exactly one
+    transform and one velocity (the layout of :func:`plan_to_trajectory`)."""
+    out = {k: [] for k in ('times', 'x', 'y', 'theta', 'vx', 'vy', 'w')}
+    for k, p in enumerate(msg.points):
+        if len(p.transforms) != 1 or len(p.velocities) != 1:
+            raise ValueError(f'point {k}: needs one transform and one velocity, has '
+                             f'{len(p.transforms)} and {len(p.velocities)}')
+        tf, tw = p.transforms[0], p.velocities[0]
+        out['times'].append(p.time_from_start.sec + p.time_from_start.nanosec * 1e-9)
+        out['x'].append(tf.translation.x)
+        out['y'].append(tf.translation.y)
+        out['theta'].append(quaternion_to_yaw(tf.rotation))
+        out['vx'].append(tw.linear.x)
+        out['vy'].append(tw.linear.y)
+        out['w'].append(tw.angular.z)
+    out['t0'] = to_sec(msg.header.stamp)
+    return out

@@ -32,7 +32,8 @@ import math
 from dataclasses import dataclass
 
 from .controller import PoseController
-from .geometry import Pose2D
+from .geometry import Pose2D, rotate
+from .motion_plan import MotionPlan, body_command
 from .predictor import CommandHistory, ExecutedCommand, predict_pose
 
 
@@ -41,6 +42,9 @@ class AgentOutput:
     command: tuple[float, float, float]   # body twist for cmd_vel
     predicted: Pose2D                     # pose the command was computed for
     t_target: float                       # when that pose is expected: now + d_a (s)
+    #: time_optimal's plan (from t_target), for HWcomm to evaluate; ``command`` is then
+    #: its velocity at t_target, in base_link
+    plan: MotionPlan | None = None
 
 
 class AgentCycle:
@@ -56,6 +60,7 @@ class AgentCycle:
         self.t_sensed = -math.inf
         self.resets = 0
         self.emergency_stop = False
+        self._plan: MotionPlan | None = None
         self.reconfigure(controller, actuation_delay, use_predictor, feedback_timeout)
 
     def reconfigure(self, controller: PoseController, actuation_delay: float,
@@ -107,6 +112,30 @@ class AgentCycle:
             self.reset_history()
         return self.history.add(cmd)
 
+    #: The newest executed command matches the last plan within this (m/s, rad/s): HWcomm
+    #: is following it. (It samples each cycle's hold at its middle, a_max dt / 2 apart.)
+    PLAN_FOLLOWED = (0.05, 0.1)
+
+    def _plan_start_velocity(self, pose: Pose2D, t0: float) -> tuple[float, float, float]:
+        """The velocity over the floor in effect at ``t0``, where the new plan starts.
+        While HWcomm follows the last plan it is that plan's velocity at t0: the newest
+        executed command is up to a cycle older, and starting from it would lose that
+        cycle's acceleration at every replan. Otherwise the newest executed command."""
+        newest = self.history.newest
+        if newest is None:
+            return 0.0, 0.0, 0.0
+        vx, vy = rotate(newest.vx, newest.vy, pose.theta)
+        plan = self._plan
+        if plan is not None:
+            then = plan.sample(newest.stamp + self.actuation_delay)
+            ours = plan.sample(t0)
+            tol_v, tol_w = self.PLAN_FOLLOWED
+            if then is not None and ours is not None and \
+                    math.hypot(then[0] - vx, then[1] - vy) <= tol_v and \
+                    abs(then[2] - newest.w) <= tol_w:
+                return ours
+        return vx, vy, newest.w
+
     def reset_history(self) -> None:
         if len(self.history):
             self.resets += 1
@@ -130,5 +159,10 @@ class AgentCycle:
             pose = self.sensed
         newest = self.history.newest
         velocity = (newest.vx, newest.vy, newest.w) if newest is not None else (0.0, 0.0, 0.0)
+        if self.controller.plans:
+            plan = self.controller.plan(pose, self.goal, t_target,
+                                        self._plan_start_velocity(pose, t_target))
+            self._plan = plan
+            return AgentOutput(body_command(plan, t_target, pose.theta), pose, t_target, plan)
         cmd = self.controller.compute(pose, self.goal, dt, velocity)
         return AgentOutput(cmd, pose, t_target)

@@ -16,9 +16,13 @@ Strategies:
   this release, still works with a deprecation warning.
 * ``rotate_first`` — the paper's baseline: rotate on the spot until the heading error
   is below ``rotate_first_tolerance``, then move (holding the heading).
-* ``time_optimal`` — beyond the paper: a synchronised bang-bang plan replanned every
-  cycle from the predicted pose and the executed velocity
-  (:mod:`cambada_motion.core.trajectory`).
+* ``time_optimal`` — beyond the paper: with ``plan_output = 'plan'`` (the default) a
+  time-stamped plan at the limits themselves, with the direction-dependent wheel limit,
+  replanned every cycle from the predicted pose and evaluated by HWcomm at its own cycle
+  (:mod:`cambada_motion.core.motion_plan`, :meth:`PoseController.plan`); with
+  ``'cmd_vel'`` one velocity per cycle from a synchronised bang-bang plan that keeps
+  margins for a late cycle (:mod:`cambada_motion.core.trajectory`), for base drivers that
+  take only cmd_vel.
 """
 from __future__ import annotations
 
@@ -27,10 +31,14 @@ import warnings
 from dataclasses import dataclass, replace
 
 from .geometry import Pose2D, rotate, wrap_angle
+from .kinematics import OmniKinematics
+from .motion_plan import MotionPlan, PlanLimits, fastest_speed, plan_motion
 from .robot import DEFAULT_ROBOT as _R
 from .trajectory import plan_step
 
 STRATEGIES = ('pid', 'rotate_first', 'time_optimal')
+#: What ``time_optimal`` sends: the whole plan (HWcomm samples it) or a velocity per cycle.
+PLAN_OUTPUTS = ('plan', 'cmd_vel')
 #: Old names, accepted for one release with a DeprecationWarning.
 DEPRECATED_STRATEGIES = {'predictive': 'pid'}
 #: The braking margins: slow down at this fraction of the acceleration limits.
@@ -95,6 +103,12 @@ class ControllerConfig:
     plan_lookahead: float = 2.0         # agent cycles: command the plan's velocity so far ahead
     rim_speed: float = _R.rim_speed     # m/s
     robot_radius: float = _R.robot_radius   # m
+    # time_optimal with plan_output 'plan': the wheels themselves (geometry and C)
+    plan_output: str = 'plan'
+    plan_max_speed: float = 0.0         # m/s; 0 = the wheels' limit in each direction
+    wheel_angles: tuple[float, float, float] = _R.wheel_angles   # rad
+    wheel_radius: float = _R.wheel_radius   # m
+    max_wheel_speed: float = _R.max_wheel_speed  # C, rad/s
 
 
 def _braking_cap(error: float, decel: float) -> float:
@@ -112,7 +126,17 @@ class PoseController:
             config = replace(config, strategy=new)
         if config.strategy not in STRATEGIES:
             raise ValueError(f'unknown strategy {config.strategy!r}; one of {STRATEGIES}')
+        if config.plan_output not in PLAN_OUTPUTS:
+            raise ValueError(f'unknown plan_output {config.plan_output!r}; one of {PLAN_OUTPUTS}')
         self.config = config
+        kin = OmniKinematics(config.wheel_angles, config.robot_radius, config.wheel_radius)
+        self._kinematics = kin
+        self._plan_limits = PlanLimits(
+            linear_accel=config.plan_linear_accel, angular_accel=config.plan_angular_accel,
+            max_speed=min(fastest_speed(kin, config.max_wheel_speed),
+                          config.plan_max_speed or math.inf),
+            max_angular_speed=config.max_angular_speed,
+            max_wheel_speed=config.max_wheel_speed)
         self._pid_x = Pid(config.linear)
         self._pid_y = Pid(config.linear)
         self._pid_w = Pid(config.angular)
@@ -120,6 +144,21 @@ class PoseController:
     def reset(self) -> None:
         for p in (self._pid_x, self._pid_y, self._pid_w):
             p.reset()
+
+    @property
+    def plans(self) -> bool:
+        """True when this controller's output is a :class:`MotionPlan` (:meth:`plan`)."""
+        c = self.config
+        return c.strategy == 'time_optimal' and c.plan_output == 'plan' \
+            and not c.constant_angular_speed
+
+    def plan(self, pose: Pose2D, goal: Pose2D, t0: float,
+             velocity: tuple[float, float, float]) -> MotionPlan:
+        """``time_optimal``'s plan from ``pose`` (predicted for ``t0``, moving at
+        ``velocity``: vx, vy over the floor in odom, w) to rest at ``goal``
+        (:func:`plan_motion`)."""
+        return plan_motion(pose, velocity, goal, t0=t0, limits=self._plan_limits,
+                           kinematics=self._kinematics)
 
     def compute(self, pose: Pose2D, goal: Pose2D, dt: float,
                 velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)

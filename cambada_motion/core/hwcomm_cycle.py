@@ -28,6 +28,16 @@ The order, and why:
 5. **Executed twist** = forward kinematics of the final setpoints: the motion the wheels
    really make (post-compensation), fed back to the agent's predictor.
 
+**A motion plan** (:class:`~cambada_motion.core.motion_plan.MotionPlan`, the agent's
+``time_optimal`` output) replaces step 1 while it is the newest input: each cycle puts on
+the bus the plan's velocity over the floor at the middle of the hold these setpoints will
+have at the wheels (now + d_a + dt/2: the mean velocity of a hold of a linear profile),
+turned into base_link by the heading the plan started from plus the rotation executed
+since (the same account of the wait as for ``cmd_vel``). A late agent cycle thus changes
+nothing: the plan says when to brake. After its end it commands rest; a ``cmd_vel`` that
+arrives later takes over, and a plan that arrives later takes over from ``cmd_vel``; both
+age into the stale-command braking alike.
+
 Nothing here knows about ROS; :mod:`cambada_motion.nodes.hwcomm` calls :meth:`step`.
 """
 from __future__ import annotations
@@ -39,6 +49,7 @@ from .compensation import chord_arc_compensate, chord_velocity
 from .geometry import rotate
 from .kinematics import OmniKinematics
 from .limiters import LIMITERS, angular_limit
+from .motion_plan import MotionPlan
 from .robot import DEFAULT_ROBOT as _R
 from .saturation import clip_setpoints, scale_setpoints
 
@@ -62,6 +73,7 @@ class HwcommConfig:
     saturation_scaling: bool = True
     max_wheel_speed: float = _R.max_wheel_speed      # rad/s (C)
     cmd_timeout: float = 0.5            # s without cmd_vel -> decelerate to zero
+    actuation_delay: float = _R.actuation_delay   # s, bus to wheel (d_a): to sample plans
 
 
 @dataclass(frozen=True)
@@ -100,6 +112,7 @@ class HwcommCycle:
     def __init__(self, config: HwcommConfig, kinematics: OmniKinematics):
         self.reconfigure(config, kinematics)
         self._cmd: tuple[float, float, float] | None = None
+        self._plan: MotionPlan | None = None   # the newest input, when it is a plan
         self._cmd_time = -math.inf      # arrival (staleness)
         self._turned_since_cmd = 0.0    # rotation executed since the command's reference
         self._line = (0.0, 0.0)     # limited linear velocity of the last cycle, uncompensated
@@ -136,21 +149,67 @@ class HwcommCycle:
                 now - self.config.cmd_timeout <= stamp <= now:
             ref = stamp
         self._cmd = (vx, vy, w)
+        self._plan = None
         self._cmd_time = now
         # The setpoints in effect since the reference instant turn at the last executed w.
         self._turned_since_cmd = self._w * (now - ref)
         return True
 
+    def set_plan(self, plan: MotionPlan, now: float) -> str | None:
+        """A new motion plan, arrived at ``now``; None if taken, else why it is refused
+        (the last good input then stays and ages as usual): during an emergency stop, a
+        non-finite or absurd value, times not increasing from 0, or a start that is not
+        within ``cmd_timeout`` of now (older: stale already; later than d_a + 1 s: another
+        clock)."""
+        if self.emergency_stop:
+            return 'emergency stop engaged'
+        n = len(plan.times)
+        if n == 0 or not (len(plan.vx) == len(plan.vy) == len(plan.w) == len(plan.theta) == n):
+            return 'a plan needs times, velocities and headings of one length (>= 1)'
+        values = (plan.t0, now) + plan.times + plan.vx + plan.vy + plan.w + plan.theta
+        if not all(math.isfinite(v) for v in values):
+            return 'a plan value is not finite'
+        if plan.times[0] != 0.0 or any(b <= a for a, b in zip(plan.times, plan.times[1:])):
+            return 'plan times must start at 0 and increase'
+        if max(max(map(abs, plan.vx)), max(map(abs, plan.vy)), max(map(abs, plan.w))) > ABSURD:
+            return 'a plan velocity is absurd'
+        ref = plan.t0 - self.config.actuation_delay      # the bus time of its start
+        if not now - self.config.cmd_timeout <= ref <= now + 1.0:
+            return (f'plan starts {plan.t0 - now:+.3f} s from now: not within '
+                    f'[-{self.config.cmd_timeout}, +1] s of this clock')
+        self._plan, self._cmd = plan, None
+        self._cmd_time = now
+        self._turned_since_cmd = self._w * max(0.0, now - ref)
+        return None
+
+    @property
+    def source(self) -> str:
+        """'plan', 'cmd_vel' or 'none': what the newest input is."""
+        return 'plan' if self._plan is not None else 'cmd_vel' if self._cmd is not None \
+            else 'none'
+
     def set_emergency_stop(self, active: bool) -> None:
         """Active: every cycle sends zero at once (no limiter) and forgets the command;
         released, the robot starts from rest and waits for a fresh cmd_vel."""
         if active:
-            self._cmd, self._cmd_time = None, -math.inf
+            self._cmd, self._plan, self._cmd_time = None, None, -math.inf
             self._line, self._w = (0.0, 0.0), 0.0
         self.emergency_stop = active
 
     def is_stale(self, now: float) -> bool:
-        return self._cmd is None or now - self._cmd_time > self.config.cmd_timeout
+        return (self._cmd is None and self._plan is None) or \
+            now - self._cmd_time > self.config.cmd_timeout
+
+    def _plan_command(self, now: float) -> tuple[float, float, float]:
+        """The plan's velocity for the hold that starts at the wheels at now + d_a, in
+        base_link as the robot will then be: the plan's first heading + the rotation
+        executed since its start was put on the bus (rest after the plan's end)."""
+        plan = self._plan
+        s = plan.sample(now + self.config.actuation_delay + 0.5 * self.config.cycle_period)
+        if s is None:
+            return 0.0, 0.0, 0.0
+        bx, by = rotate(s[0], s[1], -(plan.theta[0] + self._turned_since_cmd))
+        return bx, by, s[2]
 
     def _wheels_for(self, vx: float, vy: float, w: float) -> tuple[float, float, float]:
         if self.config.chord_arc:
@@ -182,8 +241,11 @@ class HwcommCycle:
             des = (0.0, 0.0, 0.0)
         else:
             self._turned_since_cmd += self._w * min(elapsed, max(0.0, now - self._cmd_time))
-            cx, cy = rotate(self._cmd[0], self._cmd[1], -self._turned_since_cmd)
-            des = (cx, cy, self._cmd[2])
+            if self._plan is not None:
+                des = self._plan_command(now)
+            else:
+                cx, cy = rotate(self._cmd[0], self._cmd[1], -self._turned_since_cmd)
+                des = (cx, cy, self._cmd[2])
 
         v_cur = self._line
         if cfg.limiter_frame == 'world':

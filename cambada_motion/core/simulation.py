@@ -99,11 +99,16 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
             last_agent = t
             out = agent.step(t, dt)
             if out is not None:
-                push(t + hop, _CMD, (out.command, t))
+                push(t + hop, _CMD, (out.command, t, out.plan))
                 heapq.heappush(pending, (out.t_target, out.predicted))
         elif kind == _CMD:
-            cmd, t_agent = payload
-            hwcomm.set_command(*cmd, t, stamp=t_agent)
+            cmd, t_agent, plan = payload
+            if plan is not None:
+                err = hwcomm.set_plan(plan, t)
+                if err:
+                    raise RuntimeError(f'plan refused: {err}')
+            else:
+                hwcomm.set_command(*cmd, t, stamp=t_agent)
             waiting.append(t_agent)
             if hwcomm_on_cmd and not extra_since_regular:
                 extra_since_regular = True

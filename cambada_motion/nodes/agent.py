@@ -25,12 +25,12 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 
 import msg_defs
-from msg_defs.conversions import (odom_to_tf, quaternion_to_yaw, to_sec, to_stamp,
-                                  yaw_to_quaternion)
+from msg_defs.conversions import (odom_to_tf, plan_to_trajectory, quaternion_to_yaw,
+                                  to_sec, to_stamp, yaw_to_quaternion)
 
 from ..core.agent_cycle import AgentCycle
-from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, STRATEGIES,
-                               ControllerConfig, PidGains, PoseController)
+from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, PLAN_OUTPUTS,
+                               STRATEGIES, ControllerConfig, PidGains, PoseController)
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.frames import Transform, TransformTree
 from ..core.online_delay import MODES as ONLINE_MODES
@@ -47,7 +47,8 @@ from .params import FRAME_PREFIX, Param, ParamSet, frames_of, robot_from, robot_
 CONTROL_TRIGGERS = ('odom', 'timer')
 
 #: The robot's quantities (the config's /** section) first, then the agent's own.
-PARAMS = robot_params('robot_radius', 'wheel_radius', 'max_wheel_speed', 'max_linear_accel',
+PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
+                      'max_linear_accel',
                       'max_angular_speed', 'max_angular_accel', 'actuation_delay',
                       'sensing_delay') + (
     FRAME_PREFIX,
@@ -79,18 +80,26 @@ PARAMS = robot_params('robot_radius', 'wheel_radius', 'max_wheel_speed', 'max_li
           'seconds per second', lo=0.0001, hi=0.1),
     Param('strategy', 'pid', 'pid = translate and rotate together, PID on the pose (the '
           'paper\'s solution); rotate_first = the paper\'s baseline; time_optimal = a '
-          'synchronised bang-bang plan, replanned every cycle; predictive = the old name of '
-          'pid (deprecated)', choices=STRATEGIES + tuple(DEPRECATED_STRATEGIES)),
-    Param('plan_decel_fraction', DEFAULT_DECEL_FRACTION, 'time_optimal: the plan slows '
-          'down at this fraction of max_linear_accel and of max_angular_accel (it speeds up '
-          'at the whole of them): a margin, so that a late cycle does not overshoot',
-          lo=0.05, hi=1.0),
-    Param('plan_terminal_gain', 8.0, 'time_optimal: in the last centimetres no faster than '
-          'this times the distance (and the heading error), 1/s; 0 = ride the braking curve '
-          'to the end', lo=0.0, hi=100.0),
-    Param('plan_lookahead', 2.0, 'time_optimal: command the plan\'s velocity this many '
-          'control periods after the command takes effect (1 = exact; 2 brakes a little '
-          'early, so a late cycle does not overshoot)', lo=1.0, hi=10.0),
+          'time-optimal plan, replanned every cycle (see plan_output); predictive = the old '
+          'name of pid (deprecated)', choices=STRATEGIES + tuple(DEPRECATED_STRATEGIES)),
+    Param('plan_output', 'plan', 'time_optimal: plan = publish the whole time-stamped plan '
+          'on motion_plan (at the limits, with the direction-dependent wheel limit; hwcomm '
+          'evaluates it at its own cycle, so a late agent cycle costs nothing); cmd_vel = one '
+          'velocity per cycle on cmd_vel, with the margins below (for a base driver that '
+          'takes only cmd_vel)', choices=PLAN_OUTPUTS),
+    Param('plan_horizon', 0.6, 'time_optimal, plan_output plan: seconds of the plan put on '
+          'motion_plan each cycle (every 20 ms); a late agent cycle is bridged up to this '
+          'long, after which hwcomm brakes to rest', lo=0.05, hi=30.0),
+    Param('plan_decel_fraction', DEFAULT_DECEL_FRACTION, 'time_optimal, plan_output cmd_vel: '
+          'slow down at this fraction of max_linear_accel and of max_angular_accel (it '
+          'speeds up at the whole of them): a margin, so that a late cycle does not '
+          'overshoot', lo=0.05, hi=1.0),
+    Param('plan_terminal_gain', 8.0, 'time_optimal, plan_output cmd_vel: in the last '
+          'centimetres no faster than this times the distance (and the heading error), 1/s; '
+          '0 = ride the braking curve to the end', lo=0.0, hi=100.0),
+    Param('plan_lookahead', 2.0, 'time_optimal, plan_output cmd_vel: command the plan\'s '
+          'velocity this many control periods after the command takes effect (1 = exact; 2 '
+          'brakes a little early, so a late cycle does not overshoot)', lo=1.0, hi=10.0),
     Param('rotate_first_tolerance', 0.035, 'rotate_first: heading error below which the '
           'robot starts to translate, rad', lo=0.0, hi=math.pi),
     Param('linear_kp', 4.0, 'Position PID proportional gain, 1/s', lo=0.0, hi=100.0),
@@ -173,7 +182,10 @@ def controller_config(values: dict) -> ControllerConfig:
         plan_angular_accel=robot.max_angular_accel,
         plan_angular_decel=decel * robot.max_angular_accel,
         plan_terminal_gain=values['plan_terminal_gain'], plan_lookahead=values['plan_lookahead'],
-        rim_speed=robot.rim_speed, robot_radius=robot.robot_radius)
+        rim_speed=robot.rim_speed, robot_radius=robot.robot_radius,
+        plan_output=values['plan_output'], wheel_angles=robot.wheel_angles,
+        wheel_radius=robot.wheel_radius,
+        max_wheel_speed=robot.max_wheel_speed, plan_max_speed=values['max_speed'])
 
 
 class AgentNode(Node):
@@ -185,6 +197,8 @@ class AgentNode(Node):
         self._configure(set())
         self._cmd_topic = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
         self._cmd_pub = self._cmd_topic.publisher(self)
+        self._plan_pub = msg_defs.MOTION_PLAN.publisher(self)
+        self._plans_sent = 0
         self._pred_pub = msg_defs.PREDICTED_POSE.publisher(self)
         self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
         msg_defs.ODOM.subscription(self, self._on_odom)
@@ -300,6 +314,8 @@ class AgentNode(Node):
             f' (given in {msg.header.frame_id})'
         self.get_logger().info(f'new goal x={goal.x:.3f} y={goal.y:.3f} yaw={goal.theta:.3f}'
                                f' in {self.frames.odom}{where}')
+        if self.params['control_trigger'] == 'odom' and self._odom_fresh(self._now()):
+            self._cycle()   # act now, not at the next camera frame (up to a period later)
 
     def _in_odom(self, goal: Pose2D, frame: str) -> tuple[Pose2D | None, str | None]:
         """The goal in this robot's odom frame, through /tf when given in another frame."""
@@ -469,13 +485,26 @@ class AgentNode(Node):
                                                          3.0 * period)
         self._last_cycle = now
         out = self.core.step(now, dt)
-        self._publish_cmd(now, out.command)
+        if out.plan is not None:
+            self._publish_plan(out.plan)
+        else:
+            self._publish_cmd(now, out.command)
         pred = PoseStamped()
         pred.header.stamp = to_stamp(out.t_target)
         pred.header.frame_id = self.frames.odom
         pred.pose.position.x, pred.pose.position.y = out.predicted.x, out.predicted.y
         pred.pose.orientation = yaw_to_quaternion(out.predicted.theta)
         self._pred_pub.publish(pred)
+
+    #: motion_plan carries every this-many samples of the plan (10 ms apart): 20 ms
+    PLAN_DECIMATION = 2
+
+    def _publish_plan(self, plan) -> None:
+        p = plan.decimated(self.PLAN_DECIMATION, self.params['plan_horizon'])
+        self._plan_pub.publish(plan_to_trajectory(p.t0, p.times, p.x, p.y, p.theta, p.vx,
+                                                  p.vy, p.w, self.frames.odom,
+                                                  self.frames.base))
+        self._plans_sent += 1
 
     def _publish_cmd(self, now: float, twist) -> None:
         msg = self._cmd_topic.type()
@@ -512,6 +541,8 @@ class AgentNode(Node):
                   'predictor_resets': core.resets,
                   **_latency_values('executed_latency', self.executed_latency.window()),
                   'strategy': self.params['strategy'],
+                  'output': 'motion_plan' if core.controller.plans else 'cmd_vel',
+                  'plans_sent': self._plans_sent,
                   'control_trigger': self.params['control_trigger'],
                   'use_predictor': self.params['use_predictor'],
                   'emergency_stop': core.emergency_stop, **self._delay_values()}

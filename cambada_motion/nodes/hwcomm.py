@@ -27,12 +27,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 import msg_defs
-from msg_defs.conversions import to_sec, to_stamp
+from msg_defs.conversions import to_sec, to_stamp, trajectory_to_plan
 
 from ..can import WheelBus, WheelFrameCodec
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.hwcomm_cycle import LIMITER_FRAMES, HwcommConfig, HwcommCycle, config_error
 from ..core.limiters import LIMITERS
+from ..core.motion_plan import MotionPlan
 from ..core.validation import Rejections, check_twist
 from ..process import main_for, set_thread_priority
 from ..share import package_share_file
@@ -42,7 +43,7 @@ from .params import (FRAME_PREFIX, Param, ParamSet, check_geometry, frames_of, r
 
 #: The robot's quantities (the config's /** section) first, then hwcomm's own.
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
-                      'max_linear_accel', 'max_angular_accel') + (
+                      'max_linear_accel', 'max_angular_accel', 'actuation_delay') + (
     FRAME_PREFIX,
     Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
           'of chord-arc compensation and of the acceleration limits', lo=0.001, hi=0.5),
@@ -103,7 +104,8 @@ def hwcomm_config(values: dict) -> HwcommConfig:
         limiter_frame=values['limiter_frame'], max_linear_accel=robot.max_linear_accel,
         max_angular_accel=robot.max_angular_accel, chord_arc=values['chord_arc'],
         saturation_scaling=values['saturation_scaling'],
-        max_wheel_speed=robot.max_wheel_speed, cmd_timeout=values['cmd_timeout'])
+        max_wheel_speed=robot.max_wheel_speed, cmd_timeout=values['cmd_timeout'],
+        actuation_delay=robot.actuation_delay)
 
 
 class HwcommNode(Node):
@@ -128,6 +130,8 @@ class HwcommNode(Node):
         self._cmd_type = cmd.type_name
         self._mismatched: set[str] = set()
         msg_defs.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
+        msg_defs.MOTION_PLAN.subscription(self, self._on_plan)
+        self._plans_received = 0
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
         self._last = None
@@ -224,6 +228,40 @@ class HwcommNode(Node):
             self._step()
             self._restart_timer()   # the next cycle one whole period after this one
 
+    def _on_plan(self, msg) -> None:
+        """A motion plan (the agent's time_optimal): checked, then the newest input; a
+        cycle at once, as for a fresh cmd_vel."""
+        topic = msg_defs.MOTION_PLAN.name
+        if self.cycle.emergency_stop:
+            return            # as a cmd_vel then: not taken, and not an error
+        frame = msg.header.frame_id
+        if frame and frame != self.frames.odom:
+            self._reject(topic, f'{topic}: frame {frame!r} is not {self.frames.odom!r}')
+            return
+        try:
+            f = trajectory_to_plan(msg)
+        except ValueError as exc:
+            self._reject(topic, f'{topic}: {exc}')
+            return
+        p = self.params
+        fast = max((abs(complex(a, b)) for a, b in zip(f['vx'], f['vy'])), default=0.0)
+        turn = max((abs(v) for v in f['w']), default=0.0)
+        if fast > p['max_cmd_linear_speed'] or turn > p['max_cmd_angular_speed']:
+            self._reject(topic, f'{topic}: a velocity beyond max_cmd_linear_speed / '
+                                f'max_cmd_angular_speed ({fast:.3g} m/s, {turn:.3g} rad/s)')
+            return
+        plan = MotionPlan(f['t0'], tuple(f['times']), tuple(f['vx']), tuple(f['vy']),
+                          tuple(f['w']), tuple(f['theta']), tuple(f['x']), tuple(f['y']))
+        err = self.cycle.set_plan(plan, self._now())
+        if err:
+            self._reject(topic, f'{topic}: {err}')
+            return
+        self._plans_received += 1
+        if self.params['cycle_on_cmd'] and not self._extra_since_tick:
+            self._extra_since_tick = True
+            self._step()
+            self._restart_timer()
+
     def _on_emergency_stop(self, msg) -> None:
         active = bool(msg.data)
         if active and not self.cycle.emergency_stop:
@@ -293,6 +331,9 @@ class HwcommNode(Node):
                   'cycles': timing['cycles'], 'overruns': timing['overruns'],
                   'scheduling': self._priority,
                   'cmd_vel_received': self._received,
+                  'motion_plans_received': self._plans_received,
+                  'rejected_motion_plan': self.rejections.counts[msg_defs.MOTION_PLAN.name],
+                  'command_source': self.cycle.source,
                   'rejected_cmd_vel': self.rejections.counts[msg_defs.CMD_VEL.name],
                   'last_rejection': self.rejections.last.get(msg_defs.CMD_VEL.name, ''),
                   'watchdog': ('emergency_stop' if self.cycle.emergency_stop

@@ -287,8 +287,10 @@ def recorded_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
         up = probe.wait_for(lambda: probe.last(msg_defs.ODOM) and probe.last(msg_defs.CMD_VEL_EXECUTED)
                             and probe.last(msg_defs.GROUND_TRUTH)
                             and (not agent or (probe.goal_subscribed()
-                                               and node.count_publishers(msg_defs.CMD_VEL.name) > 0))
-                            and node.count_subscribers(msg_defs.CMD_VEL.name) > 0, 30.0)
+                                               and node.count_publishers(msg_defs.CMD_VEL.name) > 0
+                                               and node.count_publishers(msg_defs.MOTION_PLAN.name) > 0))
+                            and node.count_subscribers(msg_defs.CMD_VEL.name) > 0
+                            and node.count_subscribers(msg_defs.MOTION_PLAN.name) > 0, 30.0)
         if not up:
             raise RuntimeError(f'{spec.label}: the nodes did not come up (logs: {graph.log_dir})')
         recorder = BagRecorder(node, bag)
@@ -299,6 +301,16 @@ def recorded_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
                               and (not agent or node.count_subscribers(msg_defs.GOAL_POSE.name) >= 2),
                               10.0):
             raise RuntimeError(f'{spec.label}: the recorder saw no messages')
+
+        def steady() -> bool:
+            """hwcomm's feedback has arrived every cycle for the last 0.3 s: the graph
+            is past its discovery stalls."""
+            ts = [t for t, _ in probe.received(msg_defs.CMD_VEL_EXECUTED)]
+            now = time.monotonic()
+            recent = [t for t in ts if t >= now - 0.3]
+            return len(recent) >= 20 and all(b - a < 0.03 for a, b in zip(recent, recent[1:]))
+        if not probe.wait_for(lambda: recorder.matched() and steady(), 10.0):
+            raise RuntimeError(f'{spec.label}: the graph did not settle (logs: {graph.log_dir})')
         yield probe, bag, codes
         recorder.close()
     finally:

@@ -106,6 +106,17 @@ class BagRecorder:
             self._subs.append(self.node.create_subscription(
                 t.type, t.name, self._writer_for(conn, full, t), qos, raw=True))
 
+    def matched(self) -> bool:
+        """Every publisher the graph shows on a recorded topic is matched to this
+        recorder. A DDS writer can stall for a few hundred milliseconds while it matches a
+        new reader (seen here: hwcomm's publish blocked 0.2-0.66 s when the recorder
+        joined), so a run waits for this before it starts."""
+        for t, sub in zip(self.topics, self._subs):
+            full = self.node.resolve_topic_name(t.name)
+            if sub.get_publisher_count() < self.node.count_publishers(full):
+                return False
+        return True
+
     def _connect(self, full: str, t):
         """The topic's connection, with its publishers' QoS; None while it has none."""
         offered = [to_bag_qos(i.qos_profile) for i in self.node.get_publishers_info_by_topic(full)

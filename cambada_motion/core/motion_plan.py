@@ -1,0 +1,320 @@
+"""A time-stamped motion plan, its planner, and how HWcomm samples it (issue 12).
+
+Beyond the paper. ``time_optimal`` used to send one velocity per agent cycle; a late agent
+cycle (50-130 ms on a busy machine) then left HWcomm holding a cruise command, so the plan
+kept margins (slowing down at 0.8 a_max, commanding two cycles ahead, a terminal gain).
+Now the agent sends the whole **plan** — the velocity over the floor and the heading as
+functions of time — and HWcomm evaluates it at its own cycle (:meth:`MotionPlan.sample`):
+a late agent cycle changes nothing, because the plan already says when to brake. The
+agent still replans on every camera frame from the predicted pose (the closed loop).
+
+**The plan** (:class:`MotionPlan`): samples at instants after ``t0``, the instant (wheel
+time: setpoints on the bus at t move the wheels from t + d_a) its first sample is in
+effect; velocities in odom (m/s, rad/s), heading in odom. Between samples the velocity is
+linear (the acceleration is piecewise constant, as the limiter's), and after the last
+sample the plan commands rest.
+
+**The planner** (:func:`plan_motion`): from the predicted pose and velocity to rest at the
+goal, in the least time the constraints allow, at the limits themselves (no margins):
+
+1. *Translation* along the straight line to the goal: the 1-D bang-bang profile
+   (:func:`cambada_motion.core.trajectory.profile`) at a_max, speed-capped at V; a
+   velocity across the line (a moving start) is braked away at a_max meanwhile.
+2. *The wheels*: with the heading theta(t) the body velocity is known, so each wheel's
+   translational part A_i(t) is, and |A_i + B_i w| <= C bounds the angular velocity at
+   every instant to [w_lo(t), w_hi(t)] (:func:`rotation_bounds`) — the direction-dependent
+   wheel limit: in a direction where one wheel is idle the base translates at up to
+   C r / cos 30 deg and rotates with what the other two wheels have left.
+3. *Rotation*: the fastest profile from the present angular velocity to rest after the
+   heading error, inside those bounds and |alpha| <= max_angular_accel: the bound made
+   reachable backwards and forwards at alpha (running minima), then braking at alpha to
+   land exactly (a bisection on the end time). So the robot turns fast where translation
+   is slow (the start and the end) and slowly while it cruises.
+4. *V*: the largest cap with which the rotation still finishes no later than the
+   translation (a bisection: the rotation's time rises with V, the translation's falls),
+   and at which translation alone is feasible in every body direction it passes through.
+   The heading profile used in 2 is the previous pass's (two passes).
+
+Arrays are numpy over the plan's grid (a few hundred samples): one plan costs about a
+millisecond (``benchmark``'s core stages).
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import Pose2D, rotate, wrap_angle
+from .kinematics import OmniKinematics
+from .trajectory import profile
+
+
+@dataclass(frozen=True)
+class MotionPlan:
+    """Velocity over the floor and heading against time (see the module doc)."""
+
+    t0: float                    # s: the instant the first sample is in effect at the wheels
+    times: tuple[float, ...]     # s after t0, increasing, the first 0
+    vx: tuple[float, ...]        # m/s, odom
+    vy: tuple[float, ...]
+    w: tuple[float, ...]         # rad/s
+    theta: tuple[float, ...]     # rad, odom heading (unwrapped along the plan)
+    x: tuple[float, ...] = ()    # m, odom position (for display; HWcomm does not need it)
+    y: tuple[float, ...] = ()
+
+    @property
+    def duration(self) -> float:
+        return self.times[-1] if self.times else 0.0
+
+    def _where(self, t: float) -> tuple[int, int, float] | None:
+        tau = t - self.t0
+        ts = self.times
+        if not ts or tau < 0.0 or tau > ts[-1]:
+            return None
+        j = min(bisect.bisect_right(ts, tau), len(ts) - 1)
+        i = max(j - 1, 0)
+        span = ts[j] - ts[i]
+        return i, j, ((tau - ts[i]) / span if span > 0.0 else 0.0)
+
+    def sample(self, t: float) -> tuple[float, float, float] | None:
+        """(vx, vy, w) in odom at instant ``t`` (linear between samples); None before t0
+        or after the end (the plan then commands rest)."""
+        k = self._where(t)
+        if k is None:
+            return None
+        i, j, f = k
+        return (self.vx[i] + f * (self.vx[j] - self.vx[i]),
+                self.vy[i] + f * (self.vy[j] - self.vy[i]),
+                self.w[i] + f * (self.w[j] - self.w[i]))
+
+    def decimated(self, every: int, horizon: float) -> 'MotionPlan':
+        """Every ``every``-th sample up to ``horizon`` s, and the last one if within it:
+        what goes on the wire (linear interpolation in between loses little)."""
+        idx = [k for k in range(0, len(self.times), every) if self.times[k] <= horizon]
+        last = len(self.times) - 1
+        if self.times[last] <= horizon and idx[-1] != last:
+            idx.append(last)
+        pick = lambda seq: tuple(seq[k] for k in idx) if seq else ()   # noqa: E731
+        return MotionPlan(self.t0, pick(self.times), pick(self.vx), pick(self.vy),
+                          pick(self.w), pick(self.theta), pick(self.x), pick(self.y))
+
+
+@dataclass(frozen=True)
+class PlanLimits:
+    """What the plan may use: the hwcomm/robot limits themselves."""
+
+    linear_accel: float          # a_max, m/s^2 (over the floor)
+    angular_accel: float         # rad/s^2
+    max_speed: float             # m/s: a cap on |v| (the fastest direction: C r / cos 30)
+    max_angular_speed: float     # rad/s
+    max_wheel_speed: float       # C, rad/s
+
+
+def _profile_velocity(phases, v0: float, tau: np.ndarray) -> np.ndarray:
+    """The 1-D profile's velocity at the instants ``tau`` (0 after its end)."""
+    v = np.zeros_like(tau)
+    start, v_start = 0.0, v0
+    for d, a in phases:
+        sel = (tau >= start) & (tau <= start + d)
+        v[sel] = v_start + a * (tau[sel] - start)
+        start += d
+        v_start += a * d
+    return v
+
+
+def rotation_bounds(kin: OmniKinematics, theta: np.ndarray, vxw: np.ndarray,
+                    vyw: np.ndarray, max_wheel_speed: float,
+                    max_angular_speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """[w_lo, w_hi] at each instant: the angular velocities with which every wheel stays
+    within C while the base moves at (vxw, vyw) over the floor with heading theta. Where
+    w_lo > w_hi the translation alone saturates a wheel."""
+    c, s = np.cos(theta), np.sin(theta)
+    bx, by = c * vxw + s * vyw, -s * vxw + c * vyw
+    lo = np.full_like(theta, -max_angular_speed)
+    hi = np.full_like(theta, max_angular_speed)
+    for row in kin._m:             # wheel i = row . (vx, vy, w)
+        a = row[0] * bx + row[1] * by
+        b = row[2]
+        if abs(b) < 1e-12:
+            continue
+        w1, w2 = (-max_wheel_speed - a) / b, (max_wheel_speed - a) / b
+        lo = np.maximum(lo, np.minimum(w1, w2))
+        hi = np.minimum(hi, np.maximum(w1, w2))
+    return lo, hi
+
+
+def rotation_profile(angle: float, w0: float, cap: np.ndarray, alpha: float,
+                     step: float) -> tuple[np.ndarray, float]:
+    """The fastest rotation through ``angle`` >= 0 rad from angular velocity ``w0`` to
+    rest, with 0 <= w(t) <= cap(t) on the grid k*step and |dw/dt| <= alpha. Returns (w at
+    each grid instant, the end time); end time inf when the grid is too short.
+
+    The bound is made reachable backwards (it may not fall faster than alpha lets w fall)
+    and forwards from w0 (running minima); the rotation follows it and then brakes at
+    alpha from the first instant j at which braking would cover the rest of the angle:
+    S_j + w_j^2 / (2 alpha) >= angle, S_j the angle turned before j."""
+    tau = np.arange(len(cap)) * step
+    cap = np.maximum(cap, 0.0)
+    back = np.minimum.accumulate((cap + alpha * tau)[::-1])[::-1] - alpha * tau
+    fwd = np.minimum.accumulate(back - alpha * tau) + alpha * tau
+    fwd = np.maximum(np.minimum(fwd, max(w0, 0.0) + alpha * tau), 0.0)
+    if angle <= 0.0:
+        brake = max(w0, 0.0) / alpha
+        return np.maximum(max(w0, 0.0) - alpha * tau, 0.0), brake
+    turned = np.concatenate(([0.0], np.cumsum(fwd[:-1]) * step))     # S_j
+    reach = turned + fwd * fwd / (2.0 * alpha)
+    j = int(np.searchsorted(np.maximum.accumulate(reach), angle))
+    if j >= len(cap):
+        return fwd, math.inf
+    w_b = math.sqrt(max(2.0 * alpha * (angle - turned[j]), 0.0))
+    w = fwd.copy()
+    w[j:] = np.maximum(w_b - alpha * (tau[j:] - tau[j]), 0.0)
+    w = np.minimum(w, fwd)
+    got = float(np.sum((w[1:] + w[:-1]) * 0.5) * step)
+    if got > 0.0:
+        w = w * (angle / got)      # land exactly (the discretisation's last sliver)
+    return w, float(tau[j] + w_b / alpha)
+
+
+def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D, *,
+                t0: float, limits: PlanLimits, kinematics: OmniKinematics,
+                step: float = 0.01, passes: int = 2, iterations: int = 10) -> MotionPlan:
+    """The plan from ``pose`` moving at ``velocity`` (vx, vy in odom, w) at ``t0`` to rest
+    at ``goal`` (see the module doc)."""
+    a, alpha = limits.linear_accel, limits.angular_accel
+    ex, ey = goal.x - pose.x, goal.y - pose.y
+    d = math.hypot(ex, ey)
+    ux, uy = (ex / d, ey / d) if d > 1e-9 else (1.0, 0.0)
+    v_par = velocity[0] * ux + velocity[1] * uy
+    px, py = velocity[0] - v_par * ux, velocity[1] - v_par * uy
+    p0 = math.hypot(px, py)
+    dth = wrap_angle(goal.theta - pose.theta)
+    sign = 1.0 if dth > 0.0 or (dth == 0.0 and velocity[2] >= 0.0) else -1.0
+    angle, w0 = abs(dth), sign * velocity[2]
+
+    def trans_time(v_cap: float) -> float:
+        return sum(t for t, _ in profile(d, v_par, v_cap, a)) if d > 1e-9 else \
+            abs(v_par) / a
+
+    # A grid long enough for the rotation alone, or for the translation slowed to let
+    # the rotation finish with it: up to twice the longer of the two on their own.
+    rot_alone = angle / max(limits.max_angular_speed, 1e-6) \
+        + 2.0 * limits.max_angular_speed / alpha
+    t_fast = trans_time(limits.max_speed)
+    horizon = 2.0 * max(t_fast, rot_alone) + p0 / a + 0.1
+    v_min = limits.max_speed
+    while v_min > 0.02 * limits.max_speed and trans_time(0.5 * v_min) < horizon - 0.1:
+        v_min *= 0.5
+    n = int(math.ceil(horizon / step)) + 2
+    tau = np.arange(n) * step
+    perp = np.maximum(1.0 - a * tau / p0, 0.0) if p0 > 1e-9 else np.zeros(n)
+
+    def translation(v_cap: float):
+        if d > 1e-9:
+            v = _profile_velocity(profile(d, v_par, v_cap, a), v_par, tau)
+        else:
+            v = np.where(tau <= abs(v_par) / a, v_par - math.copysign(a, v_par) * tau, 0.0)
+        return v * ux + perp * px, v * uy + perp * py
+
+    def heading_of(w: np.ndarray) -> np.ndarray:
+        return pose.theta + sign * np.concatenate(([0.0], np.cumsum((w[1:] + w[:-1])
+                                                                     * 0.5 * step)))
+
+    def evaluate(v_cap: float, theta: np.ndarray, rounds: int = 4):
+        """(vxw, vyw, w, rotation end) with cap v_cap, or None when the wheels cannot
+        make it. The wheel bounds depend on the heading, which depends on the rotation:
+        starting from ``theta``, each round bounds the rotation by the tightest bound met
+        so far along every heading tried (the bounds only shrink, so it settles), until
+        the rotation keeps the wheels within C along its own heading."""
+        vxw, vyw = translation(v_cap)
+        cap = None
+        for _ in range(rounds):
+            lo, hi = rotation_bounds(kinematics, theta, vxw, vyw, limits.max_wheel_speed,
+                                     limits.max_angular_speed)
+            c = hi if sign > 0 else -lo
+            if np.any(lo > hi + 1e-9) or np.any(c < -1e-9):
+                return None           # translation alone saturates a wheel somewhere
+            if cap is not None and np.all(sign * w >= lo - 1e-6) and np.all(sign * w <= hi + 1e-6):
+                return vxw, vyw, w, t_rot      # within the bounds of its own heading
+            cap = c if cap is None else np.minimum(cap, c)
+            w, t_rot = rotation_profile(angle, w0, cap, alpha, step)
+            theta = heading_of(w)
+        lo, hi = rotation_bounds(kinematics, theta, vxw, vyw, limits.max_wheel_speed * 1.001,
+                                 limits.max_angular_speed * 1.001)
+        if np.all(sign * w >= lo) and np.all(sign * w <= hi):
+            return vxw, vyw, w, t_rot
+        return None
+
+    # First guess of the heading: the rotation that any heading would allow (every
+    # wheel's translational part at its largest, |v|), i.e. fast at the ends, slow while
+    # cruising — close to the final one, so the rounds of ``evaluate`` are few.
+    vxw, vyw = translation(limits.max_speed)
+    b = max(abs(row[2]) for row in kinematics._m)
+    worst = np.hypot(vxw, vyw) / kinematics.wheel_radius
+    cap0 = np.minimum(limits.max_angular_speed, (limits.max_wheel_speed - worst) / b)
+    theta = heading_of(rotation_profile(angle, w0, cap0, alpha, step)[0])
+    best = None
+    lo_v, hi_v = v_min, limits.max_speed
+    for k in range(passes):
+        res = evaluate(hi_v, theta)
+        if res is not None and res[3] <= trans_time(hi_v) + 1e-9:
+            best = (hi_v, res)
+        else:
+            found = None
+            for _ in range(iterations if k == 0 else max(4, iterations // 2)):
+                mid = 0.5 * (lo_v + hi_v)
+                res = evaluate(mid, theta)
+                if res is not None and res[3] <= trans_time(mid):
+                    lo_v, found = mid, (mid, res)
+                else:
+                    hi_v = mid
+            if found is None:         # the rotation dominates: the slowest translation
+                res = evaluate(lo_v, theta)
+                found = (lo_v, res) if res is not None else None
+            best = found or best
+        if best is None:              # nothing feasible (a start beyond the wheels)
+            break
+        theta = heading_of(best[1][2])
+        # the next pass searches near this cap, along this heading
+        lo_v, hi_v = max(v_min, 0.85 * best[0]), min(limits.max_speed, 1.15 * best[0])
+        if best[0] >= limits.max_speed:
+            break
+    if best is None:
+        vxw, vyw = translation(v_min)
+        w = np.zeros(n)
+        theta = np.full(n, pose.theta)
+        end = trans_time(v_min)
+    else:
+        v_cap, (vxw, vyw, w, t_rot) = best
+        end = max(trans_time(v_cap), t_rot if math.isfinite(t_rot) else 0.0, p0 / a)
+    m = min(n, int(math.ceil(end / step)) + 2)
+    w = sign * w[:m]
+    th = theta[:m]
+    x = pose.x + np.concatenate(([0.0], np.cumsum((vxw[1:m] + vxw[:m - 1]) * 0.5 * step)))
+    y = pose.y + np.concatenate(([0.0], np.cumsum((vyw[1:m] + vyw[:m - 1]) * 0.5 * step)))
+    return MotionPlan(t0, tuple((tau[:m]).tolist()), tuple(vxw[:m].tolist()), tuple(vyw[:m].tolist()),
+                      tuple(w.tolist()), tuple(th.tolist()), tuple(x.tolist()),
+                      tuple(y.tolist()))
+
+
+def fastest_speed(kinematics: OmniKinematics, max_wheel_speed: float) -> float:
+    """The fastest translation in any body direction (m/s): C r / cos 30 deg for three
+    wheels 120 deg apart — the cap the planner may use; the wheel bounds do the rest."""
+    best = 0.0
+    for k in range(360):
+        a = math.radians(k)
+        s = max(abs(v) for v in kinematics.inverse(math.cos(a), math.sin(a), 0.0))
+        best = max(best, max_wheel_speed / s)
+    return best
+
+
+def body_command(plan: MotionPlan, t: float, heading: float) -> tuple[float, float, float]:
+    """The plan's velocity at ``t`` in base_link for the robot at ``heading`` (rest after
+    the plan's end)."""
+    s = plan.sample(t)
+    if s is None:
+        return 0.0, 0.0, 0.0
+    bx, by = rotate(s[0], s[1], -heading)
+    return bx, by, s[2]
