@@ -136,6 +136,49 @@ def test_goal_3m_away_with_a_half_turn(graphs, tmp_path, domain_id):
     assert codec.decode(last.data)['Enable'] == 0
 
 
+def test_time_optimal_sends_a_plan_that_hwcomm_follows_and_cmd_vel_takes_over(
+        graphs, tmp_path, domain_id):
+    """strategy time_optimal: the agent publishes motion_plan (MultiDOFJointTrajectory in
+    odom, first point at stamp = its cycle + d_a), hwcomm drives by it and the robot
+    arrives; a teleop cmd_vel afterwards takes over from the plan."""
+    start(graphs, tmp_path, domain_id, fake_odometry={'initial_x': 2.0},
+          agent={'strategy': 'time_optimal'}, hwcomm={})
+    topics = (msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.CMD_VEL_EXECUTED,
+              msg_defs.MOTION_PLAN, msg_defs.PREDICTED_POSE, msg_defs.DIAGNOSTICS)
+    probe = Probe(domain_id=domain_id, topics=topics)
+    try:
+        ready(probe)
+        assert probe.wait_for(lambda: probe.node.count_subscribers(
+            msg_defs.MOTION_PLAN.name) >= 2, STARTUP)    # hwcomm's and this probe's
+        assert probe.send_goal(0.0, 0.0, math.pi / 2)
+        assert probe.wait_for(lambda: probe.last(msg_defs.MOTION_PLAN) is not None, 5.0)
+        plan = probe.last(msg_defs.MOTION_PLAN)
+        assert plan.header.frame_id == 'odom' and list(plan.joint_names) == ['base_link']
+        assert len(plan.points) >= 10
+        assert all(len(p.transforms) == 1 and len(p.velocities) == 1 for p in plan.points)
+        assert probe.wait_for(lambda: probe.diagnostic('hwcomm', 'command_source') == 'plan'
+                              and probe.diagnostic('agent', 'output') == 'motion_plan', 5.0)
+
+        def at_goal():
+            x, y, th = pose_of(probe.last(msg_defs.GROUND_TRUTH))
+            return math.hypot(x, y) < 0.02 and yaw_error(th, math.pi / 2) < math.radians(2.0)
+        assert probe.wait_for(at_goal, 10.0)
+        assert int(probe.diagnostic('hwcomm', 'rejected_motion_plan') or 0) == 0
+        # teleop at 100 Hz against the agent's plans at 25 Hz: hwcomm drives by the newest
+        # input, so the teleop moves the robot off the goal
+        moved = False
+        for _ in range(300):
+            probe.send_twist(1.0, 0.0, 0.0)
+            if probe.wait_for(lambda: math.hypot(*pose_of(probe.last(msg_defs.GROUND_TRUTH))[:2])
+                              > 0.05, 0.01, period=0.002):
+                moved = True
+                break
+        assert moved
+        assert int(probe.diagnostic('hwcomm', 'motion_plans_received') or 0) > 10
+    finally:
+        probe.close()
+
+
 def test_two_namespaced_robots_without_cross_talk(graphs, tmp_path, domain_id):
     g1 = start(graphs, tmp_path, domain_id, '/robot1', agent={}, hwcomm={},
                fake_odometry={'initial_x': 0.0, 'initial_y': 0.0})
