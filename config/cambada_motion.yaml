@@ -35,6 +35,7 @@
     use_odom_stamps: true
     strategy: pid                 # or rotate_first, time_optimal (predictive: old name of pid)
     plan_output: plan             # time_optimal: the whole plan on motion_plan, or cmd_vel
+    plan_limiter_frame: body      # time_optimal + plan: hwcomm's limiter_frame (set both)
     plan_horizon: 0.6             # time_optimal + plan: s of the plan per message (bridges late cycles)
     plan_decel_fraction: 0.8      # time_optimal + cmd_vel: slow down at 0.8 of the limits
     plan_terminal_gain: 8.0       # time_optimal + cmd_vel: 1/s, speed <= gain * distance

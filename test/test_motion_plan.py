@@ -173,7 +173,7 @@ def test_closed_loop_follows_the_plan_even_with_a_late_agent(late):
     arrival is the same within a camera frame."""
     start, goal = Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(170.0))
     first = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=LIMITS, kinematics=KIN)
-    core = agent_cycle(strategy='time_optimal', plan_output='plan')
+    core = agent_cycle(strategy='time_optimal', plan_output='plan', plan_frame='world')
     agent = core if late is None else LateAgent(core, *late)
     tr = simulate(agent, hwcomm_cycle(limiter_frame='world'), plant(start),
                   agent_period=AGENT['control_period'], camera_period=1.0 / ROBOT['camera_rate'],
@@ -188,3 +188,25 @@ def test_closed_loop_follows_the_plan_even_with_a_late_agent(late):
     assert tr.t[k] <= t_plan + 0.04
     assert max(abs(p.y) for p in tr.true_pose) < 0.01                 # on the line
     assert min(p.x for p in tr.true_pose) > -0.005                     # no overshoot
+
+
+def test_with_the_body_frame_limiter_the_plan_leaves_room_for_the_turn_of_the_velocity():
+    """hwcomm's default limiter (body frame) also limits w x v: a plan made for the world
+    frame bends 1.5 m with a half turn by 5.8 cm in this loop; the body-frame plan (the
+    translation at a fraction of a_max where that is faster) stays on the line."""
+    start, goal = Pose2D(1.5, 0.0, 0.0), Pose2D(0.0, 0.0, math.pi)
+    devs = {}
+    for frame in ('world', 'body'):
+        tr = simulate(agent_cycle(strategy='time_optimal', plan_frame=frame),
+                      hwcomm_cycle(limiter_frame='body'), plant(start),
+                      agent_period=AGENT['control_period'],
+                      camera_period=1.0 / ROBOT['camera_rate'],
+                      sensing_delay=ROBOT['sensing_delay'], duration=3.0, goal=goal,
+                      hop=0.0005, hwcomm_offset=0.005, agent_trigger='odom',
+                      hwcomm_on_cmd=True)
+        assert tr.true_pose[-1].distance_to(goal) < 0.02
+        devs[frame] = max(abs(p.y) for p in tr.true_pose)
+    assert devs['world'] > 0.02 and devs['body'] < 0.005, devs
+    plan = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=LIMITS, kinematics=KIN,
+                       frame='body')
+    assert plan.accel_fraction < 1.0

@@ -106,6 +106,7 @@ class ControllerConfig:
     # time_optimal with plan_output 'plan': the wheels themselves (geometry and C)
     plan_output: str = 'plan'
     plan_max_speed: float = 0.0         # m/s; 0 = the wheels' limit in each direction
+    plan_frame: str = 'body'            # hwcomm's limiter_frame (where a_max holds)
     wheel_angles: tuple[float, float, float] = _R.wheel_angles   # rad
     wheel_radius: float = _R.wheel_radius   # m
     max_wheel_speed: float = _R.max_wheel_speed  # C, rad/s
@@ -137,6 +138,7 @@ class PoseController:
                           config.plan_max_speed or math.inf),
             max_angular_speed=config.max_angular_speed,
             max_wheel_speed=config.max_wheel_speed)
+        self._fraction: float | None = None
         self._pid_x = Pid(config.linear)
         self._pid_y = Pid(config.linear)
         self._pid_w = Pid(config.angular)
@@ -144,6 +146,7 @@ class PoseController:
     def reset(self) -> None:
         for p in (self._pid_x, self._pid_y, self._pid_w):
             p.reset()
+        self._fraction = None      # time_optimal: chosen again for the next goal
 
     @property
     def plans(self) -> bool:
@@ -157,8 +160,12 @@ class PoseController:
         """``time_optimal``'s plan from ``pose`` (predicted for ``t0``, moving at
         ``velocity``: vx, vy over the floor in odom, w) to rest at ``goal``
         (:func:`plan_motion`)."""
-        return plan_motion(pose, velocity, goal, t0=t0, limits=self._plan_limits,
-                           kinematics=self._kinematics)
+        plan = plan_motion(pose, velocity, goal, t0=t0, limits=self._plan_limits,
+                           kinematics=self._kinematics, frame=self.config.plan_frame,
+                           accel_fractions=None if self._fraction is None else
+                           (self._fraction,))
+        self._fraction = plan.accel_fraction   # kept while the goal is the same
+        return plan
 
     def compute(self, pose: Pose2D, goal: Pose2D, dt: float,
                 velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)

@@ -63,6 +63,7 @@ class MotionPlan:
     theta: tuple[float, ...]     # rad, odom heading (unwrapped along the plan)
     x: tuple[float, ...] = ()    # m, odom position (for display; HWcomm does not need it)
     y: tuple[float, ...] = ()
+    accel_fraction: float = 1.0  # the translation's share of a_max (plan_motion's frame)
 
     @property
     def duration(self) -> float:
@@ -98,7 +99,8 @@ class MotionPlan:
             idx.append(last)
         pick = lambda seq: tuple(seq[k] for k in idx) if seq else ()   # noqa: E731
         return MotionPlan(self.t0, pick(self.times), pick(self.vx), pick(self.vy),
-                          pick(self.w), pick(self.theta), pick(self.x), pick(self.y))
+                          pick(self.w), pick(self.theta), pick(self.x), pick(self.y),
+                          self.accel_fraction)
 
 
 @dataclass(frozen=True)
@@ -178,12 +180,35 @@ def rotation_profile(angle: float, w0: float, cap: np.ndarray, alpha: float,
     return w, float(tau[j] + w_b / alpha)
 
 
+#: The translation's share of a_max tried with the body-frame limiter (see plan_motion).
+BODY_ACCEL_FRACTIONS = (1.0, 0.85, 0.7, 0.55)
+
+
 def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D, *,
                 t0: float, limits: PlanLimits, kinematics: OmniKinematics,
+                frame: str = 'world', accel_fractions: tuple[float, ...] | None = None,
                 step: float = 0.01, passes: int = 2, iterations: int = 10) -> MotionPlan:
     """The plan from ``pose`` moving at ``velocity`` (vx, vy in odom, w) at ``t0`` to rest
-    at ``goal`` (see the module doc)."""
-    a, alpha = limits.linear_accel, limits.angular_accel
+    at ``goal`` (see the module doc).
+
+    ``frame``: where HWcomm's limiter holds a_max. ``'world'``: over the floor. ``'body'``
+    (the paper's): on the base_link velocity, whose change also holds the turn of the
+    velocity, w x v; so a rotation at speed v leaves sqrt(a_max^2 - a^2) / v for w. Then
+    the translation speeds up and slows down at a fraction of a_max, the fastest of
+    ``accel_fractions`` (default :data:`BODY_ACCEL_FRACTIONS`; the plan says which)."""
+    if frame not in ('world', 'body'):
+        raise ValueError(f"frame must be 'world' or 'body', not {frame!r}")
+    if accel_fractions is None:
+        accel_fractions = BODY_ACCEL_FRACTIONS if frame == 'body' else (1.0,)
+    plans = [_plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, k, step,
+                          passes, iterations) for k in accel_fractions]
+    return min(plans, key=lambda p: p.duration)
+
+
+def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, step,
+                 passes, iterations) -> MotionPlan:
+    a_max, alpha = limits.linear_accel, limits.angular_accel
+    a = fraction * a_max
     ex, ey = goal.x - pose.x, goal.y - pose.y
     d = math.hypot(ex, ey)
     ux, uy = (ex / d, ey / d) if d > 1e-9 else (1.0, 0.0)
@@ -229,10 +254,17 @@ def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D
         so far along every heading tried (the bounds only shrink, so it settles), until
         the rotation keeps the wheels within C along its own heading."""
         vxw, vyw = translation(v_cap)
+        body = None
+        if frame == 'body':        # what the turn of the velocity may take of a_max
+            acc = np.hypot(np.gradient(vxw, step), np.gradient(vyw, step))
+            body = np.sqrt(np.maximum(a_max * a_max - acc * acc, 0.0)) \
+                / np.maximum(np.hypot(vxw, vyw), 1e-3)
         cap = None
         for _ in range(rounds):
             lo, hi = rotation_bounds(kinematics, theta, vxw, vyw, limits.max_wheel_speed,
                                      limits.max_angular_speed)
+            if body is not None:
+                lo, hi = np.maximum(lo, -body), np.minimum(hi, body)
             c = hi if sign > 0 else -lo
             if np.any(lo > hi + 1e-9) or np.any(c < -1e-9):
                 return None           # translation alone saturates a wheel somewhere
@@ -243,6 +275,8 @@ def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D
             theta = heading_of(w)
         lo, hi = rotation_bounds(kinematics, theta, vxw, vyw, limits.max_wheel_speed * 1.001,
                                  limits.max_angular_speed * 1.001)
+        if body is not None:
+            lo, hi = np.maximum(lo, -body * 1.001), np.minimum(hi, body * 1.001)
         if np.all(sign * w >= lo) and np.all(sign * w <= hi):
             return vxw, vyw, w, t_rot
         return None
@@ -294,9 +328,9 @@ def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D
     th = theta[:m]
     x = pose.x + np.concatenate(([0.0], np.cumsum((vxw[1:m] + vxw[:m - 1]) * 0.5 * step)))
     y = pose.y + np.concatenate(([0.0], np.cumsum((vyw[1:m] + vyw[:m - 1]) * 0.5 * step)))
-    return MotionPlan(t0, tuple((tau[:m]).tolist()), tuple(vxw[:m].tolist()), tuple(vyw[:m].tolist()),
-                      tuple(w.tolist()), tuple(th.tolist()), tuple(x.tolist()),
-                      tuple(y.tolist()))
+    return MotionPlan(t0, tuple(tau[:m].tolist()), tuple(vxw[:m].tolist()),
+                      tuple(vyw[:m].tolist()), tuple(w.tolist()), tuple(th.tolist()),
+                      tuple(x.tolist()), tuple(y.tolist()), fraction)
 
 
 def fastest_speed(kinematics: OmniKinematics, max_wheel_speed: float) -> float:

@@ -87,6 +87,10 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'evaluates it at its own cycle, so a late agent cycle costs nothing); cmd_vel = one '
           'velocity per cycle on cmd_vel, with the margins below (for a base driver that '
           'takes only cmd_vel)', choices=PLAN_OUTPUTS),
+    Param('plan_limiter_frame', 'body', 'time_optimal, plan_output plan: the frame of '
+          'hwcomm\'s acceleration limiter (its limiter_frame; set both alike): with body the '
+          'plan leaves room for the turn of the velocity while rotating',
+          choices=('body', 'world')),
     Param('plan_horizon', 0.6, 'time_optimal, plan_output plan: seconds of the plan put on '
           'motion_plan each cycle (every 20 ms); a late agent cycle is bridged up to this '
           'long, after which hwcomm brakes to rest', lo=0.05, hi=30.0),
@@ -184,7 +188,7 @@ def controller_config(values: dict) -> ControllerConfig:
         plan_terminal_gain=values['plan_terminal_gain'], plan_lookahead=values['plan_lookahead'],
         rim_speed=robot.rim_speed, robot_radius=robot.robot_radius,
         plan_output=values['plan_output'], wheel_angles=robot.wheel_angles,
-        wheel_radius=robot.wheel_radius,
+        wheel_radius=robot.wheel_radius, plan_frame=values['plan_limiter_frame'],
         max_wheel_speed=robot.max_wheel_speed, plan_max_speed=values['max_speed'])
 
 

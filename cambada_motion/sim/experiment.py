@@ -124,6 +124,7 @@ def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', c
             'control_period': cfg['agent_period'], 'use_predictor': predictor,
             'control_trigger': 'timer' if fixed_rate else 'odom',
             'strategy': strategy, 'constant_angular_speed': float(omega),
+            'plan_limiter_frame': frame,      # the plan leaves what hwcomm's limiter takes
         }),
         'hwcomm': dict(robot, **{
             'cycle_period': cfg['hwcomm_period'], 'cycle_on_cmd': not fixed_rate,
