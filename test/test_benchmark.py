@@ -21,7 +21,10 @@ def test_core_costs_cover_every_stage():
     for stage in ('chord-arc compensation', 'classic limiter', 'direction-priority limiter',
                   'saturation scaling', 'inverse kinematics', 'forward kinematics',
                   'predictor (0.165 s of 100 Hz commands)', 'PID controller',
-                  'time-optimal controller', 'whole hwcomm cycle', 'whole agent cycle'):
+                  'time-optimal controller (plan_output cmd_vel)',
+                  'time-optimal plan, 3 m with a 170 deg turn, world frame',
+                  'time-optimal plan, the same, body frame, one fraction of a_max',
+                  'whole hwcomm cycle', 'whole agent cycle'):
         assert math.isfinite(costs[stage]) and costs[stage] > 0.0, stage
 
 

@@ -61,6 +61,7 @@ def core_costs() -> dict:
     from ..core.geometry import Pose2D
     from ..core.hwcomm_cycle import HwcommConfig, HwcommCycle
     from ..core.limiters import classic_limit, direction_priority_limit
+    from ..core.motion_plan import PlanLimits, fastest_speed, plan_motion
     from ..core.predictor import CommandHistory, ExecutedCommand, predict_pose
     from ..core.saturation import scale_setpoints
 
@@ -78,6 +79,9 @@ def core_costs() -> dict:
             plan_angular_accel=robot.max_angular_accel, rim_speed=robot.rim_speed,
             robot_radius=robot.robot_radius, strategy=strategy))
     pid, to = ctl('pid'), ctl('time_optimal')
+    limits = PlanLimits(robot.max_linear_accel, robot.max_angular_accel,
+                        fastest_speed(kin, robot.max_wheel_speed), robot.max_angular_speed,
+                        robot.max_wheel_speed)
     goal = Pose2D(0.0, 0.0, 3.0)
     hw = HwcommCycle(HwcommConfig(max_linear_accel=robot.max_linear_accel,
                                   max_angular_accel=robot.max_angular_accel,
@@ -107,13 +111,20 @@ def core_costs() -> dict:
         'predictor (0.165 s of 100 Hz commands)': lambda: predict_pose(pose, 1.835, 2.0, hist,
                                                                        robot.actuation_delay),
         'PID controller': lambda: pid.compute(pose, goal, 0.04),
-        'time-optimal controller': lambda: to.compute(pose, goal, 0.04, (1.5, 0.2, 1.0)),
+        'time-optimal controller (plan_output cmd_vel)': lambda: to.compute(
+            pose, goal, 0.04, (1.5, 0.2, 1.0)),
+        'time-optimal plan, 3 m with a 170 deg turn, world frame': lambda: plan_motion(
+            Pose2D(3.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 2.967), t0=0.0,
+            limits=limits, kinematics=kin, frame='world'),
+        'time-optimal plan, the same, body frame, one fraction of a_max': lambda: plan_motion(
+            Pose2D(3.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 2.967), t0=0.0,
+            limits=limits, kinematics=kin, frame='body', accel_fractions=(0.85,)),
         'whole hwcomm cycle': hw_step,
         'whole agent cycle': lambda: agent.step(2.0, 0.04),
     }
     out = {}
     for name, fn in stages.items():
-        n = 2000
+        n = 2000 if 'plan,' not in name else 20
         best = min(timeit.repeat(fn, number=n, repeat=5)) / n
         out[name] = best * 1e6
     return out
