@@ -86,6 +86,7 @@ DEFAULTS = {
     'moves': '1:90,2:0,2:90,3:170,4:45,1.5:180,3:0:90,5:90',
     'moves_strategies': 'rotate_first,pid,time_optimal',
     'moves_limiter_frame': 'world',  # the limiter frame of the moves runs
+    'moves_repeats': 1,        # each move and strategy this many times (the report: worst)
     'ident_delays': '0.08,0.12,0.165,0.2,0.25',  # s, true delays of the identification
     'ident_sensing': 0.04,     # s, sensing part of its second split (the first: actuation_delay)
     'ident_duration': 8.0,     # s of exciting motion per identification run
@@ -221,8 +222,11 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
             if heading is not None:
                 name += f', from {math.degrees(heading):.0f} deg'
                 tag += f'_from{math.degrees(heading):.0f}deg'
-            for strategy in str(cfg['moves_strategies']).split(','):
-                runs.append(RunSpec('moves', strategy, f'moves_{tag}_{strategy}', name, 0,
+            for rep, strategy in ((k, st) for k in range(int(cfg['moves_repeats']))
+                                  for st in str(cfg['moves_strategies']).split(',')):
+                suffix = f'_r{rep}' if int(cfg['moves_repeats']) > 1 else ''
+                runs.append(RunSpec('moves', strategy, f'moves_{tag}_{strategy}{suffix}',
+                                    name, rep,
                                     float(cfg['a_max']), True,
                                     (cfg['goal_x'], cfg['goal_y'], h0 + turn),
                                     node_overrides(dict(cfg, start_x=cfg['goal_x'] + dist,

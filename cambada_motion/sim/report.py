@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import datetime
+import math
 import os
 import statistics
 
@@ -96,19 +97,49 @@ def moves_table(records) -> list[str]:
     return lines
 
 
+def moves_repeats_table(records) -> list[str]:
+    """Repeated moves: per move and strategy the median and the worst of the runs; the
+    issue-12 goal per move (time_optimal within 1.05 of the line optimum in every repeat,
+    the fastest strategy by median, at most 1 cm off the line, overshoot under 5 mm)."""
+    groups: dict = {}
+    for r in records:
+        if r['experiment'] == 'moves':
+            groups.setdefault((r['variant'], r['strategy']), []).append(r)
+    lines = ['| move | strategy | runs | time to goal, median / worst (s) | time / line '
+             'optimum, median / worst | max dev, worst (cm) | overshoot, worst (cm) | '
+             'fastest by median |', '|---|---|---|---|---|---|---|---|']
+    medians: dict = {}
+    for (variant, strategy), rs in groups.items():
+        t = sorted(r['time_to_goal_s'] if r['time_to_goal_s'] is not None else math.inf
+                   for r in rs)
+        medians[(variant, strategy)] = t[len(t) // 2]
+    for (variant, strategy), rs in groups.items():
+        t = sorted(r['time_to_goal_s'] if r['time_to_goal_s'] is not None else math.inf
+                   for r in rs)
+        q = [x / rs[0]['line_optimum_s'] for x in t]
+        best = min(m for (v, _), m in medians.items() if v == variant)
+        lines.append(f"| {variant} | {strategy} | {len(rs)} | {t[len(t) // 2]:.2f} / "
+                     f"{t[-1]:.2f} | {q[len(q) // 2]:.3f} / {q[-1]:.3f} | "
+                     f"{max(r['max_line_deviation_m'] for r in rs) * 100:.1f} | "
+                     f"{max(r['overshoot_m'] for r in rs) * 100:.2f} | "
+                     f"{'yes' if medians[(variant, strategy)] <= best else ''} |")
+    return lines
+
+
 def moves_summary(records) -> list[str]:
-    """Per strategy: moves within 10 % of the optimum, 2 cm of the line, 1 cm of overshoot."""
+    """Per strategy, over its runs: within 1.05 of the line optimum, within 1 cm of the
+    line, overshoot under 5 mm (the goal of the time-optimal strategy)."""
     out = []
     for strategy in dict.fromkeys(r['strategy'] for r in records if r['experiment'] == 'moves'):
         rs = [r for r in records if r['experiment'] == 'moves' and r['strategy'] == strategy]
-        ratios = [r['time_to_goal_s'] / r['optimum_s'] for r in rs if r['time_to_goal_s']]
-        fast = sum(1 for q in ratios if q <= 1.10)
-        straight = sum(1 for r in rs if r['max_line_deviation_m'] <= 0.02)
-        tidy = sum(1 for r in rs if r['overshoot_m'] < 0.01)
-        worst = f'{max(ratios):.2f}' if ratios else '–'
-        out.append(f'{strategy}: {fast}/{len(rs)} moves within 10 % of the optimum (worst '
-                   f'{worst}× it), {straight}/{len(rs)} within 2 cm of the line, '
-                   f'{tidy}/{len(rs)} with overshoot under 1 cm')
+        ratios = [r['time_to_goal_s'] / r['line_optimum_s'] for r in rs if r['time_to_goal_s']]
+        fast = sum(1 for q in ratios if q <= 1.05)
+        straight = sum(1 for r in rs if r['max_line_deviation_m'] <= 0.01)
+        tidy = sum(1 for r in rs if r['overshoot_m'] < 0.005)
+        span = f'{min(ratios):.2f}–{max(ratios):.2f}' if ratios else '–'
+        out.append(f'{strategy}: {fast}/{len(rs)} runs within 1.05× the line optimum '
+                   f'({span}× it), {straight}/{len(rs)} within 1 cm of the line, '
+                   f'{tidy}/{len(rs)} with overshoot under 5 mm')
     return out
 
 
@@ -244,18 +275,24 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
                'the cycles where a wheel reaches C (last column).', ''] + \
             ablation_table(records) + ['', '![ablation](ablation.png)', '']
     if 'moves' in by:
+        by = dict(by, moves=[r for r in by['moves'] if r.get('seed', 0) == 0])  # figures: one each
         plots.paths_figure(os.path.join(out, 'moves.png'), [
             (f"{v}", [(data[r['run']], r, r['strategy']) for r in by['moves']
                       if r['variant'] == v]) for v in dict.fromkeys(r['variant']
                                                                    for r in by['moves'])],
             cols=2)
+        repeats = int(cfg.get('moves_repeats', 1))
         md += ['## Moves — the time-optimal strategy against PID and rotate-first', '',
                f"Standard moves (distance and turn) with each strategy, limiter frame "
-               f"`{cfg['moves_limiter_frame']}`. `time_optimal` plans a synchronised bang-bang "
-               'motion every cycle from the predicted pose and the executed velocity '
-               '(`cambada_motion/core/trajectory.py`). Goal: within 10 % of the optimum, 2 cm of '
-               'the line, overshoot under 1 cm.', ''] + \
-            [f'- {line}' for line in moves_summary(records)] + [''] + moves_table(records) + \
+               f"`{cfg['moves_limiter_frame']}`"
+               + (f', each {repeats} times' if repeats > 1 else '') + '. `time_optimal` '
+               'sends a time-stamped plan at the limits, replanned on each camera frame from '
+               'the predicted pose, which hwcomm evaluates at its own cycle '
+               '(`cambada_motion/core/motion_plan.py`). Goal: within 1.05 of the line '
+               'optimum, fastest of the strategies, within 1 cm of the line, overshoot under '
+               '5 mm.', ''] + \
+            [f'- {line}' for line in moves_summary(records)] + [''] + \
+            (moves_repeats_table(records) if repeats > 1 else moves_table(records)) + \
             ['', '![moves](moves.png)', '']
         variants = list(dict.fromkeys(r['variant'] for r in by['moves']))
         first = {v: next(r for r in by['moves'] if r['variant'] == v) for v in variants}
