@@ -55,12 +55,21 @@ def test_pure_translation_in_an_idle_wheel_direction_is_the_bang_bang_time():
     assert plan.x[-1] == pytest.approx(2.0, abs=1e-3)
 
 
-def test_sideways_is_the_slowest_direction():
-    """3 m along body -y (heading 90 deg, travel along odom x): capped at C r = 2.2 m/s:
-    2.2 / 3 + 3 / 2.2 = 2.097 s."""
-    plan, _ = _plan(3.0, 0.0, 90.0)
-    assert max(plan.vx) == pytest.approx(2.2, abs=1e-3)
-    assert plan.duration == pytest.approx(2.2 / 3.0 + 3.0 / 2.2, abs=0.02)
+def test_sideways_is_the_slowest_direction_and_a_cruise_heading_beats_it():
+    """3 m along body -y (heading 90 deg, travel along odom x), turning directly (there is
+    no turn): capped at C r = 2.2 m/s, 2.2 / 3 + 3 / 2.2 = 2.097 s. Turning 30 deg to a
+    heading where a wheel is idle while speeding up, and back while slowing down, is
+    faster: up to 2.54 m/s."""
+    start, goal = Pose2D(0.0, 0.0, math.pi / 2), Pose2D(3.0, 0.0, math.pi / 2)
+    direct = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=LIMITS,
+                         kinematics=KIN, vias=(None,))
+    assert max(direct.vx) == pytest.approx(2.2, abs=1e-3)
+    assert direct.duration == pytest.approx(2.2 / 3.0 + 3.0 / 2.2, abs=0.02)
+    cruise = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=LIMITS, kinematics=KIN)
+    assert cruise.via is not None
+    assert abs(abs(wrap_angle(cruise.via - start.theta)) - math.radians(30.0)) < 1e-6
+    assert max(cruise.vx) > 2.3 and cruise.duration < direct.duration - 0.03
+    assert abs(wrap_angle(cruise.theta[-1] - goal.theta)) < math.radians(0.1)
 
 
 @pytest.mark.parametrize('m,deg,h0', MOVES)

@@ -41,6 +41,10 @@ STRATEGIES = ('pid', 'rotate_first', 'time_optimal')
 PLAN_OUTPUTS = ('plan', 'cmd_vel')
 #: Old names, accepted for one release with a DeprecationWarning.
 DEPRECATED_STRATEGIES = {'predictive': 'pid'}
+#: time_optimal: a cruise heading within this (rad) is reached; replans go direct.
+VIA_REACHED = 0.02
+#: ... and the turn to the goal's heading has begun above this angular speed (rad/s).
+VIA_TURNING = 0.05
 #: The braking margins: slow down at this fraction of the acceleration limits.
 DEFAULT_DECEL_FRACTION = 0.8
 
@@ -112,6 +116,14 @@ class ControllerConfig:
     max_wheel_speed: float = _R.max_wheel_speed  # C, rad/s
 
 
+def _turn_begins(plan: MotionPlan, toward: float) -> bool:
+    """The plan speeds up a rotation toward ``toward`` (rad, its sign) within its first
+    camera frame: a turn that begins now."""
+    k = min(len(plan.w) - 1, 4)          # 40 ms at the planner's 10 ms grid
+    s = math.copysign(1.0, wrap_angle(toward))
+    return k > 0 and s * plan.w[k] > s * plan.w[0] + VIA_TURNING
+
+
 def _braking_cap(error: float, decel: float) -> float:
     return math.inf if decel <= 0.0 else math.sqrt(2.0 * decel * abs(error))
 
@@ -139,6 +151,7 @@ class PoseController:
             max_angular_speed=config.max_angular_speed,
             max_wheel_speed=config.max_wheel_speed)
         self._fraction: float | None = None
+        self._via = None           # None = not chosen; 'direct'; (heading, turn direction)
         self._pid_x = Pid(config.linear)
         self._pid_y = Pid(config.linear)
         self._pid_w = Pid(config.angular)
@@ -147,6 +160,7 @@ class PoseController:
         for p in (self._pid_x, self._pid_y, self._pid_w):
             p.reset()
         self._fraction = None      # time_optimal: chosen again for the next goal
+        self._via = None
 
     @property
     def plans(self) -> bool:
@@ -160,11 +174,32 @@ class PoseController:
         """``time_optimal``'s plan from ``pose`` (predicted for ``t0``, moving at
         ``velocity``: vx, vy over the floor in odom, w) to rest at ``goal``
         (:func:`plan_motion`)."""
+        # The first plan of a goal chooses among the accelerations and cruise headings;
+        # the replans keep the choice (cheap, and no hesitation between two of them).
+        vias = None
+        if self._via == 'direct':
+            vias = (None,)
+        elif self._via is not None:
+            left = wrap_angle(self._via[0] - pose.theta)
+            if abs(left) < VIA_REACHED or left * self._via[1] < 0.0:
+                # reached (or passed): cruise here and turn to the goal's heading as late
+                # as the wheels allow, as planned (until that turn begins: below)
+                vias = (pose.theta,)
+            else:
+                vias = (self._via[0],)
         plan = plan_motion(pose, velocity, goal, t0=t0, limits=self._plan_limits,
                            kinematics=self._kinematics, frame=self.config.plan_frame,
                            accel_fractions=None if self._fraction is None else
-                           (self._fraction,))
+                           (self._fraction,), vias=vias)
         self._fraction = plan.accel_fraction   # kept while the goal is the same
+        if vias is not None and vias[0] is not None and vias[0] == pose.theta and \
+                _turn_begins(plan, goal.theta - pose.theta):
+            # the late turn begins: go on with it from here (planned "as late as
+            # possible" again on the next frame, it would stop and wait anew)
+            self._via = 'direct'
+        if self._via is None:
+            self._via = 'direct' if plan.via is None else (
+                plan.via, math.copysign(1.0, wrap_angle(plan.via - pose.theta)))
         return plan
 
     def compute(self, pose: Pose2D, goal: Pose2D, dt: float,

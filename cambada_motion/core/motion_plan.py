@@ -64,6 +64,7 @@ class MotionPlan:
     x: tuple[float, ...] = ()    # m, odom position (for display; HWcomm does not need it)
     y: tuple[float, ...] = ()
     accel_fraction: float = 1.0  # the translation's share of a_max (plan_motion's frame)
+    via: float | None = None     # rad: the cruise heading it turns to first, if any
 
     @property
     def duration(self) -> float:
@@ -100,7 +101,7 @@ class MotionPlan:
         pick = lambda seq: tuple(seq[k] for k in idx) if seq else ()   # noqa: E731
         return MotionPlan(self.t0, pick(self.times), pick(self.vx), pick(self.vy),
                           pick(self.w), pick(self.theta), pick(self.x), pick(self.y),
-                          self.accel_fraction)
+                          self.accel_fraction, self.via)
 
 
 @dataclass(frozen=True)
@@ -180,14 +181,19 @@ def rotation_profile(angle: float, w0: float, cap: np.ndarray, alpha: float,
     return w, float(tau[j] + w_b / alpha)
 
 
+#: s the rotation may end after the translation (a replan then does not slow down for a
+#: rotation that fits to within a cycle or two).
+ROTATION_SLACK = 0.03
 #: The translation's share of a_max tried with the body-frame limiter (see plan_motion).
-BODY_ACCEL_FRACTIONS = (1.0, 0.85, 0.7, 0.55)
+BODY_ACCEL_FRACTIONS = (1.0, 0.85, 0.7)
 
 
 def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D, *,
                 t0: float, limits: PlanLimits, kinematics: OmniKinematics,
                 frame: str = 'world', accel_fractions: tuple[float, ...] | None = None,
-                step: float = 0.01, passes: int = 2, iterations: int = 10) -> MotionPlan:
+                vias: tuple | None = None, tolerance_xy: float = 0.02,
+                tolerance_yaw: float = 0.035, step: float = 0.01, passes: int = 2,
+                iterations: int = 10) -> MotionPlan:
     """The plan from ``pose`` moving at ``velocity`` (vx, vy in odom, w) at ``t0`` to rest
     at ``goal`` (see the module doc).
 
@@ -195,18 +201,74 @@ def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D
     (the paper's): on the base_link velocity, whose change also holds the turn of the
     velocity, w x v; so a rotation at speed v leaves sqrt(a_max^2 - a^2) / v for w. Then
     the translation speeds up and slows down at a fraction of a_max, the fastest of
-    ``accel_fractions`` (default :data:`BODY_ACCEL_FRACTIONS`; the plan says which)."""
+    ``accel_fractions`` (default :data:`BODY_ACCEL_FRACTIONS`; the plan says which).
+
+    ``vias``: cruise headings to try besides the direct turn (None = :func:`via_headings`;
+    None in the tuple = the direct turn); the plan that is within the goal's tolerance
+    (``tolerance_xy``, ``tolerance_yaw``, as the agent's) soonest wins and says which."""
     if frame not in ('world', 'body'):
         raise ValueError(f"frame must be 'world' or 'body', not {frame!r}")
     if accel_fractions is None:
         accel_fractions = BODY_ACCEL_FRACTIONS if frame == 'body' else (1.0,)
-    plans = [_plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, k, step,
-                          passes, iterations) for k in accel_fractions]
-    return min(plans, key=lambda p: p.duration)
+    if vias is None:
+        vias = (None,) + via_headings(pose, goal, kinematics)
+    plans = []
+    for k in accel_fractions:
+        for via in vias:
+            p = _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, k, step,
+                             passes, iterations, via)
+            if via is None or p.via is not None:      # a cruise heading that worked
+                plans.append(p)
+        if not plans:
+            plans.append(_plan_motion(pose, velocity, goal, t0, limits, kinematics, frame,
+                                      k, step, passes, iterations, None))
+    return min(plans, key=lambda p: arrival(p, goal, tolerance_xy, tolerance_yaw))
+
+
+def arrival(plan: MotionPlan, goal: Pose2D, tolerance_xy: float, tolerance_yaw: float) -> float:
+    """When the plan is within the goal's tolerance for good (s after t0)."""
+    x, y, th = (np.asarray(v) for v in (plan.x, plan.y, plan.theta))
+    if len(x) == 0:
+        return plan.duration
+    e = np.abs(np.angle(np.exp(1j * (th - goal.theta))))
+    ok = (np.hypot(x - goal.x, y - goal.y) < tolerance_xy) & (e < tolerance_yaw)
+    bad = np.flatnonzero(~ok)
+    k = bad[-1] + 1 if len(bad) else 0
+    return plan.times[k] if k < len(plan.times) else math.inf
+
+
+#: A cruise heading is tried only for moves at least this long (m), and only with at
+#: most this detour (rad) beyond the turn itself.
+VIA_MIN_DISTANCE = 0.5
+VIA_MAX_DETOUR = math.pi / 3
+#: At most this many cruise headings are tried (the least turning first).
+VIA_CANDIDATES = 2
+
+
+def via_headings(pose: Pose2D, goal: Pose2D, kinematics: OmniKinematics) -> tuple:
+    """Cruise headings worth trying: those at which the straight line to the goal is a
+    direction where one wheel is idle (the base's fastest, C r / cos 30 deg), reachable
+    with little detour. The plan then turns to it while it speeds up, cruises at it and
+    turns to the goal's heading while it slows down."""
+    ex, ey = goal.x - pose.x, goal.y - pose.y
+    if math.hypot(ex, ey) < VIA_MIN_DISTANCE:
+        return ()
+    travel = math.atan2(ey, ex)
+    dth = wrap_angle(goal.theta - pose.theta)
+    out = []
+    for row in kinematics._m:       # wheel i idle: -sin(phi) vx + cos(phi) vy = 0
+        idle = math.atan2(-row[0], row[1])
+        for psi in (idle, idle + math.pi):
+            a1 = wrap_angle(travel - psi - pose.theta)       # to the cruise heading
+            a2 = dth - a1                                     # then to the goal's
+            total = abs(a1) + abs(a2)
+            if abs(a1) > 1e-3 and total <= abs(dth) + VIA_MAX_DETOUR + 1e-9:
+                out.append((total, wrap_angle(pose.theta + a1)))
+    return tuple(h for _, h in sorted(out)[:VIA_CANDIDATES])
 
 
 def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, step,
-                 passes, iterations) -> MotionPlan:
+                 passes, iterations, via=None) -> MotionPlan:
     a_max, alpha = limits.linear_accel, limits.angular_accel
     a = fraction * a_max
     ex, ey = goal.x - pose.x, goal.y - pose.y
@@ -281,6 +343,53 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
             return vxw, vyw, w, t_rot
         return None
 
+    a_first = wrap_angle(via - pose.theta) if via is not None else 0.0
+    a_then = dth - a_first
+
+    def evaluate_via(v_cap: float, theta: np.ndarray, rounds: int = 4):
+        """As ``evaluate``, turning by ``a_first`` as early as the wheels allow (to the
+        cruise heading ``via``), then by ``a_then`` as late as they allow (ending with the
+        translation)."""
+        vxw, vyw = translation(v_cap)
+        t_end = trans_time(v_cap)
+        k_end = min(n - 1, int(math.ceil(t_end / step)))
+        body = None
+        if frame == 'body':
+            acc = np.hypot(np.gradient(vxw, step), np.gradient(vyw, step))
+            body = np.sqrt(np.maximum(a_max * a_max - acc * acc, 0.0)) \
+                / np.maximum(np.hypot(vxw, vyw), 1e-3)
+        lo_all, hi_all = None, None
+        for k in range(rounds + 1):
+            lo, hi = rotation_bounds(kinematics, theta, vxw, vyw, limits.max_wheel_speed,
+                                     limits.max_angular_speed)
+            if body is not None:
+                lo, hi = np.maximum(lo, -body), np.minimum(hi, body)
+            if np.any(lo > hi + 1e-9):
+                return None
+            if k > 0 and np.all(ws >= lo - 1e-6) and np.all(ws <= hi + 1e-6):
+                return vxw, vyw, sign * ws, t_first + t_then
+            if k == rounds:
+                return None
+            lo_all = lo if lo_all is None else np.maximum(lo_all, lo)
+            hi_all = hi if hi_all is None else np.minimum(hi_all, hi)
+            s1, s2 = math.copysign(1.0, a_first), math.copysign(1.0, a_then)
+            w1, t_first = rotation_profile(abs(a_first), s1 * velocity[2],
+                                           hi_all if s1 > 0 else -lo_all, alpha, step)
+            cap2 = (hi_all if s2 > 0 else -lo_all)[:k_end + 1][::-1]
+            w2r, t_then = rotation_profile(abs(a_then), 0.0, cap2, alpha, step)
+            if not (math.isfinite(t_first) and math.isfinite(t_then)) or \
+                    t_first + t_then > t_end + step:
+                return None           # the turns do not fit in the translation
+            w2 = np.zeros(n)
+            w2[:k_end + 1] = w2r[::-1]
+            ws = s1 * w1 + s2 * w2
+            theta = pose.theta + np.concatenate(([0.0], np.cumsum((ws[1:] + ws[:-1])
+                                                                  * 0.5 * step)))
+        return None
+
+    if via is not None:
+        evaluate = evaluate_via     # noqa: F811 (the same signature)
+
     # First guess of the heading: the rotation that any heading would allow (every
     # wheel's translational part at its largest, |v|), i.e. fast at the ends, slow while
     # cruising — close to the final one, so the rounds of ``evaluate`` are few.
@@ -289,18 +398,22 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
     worst = np.hypot(vxw, vyw) / kinematics.wheel_radius
     cap0 = np.minimum(limits.max_angular_speed, (limits.max_wheel_speed - worst) / b)
     theta = heading_of(rotation_profile(angle, w0, cap0, alpha, step)[0])
+    if via is not None:             # at the cruise heading but for a fifth at each end
+        ramp = np.clip(tau / (0.2 * max(t_fast, step)), 0.0, 1.0)
+        back = np.clip((tau - 0.8 * t_fast) / (0.2 * max(t_fast, step)), 0.0, 1.0)
+        theta = pose.theta + a_first * ramp + a_then * back
     best = None
     lo_v, hi_v = v_min, limits.max_speed
     for k in range(passes):
         res = evaluate(hi_v, theta)
-        if res is not None and res[3] <= trans_time(hi_v) + 1e-9:
+        if res is not None and res[3] <= trans_time(hi_v) + ROTATION_SLACK:
             best = (hi_v, res)
         else:
             found = None
             for _ in range(iterations if k == 0 else max(4, iterations // 2)):
                 mid = 0.5 * (lo_v + hi_v)
                 res = evaluate(mid, theta)
-                if res is not None and res[3] <= trans_time(mid):
+                if res is not None and res[3] <= trans_time(mid) + ROTATION_SLACK:
                     lo_v, found = mid, (mid, res)
                 else:
                     hi_v = mid
@@ -330,7 +443,8 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
     y = pose.y + np.concatenate(([0.0], np.cumsum((vyw[1:m] + vyw[:m - 1]) * 0.5 * step)))
     return MotionPlan(t0, tuple(tau[:m].tolist()), tuple(vxw[:m].tolist()),
                       tuple(vyw[:m].tolist()), tuple(w.tolist()), tuple(th.tolist()),
-                      tuple(x.tolist()), tuple(y.tolist()), fraction)
+                      tuple(x.tolist()), tuple(y.tolist()), fraction,
+                      via if best is not None else None)
 
 
 def fastest_speed(kinematics: OmniKinematics, max_wheel_speed: float) -> float:
