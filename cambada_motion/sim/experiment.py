@@ -307,13 +307,16 @@ def recorded_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
                               10.0):
             raise RuntimeError(f'{spec.label}: the recorder saw no messages')
 
+        period = float(spec.overrides.get('hwcomm', {}).get('cycle_period', 0.01))
+
         def steady() -> bool:
-            """hwcomm's feedback has arrived every cycle for the last 0.3 s: the graph
-            is past its discovery stalls."""
+            """hwcomm's feedback has arrived every cycle for the last 0.3 s (no gap of
+            three periods): the graph is past its discovery stalls."""
             ts = [t for t, _ in probe.received(msg_defs.CMD_VEL_EXECUTED)]
             now = time.monotonic()
             recent = [t for t in ts if t >= now - 0.3]
-            return len(recent) >= 20 and all(b - a < 0.03 for a, b in zip(recent, recent[1:]))
+            return len(recent) >= 0.15 / period and all(
+                b - a < 3.0 * period for a, b in zip(recent, recent[1:]))
         if not probe.wait_for(lambda: recorder.matched() and steady(), 10.0):
             raise RuntimeError(f'{spec.label}: the graph did not settle (logs: {graph.log_dir})')
         yield probe, bag, codes
