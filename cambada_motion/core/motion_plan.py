@@ -321,7 +321,7 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
             acc = np.hypot(np.gradient(vxw, step), np.gradient(vyw, step))
             body = np.sqrt(np.maximum(a_max * a_max - acc * acc, 0.0)) \
                 / np.maximum(np.hypot(vxw, vyw), 1e-3)
-        cap = None
+        cap, w, t_rot = None, None, math.inf      # the rotation of the previous round
         for _ in range(rounds):
             lo, hi = rotation_bounds(kinematics, theta, vxw, vyw, limits.max_wheel_speed,
                                      limits.max_angular_speed)
@@ -330,7 +330,7 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
             c = hi if sign > 0 else -lo
             if np.any(lo > hi + 1e-9) or np.any(c < -1e-9):
                 return None           # translation alone saturates a wheel somewhere
-            if cap is not None and np.all(sign * w >= lo - 1e-6) and np.all(sign * w <= hi + 1e-6):
+            if w is not None and np.all(sign * w >= lo - 1e-6) and np.all(sign * w <= hi + 1e-6):
                 return vxw, vyw, w, t_rot      # within the bounds of its own heading
             cap = c if cap is None else np.minimum(cap, c)
             w, t_rot = rotation_profile(angle, w0, cap, alpha, step)
@@ -359,6 +359,7 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
             body = np.sqrt(np.maximum(a_max * a_max - acc * acc, 0.0)) \
                 / np.maximum(np.hypot(vxw, vyw), 1e-3)
         lo_all, hi_all = None, None
+        ws, t_first, t_then = None, 0.0, 0.0       # the turns of the previous round
         for k in range(rounds + 1):
             lo, hi = rotation_bounds(kinematics, theta, vxw, vyw, limits.max_wheel_speed,
                                      limits.max_angular_speed)
@@ -366,7 +367,7 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
                 lo, hi = np.maximum(lo, -body), np.minimum(hi, body)
             if np.any(lo > hi + 1e-9):
                 return None
-            if k > 0 and np.all(ws >= lo - 1e-6) and np.all(ws <= hi + 1e-6):
+            if ws is not None and np.all(ws >= lo - 1e-6) and np.all(ws <= hi + 1e-6):
                 return vxw, vyw, sign * ws, t_first + t_then
             if k == rounds:
                 return None
