@@ -39,19 +39,19 @@ def set_thread_priority(priority: int) -> str | None:
     the normal scheduler. Returns why it could not, or None. It needs root, CAP_SYS_NICE
     or an rtprio limit (``/etc/security/limits.conf``); the kernel's RT throttling
     (``sched_rt_runtime_us``) keeps 5 % of each second for everything else."""
-    policy = os.SCHED_FIFO if priority > 0 else os.SCHED_OTHER
-    param = os.sched_param(priority if priority > 0 else 0)
     try:
         tids = [int(t) for t in os.listdir('/proc/self/task')]
     except OSError:
         tids = [0]
     main = threading.get_native_id()
     for tid in tids:
-        # the executor's thread (the control cycle) above the others of the process (the
-        # middleware's), so that it also preempts their work in other such processes
-        prio = priority if tid == main or priority <= 1 else priority - 1
+        if priority <= 0:
+            policy, prio = os.SCHED_OTHER, 0
+        else:   # the executor's thread (the control cycle) above the middleware's, so
+            # that it also preempts their work in other such processes
+            policy, prio = os.SCHED_FIFO, priority if tid == main else max(1, priority - 1)
         try:
-            os.sched_setscheduler(tid, policy, os.sched_param(prio) if priority > 0 else param)
+            os.sched_setscheduler(tid, policy, os.sched_param(prio))
         except ProcessLookupError:   # a thread that ended meanwhile
             continue
         except OSError as exc:

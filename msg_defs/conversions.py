@@ -11,7 +11,7 @@ from geometry_msgs.msg import Quaternion
 
 
 def to_sec(stamp: Time) -> float:
-    """A header stamp in seconds."""
+    """A header stamp (or a Duration) in seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
 
 
@@ -65,11 +65,10 @@ def plan_to_trajectory(t0: float, times, x, y, theta, vx, vy, w, frame_id: str,
         tf.rotation = yaw_to_quaternion(float(theta[k]))
         tw = Twist()
         tw.linear.x, tw.linear.y, tw.angular.z = float(vx[k]), float(vy[k]), float(w[k])
-        sec = math.floor(tk)
+        d = to_stamp(float(tk))
         points.append(MultiDOFJointTrajectoryPoint(
             transforms=[tf], velocities=[tw],
-            time_from_start=Duration(sec=int(sec), nanosec=min(999_999_999, int(round(
-                (tk - sec) * 1e9))))))
+            time_from_start=Duration(sec=d.sec, nanosec=d.nanosec)))
     msg.points = points
     return msg
 
@@ -84,7 +83,7 @@ def trajectory_to_plan(msg) -> dict:
             raise ValueError(f'point {k}: needs one transform and one velocity, has '
                              f'{len(p.transforms)} and {len(p.velocities)}')
         tf, tw = p.transforms[0], p.velocities[0]
-        out['times'].append(p.time_from_start.sec + p.time_from_start.nanosec * 1e-9)
+        out['times'].append(to_sec(p.time_from_start))
         out['x'].append(tf.translation.x)
         out['y'].append(tf.translation.y)
         out['theta'].append(quaternion_to_yaw(tf.rotation))

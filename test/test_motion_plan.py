@@ -201,7 +201,7 @@ def test_closed_loop_follows_the_plan_even_with_a_late_agent(late):
 
 def test_with_the_body_frame_limiter_the_plan_leaves_room_for_the_turn_of_the_velocity():
     """hwcomm's default limiter (body frame) also limits w x v: a plan made for the world
-    frame bends 1.5 m with a half turn by 5.8 cm in this loop; the body-frame plan (the
+    frame bends 1.5 m with a half turn by 6.0 cm in this loop; the body-frame plan (the
     translation at a fraction of a_max where that is faster) stays on the line."""
     start, goal = Pose2D(1.5, 0.0, 0.0), Pose2D(0.0, 0.0, math.pi)
     devs = {}

@@ -41,7 +41,8 @@ STRATEGIES = ('pid', 'rotate_first', 'time_optimal')
 PLAN_OUTPUTS = ('plan', 'cmd_vel')
 #: Old names, accepted for one release with a DeprecationWarning.
 DEPRECATED_STRATEGIES = {'predictive': 'pid'}
-#: time_optimal: a cruise heading within this (rad) is reached; replans go direct.
+#: time_optimal: a cruise heading within this (rad) is reached; replans then cruise at
+#: the heading they start from until the turn to the goal's heading begins.
 VIA_REACHED = 0.02
 #: ... and the turn to the goal's heading has begun above this angular speed (rad/s).
 VIA_TURNING = 0.05
@@ -150,17 +151,17 @@ class PoseController:
                           config.plan_max_speed or math.inf),
             max_angular_speed=config.max_angular_speed,
             max_wheel_speed=config.max_wheel_speed)
-        self._fraction: float | None = None
-        self._via = None           # None = not chosen; 'direct'; (heading, turn direction)
         self._pid_x = Pid(config.linear)
         self._pid_y = Pid(config.linear)
         self._pid_w = Pid(config.angular)
+        self.reset()
 
     def reset(self) -> None:
         for p in (self._pid_x, self._pid_y, self._pid_w):
             p.reset()
-        self._fraction = None      # time_optimal: chosen again for the next goal
-        self._via = None
+        # time_optimal: chosen again for the next goal
+        self._fraction: float | None = None
+        self._via = None           # None = not chosen; 'direct'; (heading, turn direction)
 
     @property
     def plans(self) -> bool:
@@ -176,24 +177,21 @@ class PoseController:
         (:func:`plan_motion`)."""
         # The first plan of a goal chooses among the accelerations and cruise headings;
         # the replans keep the choice (cheap, and no hesitation between two of them).
-        vias = None
+        vias, cruising = None, False
         if self._via == 'direct':
             vias = (None,)
         elif self._via is not None:
             left = wrap_angle(self._via[0] - pose.theta)
-            if abs(left) < VIA_REACHED or left * self._via[1] < 0.0:
-                # reached (or passed): cruise here and turn to the goal's heading as late
-                # as the wheels allow, as planned (until that turn begins: below)
-                vias = (pose.theta,)
-            else:
-                vias = (self._via[0],)
+            cruising = abs(left) < VIA_REACHED or left * self._via[1] < 0.0
+            # reached (or passed): cruise here and turn to the goal's heading as late as
+            # the wheels allow, as planned (until that turn begins: below)
+            vias = (pose.theta,) if cruising else (self._via[0],)
         plan = plan_motion(pose, velocity, goal, t0=t0, limits=self._plan_limits,
                            kinematics=self._kinematics, frame=self.config.plan_frame,
                            accel_fractions=None if self._fraction is None else
                            (self._fraction,), vias=vias)
         self._fraction = plan.accel_fraction   # kept while the goal is the same
-        if vias is not None and vias[0] is not None and vias[0] == pose.theta and \
-                _turn_begins(plan, goal.theta - pose.theta):
+        if cruising and _turn_begins(plan, goal.theta - pose.theta):
             # the late turn begins: go on with it from here (planned "as late as
             # possible" again on the next frame, it would stop and wait anew)
             self._via = 'direct'

@@ -309,6 +309,15 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
         return pose.theta + sign * np.concatenate(([0.0], np.cumsum((w[1:] + w[:-1])
                                                                      * 0.5 * step)))
 
+    def body_cap(vxw: np.ndarray, vyw: np.ndarray) -> np.ndarray | None:
+        """With the body-frame limiter, |w| <= sqrt(a_max^2 - a^2) / |v|: what the turn
+        of the velocity may take of a_max; None with the world-frame limiter."""
+        if frame != 'body':
+            return None
+        acc = np.hypot(np.gradient(vxw, step), np.gradient(vyw, step))
+        return np.sqrt(np.maximum(a_max * a_max - acc * acc, 0.0)) \
+            / np.maximum(np.hypot(vxw, vyw), 1e-3)
+
     def evaluate(v_cap: float, theta: np.ndarray, rounds: int = 4):
         """(vxw, vyw, w, rotation end) with cap v_cap, or None when the wheels cannot
         make it. The wheel bounds depend on the heading, which depends on the rotation:
@@ -316,11 +325,7 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
         so far along every heading tried (the bounds only shrink, so it settles), until
         the rotation keeps the wheels within C along its own heading."""
         vxw, vyw = translation(v_cap)
-        body = None
-        if frame == 'body':        # what the turn of the velocity may take of a_max
-            acc = np.hypot(np.gradient(vxw, step), np.gradient(vyw, step))
-            body = np.sqrt(np.maximum(a_max * a_max - acc * acc, 0.0)) \
-                / np.maximum(np.hypot(vxw, vyw), 1e-3)
+        body = body_cap(vxw, vyw)
         cap, w, t_rot = None, None, math.inf      # the rotation of the previous round
         for _ in range(rounds):
             lo, hi = rotation_bounds(kinematics, theta, vxw, vyw, limits.max_wheel_speed,
@@ -353,11 +358,7 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
         vxw, vyw = translation(v_cap)
         t_end = trans_time(v_cap)
         k_end = min(n - 1, int(math.ceil(t_end / step)))
-        body = None
-        if frame == 'body':
-            acc = np.hypot(np.gradient(vxw, step), np.gradient(vyw, step))
-            body = np.sqrt(np.maximum(a_max * a_max - acc * acc, 0.0)) \
-                / np.maximum(np.hypot(vxw, vyw), 1e-3)
+        body = body_cap(vxw, vyw)
         lo_all, hi_all = None, None
         ws, t_first, t_then = None, 0.0, 0.0       # the turns of the previous round
         for k in range(rounds + 1):
@@ -388,8 +389,7 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
                                                                   * 0.5 * step)))
         return None
 
-    if via is not None:
-        evaluate = evaluate_via     # noqa: F811 (the same signature)
+    ev = evaluate_via if via is not None else evaluate
 
     # First guess of the heading: the rotation that any heading would allow (every
     # wheel's translational part at its largest, |v|), i.e. fast at the ends, slow while
@@ -406,20 +406,20 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
     best = None
     lo_v, hi_v = v_min, limits.max_speed
     for k in range(passes):
-        res = evaluate(hi_v, theta)
+        res = ev(hi_v, theta)
         if res is not None and res[3] <= trans_time(hi_v) + ROTATION_SLACK:
             best = (hi_v, res)
         else:
             found = None
             for _ in range(iterations if k == 0 else max(4, iterations // 2)):
                 mid = 0.5 * (lo_v + hi_v)
-                res = evaluate(mid, theta)
+                res = ev(mid, theta)
                 if res is not None and res[3] <= trans_time(mid) + ROTATION_SLACK:
                     lo_v, found = mid, (mid, res)
                 else:
                     hi_v = mid
             if found is None:         # the rotation dominates: the slowest translation
-                res = evaluate(lo_v, theta)
+                res = ev(lo_v, theta)
                 found = (lo_v, res) if res is not None else None
             best = found or best
         if best is None:              # nothing feasible (a start beyond the wheels)

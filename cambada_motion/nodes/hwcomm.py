@@ -222,8 +222,12 @@ class HwcommNode(Node):
             self._reject(msg_defs.CMD_VEL.name, err)
             return
         self._received += 1
-        if self.cycle.set_command(*v, self._now(), stamp=stamp) and \
-                self.params['cycle_on_cmd'] and not self._extra_since_tick:
+        if self.cycle.set_command(*v, self._now(), stamp=stamp):
+            self._extra_cycle()
+
+    def _extra_cycle(self) -> None:
+        """A fresh input: a cycle at once (cycle_on_cmd), at most one per period."""
+        if self.params['cycle_on_cmd'] and not self._extra_since_tick:
             self._extra_since_tick = True
             self._step()
             self._restart_timer()   # the next cycle one whole period after this one
@@ -257,10 +261,7 @@ class HwcommNode(Node):
             self._reject(topic, f'{topic}: {err}')
             return
         self._plans_received += 1
-        if self.params['cycle_on_cmd'] and not self._extra_since_tick:
-            self._extra_since_tick = True
-            self._step()
-            self._restart_timer()
+        self._extra_cycle()
 
     def _on_emergency_stop(self, msg) -> None:
         active = bool(msg.data)
