@@ -284,8 +284,30 @@ class Chaos:
             f.notes['stays_at_rest_after_release_ok'] = not moved
         f.cleared = self.healthy()
         f.next_goal_reached, f.reach_s = self.drive_to_new_goal()
+        if not f.next_goal_reached:
+            f.notes['unreached'] = self.graph_view()
         self.sample()
         return f
+
+    def graph_view(self) -> dict:
+        """What the drill sees of the graph when a goal was not reached: which nodes it
+        discovers, whether each node's diagnostics still arrive (the node -> drill
+        direction), how many readers its goal writer matches, and the end of each
+        newest process's log."""
+        since = time.monotonic() - 2.0
+        names = sorted(n for n, _ in self.p.node.get_node_names_and_namespaces())
+        view = {'nodes_seen': names, 'goal_readers': self.p.goal_readers()}
+        for n in self.d.nodes:
+            proc = self.d.graph.process(n)
+            try:
+                with open(proc.log_path, errors='replace') as fh:
+                    tail = fh.read().splitlines()[-2:]
+            except OSError:
+                tail = []
+            view[n] = {'pid': proc.proc.pid, 'running': proc.proc.poll() is None,
+                       'diagnostics_fresh': bool(self.p.diagnostics(n, since=since)),
+                       'log_tail': tail}
+        return view
 
     def sample(self) -> None:
         now = time.monotonic()

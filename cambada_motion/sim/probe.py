@@ -157,8 +157,13 @@ class Probe:
                     return kv.value
         return None
 
+    def goal_readers(self) -> int:
+        """How many readers the goal writer matches (a killed node's stays counted until
+        its DDS lease runs out)."""
+        return self._goal_pub.get_subscription_count()
+
     def goal_subscribed(self) -> bool:
-        return self._goal_pub.get_subscription_count() > 0
+        return self.goal_readers() > 0
 
     def close(self) -> None:
         self.executor.shutdown()
