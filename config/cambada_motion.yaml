@@ -19,6 +19,7 @@
     # it (README, "Where the delay lives").
     actuation_delay: 0.045
     sensing_delay: 0.12           # camera: 0.045 + 0.12 = the paper's 0.165 s
+    motor_timeout: 0.2            # s without setpoints -> the motor boards stop the wheels
     # Frame ids: frame_prefix is per robot and not set here (a node section would beat
     # -p); "" = from the namespace (/robot2 -> robot2/odom, robot2/base_link).
 
@@ -92,7 +93,6 @@
     stamp_mode: capture
     motor_time_constant: 0.0
     traction_limit: 0.0
-    setpoint_timeout: 0.2         # s without setpoints -> the motor boards stop the wheels
     sim_step: 0.001
     initial_x: 0.0
     initial_y: 0.0

@@ -140,4 +140,32 @@ def test_a_late_cycle_gets_the_budget_of_the_time_that_passed():
     assert hw.step(0.0).executed[0] == pytest.approx(0.03)
     assert hw.step(0.01).executed[0] == pytest.approx(0.06)
     assert hw.step(0.04).executed[0] == pytest.approx(0.15)     # 30 ms late: 3 * a * dt
-    assert hw.step(1.0).executed[0] == pytest.approx(0.30)      # bounded at 5 cycles
+    assert hw.step(0.19).executed[0] == pytest.approx(0.30)     # bounded at 5 cycles
+    assert hw.step(1.0).executed[0] == pytest.approx(0.03)      # a pause: from rest
+
+
+def test_a_pause_of_the_cycle_longer_than_the_motor_watchdog_starts_again_from_rest():
+    """hwcomm paused (e.g. 1 s inside the middleware when its agent was killed): the motor
+    boards' watchdog stopped the wheels after motor_timeout, so the next cycle starts from
+    rest, not from the velocity of before the pause (which it would ramp down from for
+    another v / a_max while the robot drives again)."""
+    cfg = HwcommConfig(cycle_period=0.01, chord_arc=False, cmd_timeout=0.5, motor_timeout=0.2)
+    hw = HwcommCycle(cfg, KIN)
+    t = 0.0
+    for k in range(100):                    # 1 s at 1.5 m/s requested: up to speed
+        t = k * 0.01
+        hw.set_command(1.5, 0.0, 0.0, t)
+        out = hw.step(t)
+    assert out.executed[0] == pytest.approx(1.5)
+    # a short pause (below the watchdog) keeps the velocity: the wheels still turn
+    out = hw.step(t + 0.15)
+    assert out.executed[0] == pytest.approx(1.5) and hw.pauses == 0
+    t += 0.15
+    # a long one, with the command stale meanwhile: zero at once, and it stays at rest
+    out = hw.step(t + 1.0)
+    assert hw.pauses == 1 and out.stale
+    assert out.executed == pytest.approx((0.0, 0.0, 0.0)) and out.setpoints == pytest.approx((0.0, 0.0, 0.0))
+    # a fresh command after a pause: from rest through the limiter (a_max dt per cycle)
+    hw.set_command(1.5, 0.0, 0.0, t + 2.0)
+    out = hw.step(t + 2.0)
+    assert hw.pauses == 2 and out.executed[0] == pytest.approx(3.0 * 0.01)

@@ -74,6 +74,7 @@ class HwcommConfig:
     max_wheel_speed: float = _R.max_wheel_speed      # rad/s (C)
     cmd_timeout: float = 0.5            # s without cmd_vel -> decelerate to zero
     actuation_delay: float = _R.actuation_delay   # s, bus to wheel (d_a): to sample plans
+    motor_timeout: float = _R.motor_timeout       # s: the motor boards' setpoint watchdog
 
 
 @dataclass(frozen=True)
@@ -119,6 +120,7 @@ class HwcommCycle:
         self._w = 0.0               # executed angular velocity of the last cycle
         self._last_step: float | None = None
         self.emergency_stop = False
+        self.pauses = 0     # cycles after a pause of motor_timeout or more (from rest)
 
     def reconfigure(self, config: HwcommConfig, kinematics: OmniKinematics) -> None:
         """New settings; the motion state (current velocity, held command) is kept.
@@ -220,6 +222,8 @@ class HwcommCycle:
         """One cycle at ``now`` (s). ``hold_zero``: the setpoints cannot reach the motors
         (CAN fault), whose boards then stop the wheels: output zero and start again from
         rest (through the limiter) once it clears; the command is kept and ages as usual.
+        The same after a pause of the cycle itself of ``motor_timeout`` or more: the
+        boards' watchdog has stopped the wheels meanwhile (counted in ``pauses``).
 
         The setpoints are compensated (chord-arc) for a hold of ``cycle_period``: the
         next cycle must come one period later. A cycle cut short leaves the arc off the
@@ -230,8 +234,16 @@ class HwcommCycle:
         # How long the previous setpoints really were in effect (a late cycle held them
         # longer): the past rotation and the acceleration budget use it; the coming cycle
         # is assumed to last dt (chord-arc).
-        elapsed = dt if self._last_step is None else min(max(now - self._last_step, 0.0), 5 * dt)
+        gap = dt if self._last_step is None else max(now - self._last_step, 0.0)
+        elapsed = min(gap, 5 * dt)
         self._last_step = now
+        if cfg.motor_timeout > 0.0 and gap >= cfg.motor_timeout:
+            # No setpoint for that long (the process paused, e.g. in the middleware): the
+            # motor boards' watchdog has stopped the wheels. Start again from rest, as
+            # after a CAN fault, not from the velocity of before the pause.
+            self._line, self._w = (0.0, 0.0), 0.0
+            elapsed = dt
+            self.pauses += 1
         if self.emergency_stop or hold_zero:
             self._line, self._w = (0.0, 0.0), 0.0
             return CycleOutput((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0, self.is_stale(now),

@@ -36,7 +36,7 @@ class PlantConfig:
     max_wheel_speed: float = _R.max_wheel_speed   # rad/s, motors clip here
     traction_limit: float = 0.0         # m/s^2, 0 = no slip
     step: float = 0.001                 # s, sub-step when lag or slip is modelled
-    setpoint_timeout: float = 0.2       # s; a setpoint older than this is dropped and the
+    setpoint_timeout: float = _R.motor_timeout   # s; a setpoint older than this is dropped and the
                                         # wheels stop, as motor boards do (0 = never)
 
 

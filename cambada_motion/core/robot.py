@@ -1,7 +1,7 @@
 """The robot description: every physical quantity of the robot, declared once.
 
-Geometry, wheel saturation C, the acceleration and angular limits and the delay split
-are read once, from the config's shared ``/**`` section (``config/cambada_motion.yaml``),
+Geometry, wheel saturation C, the acceleration and angular limits, the delay split and
+the motor boards' setpoint watchdog are read once, from the config's shared ``/**`` section (``config/cambada_motion.yaml``),
 and everything else derives from them: the nodes' parameters (each node declares the
 fields it uses, with the description and range given here), the planner's limits, the
 simulated robot, and the tools (``experiment``, ``analyze``, ``fault_drill``,
@@ -57,6 +57,9 @@ FIELDS = (
     RobotField('sensing_delay', 0.12, 'd_s: from a pose being true to it being published on '
                'odom, s (d_a + d_s = the paper\'s 0.165 s); the agent uses it only without '
                'trustworthy odom stamps', 0.0, 2.0),
+    RobotField('motor_timeout', 0.2, 'The motor boards stop the wheels when no setpoint has '
+               'taken effect for this long, s (0 = never); after a pause of its cycle this '
+               'long, hwcomm starts again from rest', 0.0, 10.0),
 )
 FIELD_NAMES = tuple(f.name for f in FIELDS)
 _D = {f.name: f.default for f in FIELDS}
@@ -75,6 +78,7 @@ class RobotDescription:
     max_angular_accel: float = _D['max_angular_accel']
     actuation_delay: float = _D['actuation_delay']
     sensing_delay: float = _D['sensing_delay']
+    motor_timeout: float = _D['motor_timeout']
 
     @property
     def rim_speed(self) -> float:

@@ -6,7 +6,7 @@ after their stamp (:mod:`cambada_motion.core.plant`). At ``camera_rate`` the pos
 the time it was true (``stamp_mode: capture``) or with the publish time (``receive``, a
 camera without trustworthy stamps). The true, undelayed pose goes on ``ground_truth``.
 Like real motor boards, the simulated wheels stop on their own when no setpoint has
-arrived for ``setpoint_timeout`` (hwcomm dead).
+arrived for the robot's ``motor_timeout`` (hwcomm dead).
 """
 from __future__ import annotations
 
@@ -34,7 +34,8 @@ SENSING_DELAY = ROBOT_PARAMS['sensing_delay']
 # The simulated robot is built once: the robot's quantities (the config's /** section:
 # geometry, the motors' C, the delays) are fixed for the node's life.
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
-                      'actuation_delay', read_only=True) + robot_params('sensing_delay') + (
+                      'actuation_delay', 'motor_timeout', read_only=True) + \
+    robot_params('sensing_delay') + (
     FRAME_PREFIX,
     Param('publish_tf', True, 'Publish odom -> base_link on /tf with each odom message (the '
           'simulated camera is the pose source)', read_only=True),
@@ -48,8 +49,6 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           lo=0.0, hi=5.0, read_only=True),
     Param('traction_limit', 0.0, 'Largest linear acceleration the floor transmits, m/s^2; '
           'beyond it the wheels slip (0 = no slip)', lo=0.0, hi=1000.0, read_only=True),
-    Param('setpoint_timeout', 0.2, 'The motor boards stop the wheels when no setpoint has '
-          'taken effect for this long, s (0 = never)', lo=0.0, hi=10.0, read_only=True),
     Param('sim_step', 0.001, 'Integration sub-step with lag or slip, s', lo=1e-5, hi=0.05,
           read_only=True),
     Param('initial_x', 0.0, 'Start pose x in odom, m', lo=-1000.0, hi=1000.0, read_only=True),
@@ -71,7 +70,7 @@ def plant_config(values: dict) -> PlantConfig:
                        motor_time_constant=values['motor_time_constant'],
                        max_wheel_speed=robot.max_wheel_speed,
                        traction_limit=values['traction_limit'], step=values['sim_step'],
-                       setpoint_timeout=values['setpoint_timeout'])
+                       setpoint_timeout=robot.motor_timeout)
 
 
 class FakeOdometryNode(Node):
@@ -173,7 +172,7 @@ class FakeOdometryNode(Node):
 
     def _publish_diagnostics(self) -> None:
         rejected = self.rejections.total
-        timeout = self.params['setpoint_timeout']
+        timeout = self.params['motor_timeout']
         last = self._last_setpoint_at
         silent = last is None or (timeout > 0 and self._now() - last > timeout)
         values = {'setpoints_received': self._received, 'setpoints_rejected': rejected,

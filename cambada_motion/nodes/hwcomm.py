@@ -43,7 +43,8 @@ from .params import (FRAME_PREFIX, Param, ParamSet, check_geometry, frames_of, r
 
 #: The robot's quantities (the config's /** section) first, then hwcomm's own.
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
-                      'max_linear_accel', 'max_angular_accel', 'actuation_delay') + (
+                      'max_linear_accel', 'max_angular_accel', 'actuation_delay',
+                      'motor_timeout') + (
     FRAME_PREFIX,
     Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
           'of chord-arc compensation and of the acceleration limits', lo=0.001, hi=0.5),
@@ -105,7 +106,7 @@ def hwcomm_config(values: dict) -> HwcommConfig:
         max_angular_accel=robot.max_angular_accel, chord_arc=values['chord_arc'],
         saturation_scaling=values['saturation_scaling'],
         max_wheel_speed=robot.max_wheel_speed, cmd_timeout=values['cmd_timeout'],
-        actuation_delay=robot.actuation_delay)
+        actuation_delay=robot.actuation_delay, motor_timeout=robot.motor_timeout)
 
 
 class HwcommNode(Node):
@@ -281,7 +282,12 @@ class HwcommNode(Node):
         # Setpoints that cannot reach the motors: the boards stop the wheels, so zero is
         # what is executed, and the robot restarts from rest once the bus works again.
         cut_off = self.bus is None or not self.bus.delivering()
+        pauses = self.cycle.pauses
         out = self.cycle.step(now, hold_zero=cut_off)
+        if self.cycle.pauses != pauses:
+            self.get_logger().warn(
+                'no cycle for motor_timeout or longer: the motor boards have stopped the '
+                'wheels; starting again from rest', throttle_duration_sec=1.0)
         stamp = to_stamp(now)
         t_cycle = time.monotonic()
         if self.bus is not None:

@@ -40,7 +40,6 @@ def stop_bounds(path: str | None = None) -> dict:
     the robot description, plus a margin of 0.25 s for a late cycle on a shared machine."""
     r = robot(path)
     agent, hwcomm = node_values('agent', path), node_values('hwcomm', path)
-    motors = node_values('fake_odometry', path)
     braking = r.rim_speed / r.max_linear_accel          # v_max / a_max
     return {
         # odom_timeout + the agent's period + the actuation + braking + margin
@@ -49,8 +48,8 @@ def stop_bounds(path: str | None = None) -> dict:
         # cmd_timeout + braking + the actuation and a cycle + margin
         'dead_agent': hwcomm['cmd_timeout'] + braking + r.actuation_delay
         + hwcomm['cycle_period'] + 0.25,
-        # the motor boards' setpoint_timeout + the actuation + the last cycle
-        'dead_hwcomm': motors['setpoint_timeout'] + r.actuation_delay + 0.05,
+        # the motor boards' watchdog + the actuation + the last cycle
+        'dead_hwcomm': r.motor_timeout + r.actuation_delay + 0.05,
         # zero from the next cycle, without the limiter: a cycle + the actuation + margin
         'emergency_stop': hwcomm['cycle_period'] + r.actuation_delay + 0.25,
         # zero once three sends in a row failed: three cycles + the actuation + margin
