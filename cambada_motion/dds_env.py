@@ -5,13 +5,14 @@ is initialised (it is read when a context is created).
 
 - ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` is the network rule: discovery never leaves
   the machine. It is forced, never a default.
-- ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` (a default the user may override): with Fast DDS's
-  default transports (shared memory + UDP), a node killed with SIGKILL can stall the
-  publishing of the nodes it talked to for a second. Measured with
-  ``fault_drill --only dead_hwcomm`` run repeatedly: with shared memory the simulated
-  robot published no ground truth for 1.0 s after hwcomm was killed in 2 of 8 runs; with
-  UDPv4 on loopback, 0 of 10 (stops in 0.24-0.25 s). On a robot, a crashed hwcomm or agent
-  would stall the other node in the same way: the README recommends the same setting.
+- ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` (a default the user may override), meant to leave
+  Fast DDS's shared-memory transport out: a node killed with SIGKILL can stall the
+  publishing of the nodes it talked to for 1.0 s (``fault_drill --only dead_hwcomm``: 2 of
+  8 runs). But the Fast DDS 2.14.5 of the PyPI wheels still maps its shared-memory ports
+  with it (``/dev/shm/fastrtps_port*`` in ``/proc/<pid>/maps``), so the stall stays
+  possible (a 600 s chaos run saw hwcomm blocked 2 x 1.0 s after its agent was killed).
+  hwcomm stays safe through it by starting again from rest after a pause of its cycle of
+  ``motor_timeout`` or longer (README, "Fast DDS transports, and a node that dies").
 """
 from __future__ import annotations
 

@@ -75,8 +75,8 @@ def generate_launch_description():
                               description='Also start RViz with rviz/cambada_motion.rviz'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='Follow /clock'),
-        # Fast DDS over UDP on loopback, no shared memory, unless the user chose otherwise:
-        # with shared memory a crashed node can stall the others' publishing for a second.
+        # Meant to leave Fast DDS's shared memory out unless the user chose otherwise (with
+        # it a crashed node can stall the others' publishing for a second; README).
         SetEnvironmentVariable('FASTDDS_BUILTIN_TRANSPORTS',
                                EnvironmentVariable('FASTDDS_BUILTIN_TRANSPORTS',
                                                    default_value='UDPv4')),

@@ -120,9 +120,14 @@ WHEEL_SETPOINTS = TopicDef(
 ODOM = TopicDef(
     'odom', Odometry, RELIABLE, ODOM_FRAME, 'm, rad; twist m/s, rad/s in base_link',
     'Sensed pose (self-localisation), stamped with the time it was true, at camera rate.')
+#: The simulated robot's true pose: a complete record at its rate, so 2 s of it queue.
+TRUTH_QOS = QoSProfile(depth=200, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
 GROUND_TRUTH = TopicDef(
-    'ground_truth', Odometry, RELIABLE, ODOM_FRAME, 'm, rad; twist m/s, rad/s in base_link',
-    'Simulation only: the true, undelayed pose of the simulated robot.')
+    'ground_truth', Odometry, TRUTH_QOS, ODOM_FRAME, 'm, rad; twist m/s, rad/s in base_link',
+    'Simulation only: the true, undelayed pose of the simulated robot, every sample at '
+    'ground_truth_rate (a late tick also publishes the samples it missed, at their times).')
 PREDICTED_POSE = TopicDef(
     'predicted_pose', PoseStamped, RELIABLE, ODOM_FRAME, 'm; yaw as quaternion',
     'The pose the agent predicted for the instant its command takes effect (the stamp).')

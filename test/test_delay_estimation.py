@@ -123,7 +123,7 @@ def test_bad_input_is_rejected_clearly():
 def _user_bag(path, storage, actuation=0.06, sensing=0.1):
     """A bag as a user's ``ros2 bag record`` writes it: receive times as log times, a pose
     topic of the user's (PoseWithCovarianceStamped, capture-stamped), in a namespace."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_typestore
     ts = get_typestore(Stores.ROS2_JAZZY)
     Header, Time = ts.types['std_msgs/msg/Header'], ts.types['builtin_interfaces/msg/Time']

@@ -30,6 +30,8 @@ from .params import (FRAME_PREFIX, ROBOT_PARAMS, Param, ParamSet, check_geometry
                      robot_from, robot_params)
 
 SENSING_DELAY = ROBOT_PARAMS['sensing_delay']
+#: s of ground_truth a late tick fills in at most (the topic's queue holds 2 s).
+TRUTH_BACKFILL = 1.5
 
 # The simulated robot is built once: the robot's quantities (the config's /** section:
 # geometry, the motors' C, the delays) are fixed for the node's life.
@@ -84,6 +86,7 @@ class FakeOdometryNode(Node):
         # The simulated robot; the camera sees its pose of sensing_delay ago (exactly, from
         # the plant's history). Made at the first tick, when the clock (maybe /clock) runs.
         self.truth: OmniPlant | None = None
+        self._last_truth: float | None = None      # the last ground_truth sample's time
         self._rng = random.Random(p['noise_seed'])
         self.frames = frames_of(self, p.values)
         self._tf_pub = msg_defs.TF.publisher(self) if p['publish_tf'] else None
@@ -168,7 +171,23 @@ class FakeOdometryNode(Node):
         if not self._plants(now):
             return
         pose = self.truth.advance_to(now)
+        period = 1.0 / self.params['ground_truth_rate']
+        last = self._last_truth
+        if last is not None and now - last > 1.5 * period:
+            # A late tick (the process paused, e.g. inside the middleware while a node it
+            # talked to died): the simulated physics went on meanwhile. Publish the
+            # samples it missed too, at their own times (from the plant's history), so
+            # the record stays complete.
+            if now - last > 0.1:
+                self.get_logger().warn(f'simulation paused for {now - last:.3f} s: '
+                                       'ground_truth filled in', throttle_duration_sec=1.0)
+            t = max(last + period, now - TRUTH_BACKFILL)
+            while t < now - 0.5 * period:
+                past, twist = self.truth.pose_at(t)
+                self._truth_pub.publish(self._odometry(past, twist, t))
+                t += period
         self._truth_pub.publish(self._odometry(pose, self.truth.body_twist, now))
+        self._last_truth = now
 
     def _publish_diagnostics(self) -> None:
         rejected = self.rejections.total
