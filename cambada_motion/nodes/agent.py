@@ -151,13 +151,23 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
 PARAM_RANGES = {p.name: (p.lo, p.hi) for p in PARAMS if p.lo is not None}
 
 
-def _nice() -> None:
-    """The estimation worker yields the CPU to the control processes."""
+def _worker_init(agent_pid: int) -> None:
+    """The delay estimation worker yields the CPU to the control processes, and dies with
+    the agent: an agent killed with SIGKILL (a crash) would otherwise leave it behind for
+    good, 66 MB each (the chaos drill once left 105 of them)."""
+    import ctypes
     import os
+    import signal
     try:
         os.nice(10)
     except OSError:
         pass
+    try:
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != agent_pid:       # the agent died before the prctl took
+        os._exit(0)
 
 
 def _latency_values(prefix: str, w: dict) -> dict:
@@ -414,9 +424,11 @@ class AgentNode(Node):
         if self._delay_pool is None:
             import concurrent.futures
             import multiprocessing
+            import os
             # spawn, not fork: a forked copy of this process would carry DDS's threads
             self._delay_pool = concurrent.futures.ProcessPoolExecutor(
-                1, mp_context=multiprocessing.get_context('spawn'), initializer=_nice)
+                1, mp_context=multiprocessing.get_context('spawn'), initializer=_worker_init,
+                initargs=(os.getpid(),))
         return self._delay_pool
 
     def _adapt(self, dt: float) -> None:
