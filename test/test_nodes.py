@@ -588,3 +588,46 @@ def test_ground_truth_stays_complete_when_the_simulator_pauses(graphs, tmp_path,
     finally:
         probe.close()
     assert 'simulation paused for' in g.process('fake_odometry').log()
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for d in os.listdir('/proc'):
+        if d.isdigit():
+            try:
+                with open(f'/proc/{d}/stat') as f:
+                    stat = f.read()
+            except OSError:
+                continue
+            if int(stat.rsplit(')', 1)[1].split()[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def test_a_killed_agent_leaves_no_delay_estimation_worker_behind(graphs, tmp_path, domain_id):
+    """The agent's delay estimation runs in a worker process. An agent killed with
+    SIGKILL (a crash) takes it along instead of leaving an orphan of 66 MB per crash."""
+    g = start(graphs, tmp_path, domain_id, agent={'delay_window': 2.0})
+    probe = Probe(domain_id=domain_id)
+    try:
+        ready(probe)
+        agent = g.process('agent').proc.pid
+        workers: list[int] = []
+
+        def worker_up():
+            if not workers:
+                probe.send_goal(3.0 if len(probe.get(msg_defs.GOAL_POSE)) % 2 else 0.0, 0.0,
+                                0.0, confirm=False)
+            workers[:] = _children(agent)
+            return bool(workers)
+        deadline = time.monotonic() + 30.0
+        while not worker_up() and time.monotonic() < deadline:
+            probe.wait_for(lambda: False, 2.0)    # drive back and forth meanwhile
+        assert workers, 'the agent started no estimation worker'
+        g.kill('agent')
+        assert probe.wait_for(lambda: not any(os.path.exists(f'/proc/{w}') for w in workers),
+                              5.0), f'orphaned worker(s) {workers}'
+        g.restart('agent')
+    finally:
+        probe.close()
