@@ -614,11 +614,12 @@ def test_a_killed_agent_leaves_no_delay_estimation_worker_behind(graphs, tmp_pat
         ready(probe)
         agent = g.process('agent').proc.pid
         workers: list[int] = []
+        goals = [0]
 
         def worker_up():
             if not workers:
-                probe.send_goal(3.0 if len(probe.get(msg_defs.GOAL_POSE)) % 2 else 0.0, 0.0,
-                                0.0, confirm=False)
+                goals[0] += 1
+                probe.send_goal(3.0 if goals[0] % 2 else 0.0, 0.0, 0.0, confirm=False)
             workers[:] = _children(agent)
             return bool(workers)
         deadline = time.monotonic() + 30.0
