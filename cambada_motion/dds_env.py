@@ -7,10 +7,10 @@ is initialised (it is read when a context is created).
   the machine. It is forced, never a default.
 - ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` (a default the user may override), meant to leave
   Fast DDS's shared-memory transport out: a node killed with SIGKILL can stall the
-  publishing of the nodes it talked to for 1.0 s (``fault_drill --only dead_hwcomm``: 2 of
-  8 runs). But the Fast DDS 2.14.5 of the PyPI wheels still maps its shared-memory ports
-  with it (``/dev/shm/fastrtps_port*`` in ``/proc/<pid>/maps``), so the stall stays
-  possible (a 600 s chaos run saw hwcomm blocked 2 x 1.0 s after its agent was killed).
+  publishing of the nodes it talked to for about a second. But the Fast DDS 2.14.5 of the
+  PyPI wheels still maps its shared-memory ports with it (``/dev/shm/fastrtps_port*`` in
+  ``/proc/<pid>/maps``), so the stall stays possible (``fault_drill --chaos`` has seen
+  hwcomm blocked in a publish after its agent was killed).
   hwcomm stays safe through it by starting again from rest after a pause of its cycle of
   ``motor_timeout`` or longer (README, "Fast DDS transports, and a node that dies").
 """

@@ -32,6 +32,16 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+def die_with_parent(sig: int = signal.SIGTERM) -> None:
+    """In a child process: ``sig`` when the process that started it dies (Linux prctl
+    PR_SET_PDEATHSIG); nothing where prctl is missing."""
+    import ctypes
+    try:
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, sig)
+    except (OSError, AttributeError):
+        pass
+
+
 def set_thread_priority(priority: int) -> str | None:
     """Runs every thread of this process (the executor's, the middleware's, the CAN
     writer's, and those started later, which inherit it) under SCHED_FIFO at ``priority``

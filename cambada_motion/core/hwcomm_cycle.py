@@ -195,7 +195,7 @@ class HwcommCycle:
         released, the robot starts from rest and waits for a fresh cmd_vel."""
         if active:
             self._cmd, self._plan, self._cmd_time = None, None, -math.inf
-            self._line, self._w = (0.0, 0.0), 0.0
+            self._from_rest()
         self.emergency_stop = active
 
     def is_stale(self, now: float) -> bool:
@@ -217,6 +217,11 @@ class HwcommCycle:
         if self.config.chord_arc:
             vx, vy = chord_arc_compensate(vx, vy, w, self.config.cycle_period)
         return self.kinematics.inverse(vx, vy, w)
+
+    def _from_rest(self) -> None:
+        """The wheels stand (stopped, or the motor boards stopped them): the limiter
+        starts again from rest."""
+        self._line, self._w = (0.0, 0.0), 0.0
 
     def step(self, now: float, hold_zero: bool = False) -> CycleOutput:
         """One cycle at ``now`` (s). ``hold_zero``: the setpoints cannot reach the motors
@@ -241,11 +246,11 @@ class HwcommCycle:
             # No setpoint for that long (the process paused, e.g. in the middleware): the
             # motor boards' watchdog has stopped the wheels. Start again from rest, as
             # after a CAN fault, not from the velocity of before the pause.
-            self._line, self._w = (0.0, 0.0), 0.0
+            self._from_rest()
             elapsed = dt
             self.pauses += 1
         if self.emergency_stop or hold_zero:
-            self._line, self._w = (0.0, 0.0), 0.0
+            self._from_rest()
             return CycleOutput((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0, self.is_stale(now),
                                False, True)
         stale = self.is_stale(now)

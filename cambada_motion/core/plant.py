@@ -36,7 +36,7 @@ class PlantConfig:
     max_wheel_speed: float = _R.max_wheel_speed   # rad/s, motors clip here
     traction_limit: float = 0.0         # m/s^2, 0 = no slip
     step: float = 0.001                 # s, sub-step when lag or slip is modelled
-    setpoint_timeout: float = _R.motor_timeout   # s; a setpoint older than this is dropped and the
+    motor_timeout: float = _R.motor_timeout      # s; a setpoint older than this is dropped and the
                                         # wheels stop, as motor boards do (0 = never)
 
 
@@ -79,8 +79,8 @@ class OmniPlant:
             if self._effect_times and self._effect_times[0] <= self.t:
                 te = self._effect_times.pop(0)
                 self._target = self._setpoints.pop(0)
-                if self.config.setpoint_timeout > 0.0:
-                    self._expiry = te + self.config.setpoint_timeout
+                if self.config.motor_timeout > 0.0:
+                    self._expiry = te + self.config.motor_timeout
                 if not self._substepping:
                     self._wheels = self._target
                 continue

@@ -1,11 +1,11 @@
 """The robot description: every physical quantity of the robot, declared once.
 
 Geometry, wheel saturation C, the acceleration and angular limits, the delay split and
-the motor boards' setpoint watchdog are read once, from the config's shared ``/**`` section (``config/cambada_motion.yaml``),
-and everything else derives from them: the nodes' parameters (each node declares the
-fields it uses, with the description and range given here), the planner's limits, the
-simulated robot, and the tools (``experiment``, ``analyze``, ``fault_drill``,
-``benchmark``) and the drills' stop bounds. No second copy of a value is typed anywhere;
+the motor boards' setpoint watchdog are read once, from the config's shared ``/**``
+section (``config/cambada_motion.yaml``), and everything else derives from them: the
+nodes' parameters (each node declares the fields it uses, with the description and range
+given here), the planner's limits, the simulated robot, and the tools (``experiment``,
+``analyze``, ``fault_drill``, ``benchmark``) and the drills' stop bounds. No second copy of a value is typed anywhere;
 ``test/test_robot.py`` changes a_max and C in a params file and checks that every
 consumer follows.
 

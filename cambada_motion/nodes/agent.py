@@ -40,7 +40,7 @@ from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
                                check_quaternion, check_twist)
-from ..process import main_for
+from ..process import die_with_parent, main_for
 from .diagnostics import diagnostic
 from .params import FRAME_PREFIX, Param, ParamSet, frames_of, robot_from, robot_params
 
@@ -154,18 +154,14 @@ PARAM_RANGES = {p.name: (p.lo, p.hi) for p in PARAMS if p.lo is not None}
 def _worker_init(agent_pid: int) -> None:
     """The delay estimation worker yields the CPU to the control processes, and dies with
     the agent: an agent killed with SIGKILL (a crash) would otherwise leave it behind for
-    good, 66 MB each (the chaos drill once left 105 of them)."""
-    import ctypes
+    good."""
     import os
     import signal
     try:
         os.nice(10)
     except OSError:
         pass
-    try:
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+    die_with_parent(signal.SIGKILL)
     if os.getppid() != agent_pid:       # the agent died before the prctl took
         os._exit(0)
 

@@ -72,7 +72,7 @@ def plant_config(values: dict) -> PlantConfig:
                        motor_time_constant=values['motor_time_constant'],
                        max_wheel_speed=robot.max_wheel_speed,
                        traction_limit=values['traction_limit'], step=values['sim_step'],
-                       setpoint_timeout=robot.motor_timeout)
+                       motor_timeout=robot.motor_timeout)
 
 
 class FakeOdometryNode(Node):

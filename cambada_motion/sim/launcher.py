@@ -7,7 +7,6 @@ stays on this machine.
 """
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
@@ -16,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 from .. import dds_env
+from ..process import die_with_parent
 
 NODES = ('agent', 'hwcomm', 'fake_odometry')
 
@@ -51,14 +51,6 @@ def robot(path: str | None = None):
     from ..core.robot import RobotDescription
     return RobotDescription.from_yaml(path or params_file())
 
-
-def _die_with_parent() -> None:
-    """In the child: SIGTERM when the process that started it dies (Linux prctl), so a
-    killed test run or runner leaves no nodes behind."""
-    try:
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
 
 
 def ros_env(domain_id: int | None = None) -> dict:
@@ -154,7 +146,7 @@ class RobotGraph:
         with open(path, 'w') as out:
             proc = subprocess.Popen(self.command(node), env=ros_env(self.domain_id), stdout=out,
                                     stderr=subprocess.STDOUT, start_new_session=True,
-                                    preexec_fn=_die_with_parent)
+                                    preexec_fn=die_with_parent)  # a killed runner leaves no nodes
         return NodeProcess(node, proc, path)
 
     def process(self, node: str) -> NodeProcess:
