@@ -29,11 +29,13 @@ sensed pose, as without the paper's §3.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Callable
 
 from .controller import PoseController
-from .geometry import Pose2D, rotate
+from .geometry import Pose2D, rotate, wrap_angle
 from .motion_plan import MotionPlan, body_command
+from .optimal_plan import PlanRefiner
 from .predictor import CommandHistory, ExecutedCommand, predict_pose
 
 
@@ -53,12 +55,22 @@ class AgentCycle:
 
     def __init__(self, controller: PoseController, actuation_delay: float,
                  use_predictor: bool = True, history_horizon: float = HISTORY_HORIZON,
-                 feedback_timeout: float = 0.5):
+                 feedback_timeout: float = 0.5, refiner: PlanRefiner | None = None,
+                 clock: Callable[[], float] | None = None):
+        #: the clock of ``now`` (the node's), read after planning: a plan from rest starts
+        #: when it can be on the bus, instead of losing its beginning (see _new_plan)
+        self.clock = clock
+        #: time_optimal: the optimiser that refines each new plan while the robot drives it
+        #: (:mod:`cambada_motion.core.optimal_plan`); None = the plans of plan_motion alone
+        self.refiner = refiner
+        self._new_goal = False
         self.history = CommandHistory(history_horizon)
         self.goal: Pose2D | None = None
         self.sensed: Pose2D | None = None
         self.t_sensed = -math.inf
         self.resets = 0
+        #: time_optimal: plans made (a kept plan is not counted)
+        self.replans = 0
         self.emergency_stop = False
         self._plan: MotionPlan | None = None
         self.reconfigure(controller, actuation_delay, use_predictor, feedback_timeout)
@@ -76,6 +88,9 @@ class AgentCycle:
         #: have stopped the wheels, so the buffer is cleared and the robot predicted still.
         self.feedback_timeout = feedback_timeout
         self.controller.reset()
+        self._plan = None
+        if self.refiner is not None:
+            self.refiner.reset()
 
     def set_goal(self, goal: Pose2D) -> bool:
         """A new goal; refused (False) while the emergency stop is engaged."""
@@ -83,6 +98,10 @@ class AgentCycle:
             return False
         self.goal = goal
         self.controller.reset()
+        self._plan = None
+        self._new_goal = True
+        if self.refiner is not None:
+            self.refiner.reset()
         return True
 
     def set_emergency_stop(self, active: bool) -> Pose2D | None:
@@ -93,6 +112,9 @@ class AgentCycle:
         if active:
             dropped, self.goal = self.goal, None
             self.controller.reset()
+            self._plan = None
+            if self.refiner is not None:
+                self.refiner.reset()
         self.emergency_stop = active
         return dropped
 
@@ -136,6 +158,72 @@ class AgentCycle:
                 return ours
         return vx, vy, newest.w
 
+    #: While the pose predicted for t_target is within this (m, rad) of where the plan
+    #: made before says the robot is then, that plan is kept and sent on (from t_target);
+    #: beyond it, or at the plan's end, a new plan is made from the predicted pose.
+    PLAN_KEPT = (0.003, 0.005)
+
+    def _deviation(self, plan: MotionPlan, pose: Pose2D,
+                   t: float) -> tuple[float, float, float] | None:
+        """How far the robot is off ``plan`` (dx, dy, dtheta), judged where the executed
+        commands end (their newest stamp + d_a, at most t): beyond, the predictor holds
+        the newest command while the plan goes on accelerating, which is no deviation.
+        Zero before HWcomm has executed any of the plan; None if it cannot be told."""
+        newest = self.history.newest
+        if newest is None or not plan.x:
+            return None
+        t_known = min(t, newest.stamp + self.actuation_delay)
+        if t_known <= plan.t0:
+            return 0.0, 0.0, 0.0
+        s = plan.state(t_known)
+        if s is None:
+            return None
+        known = predict_pose(self.sensed, self.t_sensed, t_known, self.history,
+                             self.actuation_delay) if self.use_predictor else pose
+        return known.x - s[0], known.y - s[1], wrap_angle(known.theta - s[2])
+
+    def _kept_plan(self, pose: Pose2D, t: float) -> MotionPlan | None:
+        """The plan made before, from ``t``, if the robot follows it (see PLAN_KEPT).
+
+        A replan from scratch on every frame is not the same plan: its choices (the cruise
+        heading, the speed cap, when the turn begins) are made anew each time from a pose
+        a cycle later and slip a little each time, and a turn planned to begin as late as
+        the wheels allow then begins too late. Keeping the plan while the robot follows
+        it makes the robot drive the plan that was made."""
+        plan = self._plan
+        if plan is None or t >= plan.end:
+            return None
+        dev = self._deviation(plan, pose, t)
+        if dev is None:
+            return None
+        tol_xy, tol_th = self.PLAN_KEPT
+        if math.hypot(dev[0], dev[1]) > tol_xy or abs(dev[2]) > tol_th:
+            return None
+        return plan.since(t)
+
+    #: s from a plan made to HWcomm's cycle that puts it on the bus (the hop, the cycle)
+    PLAN_SEND = 0.005
+
+    def _new_plan(self, pose: Pose2D, t: float) -> MotionPlan:
+        """A new plan from the pose predicted for ``t``.
+
+        From rest, the plan starts when it can be on the bus: planning takes time (up to
+        tens of ms), and HWcomm samples a plan at its own clock, so a plan that began at t
+        would lose its beginning and the robot would lag it from the start. With the
+        ``clock`` read after planning, it starts then (+ PLAN_SEND); the robot stands
+        meanwhile, so nothing else changes. (Moving, a new plan continues from the
+        velocity of the old one, which HWcomm follows until the new one arrives.)"""
+        velocity = self._plan_start_velocity(pose, t)
+        plan = self.controller.plan(pose, self.goal, t, velocity,
+                                    refined=self.refiner is not None)
+        if self.clock is not None and not any(velocity):
+            late = self.clock() + self.PLAN_SEND - (t - self.actuation_delay)
+            if late > 0.0:
+                rest = MotionPlan(t, (0.0, late), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0),
+                                  (pose.theta,) * 2, (pose.x,) * 2, (pose.y,) * 2)
+                plan = rest.spliced(replace(plan, t0=t + late))
+        return plan
+
     def reset_history(self) -> None:
         if len(self.history):
             self.resets += 1
@@ -160,9 +248,21 @@ class AgentCycle:
         newest = self.history.newest
         velocity = (newest.vx, newest.vy, newest.w) if newest is not None else (0.0, 0.0, 0.0)
         if self.controller.plans:
-            plan = self.controller.plan(pose, self.goal, t_target,
-                                        self._plan_start_velocity(pose, t_target))
-            self._plan = plan
+            refiner = self.refiner
+            if refiner is not None:
+                if self._new_goal:
+                    refiner.new_goal(pose, self.goal)
+                    self._new_goal = False
+                if self._plan is not None:
+                    better = refiner.refined(self._plan, t_target, now)
+                    if better is not None:
+                        self._plan = better
+            plan = self._kept_plan(pose, t_target)
+            if plan is None:
+                plan = self._plan = self._new_plan(pose, t_target)
+                self.replans += 1
+                if refiner is not None:
+                    refiner.planned(plan, self.goal, now)
             return AgentOutput(body_command(plan, t_target, pose.theta), pose, t_target, plan)
         cmd = self.controller.compute(pose, self.goal, dt, velocity)
         return AgentOutput(cmd, pose, t_target)

@@ -164,6 +164,11 @@ class PoseController:
         self._via = None           # None = not chosen; 'direct'; (heading, turn direction)
 
     @property
+    def plan_limits(self) -> PlanLimits:
+        """time_optimal's limits (the wheels' and hwcomm's)."""
+        return self._plan_limits
+
+    @property
     def plans(self) -> bool:
         """True when this controller's output is a :class:`MotionPlan` (:meth:`plan`)."""
         c = self.config
@@ -171,10 +176,14 @@ class PoseController:
             and not c.constant_angular_speed
 
     def plan(self, pose: Pose2D, goal: Pose2D, t0: float,
-             velocity: tuple[float, float, float]) -> MotionPlan:
+             velocity: tuple[float, float, float], refined: bool = False) -> MotionPlan:
         """``time_optimal``'s plan from ``pose`` (predicted for ``t0``, moving at
         ``velocity``: vx, vy over the floor in odom, w) to rest at ``goal``
-        (:func:`plan_motion`)."""
+        (:func:`plan_motion`). ``refined``: the optimiser will refine it
+        (:mod:`cambada_motion.core.optimal_plan`), which finds its cruise headings
+        itself, so the direct turn alone is planned (a third of the time)."""
+        if refined and self._via is None:
+            self._via = 'direct'
         # The first plan of a goal chooses among the accelerations and cruise headings;
         # the replans keep the choice (cheap, and no hesitation between two of them).
         vias, cruising = None, False

@@ -91,6 +91,48 @@ class MotionPlan:
                 self.vy[i] + f * (self.vy[j] - self.vy[i]),
                 self.w[i] + f * (self.w[j] - self.w[i]))
 
+    @property
+    def end(self) -> float:
+        """The instant (wheel time) after which the plan commands rest."""
+        return self.t0 + self.duration
+
+    def state(self, t: float) -> tuple[float, float, float, float, float, float] | None:
+        """(x, y, theta, vx, vy, w) in odom at instant ``t``, linear between samples (the
+        position is quadratic there: off by at most a_max h^2 / 8, 0.04 mm at 10 ms);
+        None outside the plan or without positions."""
+        k = self._where(t)
+        if k is None or not self.x:
+            return None
+        i, j, f = k
+        return tuple(s[i] + f * (s[j] - s[i])
+                     for s in (self.x, self.y, self.theta, self.vx, self.vy, self.w))
+
+    def since(self, t: float, dx: float = 0.0, dy: float = 0.0,
+              dtheta: float = 0.0) -> 'MotionPlan':
+        """The rest of the plan from ``t`` (its new t0; needs ``t0 <= t <= end``), its
+        own samples after t, shifted by (dx, dy, dtheta): what is sent again while the
+        robot follows it, corrected by how far the prediction is off it."""
+        tau = t - self.t0
+        first = bisect.bisect_right(self.times, tau)
+        s = self.state(t)
+        if s is None:
+            raise ValueError('since(): t outside the plan, or a plan without positions')
+        pick = lambda seq, k, off=0.0: (s[k] + off,) + tuple(v + off for v in seq[first:])  # noqa: E731
+        return MotionPlan(t, (0.0,) + tuple(v - tau for v in self.times[first:]),
+                          pick(self.vx, 3), pick(self.vy, 4), pick(self.w, 5),
+                          pick(self.theta, 2, dtheta), pick(self.x, 0, dx),
+                          pick(self.y, 1, dy), self.accel_fraction, self.via)
+
+    def spliced(self, then: 'MotionPlan') -> 'MotionPlan':
+        """This plan until ``then`` starts (then.t0 > t0), then ``then``."""
+        cut = bisect.bisect_left(self.times, then.t0 - self.t0 - 1e-9)
+        off = then.t0 - self.t0
+        pick = lambda a, b: tuple(a[:cut]) + tuple(b)   # noqa: E731
+        return MotionPlan(self.t0, tuple(self.times[:cut]) + tuple(v + off for v in then.times),
+                          pick(self.vx, then.vx), pick(self.vy, then.vy), pick(self.w, then.w),
+                          pick(self.theta, then.theta), pick(self.x, then.x),
+                          pick(self.y, then.y), then.accel_fraction, then.via)
+
     def decimated(self, every: int, horizon: float) -> 'MotionPlan':
         """Every ``every``-th sample up to ``horizon`` s, and the last one if within it:
         what goes on the wire (linear interpolation in between loses little)."""

@@ -33,6 +33,8 @@ from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, PL
                                STRATEGIES, ControllerConfig, PidGains, PoseController)
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.frames import Transform, TransformTree
+from ..core.optimal_plan import (OPTIMIZERS, OptimizerConfig, Pending, PlanRefiner, solve_job,
+                                 warm_up)
 from ..core.online_delay import MODES as ONLINE_MODES
 from ..core.online_delay import (OnlineDelayConfig, OnlineDelayEstimator, estimate_window,
                                  quick_verdict)
@@ -94,6 +96,15 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
     Param('plan_horizon', 0.6, 'time_optimal, plan_output plan: seconds of the plan put on '
           'motion_plan each cycle (every 20 ms); a late agent cycle is bridged up to this '
           'long, after which hwcomm brakes to rest', lo=0.05, hi=30.0),
+    Param('plan_optimizer', 'ipopt', 'time_optimal, plan_output plan, plan_limiter_frame '
+          'world: ipopt = refine each '
+          'new plan by direct optimal control (CasADi + IPOPT, in a worker process; '
+          'core/optimal_plan.py): the robot starts on the plan at once and the optimum takes '
+          'over plan_optimizer_lead later if it is back by then; off = the plans alone',
+          choices=OPTIMIZERS),
+    Param('plan_optimizer_lead', 0.25, 'time_optimal, plan_optimizer ipopt: the optimum '
+          'starts this long after the plan it refines (a solve takes 10-200 ms), s',
+          lo=0.05, hi=2.0),
     Param('plan_decel_fraction', DEFAULT_DECEL_FRACTION, 'time_optimal, plan_output cmd_vel: '
           'slow down at this fraction of max_linear_accel and of max_angular_accel (it '
           'speeds up at the whole of them): a margin, so that a late cycle does not '
@@ -166,6 +177,21 @@ def _worker_init(agent_pid: int) -> None:
         os._exit(0)
 
 
+def _plan_worker_init(agent_pid: int, config) -> None:
+    """The optimiser's worker dies with the agent, gives way to the control processes a
+    little, and builds the program and solves one move before the first goal needs it."""
+    import os
+    import signal
+    try:
+        os.nice(5)
+    except OSError:
+        pass
+    die_with_parent(signal.SIGKILL)
+    if os.getppid() != agent_pid:
+        os._exit(0)
+    warm_up(config)
+
+
 def _latency_values(prefix: str, w: dict) -> dict:
     return {f'{prefix}_median_ms': f"{w['median_ms']:.3f}", f'{prefix}_p99_ms': f"{w['p99_ms']:.3f}"}
 
@@ -202,6 +228,9 @@ class AgentNode(Node):
     def __init__(self):
         super().__init__('agent')
         self.monitor = CycleMonitor(0.04)
+        self._plan_pool = None          # plan_optimizer's worker
+        self._plan_config = None
+        self._plan_ready = None
         self.params = ParamSet(self, PARAMS, on_change=self._configure)
         self.core: AgentCycle | None = None
         self._configure(set())
@@ -254,10 +283,57 @@ class AgentNode(Node):
             self.core = AgentCycle(**settings)
         else:   # keep what was learned across a reconfiguration
             self.core.reconfigure(**settings)
+        self.core.clock = self._now
+        self.core.refiner = self._refiner(settings['controller'])
         self.monitor.period = p['control_period']
         if 'control_period' in changed:
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(p['control_period'], self._on_timer)
+
+    def _refiner(self, controller: PoseController) -> PlanRefiner | None:
+        """The optimiser for time_optimal's plans (plan_optimizer), with its worker
+        process (started now and warmed up, so the first goal does not wait for it)."""
+        p = self.params
+        if not controller.plans or p['plan_optimizer'] == 'off':
+            return None
+        if p['plan_limiter_frame'] != 'world':
+            self.get_logger().info('plan_optimizer: only with the world-frame limiter '
+                                   '(plan_limiter_frame world, hwcomm limiter_frame world); '
+                                   'the plans are not refined', once=True)
+            return None
+        import importlib.util
+        if importlib.util.find_spec('casadi') is None:
+            self.get_logger().error('plan_optimizer ipopt needs casadi (pip install casadi): '
+                                    'not found, the plans are not refined')
+            return None
+        r = robot_from(p.values)
+        config = OptimizerConfig(controller.plan_limits, tuple(r.wheel_angles), r.robot_radius,
+                                 r.wheel_radius)
+        if self._plan_pool is None or self._plan_config != config:
+            import concurrent.futures
+            import multiprocessing
+            import os
+            if self._plan_pool is not None:
+                self._plan_pool.shutdown(wait=False, cancel_futures=True)
+            self._plan_pool = concurrent.futures.ProcessPoolExecutor(
+                1, mp_context=multiprocessing.get_context('spawn'),
+                initializer=_plan_worker_init, initargs=(os.getpid(), config))
+            # start the worker (and its warm-up) now; done = ready
+            self._plan_ready = self._plan_pool.submit(int)
+            self._plan_config = config
+
+        def submit(job, now):
+            fut = self._plan_pool.submit(solve_job, config, job)
+
+            def result():
+                try:
+                    return fut.result()
+                except Exception as exc:           # the worker died, or IPOPT raised
+                    self.get_logger().error(f'plan optimizer: {exc!r}',
+                                            throttle_duration_sec=5.0)
+                    return None
+            return Pending(lambda t: fut.done(), result)
+        return PlanRefiner(submit, lead=p['plan_optimizer_lead'])
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -460,8 +536,9 @@ class AgentNode(Node):
         return values
 
     def close(self) -> None:
-        if self._delay_pool is not None:
-            self._delay_pool.shutdown(wait=False, cancel_futures=True)
+        for pool in (self._delay_pool, self._plan_pool):
+            if pool is not None:
+                pool.shutdown(wait=False, cancel_futures=True)
 
     def _odom_fresh(self, now: float) -> bool:
         return (self._odom_received_at is not None
@@ -554,7 +631,8 @@ class AgentNode(Node):
                   **_latency_values('executed_latency', self.executed_latency.window()),
                   'strategy': self.params['strategy'],
                   'output': 'motion_plan' if core.controller.plans else 'cmd_vel',
-                  'plans_sent': self._plans_sent,
+                  'plans_sent': self._plans_sent, 'plans_made': core.replans,
+                  **self._optimizer_values(core.refiner),
                   'control_trigger': self.params['control_trigger'],
                   'use_predictor': self.params['use_predictor'],
                   'emergency_stop': core.emergency_stop, **self._delay_values()}
@@ -577,6 +655,17 @@ class AgentNode(Node):
         if level == DiagnosticStatus.OK and timing['late']:
             level, text = DiagnosticStatus.WARN, text + f"; {timing['late']} late control cycles"
         self._diag_pub.publish(diagnostic(self, level, text, values))
+
+
+    def _optimizer_values(self, refiner: PlanRefiner | None) -> dict:
+        if refiner is None:
+            return {'plan_optimizer': 'off'}
+        ready = self._plan_ready
+        state = 'starting' if not ready.done() else 'failed' if ready.exception() else 'ready'
+        return {'plan_optimizer': 'ipopt', 'plan_optimizer_state': state,
+                'optimizer_jobs': refiner.sent,
+                'optimizer_taken': refiner.taken, 'optimizer_late': refiner.late,
+                'optimizer_failed': refiner.failed}
 
 
 def main(args=None):

@@ -284,7 +284,8 @@ def recorded_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
                        params=params,
                        overrides=spec.overrides, nodes=tuple(nodes)).start()
     probe = Probe('experiment', domain_id=domain, topics=(msg_defs.GROUND_TRUTH, msg_defs.CMD_VEL_EXECUTED,
-                                                          msg_defs.ODOM, msg_defs.PREDICTED_POSE))
+                                                          msg_defs.ODOM, msg_defs.PREDICTED_POSE,
+                                                          msg_defs.DIAGNOSTICS))
     codes: dict = {}
     agent = 'agent' in nodes
     try:
@@ -319,6 +320,13 @@ def recorded_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
                 b - a < 3.0 * period for a, b in zip(recent, recent[1:]))
         if not probe.wait_for(lambda: recorder.matched() and steady(), 10.0):
             raise RuntimeError(f'{spec.label}: the graph did not settle (logs: {graph.log_dir})')
+        # time_optimal's optimiser warms up in its own process (about a second of CPU at
+        # the agent's start): a goal sent meanwhile would be measured against that load
+        if agent and not probe.wait_for(lambda: probe.diagnostic('agent', 'plan_optimizer_state')
+                                        in ('ready', 'failed')
+                                        or probe.diagnostic('agent', 'plan_optimizer') == 'off',
+                                        15.0):
+            raise RuntimeError(f'{spec.label}: the agent reported no plan optimizer state')
         yield probe, bag, codes
         recorder.close()
     finally:
@@ -334,8 +342,16 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
             probe, bag, codes):
         gx, gy, gyaw = spec.goal
         goal = (gx, gy, gyaw)
-        if not probe.send_goal(gx, gy, gyaw):
-            raise RuntimeError(f'{spec.label}: the agent did not take the goal')
+        # First the start pose as a goal (the robot stays where it is): the first message
+        # of a new DDS writer reaches the agent 15-25 ms late here (measured: later ones
+        # in about 1 ms), which the run would count as the controller's. A robot's goal
+        # source (RViz, Nav2) is connected long before its goals.
+        here = probe.last(msg_defs.GROUND_TRUTH).pose.pose
+        sx, sy, syaw = here.position.x, here.position.y, quaternion_to_yaw(here.orientation)
+        if not probe.send_goal(sx, sy, syaw):
+            raise RuntimeError(f'{spec.label}: the agent did not take the start as a goal')
+        time.sleep(0.2)    # a few frames at the start pose, then the move (unconfirmed:
+        probe.send_goal(gx, gy, gyaw, confirm=False)   # predicted_pose flows already)
         t_sent = time.monotonic()
         hold_n = max(1, int(cfg['hold'] * 100))     # ground truth at 100 Hz
 

@@ -1,0 +1,348 @@
+"""The time-optimal plan by direct optimal control, refined while the robot drives (issue 12).
+
+Beyond the paper. :func:`~cambada_motion.core.motion_plan.plan_motion` builds its plan
+from a translation profile and a rotation inside the wheel bounds; it cannot translate
+faster than C r / cos 30 deg, and it cannot exploit that a base that rotates while it
+translates reaches more than that in some directions (the wheel bounds of a rotating
+base are no longer symmetric). The true optimum does both: on 3 m sideways it swings the
+heading through 60 deg on either side at 2.8 m/s. This module computes that plan with
+CasADi and IPOPT, the method of :mod:`cambada_motion.analysis.optimum`, but to *rest at
+the goal* (a plan a robot can drive), held within ``line_tolerance`` of the straight line:
+
+* :class:`TrajectoryOptimizer` — the nonlinear program, built once (the start state, the
+  goal and the line are its inputs): N intervals of length T/N with piecewise-constant
+  accelerations (positions quadratic, velocities linear: exact for the limiter), every
+  wheel ``|w_i| <= margin * C`` with the real wheel geometry at every node, the
+  acceleration disc over the floor (HWcomm's ``world`` limiter frame: with the ``body``
+  frame the limiter's discrete turn of the velocity departs from any such plan enough to
+  force replans, so the agent does not refine there), ``|w| <= max_angular_speed``,
+  ``|alpha| <= max_angular_accel``; minimise T. A guess (the heuristic plan) selects the
+  local optimum; the result is sampled at 10 ms as a :class:`MotionPlan`.
+* :class:`PlanRefiner` — when to ask for it and what to do with the answer. A solve takes
+  10-200 ms, longer than a camera frame, so it runs elsewhere (the agent: a worker
+  process; the virtual-time loop: :class:`InlineSolver`): the robot starts on the
+  heuristic plan at once, the optimiser plans from that plan's state ``lead`` seconds
+  ahead, and its plan is spliced in there if it comes back in time. Nothing waits for it.
+
+CasADi is imported only when a solver is built, so the rest of the package runs without it.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Callable
+
+from .geometry import Pose2D, wrap_angle
+from .kinematics import OmniKinematics
+from .motion_plan import MotionPlan, PlanLimits
+
+#: The plans' sample spacing (s), as :func:`plan_motion`'s grid.
+STEP = 0.01
+#: The agent's plan_optimizer: refine with IPOPT, or not.
+OPTIMIZERS = ('ipopt', 'off')
+
+
+@dataclass(frozen=True)
+class OptimizerConfig:
+    """Everything the program depends on (hashable: the worker keeps one per config)."""
+
+    limits: PlanLimits
+    wheel_angles: tuple[float, float, float]
+    robot_radius: float
+    wheel_radius: float
+    intervals: int = 40           # N
+    #: the share of C and of a_max the plan may use at its nodes: between nodes the
+    #: heading moves on and a wheel may exceed the node values a little
+    wheel_margin: float = 0.99
+    accel_margin: float = 1.0
+    line_tolerance: float = 0.005  # m, from the straight line of the goal
+    max_iterations: int = 300
+
+    def kinematics(self) -> OmniKinematics:
+        return OmniKinematics(self.wheel_angles, self.robot_radius, self.wheel_radius)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One solve: from ``state`` (x, y, theta, vx, vy, w; odom, vx vy over the floor) at
+    wheel time ``t0`` to rest at ``goal`` (theta unwrapped as the plan should turn),
+    within the tolerance of the line through ``line`` (x, y, ux, uy); ``guess``: the plan
+    (t0 = 0) the solve starts from."""
+
+    t0: float
+    state: tuple[float, ...]
+    goal: tuple[float, float, float]
+    line: tuple[float, float, float, float]
+    line_tolerance: float
+    guess: MotionPlan
+    tag: int = 0                  # which plan it refines (the caller's bookkeeping)
+
+
+class TrajectoryOptimizer:
+    """The program of the module doc, built on first use (CasADi's symbolic graph and the
+    IPOPT instance, about 60 ms at N = 40)."""
+
+    def __init__(self, config: OptimizerConfig):
+        self.config = config
+        self._solver = None
+
+    def _build(self) -> None:
+        import casadi as ca
+        import numpy as np
+
+        cfg, n = self.config, self.config.intervals
+        lim = cfg.limits
+        kin = cfg.kinematics()
+        T = ca.SX.sym('T')
+        X = ca.SX.sym('X', 6, n + 1)          # x, y, theta, vx, vy, w (odom)
+        U = ca.SX.sym('U', 3, n)              # ax, ay, alpha
+        P = ca.SX.sym('P', 4)                 # the line: a point and its direction
+        h = T / n
+        g, lo, hi = [], [], []
+        a2 = (cfg.accel_margin * lim.linear_accel) ** 2
+        c = cfg.wheel_margin * lim.max_wheel_speed
+        for k in range(n):
+            xk, uk = X[:, k], U[:, k]
+            nxt = ca.vertcat(xk[0] + h * xk[3] + 0.5 * h * h * uk[0],
+                             xk[1] + h * xk[4] + 0.5 * h * h * uk[1],
+                             xk[2] + h * xk[5] + 0.5 * h * h * uk[2],
+                             xk[3] + h * uk[0], xk[4] + h * uk[1], xk[5] + h * uk[2])
+            g.append(X[:, k + 1] - nxt)
+            lo += [0.0] * 6
+            hi += [0.0] * 6
+            g.append(uk[0] ** 2 + uk[1] ** 2)
+            lo.append(-math.inf)
+            hi.append(a2)
+        line_rows = []
+        for k in range(1, n + 1):     # node 0 is the given start (it may be at C itself)
+            xk = X[:, k]
+            cs, sn = ca.cos(xk[2]), ca.sin(xk[2])
+            bx, by = cs * xk[3] + sn * xk[4], -sn * xk[3] + cs * xk[4]
+            for wheel in kin.inverse(bx, by, xk[5]):     # the nodes' kinematics, symbolic
+                g.append(wheel)
+                lo.append(-c)
+                hi.append(c)
+            line_rows.append(len(lo))
+            g.append((xk[0] - P[0]) * P[3] - (xk[1] - P[1]) * P[2])
+            lo.append(0.0)
+            hi.append(0.0)
+        nlp = {'x': ca.vertcat(T, ca.vec(X), ca.vec(U)), 'p': P, 'f': T, 'g': ca.vertcat(*g)}
+        opts = {'print_time': False,
+                'ipopt': {'print_level': 0, 'sb': 'yes', 'max_iter': cfg.max_iterations,
+                          'tol': 1e-6, 'acceptable_tol': 1e-4}}
+        self._solver = ca.nlpsol('plan', 'ipopt', nlp, opts)
+        self._lbg, self._ubg = np.array(lo), np.array(hi)
+        self._line_rows = np.array(line_rows)
+
+    def solve(self, job: Job) -> MotionPlan | None:
+        """The plan of ``job`` (t0 = job.t0), or None when IPOPT finds none."""
+        import numpy as np
+
+        if self._solver is None:
+            self._build()
+        cfg, n = self.config, self.config.intervals
+        lim = cfg.limits
+        nz = 1 + 6 * (n + 1) + 3 * n
+        lbx, ubx = np.full(nz, -np.inf), np.full(nz, np.inf)
+        lbx[0] = 1e-3
+
+        def xi(k, j):
+            return 1 + 6 * k + j
+        s = np.asarray(job.state, dtype=float)
+        for j in range(6):
+            lbx[xi(0, j)] = ubx[xi(0, j)] = s[j]
+        for j, v in enumerate((job.goal[0], job.goal[1], job.goal[2], 0.0, 0.0, 0.0)):
+            lbx[xi(n, j)] = ubx[xi(n, j)] = v
+        w_rows = [xi(k, 5) for k in range(1, n)]
+        lbx[w_rows], ubx[w_rows] = -lim.max_angular_speed, lim.max_angular_speed
+        u0 = 1 + 6 * (n + 1)
+        a_rows = [u0 + 3 * k + 2 for k in range(n)]
+        lbx[a_rows], ubx[a_rows] = -lim.angular_accel, lim.angular_accel
+        lbg, ubg = self._lbg.copy(), self._ubg.copy()
+        lbg[self._line_rows], ubg[self._line_rows] = -job.line_tolerance, job.line_tolerance
+        res = self._solver(x0=_guess_vector(job.guess, n), lbx=lbx, ubx=ubx, lbg=lbg,
+                           ubg=ubg, p=list(job.line))
+        if not self._solver.stats()['success']:
+            return None
+        z = np.array(res['x']).ravel()
+        if not np.all(np.isfinite(z)):
+            return None
+        T = float(z[0])
+        X = z[1:u0].reshape(n + 1, 6).T
+        U = z[u0:].reshape(n, 3).T
+        return _sampled(job.t0, T, X, U)
+
+
+def _guess_vector(plan: MotionPlan, n: int):
+    """The program's variables from a plan (resampled on N intervals)."""
+    import numpy as np
+    T = max(plan.duration, 0.05)
+    ts = np.linspace(0.0, T, n + 1)
+    pt = np.asarray(plan.times)
+    X = np.vstack([np.interp(ts, pt, np.asarray(c)) for c in
+                   (plan.x, plan.y, plan.theta, plan.vx, plan.vy, plan.w)])
+    U = np.diff(X[3:6], axis=1) / (T / n)
+    return np.concatenate([[T], X.T.ravel(), U.T.ravel()])
+
+
+def _sampled(t0: float, T: float, X, U) -> MotionPlan:
+    """The solution at every STEP and at its end: velocities linear, positions quadratic
+    within each interval (exact)."""
+    import numpy as np
+    n = U.shape[1]
+    h = T / n
+    tau = np.append(np.arange(0.0, T - 1e-9, STEP), T)
+    k = np.minimum((tau / h).astype(int), n - 1)
+    d = tau - k * h
+    cols = []
+    for j in range(3):                                   # x, y, theta
+        cols.append(X[j, k] + X[3 + j, k] * d + 0.5 * U[j, k] * d * d)
+    for j in range(3):                                   # vx, vy, w
+        cols.append(X[3 + j, k] + U[j, k] * d)
+    x, y, th, vx, vy, w = (tuple(float(v) for v in c) for c in cols)
+    return MotionPlan(t0, tuple(float(v) for v in tau), vx, vy, w, th, x, y)
+
+
+_OPTIMIZERS: dict = {}
+
+
+def solve_job(config: OptimizerConfig, job: Job) -> MotionPlan | None:
+    """``job`` with the optimizer of ``config``, built once per process (the agent's
+    worker calls this)."""
+    opt = _OPTIMIZERS.get(config)
+    if opt is None:
+        opt = _OPTIMIZERS[config] = TrajectoryOptimizer(config)
+    return opt.solve(job)
+
+
+def warm_up(config: OptimizerConfig) -> None:
+    """Builds the optimizer of ``config`` and solves one move, so the first goal does not
+    pay for either (the worker's initializer)."""
+    from .motion_plan import plan_motion
+    kin = config.kinematics()
+    start, goal = Pose2D(1.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.5)
+    plan = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=config.limits,
+                       kinematics=kin, frame='world')
+    solve_job(config, Job(0.0, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, plan.theta[-1]),
+                          (1.0, 0.0, -1.0, 0.0), config.line_tolerance, plan))
+
+
+class InlineSolver:
+    """Solves at once and hands the answer out ``latency`` seconds later (virtual time):
+    the worker process, for the virtual-time loop and the tests."""
+
+    def __init__(self, config: OptimizerConfig, latency: float = 0.05):
+        self.config, self.latency = config, latency
+
+    def __call__(self, job: Job, now: float) -> 'Pending':
+        plan = solve_job(self.config, job)
+        return Pending(lambda t: t >= now + self.latency, lambda: plan)
+
+
+@dataclass
+class Pending:
+    """A solve under way: ``ready(now)``, then ``result()`` (a MotionPlan or None)."""
+
+    ready: Callable[[float], bool]
+    result: Callable[[], MotionPlan | None]
+
+
+class PlanRefiner:
+    """When to ask the optimiser and how its plan takes over (see the module doc).
+
+    ``submit(job, now) -> Pending`` runs a solve elsewhere. For each new plan the agent
+    makes (:meth:`planned`), one job is sent: from that plan's state at ``t + lead``, if
+    the plan lasts longer than ``min_duration`` after it. At each cycle, :meth:`refined`
+    takes a finished answer if its start is still ahead (``t < job.t0``) and the plan
+    is still the one it refines, and returns that plan spliced with it."""
+
+    #: s: an answer must start at least this long after the cycle's t (the message's hop
+    #: to HWcomm and HWcomm's next cycle come first)
+    MIN_AHEAD = 0.02
+
+    def __init__(self, submit: Callable[[Job, float], Pending], lead: float = 0.25,
+                 line_tolerance: float = 0.005, min_duration: float = 0.3,
+                 max_failures: int = 3, late_retry: bool = True):
+        self.submit, self.lead, self.late_retry = submit, lead, late_retry
+        self._goal: Pose2D | None = None
+        self.line_tolerance, self.min_duration = line_tolerance, min_duration
+        self.max_failures = max_failures
+        self._pending: tuple[Pending, Job] | None = None
+        self._tag = 0
+        self._line: tuple[float, float, float, float] | None = None
+        self._failures = 0
+        # counts, for diagnostics
+        self.taken = self.late = self.failed = self.sent = 0
+
+    def new_goal(self, start: Pose2D, goal: Pose2D) -> None:
+        """A new goal from ``start``: its straight line, and no answer of the old goal."""
+        ex, ey = goal.x - start.x, goal.y - start.y
+        d = math.hypot(ex, ey)
+        self._line = (goal.x, goal.y, ex / d, ey / d) if d > 1e-6 else None
+        self._pending, self._failures = None, 0
+        self._tag += 1
+
+    def reset(self) -> None:
+        self._pending, self._line, self._goal = None, None, None
+        self._tag += 1
+
+    def planned(self, plan: MotionPlan, goal: Pose2D, now: float) -> None:
+        """The agent made a new plan (heuristic, from t = plan.t0): refine it."""
+        self._tag += 1
+        self._goal = goal
+        self._pending = None
+        self._submit(plan, plan.t0 + self.lead, now)
+
+    def _submit(self, plan: MotionPlan, t_s: float, now: float) -> None:
+        """A job for ``plan`` from its state at ``t_s`` (rounded to its grid)."""
+        if self._failures >= self.max_failures or self._goal is None:
+            return
+        t_s = plan.t0 + round((t_s - plan.t0) / STEP) * STEP
+        if plan.end - t_s < self.min_duration:
+            return
+        s = plan.state(t_s)
+        if s is None:
+            return
+        goal = self._goal
+        # the goal's heading, unwrapped as the plan turns to it
+        gth = plan.theta[-1] + wrap_angle(goal.theta - plan.theta[-1])
+        line, tol = self._line_for(s)
+        job = Job(t_s, s, (goal.x, goal.y, gth), line, tol,
+                  replace(plan.since(t_s), t0=0.0), self._tag)
+        self._pending = (self.submit(job, now), job)
+        self.sent += 1
+
+    def _line_for(self, s) -> tuple[tuple[float, float, float, float], float]:
+        """The goal's line and a tolerance the state ``s`` can keep (off the line by e
+        and moving away at v: e + v^2 / (2 a) more; the plan relaxes to that)."""
+        if self._line is None:
+            return (s[0], s[1], 1.0, 0.0), 1e3
+        gx, gy, ux, uy = self._line
+        cross = (s[0] - gx) * uy - (s[1] - gy) * ux
+        v_across = s[3] * uy - s[4] * ux
+        return self._line, max(self.line_tolerance, abs(cross) + v_across * v_across / 4.0
+                               + 0.002)
+
+    def refined(self, plan: MotionPlan, t: float, now: float) -> MotionPlan | None:
+        """The plan to follow from ``t`` on: ``plan`` spliced with a finished answer (the
+        new plan to keep), or None if there is none (yet)."""
+        if self._pending is None:
+            return None
+        pending, job = self._pending
+        if not pending.ready(now):
+            return None
+        self._pending = None
+        result = pending.result()
+        if job.tag != self._tag:
+            return None
+        if result is None:
+            self.failed += 1
+            self._failures += 1
+            return None
+        if job.t0 - t < self.MIN_AHEAD:
+            self.late += 1        # once more, further ahead (the plan is still kept)
+            if self.late_retry:
+                self._submit(plan, t + 2.0 * self.lead, now)
+            return None
+        self.taken += 1
+        return plan.spliced(result)

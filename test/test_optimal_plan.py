@@ -1,0 +1,179 @@
+"""The optimiser that refines time_optimal's plans (core/optimal_plan.py), the plan helpers
+it splices with (core/motion_plan.py), and the agent keeping the plan it made
+(core/agent_cycle.py), checked in the closed loop of the core objects in virtual time."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cambada_motion.core.geometry import Pose2D, wrap_angle
+from cambada_motion.core.motion_plan import MotionPlan, plan_motion
+from cambada_motion.core.optimal_plan import (InlineSolver, Job, OptimizerConfig, PlanRefiner,
+                                              TrajectoryOptimizer)
+from cambada_motion.core.robot import DEFAULT_ROBOT as R
+from cambada_motion.core.simulation import simulate
+
+from test_motion_plan import KIN, LIMITS
+from test_timing import AGENT, ROBOT, agent_cycle, hwcomm_cycle, plant
+
+pytest.importorskip('casadi')
+
+CONFIG = OptimizerConfig(LIMITS, tuple(R.wheel_angles), R.robot_radius, R.wheel_radius)
+OPT = TrajectoryOptimizer(CONFIG)
+
+
+def _job(start: Pose2D, goal: Pose2D, guess: MotionPlan | None = None) -> Job:
+    guess = guess or plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=LIMITS,
+                                 kinematics=KIN)
+    d = math.hypot(goal.x - start.x, goal.y - start.y)
+    line = (goal.x, goal.y, (goal.x - start.x) / d, (goal.y - start.y) / d) if d else \
+        (goal.x, goal.y, 1.0, 0.0)
+    gth = guess.theta[-1] + wrap_angle(goal.theta - guess.theta[-1])
+    return Job(0.0, (start.x, start.y, start.theta, 0.0, 0.0, 0.0), (goal.x, goal.y, gth),
+               line, 0.005, guess)
+
+
+def test_pure_rotation_is_the_closed_form_bang_bang_time():
+    """pi/2 from rest to rest at alpha 10, w_max 4: 0.4 s up, cruise, 0.4 s down:
+    pi/8 + 0.4 = 0.7927 s (the heuristic plan is the guess; the optimum is the same)."""
+    plan = OPT.solve(_job(Pose2D(0.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.pi / 2)))
+    assert plan is not None
+    assert plan.duration == pytest.approx(math.pi / 8 + 0.4, abs=2e-3)
+    assert plan.theta[-1] == pytest.approx(math.pi / 2, abs=1e-6)
+
+
+def test_translation_where_a_wheel_is_idle_is_the_closed_form_bang_bang_time():
+    """2 m along body -x (wheel 2 at 180 deg idle, the base's fastest direction, 2.54 m/s):
+    the peak sqrt(d a) = 2.45 m/s stays below it, so 2 sqrt(d / a) = 1.633 s."""
+    plan = OPT.solve(_job(Pose2D(2.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0)))
+    assert plan is not None
+    assert plan.duration == pytest.approx(2.0 * math.sqrt(2.0 / 3.0), abs=2e-3)
+    assert plan.x[-1] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_sideways_the_optimum_swings_the_heading_and_beats_the_heuristic_plan():
+    """3 m along the body's y axis, the wheels' slowest direction: plan_motion cruises at a
+    cruise heading 30 deg off; the optimum turns 30 deg, then swings through 60 deg at its
+    peak (a rotating base is faster than C r / cos 30 in some directions), and turns back.
+    Every wheel stays within C at every 10 ms sample, and the acceleration within a_max."""
+    start, goal = Pose2D(3.0, 0.0, math.pi / 2), Pose2D(0.0, 0.0, math.pi / 2)
+    heuristic = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=LIMITS,
+                            kinematics=KIN)
+    plan = OPT.solve(_job(start, goal, heuristic))
+    assert plan is not None
+    assert plan.duration < heuristic.duration - 0.02
+    speed = np.hypot(plan.vx, plan.vy)
+    assert speed.max() > LIMITS.max_speed + 0.1           # beyond C r / cos 30 deg
+    th = np.asarray(plan.theta)
+    assert th.max() - th.min() > math.radians(50.0)
+    for vx, vy, w, t in zip(plan.vx, plan.vy, plan.w, plan.theta):
+        c, s = math.cos(t), math.sin(t)
+        wheels = KIN.inverse(c * vx + s * vy, -s * vx + c * vy, w)
+        assert max(abs(v) for v in wheels) <= R.max_wheel_speed * 1.002
+    acc = np.hypot(np.diff(plan.vx), np.diff(plan.vy)) / np.diff(plan.times)
+    assert acc.max() <= R.max_linear_accel * 1.001
+    assert max(abs(v) for v in plan.y) <= 0.006   # on the line: 5 mm at the nodes, a little more between
+
+
+def test_since_and_spliced_keep_the_plan_and_join_another_at_its_start():
+    plan = plan_motion(Pose2D(1.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 1.0),
+                       t0=10.0, limits=LIMITS, kinematics=KIN)
+    rest = plan.since(10.235)
+    assert rest.t0 == 10.235 and rest.times[0] == 0.0
+    assert all(b > a for a, b in zip(rest.times, rest.times[1:]))
+    assert rest.end == pytest.approx(plan.end)
+    for t in (10.235, 10.4, 10.77, plan.end - 1e-3):
+        assert rest.state(t) == pytest.approx(plan.state(t), abs=1e-9)
+    other = MotionPlan(10.5, (0.0, 0.2), (0.3, 0.0), (0.0, 0.0), (0.0, 0.0), (1.0, 1.0),
+                       (0.7, 0.73), (0.0, 0.0))
+    joined = plan.spliced(other)
+    assert joined.state(10.3) == pytest.approx(plan.state(10.3))
+    assert joined.state(10.6) == pytest.approx(other.state(10.6))
+    assert joined.end == pytest.approx(10.7)
+
+
+def _loop(start, goal, *, refiner=None, hop=0.0005, duration=4.0, agent=None):
+    agent = agent or agent_cycle(strategy='time_optimal', plan_output='plan',
+                                 plan_frame='world')
+    agent.refiner = refiner
+    tr = simulate(agent, hwcomm_cycle(limiter_frame='world'), plant(start),
+                  agent_period=AGENT['control_period'], camera_period=1.0 / ROBOT['camera_rate'],
+                  sensing_delay=ROBOT['sensing_delay'], duration=duration, goal=goal, hop=hop,
+                  hwcomm_offset=0.005, agent_trigger='odom', hwcomm_on_cmd=True)
+    inside = [math.hypot(p.x - goal.x, p.y - goal.y) < 0.02
+              and abs(wrap_angle(p.theta - goal.theta)) < math.radians(2.0)
+              for p in tr.true_pose]
+    assert inside[-1]
+    k = max(i for i, ok in enumerate(inside) if not ok) + 1
+    return agent, tr, tr.t[k]
+
+
+@pytest.mark.parametrize('move', [(3.0, 0.0, 90.0), (4.0, 45.0, 0.0), (3.0, 170.0, 0.0)])
+def test_the_refined_plan_takes_over_and_arrives_sooner_on_the_line(move):
+    """In the loop (the answer 50 ms after the job, taken 0.25 s into the plan): one job,
+    taken, no replan while driving; sooner than plan_motion's plan alone by >= 1.5 %,
+    within 1 cm of the line, no overshoot."""
+    m, deg, h0 = move
+    start = Pose2D(m, 0.0, math.radians(h0))
+    goal = Pose2D(0.0, 0.0, math.radians(h0 + deg))
+    _, _, t_plain = _loop(start, goal)
+    refiner = PlanRefiner(InlineSolver(CONFIG, latency=0.05))
+    agent, tr, t_opt = _loop(start, goal, refiner=refiner)
+    assert (refiner.sent, refiner.taken, refiner.late, refiner.failed) == (1, 1, 0, 0)
+    assert t_opt < t_plain - 0.015 * t_plain, (t_opt, t_plain)
+    assert max(abs(p.y) for p in tr.true_pose) < 0.01
+    assert min(p.x for p in tr.true_pose) > -0.005
+
+
+def test_an_answer_that_comes_too_late_is_not_taken_and_the_plan_goes_on():
+    """A solve that never answers: the robot arrives on the plan it had (made with the
+    direct turn: the optimiser finds the cruise headings, so none are tried first; 1.4 %
+    slower here than with them). One slower than the lead: the answer is refused (its
+    start has passed), asked once more further ahead, and taken then."""
+    start, goal = Pose2D(3.0, 0.0, math.pi / 2), Pose2D(0.0, 0.0, math.pi / 2)
+    _, _, t_plain = _loop(start, goal)
+    never = PlanRefiner(InlineSolver(CONFIG, latency=5.0))
+    _, tr, t = _loop(start, goal, refiner=never)
+    assert never.taken == 0 and never.late == 0 and never.sent == 1
+    assert t <= t_plain * 1.02
+    assert min(p.x for p in tr.true_pose) > -0.005
+    slow = PlanRefiner(InlineSolver(CONFIG, latency=0.3))
+    _, _, t_slow = _loop(start, goal, refiner=slow)
+    assert slow.late == 1 and slow.sent == 2 and slow.taken == 1
+    assert t_slow < t
+
+
+def test_the_plan_made_is_kept_while_the_robot_follows_it_even_with_slow_hops():
+    """15 ms on every hop (odom, the plan, the executed commands): replanning from scratch
+    every frame let the late turn of 3 m / 170 deg slip and overshot 8.5 cm (2.42 s); the
+    kept plan arrives as planned and stops at the goal."""
+    start, goal = Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(170.0))
+    agent, tr, t = _loop(start, goal, hop=0.015)
+    first = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=LIMITS, kinematics=KIN)
+    # the first odom frame arrives at d_s + hop; the plan takes effect d_a later
+    t_plan = ROBOT['sensing_delay'] + 0.015 + AGENT['actuation_delay'] + first.duration
+    assert t <= t_plan + 0.015
+    assert min(p.x for p in tr.true_pose) > -0.005
+    assert agent.replans <= 3 + int((4.0 - t) / 0.04) + 1   # driving: a few; then at rest
+
+
+def test_from_rest_a_slow_first_plan_starts_when_it_can_be_on_the_bus():
+    """Planning that takes 30 ms (the node's clock says so after it): the plan starts
+    30 ms + PLAN_SEND after the cycle, resting until then, instead of losing its first
+    30 ms to HWcomm's clock."""
+    agent = agent_cycle(strategy='time_optimal', plan_output='plan', plan_frame='world')
+    now = [0.0]
+    agent.clock = lambda: now[0] + 0.03
+    agent.on_pose(Pose2D(1.0, 0.0, 0.0), 0.0)
+    from cambada_motion.core.predictor import ExecutedCommand
+    agent.on_executed(ExecutedCommand(0.0, 0.0, 0.0, 0.0))
+    agent.set_goal(Pose2D(0.0, 0.0, 0.0))
+    now[0] = 0.01
+    out = agent.step(0.01, 0.04)
+    t_target = 0.01 + agent.actuation_delay
+    start = t_target + 0.03 + agent.PLAN_SEND
+    assert out.plan.t0 == pytest.approx(t_target)
+    assert out.plan.sample(start - 1e-4) == pytest.approx((0.0, 0.0, 0.0))
+    assert abs(out.plan.sample(start + 0.01)[0]) > 0.0
