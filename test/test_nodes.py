@@ -605,27 +605,36 @@ def _children(pid: int) -> list[int]:
     return out
 
 
-def test_a_killed_agent_leaves_no_delay_estimation_worker_behind(graphs, tmp_path, domain_id):
-    """The agent's delay estimation runs in a worker process. An agent killed with
-    SIGKILL (a crash) takes it along instead of leaving an orphan of 66 MB per crash."""
-    g = start(graphs, tmp_path, domain_id, agent={'delay_window': 2.0})
+def test_a_killed_agent_leaves_no_worker_behind(graphs, tmp_path, domain_id):
+    """The agent's delay estimation and time_optimal's plan optimiser run in worker
+    processes. An agent killed with SIGKILL (a crash) takes them along instead of leaving
+    orphans (66 MB each for the estimation's). The optimiser reports itself ready in the
+    agent's diagnostics, and its plans drive the robot (optimizer_taken)."""
+    g = start(graphs, tmp_path, domain_id,
+              agent={'delay_window': 2.0, 'strategy': 'time_optimal',
+                     'plan_limiter_frame': 'world'},
+              hwcomm={'limiter_frame': 'world'}, fake_odometry={})
     probe = Probe(domain_id=domain_id)
     try:
         ready(probe)
+        assert probe.wait_for(lambda: probe.diagnostic('agent', 'plan_optimizer_state')
+                              == 'ready', 20.0), probe.diagnostic('agent')
         agent = g.process('agent').proc.pid
         workers: list[int] = []
         goals = [0]
 
-        def worker_up():
-            if not workers:
+        def workers_up():
+            if len(workers) < 2:
                 goals[0] += 1
                 probe.send_goal(3.0 if goals[0] % 2 else 0.0, 0.0, 0.0, confirm=False)
             workers[:] = _children(agent)
-            return bool(workers)
+            return len(workers) >= 2
         deadline = time.monotonic() + 30.0
-        while not worker_up() and time.monotonic() < deadline:
+        while not workers_up() and time.monotonic() < deadline:
             probe.wait_for(lambda: False, 2.0)    # drive back and forth meanwhile
-        assert workers, 'the agent started no estimation worker'
+        assert len(workers) >= 2, f'the agent started workers {workers}, not both'
+        assert probe.wait_for(lambda: int(probe.diagnostic('agent', 'optimizer_taken') or 0)
+                              >= 1, 10.0), probe.diagnostic('agent')
         g.kill('agent')
         assert probe.wait_for(lambda: not any(os.path.exists(f'/proc/{w}') for w in workers),
                               5.0), f'orphaned worker(s) {workers}'

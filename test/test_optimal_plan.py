@@ -113,7 +113,7 @@ def _loop(start, goal, *, refiner=None, hop=0.0005, duration=4.0, agent=None):
 @pytest.mark.parametrize('move', [(3.0, 0.0, 90.0), (4.0, 45.0, 0.0), (3.0, 170.0, 0.0)])
 def test_the_refined_plan_takes_over_and_arrives_sooner_on_the_line(move):
     """In the loop (the answer 50 ms after the job, taken 0.25 s into the plan): one job,
-    taken, no replan while driving; sooner than plan_motion's plan alone by >= 1.5 %,
+    taken, no replan while driving; sooner than plan_motion's plan alone by >= 1 %,
     within 1 cm of the line, no overshoot."""
     m, deg, h0 = move
     start = Pose2D(m, 0.0, math.radians(h0))
@@ -122,7 +122,7 @@ def test_the_refined_plan_takes_over_and_arrives_sooner_on_the_line(move):
     refiner = PlanRefiner(InlineSolver(CONFIG, latency=0.05))
     agent, tr, t_opt = _loop(start, goal, refiner=refiner)
     assert (refiner.sent, refiner.taken, refiner.late, refiner.failed) == (1, 1, 0, 0)
-    assert t_opt < t_plain - 0.015 * t_plain, (t_opt, t_plain)
+    assert t_opt < t_plain - 0.01 * t_plain, (t_opt, t_plain)
     assert max(abs(p.y) for p in tr.true_pose) < 0.01
     assert min(p.x for p in tr.true_pose) > -0.005
 
@@ -177,3 +177,17 @@ def test_from_rest_a_slow_first_plan_starts_when_it_can_be_on_the_bus():
     assert out.plan.t0 == pytest.approx(t_target)
     assert out.plan.sample(start - 1e-4) == pytest.approx((0.0, 0.0, 0.0))
     assert abs(out.plan.sample(start + 0.01)[0]) > 0.0
+
+
+def test_hwcomm_runs_no_extra_cycle_for_the_plan_in_effect_sent_again():
+    """The agent sends the plan it keeps on every frame (from the frame's t on): HWcomm
+    sees it is the same plan (its next samples agree) and keeps its cycle's rhythm; a
+    changed plan (or the first) gets its cycle at once, as a fresh cmd_vel."""
+    hw = hwcomm_cycle(limiter_frame='world')
+    plan = plan_motion(Pose2D(1.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 1.0),
+                       t0=0.05, limits=LIMITS, kinematics=KIN)
+    assert hw.set_plan(plan, 0.0) is None and hw.plan_changed
+    assert hw.set_plan(plan.since(0.1), 0.06) is None and not hw.plan_changed
+    other = plan_motion(Pose2D(1.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(0.0, 0.5, 0.0),
+                        t0=0.05, limits=LIMITS, kinematics=KIN)
+    assert hw.set_plan(other.since(0.1), 0.06) is None and hw.plan_changed

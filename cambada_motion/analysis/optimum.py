@@ -168,13 +168,84 @@ def cached_minimum_time(start, goal, robot: RobotDescription, frame: str = 'worl
     return opt
 
 
+def rest_arrival(start, goal, robot: RobotDescription, line_tolerance: float = 0.02,
+                 n: int = 80) -> float | None:
+    """What a robot that *stops on the goal* can do at best: d_a + the time at which the
+    least-time motion from rest to rest exactly at ``goal`` (within ``line_tolerance`` of
+    the straight line, over-the-floor acceleration disc; the agent's optimiser,
+    :class:`~cambada_motion.core.optimal_plan.TrajectoryOptimizer`, with N = ``n`` and no
+    wheel margin) is within the tolerance (2 cm, 2 deg) for good. ``optimum_s`` lets the
+    robot arrive still moving, as fast as it could stop inside the tolerance (it would stop
+    up to 2 cm and 2 deg past the goal); a robot that ends on the goal cannot use that, and
+    on a move its rotation limits (1.5 m / 180 deg) that alone costs about 0.08 s.
+    A local optimum of IPOPT from plan_motion's plan; None if it finds none."""
+    import numpy as np
+
+    from ..core.geometry import Pose2D, wrap_angle
+    from ..core.motion_plan import PlanLimits, fastest_speed, plan_motion
+    from ..core.optimal_plan import Job, OptimizerConfig, TrajectoryOptimizer
+    kin = robot.kinematics()
+    c = robot.max_wheel_speed
+    limits = PlanLimits(robot.max_linear_accel, robot.max_angular_accel,
+                        fastest_speed(kin, c), robot.max_angular_speed, c)
+    s, g = Pose2D(*(float(v) for v in start)), Pose2D(*(float(v) for v in goal))
+    guess = plan_motion(s, (0.0, 0.0, 0.0), g, t0=0.0, limits=limits, kinematics=kin)
+    d = math.hypot(g.x - s.x, g.y - s.y)
+    line = (g.x, g.y, (g.x - s.x) / d, (g.y - s.y) / d) if d > 1e-9 else (g.x, g.y, 1.0, 0.0)
+    gth = guess.theta[-1] + wrap_angle(g.theta - guess.theta[-1])
+    opt = TrajectoryOptimizer(OptimizerConfig(limits, tuple(robot.wheel_angles),
+                                              robot.robot_radius, robot.wheel_radius,
+                                              intervals=n, wheel_margin=1.0,
+                                              max_iterations=3000))
+    plan = opt.solve(Job(0.0, (s.x, s.y, s.theta, 0.0, 0.0, 0.0), (g.x, g.y, gth), line,
+                         line_tolerance, guess), step=0.001)
+    if plan is None:
+        return None
+    x, y, th = (np.asarray(v) for v in (plan.x, plan.y, plan.theta))
+    ok = (np.hypot(x - g.x, y - g.y) < TOL_XY) & \
+        (np.abs(np.angle(np.exp(1j * (th - g.theta)))) < TOL_YAW)
+    bad = np.flatnonzero(~ok)
+    k = bad[-1] + 1 if len(bad) else 0
+    return robot.actuation_delay + float(plan.times[min(k, len(plan.times) - 1)])
+
+
+def cached_rest_arrival(start, goal, robot: RobotDescription,
+                        line_tolerance: float = 0.02) -> float | None:
+    """:func:`rest_arrival`, solved once per move and robot (as :func:`cached_minimum_time`)."""
+    key = json.dumps({'start': [round(float(v), 6) for v in start],
+                      'goal': [round(float(v), 6) for v in goal], 'robot': asdict(robot),
+                      'line': line_tolerance, 'kind': 'rest', 'v': 1}, sort_keys=True)
+    path = os.path.join(_cache_dir(), 'rest-' + hashlib.sha256(key.encode()).hexdigest()[:20]
+                        + '.json')
+    try:
+        with open(path) as f:
+            return json.load(f)['time_s']
+    except (OSError, ValueError, TypeError, KeyError):
+        pass
+    t = rest_arrival(start, goal, robot, line_tolerance)
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, 'w') as f:
+            json.dump({'time_s': t}, f)
+    except OSError:
+        pass
+    return t
+
+
 def move_optimum(start, goal, robot: RobotDescription, frame: str, cycle_period: float,
                  line_tolerance: float = 0.02, check_yaw: bool = True) -> dict:
     """``optimum_s`` (free path) and ``line_optimum_s`` (within ``line_tolerance`` of the
     straight line) of a move: d_a + the continuous optimum − one HWcomm cycle (see the
-    module doc), cached. ``check_yaw`` False: any final heading (Fig. 9)."""
+    module doc), cached. ``check_yaw`` False: any final heading (Fig. 9).
+    With the world frame and the heading checked also ``rest_optimum_s``: the same for a
+    robot that stops on the goal (:func:`rest_arrival`), the floor of such a strategy."""
     yaw = TOL_YAW if check_yaw else math.pi
     free = cached_minimum_time(start, goal, robot, frame, tol_yaw=yaw)
     line = cached_minimum_time(start, goal, robot, frame, line_tolerance, tol_yaw=yaw)
-    return {'optimum_s': free.time_s - cycle_period,
-            'line_optimum_s': max(line.time_s, free.time_s) - cycle_period}
+    out = {'optimum_s': free.time_s - cycle_period,
+           'line_optimum_s': max(line.time_s, free.time_s) - cycle_period}
+    if frame == 'world' and check_yaw:
+        rest = cached_rest_arrival(start, goal, robot, line_tolerance)
+        if rest is not None:
+            out['rest_optimum_s'] = rest - cycle_period
+    return out

@@ -162,6 +162,8 @@ class AgentCycle:
     #: made before says the robot is then, that plan is kept and sent on (from t_target);
     #: beyond it, or at the plan's end, a new plan is made from the predicted pose.
     PLAN_KEPT = (0.003, 0.005)
+    #: With the optimiser: up to this far off (m, rad), the plan is kept and corrected.
+    PLAN_CORRECTED = (0.015, 0.03)
 
     def _deviation(self, plan: MotionPlan, pose: Pose2D,
                    t: float) -> tuple[float, float, float] | None:
@@ -182,27 +184,38 @@ class AgentCycle:
                              self.actuation_delay) if self.use_predictor else pose
         return known.x - s[0], known.y - s[1], wrap_angle(known.theta - s[2])
 
-    def _kept_plan(self, pose: Pose2D, t: float) -> MotionPlan | None:
+    def _kept_plan(self, pose: Pose2D, t: float, now: float) -> MotionPlan | None:
         """The plan made before, from ``t``, if the robot follows it (see PLAN_KEPT).
 
         A replan from scratch on every frame is not the same plan: its choices (the cruise
         heading, the speed cap, when the turn begins) are made anew each time from a pose
         a cycle later and slip a little each time, and a turn planned to begin as late as
         the wheels allow then begins too late. Keeping the plan while the robot follows
-        it makes the robot drive the plan that was made."""
+        it makes the robot drive the plan that was made.
+
+        With the optimiser, a deviation beyond PLAN_KEPT but within PLAN_CORRECTED (the
+        robot drifts off a plan by a few mm/s: HWcomm's cycles come a little late on
+        average, and a staircase that holds each velocity longer falls behind) keeps the
+        plan too, and asks the optimiser for it corrected by the deviation, spliced in
+        ``lead`` later; a replan from scratch would give up the optimum's path."""
         plan = self._plan
         if plan is None or t >= plan.end:
             return None
         dev = self._deviation(plan, pose, t)
         if dev is None:
             return None
+        off_xy, off_th = math.hypot(dev[0], dev[1]), abs(dev[2])
         tol_xy, tol_th = self.PLAN_KEPT
-        if math.hypot(dev[0], dev[1]) > tol_xy or abs(dev[2]) > tol_th:
-            return None
-        return plan.since(t)
+        if off_xy <= tol_xy and off_th <= tol_th:
+            return plan.since(t)
+        big_xy, big_th = self.PLAN_CORRECTED
+        if self.refiner is not None and off_xy <= big_xy and off_th <= big_th and \
+                self.refiner.correct(plan, dev, t, now):
+            return plan.since(t)
+        return None
 
     #: s from a plan made to HWcomm's cycle that puts it on the bus (the hop, the cycle)
-    PLAN_SEND = 0.005
+    PLAN_SEND = 0.002
 
     def _new_plan(self, pose: Pose2D, t: float) -> MotionPlan:
         """A new plan from the pose predicted for ``t``.
@@ -257,7 +270,7 @@ class AgentCycle:
                     better = refiner.refined(self._plan, t_target, now)
                     if better is not None:
                         self._plan = better
-            plan = self._kept_plan(pose, t_target)
+            plan = self._kept_plan(pose, t_target, now)
             if plan is None:
                 plan = self._plan = self._new_plan(pose, t_target)
                 self.replans += 1

@@ -109,6 +109,13 @@ def config_error(config: HwcommConfig, kinematics: OmniKinematics) -> str | None
     return None
 
 
+def _same(a, b, tol: float = 1e-9) -> bool:
+    """Two plan samples (or None) agree."""
+    if a is None or b is None:
+        return a is b
+    return all(abs(x - y) <= tol for x, y in zip(a, b))
+
+
 class HwcommCycle:
     def __init__(self, config: HwcommConfig, kinematics: OmniKinematics):
         self.reconfigure(config, kinematics)
@@ -121,6 +128,7 @@ class HwcommCycle:
         self._last_step: float | None = None
         self.emergency_stop = False
         self.pauses = 0     # cycles after a pause of motor_timeout or more (from rest)
+        self.plan_changed = False
 
     def reconfigure(self, config: HwcommConfig, kinematics: OmniKinematics) -> None:
         """New settings; the motion state (current velocity, held command) is kept.
@@ -179,6 +187,12 @@ class HwcommCycle:
         if not now - self.config.cmd_timeout <= ref <= now + 1.0:
             return (f'plan starts {plan.t0 - now:+.3f} s from now: not within '
                     f'[-{self.config.cmd_timeout}, +1] s of this clock')
+        old, dt = self._plan, self.config.cycle_period
+        t = now + self.config.actuation_delay + 0.5 * dt
+        #: False when the plan only repeats the one in effect (the agent sends the plan it
+        #: keeps on every frame): the cycle needs no extra run for it
+        self.plan_changed = old is None or any(
+            not _same(old.sample(tt), plan.sample(tt)) for tt in (t, t + dt, t + 2 * dt))
         self._plan, self._cmd = plan, None
         self._cmd_time = now
         self._turned_since_cmd = self._w * max(0.0, now - ref)

@@ -134,8 +134,9 @@ class TrajectoryOptimizer:
         self._lbg, self._ubg = np.array(lo), np.array(hi)
         self._line_rows = np.array(line_rows)
 
-    def solve(self, job: Job) -> MotionPlan | None:
-        """The plan of ``job`` (t0 = job.t0), or None when IPOPT finds none."""
+    def solve(self, job: Job, step: float = STEP) -> MotionPlan | None:
+        """The plan of ``job`` (t0 = job.t0) sampled every ``step``, or None when IPOPT
+        finds none."""
         import numpy as np
 
         if self._solver is None:
@@ -170,7 +171,7 @@ class TrajectoryOptimizer:
         T = float(z[0])
         X = z[1:u0].reshape(n + 1, 6).T
         U = z[u0:].reshape(n, 3).T
-        return _sampled(job.t0, T, X, U)
+        return _sampled(job.t0, T, X, U, step)
 
 
 def _guess_vector(plan: MotionPlan, n: int):
@@ -185,13 +186,13 @@ def _guess_vector(plan: MotionPlan, n: int):
     return np.concatenate([[T], X.T.ravel(), U.T.ravel()])
 
 
-def _sampled(t0: float, T: float, X, U) -> MotionPlan:
-    """The solution at every STEP and at its end: velocities linear, positions quadratic
-    within each interval (exact)."""
+def _sampled(t0: float, T: float, X, U, step: float = STEP) -> MotionPlan:
+    """The solution at every ``step`` and at its end: velocities linear, positions
+    quadratic within each interval (exact)."""
     import numpy as np
     n = U.shape[1]
     h = T / n
-    tau = np.append(np.arange(0.0, T - 1e-9, STEP), T)
+    tau = np.append(np.arange(0.0, T - 1e-9, step), T)
     k = np.minimum((tau / h).astype(int), n - 1)
     d = tau - k * h
     cols = []
@@ -259,12 +260,16 @@ class PlanRefiner:
     #: s: an answer must start at least this long after the cycle's t (the message's hop
     #: to HWcomm and HWcomm's next cycle come first)
     MIN_AHEAD = 0.02
+    #: s after a taken answer starts until the deviation is judged against it (the
+    #: executed commands the deviation is judged on lag by a hop and a cycle)
+    SETTLE = 0.05
 
     def __init__(self, submit: Callable[[Job, float], Pending], lead: float = 0.25,
-                 line_tolerance: float = 0.005, min_duration: float = 0.3,
+                 line_tolerance: float = 0.003, min_duration: float = 0.3,
                  max_failures: int = 3, late_retry: bool = True):
         self.submit, self.lead, self.late_retry = submit, lead, late_retry
         self._goal: Pose2D | None = None
+        self._settles = -math.inf     # a correction taken is in effect from then
         self.line_tolerance, self.min_duration = line_tolerance, min_duration
         self.max_failures = max_failures
         self._pending: tuple[Pending, Job] | None = None
@@ -293,24 +298,42 @@ class PlanRefiner:
         self._pending = None
         self._submit(plan, plan.t0 + self.lead, now)
 
-    def _submit(self, plan: MotionPlan, t_s: float, now: float) -> None:
-        """A job for ``plan`` from its state at ``t_s`` (rounded to its grid)."""
+    def correct(self, plan: MotionPlan, deviation: tuple[float, float, float], t: float,
+                now: float) -> bool:
+        """The robot is ``deviation`` (dx, dy, dtheta) off ``plan`` at ``t``: ask for the
+        plan from its state at t + lead shifted by it. True if a correction is under way
+        (one at a time), False if none can be (give up the plan)."""
+        if self._pending is not None or t < self._settles:
+            return True       # under way, or taken and not yet in effect (the plan
+            #                   before its start is the old one: still off by as much)
+        return self._submit(plan, t + self.lead, now, deviation)
+
+    def _submit(self, plan: MotionPlan, t_s: float, now: float,
+                offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> bool:
+        """A job for ``plan`` from its state at ``t_s`` (rounded to its grid), its
+        position and heading shifted by ``offset``; False if none is sent."""
         if self._failures >= self.max_failures or self._goal is None:
-            return
+            return False
         t_s = plan.t0 + round((t_s - plan.t0) / STEP) * STEP
         if plan.end - t_s < self.min_duration:
-            return
+            return False
         s = plan.state(t_s)
         if s is None:
-            return
+            return False
+        dx, dy, dth = offset
+        s = (s[0] + dx, s[1] + dy, s[2] + dth, s[3], s[4], s[5])
         goal = self._goal
         # the goal's heading, unwrapped as the plan turns to it
-        gth = plan.theta[-1] + wrap_angle(goal.theta - plan.theta[-1])
+        gth = plan.theta[-1] + dth + wrap_angle(goal.theta - plan.theta[-1] - dth)
         line, tol = self._line_for(s)
-        job = Job(t_s, s, (goal.x, goal.y, gth), line, tol,
-                  replace(plan.since(t_s), t0=0.0), self._tag)
+        guess = plan.since(t_s)
+        guess = replace(guess, t0=0.0, x=tuple(v + dx for v in guess.x),
+                        y=tuple(v + dy for v in guess.y),
+                        theta=tuple(v + dth for v in guess.theta))
+        job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag)
         self._pending = (self.submit(job, now), job)
         self.sent += 1
+        return True
 
     def _line_for(self, s) -> tuple[tuple[float, float, float, float], float]:
         """The goal's line and a tolerance the state ``s`` can keep (off the line by e
@@ -345,4 +368,5 @@ class PlanRefiner:
                 self._submit(plan, t + 2.0 * self.lead, now)
             return None
         self.taken += 1
+        self._settles = job.t0 + self.SETTLE
         return plan.spliced(result)

@@ -10,7 +10,8 @@ every message between the nodes (odom, cmd_vel, cmd_vel_executed) takes ``hop``;
 regular cycle runs every ``cycle_period`` from ``hwcomm_offset``; the agent runs on its own
 timer (``agent_trigger='timer'``, every ``agent_period``) or on each odom message
 (``'odom'``); HWcomm also runs a cycle when a fresh command arrives (``hwcomm_on_cmd``)
-and restarts its period there, at most once per period, as the nodes do.
+and restarts its period there, at most once per period, as the nodes do (a plan that
+starts within the period: at its start; a plan sent again unchanged: none).
 """
 from __future__ import annotations
 
@@ -103,14 +104,22 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
                 heapq.heappush(pending, (out.t_target, out.predicted))
         elif kind == _CMD:
             cmd, t_agent, plan = payload
+            wait = 0.0
             if plan is not None:
                 err = hwcomm.set_plan(plan, t)
                 if err:
                     raise RuntimeError(f'plan refused: {err}')
+                fresh = hwcomm.plan_changed       # not the plan in effect sent again
+                wait = plan.t0 - hwcomm.config.actuation_delay - t
             else:
                 hwcomm.set_command(*cmd, t, stamp=t_agent)
+                fresh = True
             waiting.append(t_agent)
-            if hwcomm_on_cmd and not extra_since_regular:
+            if hwcomm_on_cmd and fresh and 0.0 < wait < period:
+                extra_since_regular = True        # a plan's first cycle when it starts
+                generation += 1
+                push(t + wait, _HWCOMM, (generation, True))
+            elif hwcomm_on_cmd and fresh and not extra_since_regular:
                 extra_since_regular = True
                 generation += 1                   # the period restarts here
                 push(t, _HWCOMM, (generation, True))

@@ -137,6 +137,7 @@ class HwcommNode(Node):
         self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
         self._last = None
         self._extra_since_tick = False
+        self._start_timer = None        # a plan's first cycle (_cycle_at)
         self.rejections = Rejections()
         self._received = 0
         self.cmd_latency = LatencyWindow()
@@ -262,7 +263,28 @@ class HwcommNode(Node):
             self._reject(topic, f'{topic}: {err}')
             return
         self._plans_received += 1
-        self._extra_cycle()
+        if not self.cycle.plan_changed:
+            return            # the plan in effect, sent again: the cycle goes on as it is
+        wait = plan.t0 - self.cycle.config.actuation_delay - self._now()
+        if self.params['cycle_on_cmd'] and 0.0 < wait < self.params['cycle_period']:
+            self._cycle_at(wait)
+        else:
+            self._extra_cycle()
+
+    def _cycle_at(self, wait: float) -> None:
+        """A plan that starts within the period: its first cycle exactly then, when its
+        first hold begins at the wheels (d_a later), and the period from there; the robot
+        waits for the next regular cycle otherwise, up to a period."""
+        if self._start_timer is not None:
+            self.destroy_timer(self._start_timer)
+
+        def start():
+            self.destroy_timer(self._start_timer)
+            self._start_timer = None
+            self._extra_since_tick = True
+            self._step()
+            self._restart_timer()
+        self._start_timer = self.create_timer(wait, start)
 
     def _on_emergency_stop(self, msg) -> None:
         active = bool(msg.data)

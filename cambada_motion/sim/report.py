@@ -17,7 +17,11 @@ OPTIMUM_TEXT = (
     'which the robot can stop there — solved by direct optimal control (CasADi + IPOPT, '
     '`cambada_motion/analysis/optimum.py`), less one hwcomm cycle for the limiter\'s '
     'velocity steps; `line_optimum_s` also keeps the path within 2 cm of the straight line. '
-    'No run can beat `optimum_s`.')
+    'No run can beat `optimum_s`. Both let the robot arrive still moving (it would stop up to '
+    '2 cm and 2° past the goal); `rest_optimum_s` is the same line-held minimum for a robot '
+    'that stops *on* the goal (from the time that motion is within the tolerance for good): '
+    'the floor of a strategy that ends where it was sent, whose ratio to `line_optimum_s` '
+    'the tables give as *floor*.')
 
 METRICS_TEXT = (
     '*time to goal*: from the goal message until the true pose is within 2 cm and 2° and stays '
@@ -78,10 +82,17 @@ def ablation_table(records) -> list[str]:
     return lines
 
 
+def _floor(r) -> str:
+    """rest_optimum_s / line_optimum_s: the best a robot that stops on the goal can do."""
+    rest = r.get('rest_optimum_s')
+    return '–' if rest is None else f"{rest / r['line_optimum_s']:.3f}"
+
+
 def moves_table(records) -> list[str]:
     lines = ['| move | strategy | time to goal (s) | optimum (s) | time / optimum | line optimum '
-             '(s) | time / line optimum | max dev (cm) | overshoot (cm) | saturated cycles | '
-             'prediction error, mean / max (mm) |', '|---|---|---|---|---|---|---|---|---|---|---|']
+             '(s) | time / line optimum | floor | max dev (cm) | overshoot (cm) | saturated '
+             'cycles | prediction error, mean / max (mm) |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in records:
         if r['experiment'] != 'moves':
             continue
@@ -89,7 +100,7 @@ def moves_table(records) -> list[str]:
         ratio = '–' if ttg is None else f"{ttg / r['optimum_s']:.2f}"
         line = '–' if ttg is None else f"{ttg / r['line_optimum_s']:.2f}"
         lines.append(f"| {r['variant']} | {r['strategy']} | {_f(ttg)} | {_f(r.get('optimum_s'))} | "
-                     f"{ratio} | {_f(r.get('line_optimum_s'))} | {line} | "
+                     f"{ratio} | {_f(r.get('line_optimum_s'))} | {line} | {_floor(r)} | "
                      f"{_f(r['max_line_deviation_m'], 100, 1)} | "
                      f"{_f(r['overshoot_m'], 100, 1)} | {r['saturated_fraction'] * 100:.0f} % | "
                      f"{_f(r['prediction_error_m'], 1000, 2)} / "
@@ -106,8 +117,9 @@ def moves_repeats_table(records) -> list[str]:
         if r['experiment'] == 'moves':
             groups.setdefault((r['variant'], r['strategy']), []).append(r)
     lines = ['| move | strategy | runs | time to goal, median / worst (s) | time / line '
-             'optimum, median / worst | max dev, worst (cm) | overshoot, worst (cm) | '
-             'fastest by median |', '|---|---|---|---|---|---|---|---|']
+             'optimum, median / worst | floor | runs within 1.05 | max dev, worst (cm) | '
+             'overshoot, worst (cm) | fastest by median |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     medians: dict = {}
     for (variant, strategy), rs in groups.items():
         t = sorted(r['time_to_goal_s'] if r['time_to_goal_s'] is not None else math.inf
@@ -119,7 +131,8 @@ def moves_repeats_table(records) -> list[str]:
         q = [x / rs[0]['line_optimum_s'] for x in t]
         best = min(m for (v, _), m in medians.items() if v == variant)
         lines.append(f"| {variant} | {strategy} | {len(rs)} | {t[len(t) // 2]:.2f} / "
-                     f"{t[-1]:.2f} | {q[len(q) // 2]:.3f} / {q[-1]:.3f} | "
+                     f"{t[-1]:.2f} | {q[len(q) // 2]:.3f} / {q[-1]:.3f} | {_floor(rs[0])} | "
+                     f"{sum(1 for x in q if x <= 1.05)} | "
                      f"{max(r['max_line_deviation_m'] for r in rs) * 100:.1f} | "
                      f"{max(r['overshoot_m'] for r in rs) * 100:.2f} | "
                      f"{'yes' if medians[(variant, strategy)] <= best else ''} |")
