@@ -104,7 +104,7 @@ CMD_VEL_STAMPED = replace(CMD_VEL, type=TwistStamped,
 MOTION_PLAN = TopicDef(
     'motion_plan', MultiDOFJointTrajectory, RELIABLE, ODOM_FRAME,
     'm, rad (transforms); m/s, rad/s over the floor in odom (velocities); s',
-    'The agent\'s time_optimal plan (plan_output plan), replanned on each camera frame: '
+    'The agent\'s time_optimal plan (plan_output plan), sent on each camera frame from then on: '
     'header.stamp = when the first point is in effect at the wheels, joint_names = '
     '[base_link]; per point transforms[0] = planned pose, velocities[0] = planned twist '
     '(linear in odom, angular.z), time_from_start. hwcomm evaluates it at its own cycle '

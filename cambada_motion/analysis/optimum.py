@@ -37,6 +37,7 @@ import math
 import os
 from dataclasses import asdict, dataclass
 
+from ..core.optimal_plan import interval_end
 from ..core.robot import RobotDescription
 from .metrics import bang_bang_time
 
@@ -81,11 +82,7 @@ def minimum_time(start, goal, robot: RobotDescription, frame: str = 'world',
     h = T / n
     for k in range(n):
         xk, uk = X[:, k], U[:, k]
-        nxt = ca.vertcat(xk[0] + h * xk[3] + 0.5 * h * h * uk[0],
-                         xk[1] + h * xk[4] + 0.5 * h * h * uk[1],
-                         xk[2] + h * xk[5] + 0.5 * h * h * uk[2],
-                         xk[3] + h * uk[0], xk[4] + h * uk[1], xk[5] + h * uk[2])
-        opti.subject_to(X[:, k + 1] == nxt)
+        opti.subject_to(X[:, k + 1] == interval_end(xk, uk, h))
         if frame == 'world':
             opti.subject_to(uk[0] ** 2 + uk[1] ** 2 <= a_max ** 2)
         else:   # the change of the base_link velocity: a - w x v

@@ -18,8 +18,9 @@ Strategies:
   is below ``rotate_first_tolerance``, then move (holding the heading).
 * ``time_optimal`` — beyond the paper: with ``plan_output = 'plan'`` (the default) a
   time-stamped plan at the limits themselves, with the direction-dependent wheel limit,
-  replanned every cycle from the predicted pose and evaluated by HWcomm at its own cycle
-  (:mod:`cambada_motion.core.motion_plan`, :meth:`PoseController.plan`); with
+  kept while the robot follows it (refined by :mod:`cambada_motion.core.optimal_plan`)
+  and evaluated by HWcomm at its own cycle (:mod:`cambada_motion.core.motion_plan`,
+  :meth:`PoseController.plan`); with
   ``'cmd_vel'`` one velocity per cycle from a synchronised bang-bang plan that keeps
   margins for a late cycle (:mod:`cambada_motion.core.trajectory`), for base drivers that
   take only cmd_vel.

@@ -6,7 +6,9 @@ kept margins (slowing down at 0.8 a_max, commanding two cycles ahead, a terminal
 Now the agent sends the whole **plan** — the velocity over the floor and the heading as
 functions of time — and HWcomm evaluates it at its own cycle (:meth:`MotionPlan.sample`):
 a late agent cycle changes nothing, because the plan already says when to brake. The
-agent still replans on every camera frame from the predicted pose (the closed loop).
+agent checks on every camera frame that the robot follows the plan (the closed loop) and
+plans anew when it does not (:mod:`cambada_motion.core.agent_cycle`); an optimiser refines
+each new plan while the robot drives it (:mod:`cambada_motion.core.optimal_plan`).
 
 **The plan** (:class:`MotionPlan`): samples at instants after ``t0``, the instant (wheel
 time: setpoints on the bus at t move the wheels from t + d_a) its first sample is in

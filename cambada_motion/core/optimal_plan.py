@@ -78,6 +78,17 @@ class Job:
     tag: int = 0                  # which plan it refines (the caller's bookkeeping)
 
 
+def interval_end(x, u, h):
+    """The state (x, y, theta, vx, vy, w) after ``h`` s of the constant acceleration
+    ``u`` (ax, ay, alpha) from ``x``: exact for the double integrator (CasADi symbols; the
+    analysis's optimum uses it too)."""
+    import casadi as ca
+    return ca.vertcat(x[0] + h * x[3] + 0.5 * h * h * u[0],
+                      x[1] + h * x[4] + 0.5 * h * h * u[1],
+                      x[2] + h * x[5] + 0.5 * h * h * u[2],
+                      x[3] + h * u[0], x[4] + h * u[1], x[5] + h * u[2])
+
+
 class TrajectoryOptimizer:
     """The program of the module doc, built on first use (CasADi's symbolic graph and the
     IPOPT instance, about 60 ms at N = 40)."""
@@ -103,11 +114,7 @@ class TrajectoryOptimizer:
         c = cfg.wheel_margin * lim.max_wheel_speed
         for k in range(n):
             xk, uk = X[:, k], U[:, k]
-            nxt = ca.vertcat(xk[0] + h * xk[3] + 0.5 * h * h * uk[0],
-                             xk[1] + h * xk[4] + 0.5 * h * h * uk[1],
-                             xk[2] + h * xk[5] + 0.5 * h * h * uk[2],
-                             xk[3] + h * uk[0], xk[4] + h * uk[1], xk[5] + h * uk[2])
-            g.append(X[:, k + 1] - nxt)
+            g.append(X[:, k + 1] - interval_end(xk, uk, h))
             lo += [0.0] * 6
             hi += [0.0] * 6
             g.append(uk[0] ** 2 + uk[1] ** 2)

@@ -82,7 +82,7 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'seconds per second', lo=0.0001, hi=0.1),
     Param('strategy', 'pid', 'pid = translate and rotate together, PID on the pose (the '
           'paper\'s solution); rotate_first = the paper\'s baseline; time_optimal = a '
-          'time-optimal plan, replanned every cycle (see plan_output); predictive = the old '
+          'time-optimal plan, kept while the robot follows it (see plan_output); predictive = the old '
           'name of pid (deprecated)', choices=STRATEGIES + tuple(DEPRECATED_STRATEGIES)),
     Param('plan_output', 'plan', 'time_optimal: plan = publish the whole time-stamped plan '
           'on motion_plan (at the limits, with the direction-dependent wheel limit; hwcomm '

@@ -299,9 +299,11 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
                f"Standard moves (distance and turn) with each strategy, limiter frame "
                f"`{cfg['moves_limiter_frame']}`"
                + (f', each {repeats} times' if repeats > 1 else '') + '. `time_optimal` '
-               'sends a time-stamped plan at the limits, replanned on each camera frame from '
-               'the predicted pose, which hwcomm evaluates at its own cycle '
-               '(`cambada_motion/core/motion_plan.py`). Goal: within 1.05 of the line '
+               'sends a time-stamped plan at the limits, kept while the robot follows it and '
+               'refined by an optimiser (with the world-frame limiter), which hwcomm '
+               'evaluates at its own cycle (`cambada_motion/core/motion_plan.py`, '
+               '`optimal_plan.py`); *floor*: `rest_optimum_s` / `line_optimum_s`, the best '
+               'a robot that stops on the goal can do. Goal: within 1.05 of the line '
                'optimum, fastest of the strategies, within 1 cm of the line, overshoot under '
                '5 mm.', ''] + \
             [f'- {line}' for line in moves_summary(records)] + [''] + \
