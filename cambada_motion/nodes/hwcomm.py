@@ -288,11 +288,15 @@ class HwcommNode(Node):
 
     def _on_emergency_stop(self, msg) -> None:
         active = bool(msg.data)
-        if active and not self.cycle.emergency_stop:
+        engaged = active and not self.cycle.emergency_stop
+        if engaged:
             self.get_logger().error('emergency stop: zero setpoints until released')
         elif not active and self.cycle.emergency_stop:
             self.get_logger().info('emergency stop released: waiting for a fresh cmd_vel')
         self.cycle.set_emergency_stop(active)
+        if engaged:           # zero on the bus now, not at the next cycle (up to a period)
+            self._step()
+            self._restart_timer()
 
     def _on_timer(self) -> None:
         self._extra_since_tick = False
