@@ -24,6 +24,8 @@ def test_core_costs_cover_every_stage():
                   'time-optimal controller (plan_output cmd_vel)',
                   'time-optimal plan, 3 m with a 170 deg turn, world frame',
                   'time-optimal plan, the same, body frame, one fraction of a_max',
+                  'plan optimiser (IPOPT, N = 40): the same move, from the plan above',
+                  'plan optimiser (IPOPT, N = 40): 3 m sideways, from its plan',
                   'whole hwcomm cycle', 'whole agent cycle'):
         assert math.isfinite(costs[stage]) and costs[stage] > 0.0, stage
 

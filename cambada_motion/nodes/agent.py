@@ -103,7 +103,8 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'over plan_optimizer_lead later if it is back by then; off = the plans alone',
           choices=OPTIMIZERS),
     Param('plan_optimizer_lead', 0.25, 'time_optimal, plan_optimizer ipopt: the optimum '
-          'starts this long after the plan it refines (a solve takes 10-200 ms), s',
+          'starts this long after the plan it refines (a solve takes some 20 ms, more on a busy '
+          'machine), s',
           lo=0.05, hi=2.0),
     Param('plan_decel_fraction', DEFAULT_DECEL_FRACTION, 'time_optimal, plan_output cmd_vel: '
           'slow down at this fraction of max_linear_accel and of max_angular_accel (it '

@@ -92,6 +92,27 @@ def core_costs() -> dict:
     def hw_step():
         t_hw[0] += 0.01
         hw.step(t_hw[0])
+    from ..core.optimal_plan import Job, OptimizerConfig, TrajectoryOptimizer
+    optimizer = TrajectoryOptimizer(OptimizerConfig(limits, tuple(robot.wheel_angles),
+                                                    robot.robot_radius, robot.wheel_radius))
+
+    def job_for(start, goal):
+        plan = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=limits,
+                           kinematics=kin, frame='world', vias=(None,))
+        d = math.hypot(goal.x - start.x, goal.y - start.y)
+        return Job(0.0, (start.x, start.y, start.theta, 0.0, 0.0, 0.0),
+                   (goal.x, goal.y, plan.theta[-1]),
+                   (goal.x, goal.y, (goal.x - start.x) / d, (goal.y - start.y) / d), 0.003,
+                   plan)
+    turn = job_for(Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, 2.967))
+    sideways = job_for(Pose2D(3.0, 0.0, math.pi / 2), Pose2D(0.0, 0.0, math.pi / 2))
+    optimizer.solve(turn)                      # built once, as the agent's worker at start
+
+    def refine():
+        optimizer.solve(turn)
+
+    def refine_sideways():
+        optimizer.solve(sideways)
     agent = AgentCycle(ctl('pid'), robot.actuation_delay)
     agent.history = hist
     agent.on_pose(pose, 1.835)
@@ -119,12 +140,14 @@ def core_costs() -> dict:
         'time-optimal plan, the same, body frame, one fraction of a_max': lambda: plan_motion(
             Pose2D(3.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 2.967), t0=0.0,
             limits=limits, kinematics=kin, frame='body', accel_fractions=(0.85,)),
+        'plan optimiser (IPOPT, N = 40): the same move, from the plan above': refine,
+        'plan optimiser (IPOPT, N = 40): 3 m sideways, from its plan': refine_sideways,
         'whole hwcomm cycle': hw_step,
         'whole agent cycle': lambda: agent.step(2.0, 0.04),
     }
     out = {}
     for name, fn in stages.items():
-        n = 2000 if 'plan,' not in name else 20
+        n = 2000 if 'plan,' not in name and 'optimiser' not in name else 20
         best = min(timeit.repeat(fn, number=n, repeat=5)) / n
         out[name] = best * 1e6
     return out
