@@ -24,7 +24,8 @@ OPTIMUM_TEXT = (
     'the tables give as *floor*.')
 
 METRICS_TEXT = (
-    '*time to goal*: from the goal message until the true pose is within 2 cm and 2° and stays '
+    '*time to goal*: from the goal message (after a first goal at the start pose, which '
+    'opens the DDS connection) until the true pose is within 2 cm and 2° and stays '
     'there to the end of the run (heading ignored in Fig. 9); *line deviation*: distance of the '
     'true position from the straight start–goal line until arrival (max, RMS over time); '
     '*overshoot*: how far the robot went past the goal along the start–goal direction; *final '
