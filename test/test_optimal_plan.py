@@ -191,3 +191,38 @@ def test_hwcomm_runs_no_extra_cycle_for_the_plan_in_effect_sent_again():
     other = plan_motion(Pose2D(1.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(0.0, 0.5, 0.0),
                         t0=0.05, limits=LIMITS, kinematics=KIN)
     assert hw.set_plan(other.since(0.1), 0.06) is None and hw.plan_changed
+
+
+class _Noisy:
+    """The agent core fed poses with the timing runs' camera noise (seeded)."""
+
+    def __init__(self, core, seed: int, xy: float = 0.002, yaw: float = 0.003):
+        import random
+        self.core, self.rng, self.xy, self.yaw = core, random.Random(seed), xy, yaw
+
+    def __getattr__(self, name):
+        return getattr(self.core, name)
+
+    def on_pose(self, pose, t):
+        g = self.rng.gauss
+        return self.core.on_pose(Pose2D(pose.x + g(0.0, self.xy), pose.y + g(0.0, self.xy),
+                                        pose.theta + g(0.0, self.yaw)), t)
+
+
+def test_with_camera_noise_the_end_of_the_plan_is_driven_not_replanned():
+    """2 mm / 0.003 rad of odometry noise, 3 m / 170 deg: in its last tenths of a second,
+    too short for the optimiser, a plan a few mm off is finished and what is left is
+    corrected from rest (0.4 cm overshoot with this seed); replanned there from the noisy
+    poses, the robot overshot by 1.9 cm."""
+    start, goal = Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(170.0))
+    core = agent_cycle(strategy='time_optimal', plan_output='plan', plan_frame='world')
+    core.refiner = PlanRefiner(InlineSolver(CONFIG, latency=0.05))
+    agent = _Noisy(core, seed=470)
+    tr = simulate(agent, hwcomm_cycle(limiter_frame='world'), plant(start),
+                  agent_period=AGENT['control_period'], camera_period=1.0 / ROBOT['camera_rate'],
+                  sensing_delay=ROBOT['sensing_delay'], duration=4.0, goal=goal, hop=0.0005,
+                  hwcomm_offset=0.005, agent_trigger='odom', hwcomm_on_cmd=True)
+    assert min(p.x for p in tr.true_pose) > -0.01
+    end = tr.true_pose[-1]
+    assert math.hypot(end.x, end.y) < 0.02
+    assert abs(wrap_angle(end.theta - goal.theta)) < math.radians(2.0)

@@ -209,8 +209,12 @@ class AgentCycle:
         if off_xy <= tol_xy and off_th <= tol_th:
             return plan.since(t)
         big_xy, big_th = self.PLAN_CORRECTED
-        if self.refiner is not None and off_xy <= big_xy and off_th <= big_th and \
-                self.refiner.correct(plan, dev, t, now):
+        if self.refiner is not None and off_xy <= big_xy and off_th <= big_th and (
+                self.refiner.correct(plan, dev, t, now)
+                or plan.end - t < self.refiner.min_duration):
+            # corrected, or too close to its end to be: finish it, then a new plan from
+            # rest corrects what is left (replanning the last few tenths of a second from
+            # poses that carry the camera's noise overshoots)
             return plan.since(t)
         return None
 
