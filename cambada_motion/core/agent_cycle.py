@@ -88,6 +88,10 @@ class AgentCycle:
         #: have stopped the wheels, so the buffer is cleared and the robot predicted still.
         self.feedback_timeout = feedback_timeout
         self.controller.reset()
+        self._drop_plan()
+
+    def _drop_plan(self) -> None:
+        """time_optimal: the plan and any answer the optimiser owes for it are void."""
         self._plan = None
         if self.refiner is not None:
             self.refiner.reset()
@@ -98,10 +102,8 @@ class AgentCycle:
             return False
         self.goal = goal
         self.controller.reset()
-        self._plan = None
+        self._drop_plan()
         self._new_goal = True
-        if self.refiner is not None:
-            self.refiner.reset()
         return True
 
     def set_emergency_stop(self, active: bool) -> Pose2D | None:
@@ -112,9 +114,7 @@ class AgentCycle:
         if active:
             dropped, self.goal = self.goal, None
             self.controller.reset()
-            self._plan = None
-            if self.refiner is not None:
-                self.refiner.reset()
+            self._drop_plan()
         self.emergency_stop = active
         return dropped
 

@@ -5,7 +5,8 @@ from a translation profile and a rotation inside the wheel bounds; it cannot tra
 faster than C r / cos 30 deg, and it cannot exploit that a base that rotates while it
 translates reaches more than that in some directions (the wheel bounds of a rotating
 base are no longer symmetric). The true optimum does both: on 3 m sideways it swings the
-heading through 60 deg on either side at 2.8 m/s. This module computes that plan with
+heading through more than 50 deg faster than C r / cos 30 deg (test_optimal_plan.py).
+This module computes that plan with
 CasADi and IPOPT, the method of :mod:`cambada_motion.analysis.optimum`, but to *rest at
 the goal* (a plan a robot can drive), held within ``line_tolerance`` of the straight line:
 
@@ -258,11 +259,14 @@ class Pending:
 class PlanRefiner:
     """When to ask the optimiser and how its plan takes over (see the module doc).
 
-    ``submit(job, now) -> Pending`` runs a solve elsewhere. For each new plan the agent
-    makes (:meth:`planned`), one job is sent: from that plan's state at ``t + lead``, if
-    the plan lasts longer than ``min_duration`` after it. At each cycle, :meth:`refined`
-    takes a finished answer if its start is still ahead (``t < job.t0``) and the plan
-    is still the one it refines, and returns that plan spliced with it."""
+    ``submit(job, now) -> Pending`` runs a solve elsewhere, one at a time. A job is sent
+    for each new plan the agent makes (:meth:`planned`), from that plan's state ``lead``
+    ahead; for a kept plan the robot has drifted off (:meth:`correct`), from its state
+    ``lead`` ahead shifted by the drift; and once more, ``2 lead`` ahead, for an answer
+    that came too late. None is sent for a plan that ends within ``min_duration`` after
+    the job's start. At each cycle, :meth:`refined` takes a finished answer if its start
+    is still ahead (``MIN_AHEAD``) and the plan is still the one it refines, and returns
+    that plan spliced with it."""
 
     #: s: an answer must start at least this long after the cycle's t (the message's hop
     #: to HWcomm and HWcomm's next cycle come first)
@@ -273,8 +277,8 @@ class PlanRefiner:
 
     def __init__(self, submit: Callable[[Job, float], Pending], lead: float = 0.25,
                  line_tolerance: float = 0.003, min_duration: float = 0.3,
-                 max_failures: int = 3, late_retry: bool = True):
-        self.submit, self.lead, self.late_retry = submit, lead, late_retry
+                 max_failures: int = 3):
+        self.submit, self.lead = submit, lead
         self._goal: Pose2D | None = None
         self._settles = -math.inf     # a correction taken is in effect from then
         self.line_tolerance, self.min_duration = line_tolerance, min_duration
@@ -344,7 +348,8 @@ class PlanRefiner:
 
     def _line_for(self, s) -> tuple[tuple[float, float, float, float], float]:
         """The goal's line and a tolerance the state ``s`` can keep (off the line by e
-        and moving away at v: e + v^2 / (2 a) more; the plan relaxes to that)."""
+        and moving away at v: e + v^2 / 4 + 2 mm, the braking distance at 2 m/s^2, below
+        a_max, with a margin; the plan relaxes to that)."""
         if self._line is None:
             return (s[0], s[1], 1.0, 0.0), 1e3
         gx, gy, ux, uy = self._line
@@ -371,8 +376,7 @@ class PlanRefiner:
             return None
         if job.t0 - t < self.MIN_AHEAD:
             self.late += 1        # once more, further ahead (the plan is still kept)
-            if self.late_retry:
-                self._submit(plan, t + 2.0 * self.lead, now)
+            self._submit(plan, t + 2.0 * self.lead, now)
             return None
         self.taken += 1
         self._settles = job.t0 + self.SETTLE
