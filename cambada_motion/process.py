@@ -42,6 +42,34 @@ def die_with_parent(sig: int = signal.SIGTERM) -> None:
         pass
 
 
+def _threads() -> list[int]:
+    """The thread ids of this process (0, this thread, where /proc is missing)."""
+    try:
+        return [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        return [0]
+
+
+def run_in_background(nice: int = 10) -> str:
+    """In a worker process whose work can wait (the delay estimation): SCHED_IDLE, so it
+    runs only on CPU time that no node wants; a node that wakes preempts it at once. Any
+    process may lower its own policy so; where it is refused, ``nice`` instead, with which
+    a waking node may still wait for the worker's time slice. Returns what it got."""
+    try:
+        for tid in _threads():      # every thread (a BLAS pool too); later ones inherit it
+            try:
+                os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
+            except ProcessLookupError:
+                continue
+        return 'SCHED_IDLE'
+    except (OSError, AttributeError):
+        try:
+            os.nice(nice)
+        except OSError:
+            pass
+        return f'nice {os.nice(0)}'
+
+
 def set_thread_priority(priority: int) -> str | None:
     """Runs every thread of this process (the executor's, the middleware's, the CAN
     writer's, and those started later, which inherit it) under SCHED_FIFO at ``priority``
@@ -49,10 +77,7 @@ def set_thread_priority(priority: int) -> str | None:
     the normal scheduler. Returns why it could not, or None. It needs root, CAP_SYS_NICE
     or an rtprio limit (``/etc/security/limits.conf``); the kernel's RT throttling
     (``sched_rt_runtime_us``) keeps 5 % of each second for everything else."""
-    try:
-        tids = [int(t) for t in os.listdir('/proc/self/task')]
-    except OSError:
-        tids = [0]
+    tids = _threads()
     main = threading.get_native_id()
     for tid in tids:
         if priority <= 0:

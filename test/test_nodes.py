@@ -641,3 +641,39 @@ def test_a_killed_agent_leaves_no_worker_behind(graphs, tmp_path, domain_id):
         g.restart('agent')
     finally:
         probe.close()
+
+
+def test_the_delay_worker_starts_with_the_agent_and_runs_on_idle_time(graphs, tmp_path,
+                                                                      domain_id):
+    """The delay estimation's worker is started with the agent, before any goal: its own
+    start (its imports, before it can lower its priority) must not fall
+    on the first motion. Then every thread of it runs SCHED_IDLE, and numpy's BLAS has one
+    thread (an OpenBLAS pool per core only spins on these small arrays): in the team
+    benchmark the lazily started worker and its BLAS threads took the CPU from the
+    agents."""
+    g = start(graphs, tmp_path, domain_id, agent={'delay_estimation': 'monitor'}, only=True)
+    agent = g.process('agent').proc.pid
+    probe = Probe(domain_id=domain_id)
+    found: list[int] = []
+
+    def idle_worker():
+        for c in _children(agent):
+            try:
+                with open(f'/proc/{c}/cmdline') as f:
+                    cmd = f.read()
+                tids = [int(t) for t in os.listdir(f'/proc/{c}/task')]
+                idle = all(os.sched_getscheduler(t) == os.SCHED_IDLE for t in tids)
+            except OSError:
+                continue
+            if 'spawn_main' in cmd and idle:
+                found[:] = [c]
+                return True
+        return False
+    try:
+        assert probe.wait_for(idle_worker, STARTUP), \
+            f'no SCHED_IDLE worker among {_children(agent)}'
+        with open(f'/proc/{found[0]}/environ') as f:
+            env = dict(v.split('=', 1) for v in f.read().split('\0') if '=' in v)
+        assert env.get('OPENBLAS_NUM_THREADS') == '1', env.get('OPENBLAS_NUM_THREADS')
+    finally:
+        probe.close()

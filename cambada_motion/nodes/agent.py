@@ -42,7 +42,7 @@ from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
                                check_quaternion, check_twist)
-from ..process import die_with_parent, main_for
+from ..process import die_with_parent, main_for, run_in_background
 from .diagnostics import diagnostic
 from .params import FRAME_PREFIX, Param, ParamSet, frames_of, robot_from, robot_params
 
@@ -164,15 +164,13 @@ PARAM_RANGES = {p.name: (p.lo, p.hi) for p in PARAMS if p.lo is not None}
 
 
 def _worker_init(agent_pid: int) -> None:
-    """The delay estimation worker yields the CPU to the control processes, and dies with
-    the agent: an agent killed with SIGKILL (a crash) would otherwise leave it behind for
-    good."""
+    """The delay estimation worker runs only on CPU time the nodes leave (SCHED_IDLE: at
+    nice 10, with several robots on one machine, it still delayed the agents), and dies
+    with the agent: an agent killed with SIGKILL (a crash) would otherwise leave it behind
+    for good."""
     import os
     import signal
-    try:
-        os.nice(10)
-    except OSError:
-        pass
+    run_in_background(10)
     die_with_parent(signal.SIGKILL)
     if os.getppid() != agent_pid:       # the agent died before the prctl took
         os._exit(0)
@@ -258,6 +256,11 @@ class AgentNode(Node):
                                           r.delay)
         self._delay_job = None          # the worker's pending estimate
         self._delay_pool = None
+        if self.params['delay_estimation'] != 'off':
+            # Started now, with the node: the worker's start (its imports, at normal
+            # priority before it can go to SCHED_IDLE) must not fall on the first
+            # motion, where it took the CPU from the control processes.
+            self._pool().submit(int)
         self._sensing_in_use = self.params['sensing_delay']
         self._delay_tick: float | None = None
         self.create_timer(1.0, self._on_delay_timer)
