@@ -64,4 +64,21 @@ def test_team_of_two_namespaced_robots(tmp_path, domain_id):
     assert r['odom_to_can']['count'] > 20 and r['odom_to_can']['median_ms'] > 0.0
     assert r['hwcomm_overruns'] is not None and r['agent_overruns'] is not None
     text = benchmark.report_team({'executor': 'events', 'seconds': 2.0, 'team': [r]})
-    assert '| 2 | 6 |' in text
+    assert '| 2 | 1 | 6 |' in text and '- 2 robots: no hwcomm overrun' in text
+
+
+def test_team_report_counts_the_runs_that_meet_the_goal():
+    """--repeat: per N, how many runs had no hwcomm overrun and a p99 within the goal,
+    and how many of the others had a machine stall."""
+    def row(run, over, p99, stalls):
+        return {'robots': 5, 'run': run, 'nodes': 15, 'cpu_percent': 100.0, 'rss_mib': 1.0,
+                'hwcomm_overruns': over, 'agent_overruns': 0, 'all_alive': True,
+                'odom_to_can': {'count': 9, 'median_ms': 1.0, 'p99_ms': p99, 'max_ms': p99},
+                'machine_stalls': {'stalls': stalls, 'longest_ms': 5.0 * stalls}}
+    rows = [row(1, 0, 8.0, 0), row(2, 2, 8.0, 1), row(3, 0, 15.0, 0), row(4, 0, 15.1, 0)]
+    text = benchmark.report_team({'executor': 'events', 'seconds': 8.0, 'repeat': 4,
+                                  'team': rows})
+    assert '4 runs of each size' in text
+    assert ('- 5 robots: no hwcomm overrun and odometry to CAN p99 ≤ 15 ms in **2 of 4** '
+            'runs; of the 2 that missed, 1 had a machine stall.') in text, text
+    assert text.index('| 5 | 1 |') < text.index('| 5 | 4 |')

@@ -504,28 +504,48 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
             'odom_to_can': latency_summary(lat)}
 
 
-def run_team(sizes, seconds: float) -> dict:
+#: The team goal the report checks each run against: no hwcomm overrun at 100 Hz and an
+#: odometry-to-CAN p99 within this (ms).
+TEAM_P99_GOAL_MS = 15.0
+
+
+def team_goal_met(row: dict) -> bool:
+    return row['hwcomm_overruns'] == 0 and row['odom_to_can']['p99_ms'] <= TEAM_P99_GOAL_MS
+
+
+def run_team(sizes, seconds: float, repeat: int = 1) -> dict:
+    """The team benchmark for each N in ``sizes``, the whole list ``repeat`` times (a
+    run's figures depend on what else the machine does then: say how often a goal holds,
+    not what one run showed)."""
     dds_env.apply()   # the network rule
     base = tempfile.mkdtemp(prefix='benchmark_team_')
     domain = int(os.environ.get('ROS_DOMAIN_ID') or 50)
     ex = os.environ.get(EXECUTOR_ENV, 'events')
-    rows = [team(ex, (domain + k) % 100 + 1, base, n, seconds) for k, n in enumerate(sizes, 1)]
-    return {'executor': ex, 'seconds': seconds, 'team': rows, 'logs': base}
+    rows, k = [], 0
+    for run in range(1, repeat + 1):
+        for n in sizes:
+            k += 1
+            row = team(ex, (domain + k) % 100 + 1, os.path.join(base, f'run{run}'), n, seconds)
+            rows.append(dict(row, run=run))
+    return {'executor': ex, 'seconds': seconds, 'repeat': repeat, 'team': rows, 'logs': base}
 
 
 def report_team(res: dict) -> str:
+    repeat = res.get('repeat', 1)
     lines = [f"## A team on one machine ({res['executor']} executor, "
-             f"{res['seconds']:g} s of driving each)", '',
-             '| robots | nodes | CPU, % of one core (agents / hwcomms / fake_odometry) | '
+             f"{res['seconds']:g} s of driving each"
+             + (f", {repeat} runs of each size" if repeat > 1 else '') + ')', '',
+             '| robots | run | nodes | CPU, % of one core (agents / hwcomms / fake_odometry) | '
              'RSS (MiB) | hwcomm overruns | agent overruns | worst hwcomm cycle interval / '
              'work (ms) | odometry to CAN, median / p99 / max (ms) | machine stalls > 4 ms '
              '(longest) | all alive |',
-             '|---|---|---|---|---|---|---|---|---|---|']
-    for r in res['team']:
+             '|---|---|---|---|---|---|---|---|---|---|---|']
+    rows = sorted(res['team'], key=lambda r: (r['robots'], r.get('run', 1)))
+    for r in rows:
         o, by, w = r['odom_to_can'], r.get('cpu_percent_by_node', {}), r.get('worst_ms', {})
         st = r.get('machine_stalls', {})
         lines.append(
-            f"| {r['robots']} | {r['nodes']} | {r['cpu_percent']:.0f} % ("
+            f"| {r['robots']} | {r.get('run', 1)} | {r['nodes']} | {r['cpu_percent']:.0f} % ("
             + ' / '.join(f"{by.get(k, 0.0):.0f}" for k in ('agent', 'hwcomm', 'fake_odometry'))
             + f") | {r['rss_mib']:.0f} | {r['hwcomm_overruns']} | {r['agent_overruns']} | "
             f"{_f(w.get('hwcomm_cycle_max_interval_ms'), 1)} / "
@@ -537,7 +557,18 @@ def report_team(res: dict) -> str:
               'user may; the machine-stall probe is a SCHED_FIFO 99 process that sleeps 1 ms '
               'at a time and counts wake-ups more than 4 ms late (nothing here could run '
               'then). An overrun: a cycle starting more than half a period late, or working '
-              'longer than a period.']
+              'longer than a period.', '']
+    for n in sorted({r['robots'] for r in rows}):
+        runs = [r for r in rows if r['robots'] == n]
+        met = [r for r in runs if team_goal_met(r)]
+        missed = [r for r in runs if not team_goal_met(r)]
+        stalled = sum(1 for r in missed if r.get('machine_stalls', {}).get('stalls'))
+        lines.append(
+            f"- {n} robot{'s' if n > 1 else ''}: no hwcomm overrun and odometry to CAN p99 "
+            f"≤ {TEAM_P99_GOAL_MS:g} ms in **{len(met)} of {len(runs)}** run"
+            f"{'s' if len(runs) > 1 else ''}"
+            + (f"; of the {len(missed)} that missed, {stalled} had a machine stall"
+               if missed else '') + '.')
     return '\n'.join(lines)
 
 
@@ -655,6 +686,8 @@ def main(argv=None) -> int:
                     'config); its /** section describes the robot')
     ap.add_argument('--robots', metavar='N,N,...', help='only the team benchmark: N '
                     'namespaced robots driving on this machine, for each N given (1,2,3,5)')
+    ap.add_argument('--repeat', type=int, default=1, metavar='K',
+                    help='with --robots: run the whole list K times (default 1)')
     args = ap.parse_args(argv)
     global PARAMS_FILE
     PARAMS_FILE = os.path.abspath(args.params_file) if args.params_file else None
@@ -665,7 +698,9 @@ def main(argv=None) -> int:
             ap.error(f'--robots {args.robots!r}: expected numbers like 1,2,3,5')
         if not sizes or min(sizes) < 1 or max(sizes) > 20:
             ap.error('--robots: each N in 1..20')
-        res = run_team(sizes, 3.0 if args.quick else 8.0)
+        if not 1 <= args.repeat <= 50:
+            ap.error('--repeat: K in 1..50')
+        res = run_team(sizes, 3.0 if args.quick else 8.0, args.repeat)
         print(json.dumps(res) if args.json else report_team(res))
         if args.results:
             from .results import demote, write_section
