@@ -643,37 +643,60 @@ def test_a_killed_agent_leaves_no_worker_behind(graphs, tmp_path, domain_id):
         probe.close()
 
 
+def _idle_worker(agent: int) -> int | None:
+    """The agent's spawned worker whose every thread runs SCHED_IDLE, or None."""
+    for c in _children(agent):
+        try:
+            with open(f'/proc/{c}/cmdline') as f:
+                cmd = f.read()
+            tids = [int(t) for t in os.listdir(f'/proc/{c}/task')]
+            idle = all(os.sched_getscheduler(t) == os.SCHED_IDLE for t in tids)
+        except OSError:
+            continue
+        if 'spawn_main' in cmd and idle:
+            return c
+    return None
+
+
+def _one_blas_thread(pid: int) -> str | None:
+    with open(f'/proc/{pid}/environ') as f:
+        env = dict(v.split('=', 1) for v in f.read().split('\0') if '=' in v)
+    return env.get('OPENBLAS_NUM_THREADS')
+
+
 def test_the_delay_worker_starts_with_the_agent_and_runs_on_idle_time(graphs, tmp_path,
                                                                       domain_id):
     """The delay estimation's worker is started with the agent, before any goal: its own
-    start (its imports, before it can lower its priority) must not fall
-    on the first motion. Then every thread of it runs SCHED_IDLE, and numpy's BLAS has one
-    thread (an OpenBLAS pool per core only spins on these small arrays): in the team
-    benchmark the lazily started worker and its BLAS threads took the CPU from the
-    agents."""
+    start (its imports, before it can lower its priority) must not fall on the first
+    motion. Then every thread of it runs SCHED_IDLE, and numpy's BLAS has one thread (an
+    OpenBLAS pool per core only spins on these small arrays): in the team benchmark the
+    lazily started worker and its BLAS threads took the CPU from the agents."""
     g = start(graphs, tmp_path, domain_id, agent={'delay_estimation': 'monitor'}, only=True)
     agent = g.process('agent').proc.pid
     probe = Probe(domain_id=domain_id)
-    found: list[int] = []
-
-    def idle_worker():
-        for c in _children(agent):
-            try:
-                with open(f'/proc/{c}/cmdline') as f:
-                    cmd = f.read()
-                tids = [int(t) for t in os.listdir(f'/proc/{c}/task')]
-                idle = all(os.sched_getscheduler(t) == os.SCHED_IDLE for t in tids)
-            except OSError:
-                continue
-            if 'spawn_main' in cmd and idle:
-                found[:] = [c]
-                return True
-        return False
     try:
-        assert probe.wait_for(idle_worker, STARTUP), \
+        assert probe.wait_for(lambda: _idle_worker(agent), STARTUP), \
             f'no SCHED_IDLE worker among {_children(agent)}'
-        with open(f'/proc/{found[0]}/environ') as f:
-            env = dict(v.split('=', 1) for v in f.read().split('\0') if '=' in v)
-        assert env.get('OPENBLAS_NUM_THREADS') == '1', env.get('OPENBLAS_NUM_THREADS')
+        assert _one_blas_thread(_idle_worker(agent)) == '1'
+    finally:
+        probe.close()
+
+
+def test_turning_the_delay_estimation_on_starts_its_worker_at_once(graphs, tmp_path,
+                                                                   domain_id):
+    """Off at start: no worker. Turned on by the parameter: the worker starts then, not at
+    the first estimate of a motion, and runs SCHED_IDLE."""
+    g = start(graphs, tmp_path, domain_id, agent={'delay_estimation': 'off'}, only=True)
+    agent = g.process('agent').proc.pid
+    probe = Probe(domain_id=domain_id)
+    try:
+        client = AsyncParameterClient(probe.node, 'agent')
+        assert client.wait_for_services(timeout_sec=STARTUP)
+        assert _idle_worker(agent) is None, 'a worker with the estimation off'
+        res = _call(probe, client.set_parameters([Parameter('delay_estimation',
+                                                            value='monitor')]))
+        assert res.results[0].successful, res.results[0].reason
+        assert probe.wait_for(lambda: _idle_worker(agent), STARTUP), \
+            f'no SCHED_IDLE worker among {_children(agent)}'
     finally:
         probe.close()

@@ -256,11 +256,7 @@ class AgentNode(Node):
                                           r.delay)
         self._delay_job = None          # the worker's pending estimate
         self._delay_pool = None
-        if self.params['delay_estimation'] != 'off':
-            # Started now, with the node: the worker's start (its imports, at normal
-            # priority before it can go to SCHED_IDLE) must not fall on the first
-            # motion, where it took the CPU from the control processes.
-            self._pool().submit(int)
+        self._start_delay_worker()
         self._sensing_in_use = self.params['sensing_delay']
         self._delay_tick: float | None = None
         self.create_timer(1.0, self._on_delay_timer)
@@ -290,6 +286,8 @@ class AgentNode(Node):
         self.core.clock = self._now
         self.core.refiner = self._refiner(settings['controller'])
         self.monitor.period = p['control_period']
+        if 'delay_estimation' in changed:
+            self._start_delay_worker()
         if 'control_period' in changed:
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(p['control_period'], self._on_timer)
@@ -495,6 +493,14 @@ class AgentNode(Node):
                 self._delay_job = self._pool().submit(estimate_window, snap)
         if mode == 'adapt':
             self._adapt(dt)
+
+    def _start_delay_worker(self) -> None:
+        """Starts the estimation worker now, when the node starts or the estimation is
+        turned on: its start (its imports, at normal priority before it can go to
+        SCHED_IDLE) must not fall on a motion, where it took the CPU from the control
+        processes."""
+        if self.params['delay_estimation'] != 'off' and self._delay_pool is None:
+            self._pool().submit(int)
 
     def _pool(self):
         if self._delay_pool is None:
