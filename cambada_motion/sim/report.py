@@ -118,9 +118,10 @@ def moves_repeats_table(records) -> list[str]:
         if r['experiment'] == 'moves':
             groups.setdefault((r['variant'], r['strategy']), []).append(r)
     lines = ['| move | strategy | runs | time to goal, median / worst (s) | time / line '
-             'optimum, median / worst | floor | runs within 1.05 | max dev, worst (cm) | '
+             'optimum, median / worst | floor | runs within 1.05 | time / rest optimum, '
+             'median / worst | runs within 1.05 of it | max dev, worst (cm) | '
              'overshoot, worst (cm) | fastest by median |',
-             '|---|---|---|---|---|---|---|---|---|---|']
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
     medians: dict = {}
     for (variant, strategy), rs in groups.items():
         t = sorted(r['time_to_goal_s'] if r['time_to_goal_s'] is not None else math.inf
@@ -130,10 +131,17 @@ def moves_repeats_table(records) -> list[str]:
         t = sorted(r['time_to_goal_s'] if r['time_to_goal_s'] is not None else math.inf
                    for r in rs)
         q = [x / rs[0]['line_optimum_s'] for x in t]
+        rest = rs[0].get('rest_optimum_s')
+        if rest:
+            qr = [x / rest for x in t]
+            vs_rest = (f"{qr[len(qr) // 2]:.3f} / {qr[-1]:.3f} | "
+                       f"{sum(1 for x in qr if x <= 1.05)}")
+        else:
+            vs_rest = '– | –'
         best = min(m for (v, _), m in medians.items() if v == variant)
         lines.append(f"| {variant} | {strategy} | {len(rs)} | {t[len(t) // 2]:.2f} / "
                      f"{t[-1]:.2f} | {q[len(q) // 2]:.3f} / {q[-1]:.3f} | {_floor(rs[0])} | "
-                     f"{sum(1 for x in q if x <= 1.05)} | "
+                     f"{sum(1 for x in q if x <= 1.05)} | {vs_rest} | "
                      f"{max(r['max_line_deviation_m'] for r in rs) * 100:.1f} | "
                      f"{max(r['overshoot_m'] for r in rs) * 100:.2f} | "
                      f"{'yes' if medians[(variant, strategy)] <= best else ''} |")
@@ -151,9 +159,15 @@ def moves_summary(records) -> list[str]:
         straight = sum(1 for r in rs if r['max_line_deviation_m'] <= 0.01)
         tidy = sum(1 for r in rs if r['overshoot_m'] < 0.005)
         span = f'{min(ratios):.2f}–{max(ratios):.2f}' if ratios else '–'
+        rest = [r['time_to_goal_s'] / r['rest_optimum_s'] for r in rs
+                if r['time_to_goal_s'] and r.get('rest_optimum_s')]
+        vs_rest = '' if not rest else (
+            f'; against the rest optimum (the least a robot that stops on the goal needs): '
+            f'{sum(1 for q in rest if q <= 1.05)}/{len(rest)} within 1.05× '
+            f'({min(rest):.3f}–{max(rest):.3f}× it)')
         out.append(f'{strategy}: {fast}/{len(rs)} runs within 1.05× the line optimum '
                    f'({span}× it), {straight}/{len(rs)} within 1 cm of the line, '
-                   f'{tidy}/{len(rs)} with overshoot under 5 mm')
+                   f'{tidy}/{len(rs)} with overshoot under 5 mm{vs_rest}')
     return out
 
 
