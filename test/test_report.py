@@ -31,3 +31,15 @@ def test_the_summary_counts_the_runs_against_the_rest_optimum():
                            '(1.05–1.10× it)'), line
     assert line.endswith('against the rest optimum (the least a robot that stops on the '
                          'goal needs): 3/3 within 1.05× (1.000–1.048× it)'), line
+
+
+def test_a_run_saves_its_settings_and_report_only_reads_them_back(tmp_path):
+    """experiment --report-only regenerates a section with the run's own settings (a
+    repeats run's table is the repeats table), not with today's command line."""
+    from cambada_motion.sim.experiment import parse_settings, save_settings, saved_settings
+    assert saved_settings(str(tmp_path)) is None        # a run from before: none saved
+    cfg, _ = parse_settings(['moves_repeats=10', 'moves_strategies=pid,time_optimal'], None)
+    cfg['params_file'] = ''
+    save_settings(str(tmp_path), cfg)
+    back = saved_settings(str(tmp_path))
+    assert back == cfg and back['moves_repeats'] == 10

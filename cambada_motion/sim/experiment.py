@@ -450,6 +450,26 @@ def parse_settings(items, params: str | None = None) -> tuple[dict, dict]:
     return cfg, nodes
 
 
+#: The settings of a run, written into its --out folder: --report-only reads them back,
+#: so that a section regenerated later says (and tabulates) what the run did.
+SETTINGS_FILE = 'settings.json'
+
+
+def save_settings(out: str, cfg: dict) -> None:
+    with open(os.path.join(out, SETTINGS_FILE), 'w') as f:
+        json.dump(cfg, f, indent=1, sort_keys=True)
+
+
+def saved_settings(out: str) -> dict | None:
+    """The settings the run in ``out`` was made with; None for a run from before they
+    were saved (then the command line's are used)."""
+    path = os.path.join(out, SETTINGS_FILE)
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        return json.load(f)
+
+
 def report(out: str, records: list, cfg: dict, wall: float | None, args, argv) -> None:
     """report.md in ``out``, and with ``--results`` the results document's section."""
     from .report import write_report
@@ -503,11 +523,18 @@ def main(argv=None) -> int:
     if args.report_only:
         with open(os.path.join(out, 'metrics.json')) as f:
             records = json.load(f)
+        saved = saved_settings(out)
+        if saved is not None:       # the run's own settings, not today's command line
+            if args.set:
+                print(f'--report-only: {SETTINGS_FILE} of the run gives the settings; '
+                      '--set ignored', flush=True)
+            cfg = saved
         report(out, records, cfg, None, args, argv)
         return 0
     if os.path.exists(os.path.join(out, 'bags')):
         raise SystemExit(f'{out} already holds results; choose a new --out')
     os.makedirs(out, exist_ok=True)
+    save_settings(out, cfg)
     if 'adaptation' in args.only:
         from . import adaptation
         base_domain = args.domain if args.domain is not None else \
