@@ -658,26 +658,18 @@ def _idle_worker(agent: int) -> int | None:
     return None
 
 
-def _one_blas_thread(pid: int) -> str | None:
-    with open(f'/proc/{pid}/environ') as f:
-        env = dict(v.split('=', 1) for v in f.read().split('\0') if '=' in v)
-    return env.get('OPENBLAS_NUM_THREADS')
-
-
 def test_the_delay_worker_starts_with_the_agent_and_runs_on_idle_time(graphs, tmp_path,
                                                                       domain_id):
     """The delay estimation's worker is started with the agent, before any goal: its own
     start (its imports, before it can lower its priority) must not fall on the first
-    motion. Then every thread of it runs SCHED_IDLE, and numpy's BLAS has one thread (an
-    OpenBLAS pool per core only spins on these small arrays): in the team benchmark the
-    lazily started worker and its BLAS threads took the CPU from the agents."""
+    motion. Then every thread of it runs SCHED_IDLE: in the team benchmark the lazily
+    started worker took the CPU from the agents. (Its one BLAS thread: test_process.py.)"""
     g = start(graphs, tmp_path, domain_id, agent={'delay_estimation': 'monitor'}, only=True)
     agent = g.process('agent').proc.pid
     probe = Probe(domain_id=domain_id)
     try:
         assert probe.wait_for(lambda: _idle_worker(agent), STARTUP), \
             f'no SCHED_IDLE worker among {_children(agent)}'
-        assert _one_blas_thread(_idle_worker(agent)) == '1'
     finally:
         probe.close()
 

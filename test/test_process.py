@@ -1,12 +1,19 @@
 """How node processes and their workers are scheduled (cambada_motion/process.py)."""
+import os
 import subprocess
 import sys
 import textwrap
 
 
+BLAS_VARS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
+
+
 def _run(code: str) -> str:
+    # without the BLAS variables: this test process may have them from an import of the
+    # nodes, and a child that inherited them would pass without the package setting them
+    env = {k: v for k, v in os.environ.items() if k not in BLAS_VARS}
     return subprocess.run([sys.executable, '-c', textwrap.dedent(code)], capture_output=True,
-                          text=True, timeout=60, check=True).stdout.strip()
+                          text=True, timeout=60, check=True, env=env).stdout.strip()
 
 
 def test_run_in_background_puts_every_thread_of_the_process_on_idle_time():
@@ -31,8 +38,9 @@ def test_run_in_background_puts_every_thread_of_the_process_on_idle_time():
 def test_importing_the_nodes_gives_numpy_one_blas_thread():
     out = _run('''
         import os
+        before = os.environ.get('OPENBLAS_NUM_THREADS')
         import cambada_motion.nodes
         import numpy
-        print(os.environ['OPENBLAS_NUM_THREADS'], len(os.listdir('/proc/self/task')))
+        print(before, os.environ['OPENBLAS_NUM_THREADS'], len(os.listdir('/proc/self/task')))
     ''')
-    assert out == '1 1', out
+    assert out == 'None 1 1', out
