@@ -94,6 +94,39 @@ def set_thread_priority(priority: int) -> str | None:
     return None
 
 
+def middleware_threads() -> list[int]:
+    """The thread ids of this process's middleware threads (Fast DDS names them
+    ``dds.*``: shared-memory and UDP receivers, the event thread, the sender)."""
+    out = []
+    for tid in _threads():
+        try:
+            with open(f'/proc/self/task/{tid}/comm') as f:
+                if f.read().startswith('dds.'):
+                    out.append(tid)
+        except OSError:   # a thread that ended meanwhile
+            continue
+    return out
+
+
+def set_middleware_priority(priority: int) -> str | None:
+    """Runs this process's middleware threads (:func:`middleware_threads`, after
+    ``rclpy.init``) under SCHED_FIFO at ``priority`` (1-99; 0 = the normal scheduler),
+    the rest of the process as it was. A Fast DDS receive thread holds locks that other
+    processes' publishers wait on (its shared-memory port, the reader's history): preempted
+    by ordinary work while holding one, it held up those publishers, hwcomm's 100 Hz cycle
+    among them (README, "Real-time scheduling"). These threads only hand messages on, so
+    the lowest real-time priority is enough. Returns why it could not, or None."""
+    policy = os.SCHED_FIFO if priority > 0 else os.SCHED_OTHER
+    for tid in middleware_threads():
+        try:
+            os.sched_setscheduler(tid, policy, os.sched_param(max(priority, 0)))
+        except ProcessLookupError:
+            continue
+        except OSError as exc:
+            return f'{exc.strerror or exc}'
+    return None
+
+
 class StartupError(Exception):
     """Raised by a node's constructor when it must not run (a parameter given at
     start-up that it cannot accept): :func:`main_for` logs it and exits with status 2."""

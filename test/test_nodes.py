@@ -692,3 +692,42 @@ def test_turning_the_delay_estimation_on_starts_its_worker_at_once(graphs, tmp_p
             f'no SCHED_IDLE worker among {_children(agent)}'
     finally:
         probe.close()
+
+
+def _thread_policies(pid: int) -> dict:
+    """{thread name: {(policy, priority), ...}} of a process (from /proc)."""
+    out: dict = {}
+    for t in os.listdir(f'/proc/{pid}/task'):
+        try:
+            with open(f'/proc/{pid}/task/{t}/comm') as f:
+                name = f.read().strip()
+            p = (os.sched_getscheduler(int(t)), os.sched_getparam(int(t)).sched_priority)
+        except OSError:
+            continue
+        out.setdefault('dds' if name.startswith('dds.') else 'own', set()).add(p)
+    return out
+
+
+def test_agent_and_fake_odometry_run_their_middleware_threads_real_time(graphs, tmp_path,
+                                                                       domain_id):
+    """middleware_priority 1 (the default): the Fast DDS threads of the agent and of
+    fake_odometry run SCHED_FIFO 1 where this user may (a WARN and the normal scheduler
+    where not), their own threads stay on the normal scheduler, and the diagnostics say
+    which; 0 leaves them all normal."""
+    g = start(graphs, tmp_path, domain_id, agent={}, fake_odometry={'middleware_priority': 0},
+              only=True)
+    probe = Probe(domain_id=domain_id)
+    try:
+        root = os.geteuid() == 0
+        want = 'middleware SCHED_FIFO 1' if root else 'normal (SCHED_FIFO 1 refused'
+        assert probe.wait_for(lambda: (probe.diagnostic('agent', 'scheduling') or '')
+                              .startswith(want), STARTUP), probe.diagnostic('agent', 'scheduling')
+        assert probe.wait_for(lambda: probe.diagnostic('fake_odometry', 'scheduling')
+                              == 'normal', STARTUP)
+        agent = _thread_policies(g.process('agent').proc.pid)
+        assert agent['own'] == {(os.SCHED_OTHER, 0)}, agent
+        assert agent['dds'] == ({(os.SCHED_FIFO, 1)} if root else {(os.SCHED_OTHER, 0)}), agent
+        sim = _thread_policies(g.process('fake_odometry').proc.pid)
+        assert sim['own'] | sim['dds'] == {(os.SCHED_OTHER, 0)}, sim
+    finally:
+        probe.close()

@@ -1,4 +1,5 @@
 """How node processes and their workers are scheduled (cambada_motion/process.py)."""
+import json
 import os
 import subprocess
 import sys
@@ -44,3 +45,34 @@ def test_importing_the_nodes_gives_numpy_one_blas_thread():
         print(before, os.environ['OPENBLAS_NUM_THREADS'], len(os.listdir('/proc/self/task')))
     ''')
     assert out == 'None 1 1', out
+
+
+def test_set_middleware_priority_raises_the_dds_threads_and_nothing_else():
+    """After rclpy.init: every Fast DDS thread (named dds.*) under SCHED_FIFO at the
+    priority, the process's own threads (the main one, rclpy's) as they were; 0 puts them
+    back on the normal scheduler. Without the right to SCHED_FIFO: the reason, nothing
+    changed."""
+    out = _run('''
+        import json, os, rclpy
+        from cambada_motion.process import middleware_threads, set_middleware_priority
+        rclpy.init()
+        node = rclpy.create_node('prio_probe')
+        dds = set(middleware_threads())
+        err = set_middleware_priority(1)
+        def policy(t):
+            return (os.sched_getscheduler(t), os.sched_getparam(t).sched_priority)
+        others = {policy(int(t)) for t in os.listdir('/proc/self/task') if int(t) not in dds}
+        raised = {policy(t) for t in dds}
+        set_middleware_priority(0)
+        back = {policy(t) for t in dds}
+        node.destroy_node(); rclpy.shutdown()
+        print(json.dumps([err, len(dds), sorted(raised), sorted(others), sorted(back)]))
+    ''')
+    err, n, raised, others, back = json.loads(out.splitlines()[-1])
+    raised, others, back = ([tuple(p) for p in x] for x in (raised, others, back))
+    assert n >= 3, out                               # receive, event and sender threads
+    assert others == [(os.SCHED_OTHER, 0)] and back == [(os.SCHED_OTHER, 0)], out
+    if os.geteuid() == 0:
+        assert err is None and raised == [(os.SCHED_FIFO, 1)], out
+    else:
+        assert err and raised == [(os.SCHED_OTHER, 0)], out

@@ -44,7 +44,8 @@ from ..core.validation import (Rejections, check_frame, check_goal_distance, che
                                check_quaternion, check_twist)
 from ..process import die_with_parent, main_for, run_in_background
 from .diagnostics import diagnostic
-from .params import FRAME_PREFIX, Param, ParamSet, frames_of, robot_from, robot_params
+from .params import (FRAME_PREFIX, MIDDLEWARE_PRIORITY, Param, ParamSet,
+                     apply_middleware_priority, frames_of, robot_from, robot_params)
 
 CONTROL_TRIGGERS = ('odom', 'timer')
 
@@ -53,7 +54,7 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
                       'max_linear_accel',
                       'max_angular_speed', 'max_angular_accel', 'actuation_delay',
                       'sensing_delay') + (
-    FRAME_PREFIX,
+    FRAME_PREFIX, MIDDLEWARE_PRIORITY,
     Param('publish_tf', False, 'Publish odom -> base_link on /tf from each odom message '
           '(when the pose source, e.g. a localisation, does not; fake_odometry does)',
           read_only=True),
@@ -231,6 +232,7 @@ class AgentNode(Node):
         self._plan_config = None
         self._plan_ready = None
         self.params = ParamSet(self, PARAMS, on_change=self._configure)
+        self._scheduling = apply_middleware_priority(self, self.params['middleware_priority'])
         self.core: AgentCycle | None = None
         self._configure(set())
         self._cmd_topic = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
@@ -625,6 +627,7 @@ class AgentNode(Node):
                   'cycle_max_interval_ms': f"{timing['max_interval_ms']:.1f}",
                   'cycle_max_work_ms': f"{timing['max_work_ms']:.2f}",
                   'cycles': timing['cycles'], 'overruns': timing['overruns'],
+                  'scheduling': self._scheduling,
                   'odom_received': self._odom_count,
                   'goals_received': self._goal_count,
                   'executed_commands_received': self._executed_count,

@@ -26,8 +26,9 @@ from ..core.plant import OmniPlant, PlantConfig
 from ..core.validation import Rejections, check_wheels
 from ..process import main_for
 from .diagnostics import diagnostic
-from .params import (FRAME_PREFIX, ROBOT_PARAMS, Param, ParamSet, check_geometry, frames_of,
-                     robot_from, robot_params)
+from .params import (FRAME_PREFIX, MIDDLEWARE_PRIORITY, ROBOT_PARAMS, Param, ParamSet,
+                     apply_middleware_priority, check_geometry, frames_of, robot_from,
+                     robot_params)
 
 SENSING_DELAY = ROBOT_PARAMS['sensing_delay']
 #: s of ground_truth a late tick fills in at most (the topic's queue holds 2 s).
@@ -38,7 +39,7 @@ TRUTH_BACKFILL = 1.5
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
                       'actuation_delay', 'motor_timeout', read_only=True) + \
     robot_params('sensing_delay') + (
-    FRAME_PREFIX,
+    FRAME_PREFIX, MIDDLEWARE_PRIORITY,
     Param('publish_tf', True, 'Publish odom -> base_link on /tf with each odom message (the '
           'simulated camera is the pose source)', read_only=True),
     Param('camera_rate', 25.0, 'odom publishing rate, Hz (the paper\'s 25 fps)',
@@ -80,6 +81,7 @@ class FakeOdometryNode(Node):
         super().__init__('fake_odometry')
         self.params = ParamSet(self, PARAMS, check=check_geometry)
         p = self.params
+        self._scheduling = apply_middleware_priority(self, p['middleware_priority'])
         self._plant_config = plant_config(p.values)
         self._kinematics = robot_from(p.values).kinematics()
         self._start = Pose2D(p['initial_x'], p['initial_y'], wrap_angle(p['initial_yaw']))
@@ -196,7 +198,8 @@ class FakeOdometryNode(Node):
         silent = last is None or (timeout > 0 and self._now() - last > timeout)
         values = {'setpoints_received': self._received, 'setpoints_rejected': rejected,
                   'last_rejection': '; '.join(self.rejections.last.values()),
-                  'motor_watchdog': 'stopped: no setpoints' if silent else 'driving'}
+                  'motor_watchdog': 'stopped: no setpoints' if silent else 'driving',
+                  'scheduling': self._scheduling}
         lat = self.setpoint_latency.window()
         values.update(setpoint_latency_median_ms=f"{lat['median_ms']:.3f}",
                       setpoint_latency_p99_ms=f"{lat['p99_ms']:.3f}")

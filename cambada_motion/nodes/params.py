@@ -199,6 +199,32 @@ FRAME_PREFIX = Param('frame_prefix', '', 'Prefix of this robot\'s frame ids (odo
                      'robot2/), "/" = none; per robot', read_only=True, per_robot=True)
 
 
+MIDDLEWARE_PRIORITY = Param(
+    'middleware_priority', 1, 'SCHED_FIFO priority (1-99) of this process\'s middleware '
+    '(Fast DDS) threads only, so that other work on the computer cannot hold up the '
+    'delivery of messages from and to this node (in the team benchmark it held up '
+    'publishers, hwcomm\'s cycle among them); 0 = the normal scheduler. Needs root, '
+    'CAP_SYS_NICE or an rtprio limit, as hwcomm\'s thread_priority; without them a WARN '
+    'and the normal scheduler; per computer (-p middleware_priority:=0)',
+    lo=0, hi=99, read_only=True, per_robot=True)
+
+
+def apply_middleware_priority(node: Node, priority: int) -> str:
+    """Applies ``middleware_priority``; the scheduling its middleware threads got, for the
+    node's diagnostics."""
+    from ..process import set_middleware_priority
+    if priority <= 0:
+        return 'normal'
+    err = set_middleware_priority(priority)
+    if err:
+        node.get_logger().warning(
+            f'middleware_priority {priority}: SCHED_FIFO refused ({err}); the middleware '
+            'threads run with the normal scheduler (give this user an rtprio limit, or set '
+            'middleware_priority 0 to silence this)')
+        return f'normal (SCHED_FIFO {priority} refused: {err})'
+    return f'middleware SCHED_FIFO {priority}'
+
+
 def frames_of(node: Node, values: dict):
     """The robot's frame ids (msg_defs.Frames) for ``node`` with these parameters."""
     import msg_defs

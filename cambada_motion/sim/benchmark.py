@@ -554,7 +554,8 @@ def report_team(res: dict) -> str:
             f"(n={o['count']}) | {st.get('stalls', '-')} ({_f(st.get('longest_ms'), 1)}) | "
             f"{'yes' if r['all_alive'] else 'no'} |")
     lines += ['', 'hwcomm runs under SCHED_FIFO (its `thread_priority`, default 50) when this '
-              'user may; the machine-stall probe is a SCHED_FIFO 99 process that sleeps 1 ms '
+              'user may, and the agents\' and fake_odometry\'s middleware threads at 1 '
+              '(`middleware_priority`); the machine-stall probe is a SCHED_FIFO 99 process that sleeps 1 ms '
               'at a time and counts wake-ups more than 4 ms late (nothing here could run '
               'then). An overrun: a cycle starting more than half a period late, or working '
               'longer than a period.', '']

@@ -13,6 +13,8 @@ from rclpy.node import Node
 import msg_defs
 from msg_defs.conversions import to_stamp, yaw_to_quaternion
 
+from ..process import set_middleware_priority
+
 
 class Probe:
     """Subscribes to topics, keeps every message with its receive time, sends goals.
@@ -39,6 +41,10 @@ class Probe:
         self._pubs: dict = {msg_defs.GOAL_POSE.name: self._goal_pub, msg_defs.CMD_VEL.name: self._cmd_pub}
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        # The measuring process must not hold up what it measures: its middleware
+        # threads as the nodes' (middleware_priority 1) where this user may, else as they
+        # are (cambada_motion.process.set_middleware_priority)
+        set_middleware_priority(1)
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
