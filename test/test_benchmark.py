@@ -77,8 +77,12 @@ def test_team_report_counts_the_runs_that_meet_the_goal():
                 'machine_stalls': {'stalls': stalls, 'longest_ms': 5.0 * stalls}}
     rows = [row(1, 0, 8.0, 0), row(2, 2, 8.0, 1), row(3, 0, 15.0, 0), row(4, 0, 15.1, 0)]
     text = benchmark.report_team({'executor': 'events', 'seconds': 8.0, 'repeat': 4,
-                                  'team': rows})
+                                  'team': rows, 'idle_stalls': [
+                                      {'stalls': 2, 'longest_ms': 6.5},
+                                      {'stalls': 0, 'longest_ms': 0.0}]})
     assert '4 runs of each size' in text
+    assert 'for 8 s before each round of runs: machine stalls > 4 ms 2, 0 (longest 6.5 ms)' \
+        in text, text
     assert ('- 5 robots: no hwcomm overrun and odometry to CAN p99 ≤ 15 ms in **2 of 4** '
             'runs; of the 2 that missed, 1 had a machine stall.') in text, text
     assert text.index('| 5 | 1 |') < text.index('| 5 | 4 |')

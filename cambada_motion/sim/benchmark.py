@@ -168,13 +168,18 @@ def _proc_stats(pid: int) -> tuple[float, int]:
     return cpu, rss
 
 
-#: A cyclictest-like probe, run as its own process under SCHED_FIFO 99 (above every node):
-#: it sleeps 1 ms at a time and records each wake-up more than 4 ms late, with its
-#: monotonic time. Such a wake-up means nothing on this machine could run then: the host
-#: of this virtual machine took the cores, or the kernel did. Prints JSON at the end.
+#: A cyclictest-like probe, run as its own process under SCHED_FIFO 99 (above every node),
+#: one per core, each pinned to its core: it sleeps 1 ms at a time and records each
+#: wake-up more than 4 ms late, with its monotonic time. Such a wake-up means nothing on
+#: that core could run then: the host of this virtual machine took it, or the kernel did
+#: (one probe alone sees only the core it runs on). Prints JSON at the end.
 _STALL_PROBE = '''
 import json, os, sys, time
-seconds = float(sys.argv[1])
+seconds, cpu = float(sys.argv[1]), int(sys.argv[2])
+try:
+    os.sched_setaffinity(0, {cpu})
+except OSError:
+    pass
 try:
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(99))
     fifo = True
@@ -192,18 +197,21 @@ print(json.dumps({'fifo': fifo, 'stalls': stalls}))
 '''
 
 
-def _stall_probe(seconds: float) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, '-c', _STALL_PROBE, str(seconds)],
-                            stdout=subprocess.PIPE, text=True)
+def _stall_probe(seconds: float) -> list[subprocess.Popen]:
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') \
+        else range(os.cpu_count() or 1)
+    return [subprocess.Popen([sys.executable, '-c', _STALL_PROBE, str(seconds), str(c)],
+                             stdout=subprocess.PIPE, text=True) for c in cpus]
 
 
-def _stall_result(proc: subprocess.Popen) -> dict:
-    out, _ = proc.communicate(timeout=30)
-    res = json.loads(out)
-    lat = [d for _, d in res['stalls']]
-    return {'fifo': res['fifo'], 'stalls': len(lat),
+def _stall_result(procs: list[subprocess.Popen]) -> dict:
+    """The stalls of every core: count, longest (ms), their times."""
+    res = [json.loads(p.communicate(timeout=30)[0]) for p in procs]
+    stalls = sorted(st for r in res for st in r['stalls'])
+    lat = [d for _, d in stalls]
+    return {'fifo': all(r['fifo'] for r in res), 'stalls': len(lat), 'cores': len(res),
             'longest_ms': 1e3 * max(lat) if lat else 0.0,
-            'times': [t for t, _ in res['stalls']]}
+            'times': [t for t, _ in stalls]}
 
 
 def _steal() -> float:
@@ -521,13 +529,17 @@ def run_team(sizes, seconds: float, repeat: int = 1) -> dict:
     base = tempfile.mkdtemp(prefix='benchmark_team_')
     domain = int(os.environ.get('ROS_DOMAIN_ID') or 50)
     ex = os.environ.get(EXECUTOR_ENV, 'events')
-    rows, k = [], 0
+    rows, idle, k = [], [], 0
     for run in range(1, repeat + 1):
+        # the machine alone first: how often it stalls with nothing of ours running
+        stalls = _stall_result(_stall_probe(seconds))
+        idle.append({'stalls': stalls['stalls'], 'longest_ms': stalls['longest_ms']})
         for n in sizes:
             k += 1
             row = team(ex, (domain + k) % 100 + 1, os.path.join(base, f'run{run}'), n, seconds)
             rows.append(dict(row, run=run))
-    return {'executor': ex, 'seconds': seconds, 'repeat': repeat, 'team': rows, 'logs': base}
+    return {'executor': ex, 'seconds': seconds, 'repeat': repeat, 'team': rows,
+            'idle_stalls': idle, 'logs': base}
 
 
 def report_team(res: dict) -> str:
@@ -555,10 +567,18 @@ def report_team(res: dict) -> str:
             f"{'yes' if r['all_alive'] else 'no'} |")
     lines += ['', 'hwcomm runs under SCHED_FIFO (its `thread_priority`, default 50) when this '
               'user may, and the agents\' and fake_odometry\'s middleware threads at 1 '
-              '(`middleware_priority`); the machine-stall probe is a SCHED_FIFO 99 process that sleeps 1 ms '
-              'at a time and counts wake-ups more than 4 ms late (nothing here could run '
-              'then). An overrun: a cycle starting more than half a period late, or working '
+              '(`middleware_priority`); the machine-stall probe is a SCHED_FIFO 99 process '
+              'on each core, pinned to it, that sleeps 1 ms at a time and counts wake-ups '
+              'more than 4 ms late (nothing on that core could run then). An overrun: a cycle starting more than half a period late, or working '
               'longer than a period.', '']
+    idle = res.get('idle_stalls')
+    if idle:
+        lines += [f"The machine alone, nothing of this package running, for {res['seconds']:g} s "
+                  f"before each round of runs: machine stalls > 4 ms "
+                  f"{', '.join(str(i['stalls']) for i in idle)} (longest "
+                  f"{max(i['longest_ms'] for i in idle):.1f} ms). A stall of more than about "
+                  f"5 ms makes the hwcomm cycle after it late (an overrun), at any number "
+                  f"of robots.", '']
     for n in sorted({r['robots'] for r in rows}):
         runs = [r for r in rows if r['robots'] == n]
         met = [r for r in runs if team_goal_met(r)]
