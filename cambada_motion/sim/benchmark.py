@@ -433,17 +433,20 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
               for i in range(1, n + 1)]
     probe = Probe('bench_team', namespace='/robot1', domain_id=domain,
                   topics=(msg_defs.ODOM, msg_defs.PREDICTED_POSE, msg_defs.WHEEL_SETPOINTS, msg_defs.DIAGNOSTICS))
+    # A goal for each robot from a probe of its own. They all stay until the measurement
+    # is over: a participant that leaves makes the others' publishers block for about
+    # 330 ms now and then for some seconds after (every process logs it at once), and
+    # that must not fall in the window.
+    goal_probes = []
     try:
-        for i, g in enumerate(graphs, 1):     # a goal for each robot, then its probe goes
+        for i, g in enumerate(graphs, 1):
             p = probe if i == 1 else Probe(f'bench_goal{i}', namespace=f'/robot{i}',
                                            domain_id=domain, topics=(msg_defs.PREDICTED_POSE,))
-            try:
-                if not (p.wait_for(p.goal_subscribed, 30.0)
-                        and p.send_goal(0.0, 0.0, 0.0, timeout=30.0)):
-                    raise RuntimeError(f'robot{i} did not take its goal (logs: {g.log_dir})')
-            finally:
-                if p is not probe:
-                    p.close()
+            if p is not probe:
+                goal_probes.append(p)
+            if not (p.wait_for(p.goal_subscribed, 30.0)
+                    and p.send_goal(0.0, 0.0, 0.0, timeout=30.0)):
+                raise RuntimeError(f'robot{i} did not take its goal (logs: {g.log_dir})')
         names = {f'/robot{i}/{node}' for i in range(1, n + 1) for node in ('agent', 'hwcomm')}
         if not probe.wait_for(lambda: names <= set(_status_values(probe, 0.0)), 10.0):
             raise RuntimeError('no diagnostics from some nodes')
@@ -467,7 +470,8 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
         frames = sorted(to_sec(m.header.stamp)
                         for _, m in probe.received(msg_defs.WHEEL_SETPOINTS))
     finally:
-        probe.close()
+        for p in [probe] + goal_probes:
+            p.close()
         for g in graphs:
             g.stop()
     import bisect
