@@ -554,8 +554,8 @@ def report_team(res: dict) -> str:
              '| robots | run | nodes | CPU, % of one core (agents / hwcomms / fake_odometry) | '
              'RSS (MiB) | hwcomm overruns | agent overruns | worst hwcomm cycle interval / '
              'work (ms) | odometry to CAN, median / p99 / max (ms) | machine stalls > 4 ms '
-             '(longest) | all alive |',
-             '|---|---|---|---|---|---|---|---|---|---|---|']
+             '(longest) | host steal (% of one core) | all alive |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
     rows = sorted(res['team'], key=lambda r: (r['robots'], r.get('run', 1)))
     for r in rows:
         o, by, w = r['odom_to_can'], r.get('cpu_percent_by_node', {}), r.get('worst_ms', {})
@@ -568,6 +568,7 @@ def report_team(res: dict) -> str:
             f"{_f(w.get('hwcomm_cycle_max_work_ms'), 1)} | "
             f"{_f(o['median_ms'], 1)} / {_f(o['p99_ms'], 1)} / {_f(o['max_ms'], 1)} "
             f"(n={o['count']}) | {st.get('stalls', '-')} ({_f(st.get('longest_ms'), 1)}) | "
+            f"{_f(r.get('steal_percent'), 1)} | "
             f"{'yes' if r['all_alive'] else 'no'} |")
     lines += ['', 'hwcomm runs under SCHED_FIFO (its `thread_priority`, default 50) when this '
               'user may, and the agents\' and fake_odometry\'s middleware threads at 1 '
