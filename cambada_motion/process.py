@@ -111,11 +111,12 @@ def middleware_threads() -> list[int]:
 def set_middleware_priority(priority: int) -> str | None:
     """Runs this process's middleware threads (:func:`middleware_threads`, after
     ``rclpy.init``) under SCHED_FIFO at ``priority`` (1-99; 0 = the normal scheduler),
-    the rest of the process as it was. A Fast DDS receive thread holds locks that other
-    processes' publishers wait on (its shared-memory port, the reader's history): preempted
-    by ordinary work while holding one, it held up those publishers, hwcomm's 100 Hz cycle
-    among them (README, "Real-time scheduling"). These threads only hand messages on, so
-    the lowest real-time priority is enough. Returns why it could not, or None."""
+    the rest of the process as it was. On the normal scheduler, with five robots on two
+    cores, the nodes' publishes (hwcomm's, in its 100 Hz cycle, among them) now and then
+    took tens of ms and the agents' cycles came late; with these threads raised, much less
+    often (README, "Real-time scheduling": measured, the lock they waited on not found).
+    These threads only hand messages on, so the lowest real-time priority is enough.
+    Returns why it could not, or None."""
     policy = os.SCHED_FIFO if priority > 0 else os.SCHED_OTHER
     for tid in middleware_threads():
         try:

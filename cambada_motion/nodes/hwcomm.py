@@ -38,8 +38,8 @@ from ..core.validation import Rejections, check_twist
 from ..process import main_for, set_thread_priority
 from ..share import package_share_file
 from .diagnostics import diagnostic
-from .params import (FRAME_PREFIX, Param, ParamSet, check_geometry, frames_of, robot_from,
-                     robot_params)
+from .params import (FRAME_PREFIX, Param, ParamSet, apply_scheduling, check_geometry, frames_of,
+                     robot_from, robot_params)
 
 #: The robot's quantities (the config's /** section) first, then hwcomm's own.
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
@@ -122,7 +122,8 @@ class HwcommNode(Node):
         self._bus_error = ''
         self._can_state = ''
         self._open_bus()
-        self._priority = self._set_priority()
+        self._priority = apply_scheduling(self, 'thread_priority', self.params['thread_priority'],
+                                          set_thread_priority, 'threads')
         self._wheel_pub = msg_defs.WHEEL_SETPOINTS.publisher(self)
         self._exec_pub = msg_defs.CMD_VEL_EXECUTED.publisher(self)
         self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
@@ -143,21 +144,6 @@ class HwcommNode(Node):
         self.cmd_latency = LatencyWindow()
         self._saturated = 0
         self._limited = 0
-
-    def _set_priority(self) -> str:
-        """Applies thread_priority; the scheduling it got, for the diagnostics."""
-        prio = self.params['thread_priority']
-        if prio <= 0:
-            return 'normal'
-        err = set_thread_priority(prio)
-        if err:
-            self.get_logger().warning(
-                f'thread_priority {prio}: SCHED_FIFO refused ({err}); running with the '
-                'normal scheduler, where other work can delay the cycle (give this user an '
-                'rtprio limit, or set thread_priority 0 to silence this)')
-            return f'normal (SCHED_FIFO {prio} refused: {err})'
-        self.get_logger().info(f'threads run under SCHED_FIFO priority {prio}')
-        return f'SCHED_FIFO {prio}'
 
     def _open_bus(self) -> None:
         """Loads the DBC and starts the CAN writer; the bus itself is (re)opened by the

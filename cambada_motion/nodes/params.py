@@ -202,27 +202,38 @@ FRAME_PREFIX = Param('frame_prefix', '', 'Prefix of this robot\'s frame ids (odo
 MIDDLEWARE_PRIORITY = Param(
     'middleware_priority', 1, 'SCHED_FIFO priority (1-99) of this process\'s middleware '
     '(Fast DDS) threads only, so that other work on the computer cannot hold up the '
-    'delivery of messages from and to this node (in the team benchmark it held up '
-    'publishers, hwcomm\'s cycle among them); 0 = the normal scheduler. Needs root, '
+    'delivery of messages from and to this node (without it, in the team benchmark, '
+    'publishes, hwcomm\'s in its cycle among them, now and then took tens of ms); 0 = the '
+    'normal scheduler. Needs root, '
     'CAP_SYS_NICE or an rtprio limit, as hwcomm\'s thread_priority; without them a WARN '
     'and the normal scheduler; per computer (-p middleware_priority:=0)',
     lo=0, hi=99, read_only=True, per_robot=True)
 
 
-def apply_middleware_priority(node: Node, priority: int) -> str:
-    """Applies ``middleware_priority``; the scheduling its middleware threads got, for the
-    node's diagnostics."""
-    from ..process import set_middleware_priority
+def apply_scheduling(node: Node, param: str, priority: int, setter: Callable[[int], str | None],
+                     threads: str, label: str = '') -> str:
+    """Applies a SCHED_FIFO parameter with ``setter`` (:mod:`cambada_motion.process`):
+    hwcomm's ``thread_priority`` (every thread), the other nodes' ``middleware_priority``
+    (their middleware threads). Refused: a WARN and the normal scheduler. Returns the
+    scheduling got, for the node's diagnostics."""
     if priority <= 0:
         return 'normal'
-    err = set_middleware_priority(priority)
+    err = setter(priority)
     if err:
         node.get_logger().warning(
-            f'middleware_priority {priority}: SCHED_FIFO refused ({err}); the middleware '
-            'threads run with the normal scheduler (give this user an rtprio limit, or set '
-            'middleware_priority 0 to silence this)')
+            f'{param} {priority}: SCHED_FIFO refused ({err}); {threads} run with the normal '
+            f'scheduler, where other work can delay them (give this user an rtprio limit, '
+            f'or set {param} 0 to silence this)')
         return f'normal (SCHED_FIFO {priority} refused: {err})'
-    return f'middleware SCHED_FIFO {priority}'
+    node.get_logger().info(f'{threads} run under SCHED_FIFO priority {priority}')
+    return f'{label}SCHED_FIFO {priority}'
+
+
+def apply_middleware_priority(node: Node, priority: int) -> str:
+    """``middleware_priority``: :func:`apply_scheduling` of the middleware threads."""
+    from ..process import set_middleware_priority
+    return apply_scheduling(node, 'middleware_priority', priority, set_middleware_priority,
+                            'the middleware threads', label='middleware ')
 
 
 def frames_of(node: Node, values: dict):

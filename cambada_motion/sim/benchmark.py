@@ -574,16 +574,17 @@ def report_team(res: dict) -> str:
               'user may, and the agents\' and fake_odometry\'s middleware threads at 1 '
               '(`middleware_priority`); the machine-stall probe is a SCHED_FIFO 99 process '
               'on each core, pinned to it, that sleeps 1 ms at a time and counts wake-ups '
-              'more than 4 ms late (nothing on that core could run then). An overrun: a cycle starting more than half a period late, or working '
-              'longer than a period.', '']
+              'more than 4 ms late (nothing on that core could run then). An overrun: a '
+              'cycle starting more than half a period late, or working longer than a '
+              'period.', '']
     idle = res.get('idle_stalls')
     if idle:
         lines += [f"The machine alone, nothing of this package running, for {res['seconds']:g} s "
                   f"before each round of runs: machine stalls > 4 ms "
                   f"{', '.join(str(i['stalls']) for i in idle)} (longest "
                   f"{max(i['longest_ms'] for i in idle):.1f} ms). A stall of more than about "
-                  f"5 ms makes the hwcomm cycle after it late (an overrun), at any number "
-                  f"of robots.", '']
+                  f"5 ms when a hwcomm cycle is due makes it late (an overrun), at any "
+                  f"number of robots.", '']
     for n in sorted({r['robots'] for r in rows}):
         runs = [r for r in rows if r['robots'] == n]
         met = [r for r in runs if team_goal_met(r)]
