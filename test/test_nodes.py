@@ -227,12 +227,26 @@ def _call(probe, future, timeout=5.0):
     return future.result()
 
 
+def _services_ready(probe, client, timeout=STARTUP) -> bool:
+    """The node's parameter services answer: found, then a harmless call answered. Found
+    is not enough: the first request once got no reply at all (a fresh-clone CI run
+    here; presumably sent before the server's reply writer had matched this client's
+    reader), so ask again, a second at a time."""
+    end = time.monotonic() + timeout
+    if not client.wait_for_services(timeout_sec=timeout):
+        return False
+    while time.monotonic() < end:
+        if probe.wait_for(client.get_parameters(['use_sim_time']).done, 1.0):
+            return True
+    return False
+
+
 def test_bad_parameters_are_rejected_and_the_last_good_value_kept(graphs, tmp_path, domain_id):
     g = start(graphs, tmp_path, domain_id, hwcomm={}, only=True)
     probe = Probe(domain_id=domain_id)
     try:
         client = AsyncParameterClient(probe.node, 'hwcomm')
-        assert client.wait_for_services(timeout_sec=STARTUP)
+        assert _services_ready(probe, client)
         res = _call(probe, client.set_parameters([Parameter('limiter', value='magic')]))
         assert not res.results[0].successful and 'not one of' in res.results[0].reason
         res = _call(probe, client.set_parameters([Parameter('cycle_period', value=5.0)]))
@@ -418,8 +432,8 @@ def test_bad_parameters_of_each_kind_are_refused_live(graphs, tmp_path, domain_i
     try:
         hw = AsyncParameterClient(probe.node, 'hwcomm')
         ag = AsyncParameterClient(probe.node, 'agent')
-        assert hw.wait_for_services(timeout_sec=STARTUP)
-        assert ag.wait_for_services(timeout_sec=STARTUP)
+        assert _services_ready(probe, hw)
+        assert _services_ready(probe, ag)
         cases = [(hw, Parameter('max_linear_accel', value=-1.0), 'out of range'),
                  (hw, Parameter('cycle_period', value=0.0), 'out of range'),
                  (hw, Parameter('wheel_angles', value=[0.0, 0.0, 0.0]), 'singular'),
@@ -462,7 +476,7 @@ def test_every_node_reads_the_robot_from_the_params_files_shared_section(graphs,
                             ('hwcomm', ['max_linear_accel', 'max_wheel_speed']),
                             ('fake_odometry', ['max_wheel_speed'])):
             client = AsyncParameterClient(probe.node, node)
-            assert client.wait_for_services(timeout_sec=STARTUP), node
+            assert _services_ready(probe, client), node
             got = _call(probe, client.get_parameters(names), timeout=STARTUP)
             assert [v.double_value for v in got.values] == [5.0, 40.0][-len(names):], \
                 (node, got.values)
@@ -683,7 +697,7 @@ def test_turning_the_delay_estimation_on_starts_its_worker_at_once(graphs, tmp_p
     probe = Probe(domain_id=domain_id)
     try:
         client = AsyncParameterClient(probe.node, 'agent')
-        assert client.wait_for_services(timeout_sec=STARTUP)
+        assert _services_ready(probe, client)
         assert _idle_worker(agent) is None, 'a worker with the estimation off'
         res = _call(probe, client.set_parameters([Parameter('delay_estimation',
                                                             value='monitor')]))
