@@ -14,6 +14,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from .throttle import ThrottledLog
+
 
 #: Environment variable choosing the nodes' executor: ``events``
 #: (rclpy.experimental.EventsExecutor, the default) or ``single`` (SingleThreadedExecutor).
@@ -162,13 +164,13 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
         # Everything built at start-up (modules, messages' classes, the node) never dies:
         # out of the collector's generations, a full collection in a cycle stays short.
         gc.freeze()
+        log = ThrottledLog(node.get_logger())
         while not stop.is_set() and rclpy.ok():
             try:
                 executor.spin_once(timeout_sec=0.1)
             except Exception:   # a bug in one callback must not take the node down:
                 # log it and go on; the watchdogs keep the robot safe meanwhile
-                node.get_logger().error('callback failed, node goes on:\n'
-                                        + traceback.format_exc(), throttle_duration_sec=1.0)
+                log.error('callback', 'callback failed, node goes on:\n' + traceback.format_exc())
     finally:
         # A C-level watchdog: rarely (about one stop in a hundred here) rcl's node teardown
         # spins inside the middleware holding the GIL; then dump the stacks to the log and

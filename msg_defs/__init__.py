@@ -127,7 +127,8 @@ TRUTH_QOS = QoSProfile(depth=200, history=HistoryPolicy.KEEP_LAST,
 GROUND_TRUTH = TopicDef(
     'ground_truth', Odometry, TRUTH_QOS, ODOM_FRAME, 'm, rad; twist m/s, rad/s in base_link',
     'Simulation only: the true, undelayed pose of the simulated robot, every sample at '
-    'ground_truth_rate (a late tick also publishes the samples it missed, at their times).')
+    'ground_truth_rate while something subscribes (a late tick also publishes the samples '
+    'it missed, at their times).')
 PREDICTED_POSE = TopicDef(
     'predicted_pose', PoseStamped, RELIABLE, ODOM_FRAME, 'm; yaw as quaternion',
     'The pose the agent predicted for the instant its command takes effect (the stamp).')

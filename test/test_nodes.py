@@ -505,7 +505,7 @@ def test_tf_in_a_namespace_and_a_goal_in_map(graphs, tmp_path, domain_id):
     stamped as odom; a goal given in ``map``, with map -> robot2/odom on /tf_static, is
     taken into odom and reached; a goal in a frame /tf does not know is refused."""
     from geometry_msgs.msg import TransformStamped
-    g = start(graphs, tmp_path, domain_id, namespace='/robot2')
+    start(graphs, tmp_path, domain_id, namespace='/robot2')
     probe = Probe('probe2', '/robot2', domain_id,
                   topics=(msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.TF, msg_defs.DIAGNOSTICS,
                           msg_defs.CMD_VEL_EXECUTED, msg_defs.PREDICTED_POSE))
@@ -545,7 +545,7 @@ def test_the_agent_measures_its_delay_while_driving(graphs, tmp_path, domain_id)
     within 3 ms (plus the ~1 ms hop the delay really includes), with its interval and
     state; with adapt, the delay in use follows."""
     import random
-    g = start(graphs, tmp_path, domain_id,
+    start(graphs, tmp_path, domain_id,
               fake_odometry={'sensing_delay': 0.155, 'stamp_mode': 'receive'},
               agent={'delay_estimation': 'adapt', 'use_odom_stamps': False})
     probe = Probe(domain_id=domain_id)
@@ -652,7 +652,11 @@ def test_a_killed_agent_leaves_no_worker_behind(graphs, tmp_path, domain_id):
         g.kill('agent')
         assert probe.wait_for(lambda: not any(os.path.exists(f'/proc/{w}') for w in workers),
                               5.0), f'orphaned worker(s) {workers}'
+        restarted = time.monotonic()
         g.restart('agent')
+        # up again (its diagnostics) before the fixture stops it: a SIGINT during its
+        # imports would end it with KeyboardInterrupt, not a clean exit
+        assert probe.wait_for(lambda: probe.diagnostics('agent', restarted), 30.0)
     finally:
         probe.close()
 

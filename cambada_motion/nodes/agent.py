@@ -43,6 +43,7 @@ from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
                                check_quaternion, check_twist)
 from ..process import die_with_parent, main_for, run_in_background
+from ..throttle import ThrottledLog
 from .diagnostics import diagnostic
 from .params import (FRAME_PREFIX, MIDDLEWARE_PRIORITY, Param, ParamSet,
                      apply_middleware_priority, frames_of, robot_from, robot_params)
@@ -227,6 +228,7 @@ def controller_config(values: dict) -> ControllerConfig:
 class AgentNode(Node):
     def __init__(self):
         super().__init__('agent')
+        self.log = ThrottledLog(self.get_logger())
         self.monitor = CycleMonitor(0.04)
         self._plan_pool = None          # plan_optimizer's worker
         self._plan_config = None
@@ -333,8 +335,7 @@ class AgentNode(Node):
                 try:
                     return fut.result()
                 except Exception as exc:           # the worker died, or IPOPT raised
-                    self.get_logger().error(f'plan optimizer: {exc!r}',
-                                            throttle_duration_sec=5.0)
+                    self.log.error('plan_optimizer', f'plan optimizer: {exc!r}', 5.0)
                     return None
             return Pending(lambda t: fut.done(), result)
         return PlanRefiner(submit, lead=p['plan_optimizer_lead'])
@@ -344,7 +345,7 @@ class AgentNode(Node):
 
     def _reject(self, topic: str, reason: str) -> None:
         self.rejections.add(topic, reason)
-        self.get_logger().warning(f'{reason}: message ignored', throttle_duration_sec=1.0)
+        self.log.warning(f'reject {topic}', f'{reason}: message ignored')
 
     def _pose_error(self, field: str, position, orientation) -> str | None:
         q = orientation
@@ -367,8 +368,8 @@ class AgentNode(Node):
             t_sensed = now - self._sensing_in_use
         if not self.core.on_pose(pose, t_sensed):
             self._out_of_order += 1
-            self.get_logger().warning('odom not newer than the last one (out of order or '
-                                      'duplicated): ignored', throttle_duration_sec=1.0)
+            self.log.warning('odom_order', 'odom not newer than the last one (out of order '
+                             'or duplicated): ignored')
             return
         self._odom_count += 1
         self._odom_received_at = now
@@ -483,8 +484,7 @@ class AgentNode(Node):
             try:
                 self.delay.update(job.result())
             except Exception as exc:     # a broken worker: say so, try a new one later
-                self.get_logger().error(f'delay estimation failed: {exc}',
-                                        throttle_duration_sec=10.0)
+                self.log.error('delay_estimation', f'delay estimation failed: {exc}', 10.0)
                 self._delay_pool = None
         if self._delay_job is None:
             snap = self.delay.snapshot()

@@ -25,6 +25,7 @@ from ..core.cycle_monitor import LatencyWindow
 from ..core.plant import OmniPlant, PlantConfig
 from ..core.validation import Rejections, check_wheels
 from ..process import main_for
+from ..throttle import ThrottledLog
 from .diagnostics import diagnostic
 from .params import (FRAME_PREFIX, MIDDLEWARE_PRIORITY, ROBOT_PARAMS, Param, ParamSet,
                      apply_middleware_priority, check_geometry, frames_of, robot_from,
@@ -79,6 +80,7 @@ def plant_config(values: dict) -> PlantConfig:
 class FakeOdometryNode(Node):
     def __init__(self):
         super().__init__('fake_odometry')
+        self.log = ThrottledLog(self.get_logger())
         self.params = ParamSet(self, PARAMS, check=check_geometry)
         p = self.params
         self._scheduling = apply_middleware_priority(self, p['middleware_priority'])
@@ -126,7 +128,7 @@ class FakeOdometryNode(Node):
             err = f'{name}.name is {list(msg.name)}, not {list(msg_defs.WHEEL_JOINTS)}'
         if err:
             self.rejections.add(name, err)
-            self.get_logger().error(f'{err}: ignored', throttle_duration_sec=1.0)
+            self.log.error('reject', f'{err}: ignored')
             return
         t, now = to_sec(msg.header.stamp), self._now()
         self.setpoint_latency.add(now - t)
@@ -173,6 +175,11 @@ class FakeOdometryNode(Node):
         if not self._plants(now):
             return
         pose = self.truth.advance_to(now)
+        if self._truth_pub.get_subscription_count() == 0:
+            # Nobody records the truth (a team on one machine, a plain demo): the plant
+            # goes on, but no message is built or sent (a tenth of this node's work).
+            self._last_truth = now
+            return
         period = 1.0 / self.params['ground_truth_rate']
         last = self._last_truth
         if last is not None and now - last > 1.5 * period:
@@ -181,8 +188,8 @@ class FakeOdometryNode(Node):
             # samples it missed too, at their own times (from the plant's history), so
             # the record stays complete.
             if now - last > 0.1:
-                self.get_logger().warn(f'simulation paused for {now - last:.3f} s: '
-                                       'ground_truth filled in', throttle_duration_sec=1.0)
+                self.log.warning('pause', f'simulation paused for {now - last:.3f} s: '
+                                 'ground_truth filled in')
             t = max(last + period, now - TRUTH_BACKFILL)
             while t < now - 0.5 * period:
                 past, twist = self.truth.pose_at(t)

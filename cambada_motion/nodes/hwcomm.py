@@ -36,6 +36,7 @@ from ..core.limiters import LIMITERS
 from ..core.motion_plan import MotionPlan
 from ..core.validation import Rejections, check_twist
 from ..process import main_for, set_thread_priority
+from ..throttle import ThrottledLog
 from ..share import package_share_file
 from .diagnostics import diagnostic
 from .params import (FRAME_PREFIX, Param, ParamSet, apply_scheduling, check_geometry, frames_of,
@@ -112,6 +113,7 @@ def hwcomm_config(values: dict) -> HwcommConfig:
 class HwcommNode(Node):
     def __init__(self):
         super().__init__('hwcomm')
+        self.log = ThrottledLog(self.get_logger())
         self.params = ParamSet(self, PARAMS, check=_check, on_change=self._configure)
         self.frames = frames_of(self, self.params.values)
         self.cycle: HwcommCycle | None = None
@@ -194,7 +196,7 @@ class HwcommNode(Node):
 
     def _reject(self, topic: str, reason: str) -> None:
         self.rejections.add(topic, reason)
-        self.get_logger().warning(f'{reason}: message ignored', throttle_duration_sec=1.0)
+        self.log.warning(f'reject {topic}', f'{reason}: message ignored')
 
     def _on_cmd_vel(self, msg) -> None:
         stamp = None
@@ -297,9 +299,8 @@ class HwcommNode(Node):
         pauses = self.cycle.pauses
         out = self.cycle.step(now, hold_zero=cut_off)
         if self.cycle.pauses != pauses:
-            self.get_logger().warn(
-                'no cycle for motor_timeout or longer: the motor boards have stopped the '
-                'wheels; starting again from rest', throttle_duration_sec=1.0)
+            self.log.warning('pause', 'no cycle for motor_timeout or longer: the motor boards '
+                             'have stopped the wheels; starting again from rest')
         stamp = to_stamp(now)
         t_cycle = time.monotonic()
         if self.bus is not None:
@@ -321,10 +322,10 @@ class HwcommNode(Node):
         self._limited += out.limited
         end = time.monotonic()
         if self.monitor.record(start, end) and end - start > self.monitor.period:
-            self.get_logger().warning(
+            self.log.warning('overrun', lambda: (
                 f'cycle overran its period: {1e3 * (end - start):.1f} ms of work (cycle '
                 f'{1e3 * (t_cycle - start):.1f}, CAN submit {1e3 * (t_bus - t_cycle):.1f}, '
-                f'publishing {1e3 * (end - t_bus):.1f})', throttle_duration_sec=1.0)
+                f'publishing {1e3 * (end - t_bus):.1f})'))
 
     def _log_can_state(self, bus: WheelBus) -> None:
         """Logs each change of the CAN state (checked once a second)."""
