@@ -38,6 +38,7 @@ from ..core.validation import Rejections, check_twist
 from ..process import main_for, set_thread_priority
 from ..throttle import ThrottledLog
 from ..share import package_share_file
+from .background_publisher import BackgroundPublisher
 from .diagnostics import diagnostic
 from .params import (FRAME_PREFIX, Param, ParamSet, apply_scheduling, check_geometry, frames_of,
                      robot_from, robot_params)
@@ -126,8 +127,10 @@ class HwcommNode(Node):
         self._open_bus()
         self._priority = apply_scheduling(self, 'thread_priority', self.params['thread_priority'],
                                           set_thread_priority, 'threads')
-        self._wheel_pub = msg_defs.WHEEL_SETPOINTS.publisher(self)
-        self._exec_pub = msg_defs.CMD_VEL_EXECUTED.publisher(self)
+        # The cycle's two topics are written by threads of their own: a middleware write
+        # that waits (333 ms, see background_publisher) must not hold up the CAN frames.
+        self._wheel_pub = BackgroundPublisher(msg_defs.WHEEL_SETPOINTS.publisher(self))
+        self._exec_pub = BackgroundPublisher(msg_defs.CMD_VEL_EXECUTED.publisher(self))
         self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
         cmd = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
         self._cmd_sub = cmd.subscription(self, self._on_cmd_vel)
@@ -350,6 +353,7 @@ class HwcommNode(Node):
                   'cycle_max_work_ms': f"{timing['max_work_ms']:.2f}",
                   'cycles': timing['cycles'], 'overruns': timing['overruns'],
                   'scheduling': self._priority,
+                  **self._publishing_stats(),
                   'cmd_vel_received': self._received,
                   'motion_plans_received': self._plans_received,
                   'rejected_motion_plan': self.rejections.counts[msg_defs.MOTION_PLAN.name],
@@ -419,11 +423,23 @@ class HwcommNode(Node):
     def _simulated_robot(self) -> bool:
         """A simulated robot (fake_odometry) subscribes to this hwcomm's wheel setpoints."""
         return any(i.node_name == 'fake_odometry' for i in
-                   self.get_subscriptions_info_by_topic(self._wheel_pub.topic_name))
+                   self.get_subscriptions_info_by_topic(self._wheel_pub.publisher.topic_name))
+
+    def _publishing_stats(self) -> dict:
+        """The cycle's topics over the last window: the longest middleware write (ms; the
+        cycle did not wait for it), the most messages queued, and messages dropped."""
+        w, e = self._wheel_pub.stats(), self._exec_pub.stats()
+        return {'publish_in_background': self._wheel_pub.in_background,
+                'publish_max_write_ms': f"{max(w['max_write_ms'], e['max_write_ms']):.1f}",
+                'publish_max_queued': max(w['max_queued'], e['max_queued']),
+                'publish_dropped': w['dropped'] + e['dropped'],
+                'publish_failed': w['failed'] + e['failed']}
 
     def close(self) -> None:
         if self.bus is not None:
             self.bus.close(self._now())
+        for pub in (self._wheel_pub, self._exec_pub):
+            pub.close()
 
 
 def main(args=None):

@@ -1,0 +1,106 @@
+"""BackgroundPublisher: the caller queues, a thread of its own writes, in order; a write
+that waits holds up neither the caller nor the messages' order."""
+import threading
+
+import rclpy
+from geometry_msgs.msg import TwistStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import deserialize_message
+
+from cambada_motion.nodes.background_publisher import BackgroundPublisher
+
+
+def _node(domain_id, name):
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    return ctx, rclpy.create_node(name, context=ctx)
+
+
+def _wait_until(condition, timeout=10.0):
+    """Polls ``condition`` every 10 ms until it holds or ``timeout`` s have passed."""
+    pause = threading.Event()
+    for _ in range(int(timeout / 0.01)):
+        if condition():
+            return True
+        pause.wait(0.01)
+    return condition()
+
+
+def _twist(x):
+    m = TwistStamped()
+    m.twist.linear.x = float(x)
+    return m
+
+
+def test_messages_go_out_through_rcl_in_order(domain_id):
+    ctx, node = _node(domain_id, 'bg_pub')
+    got = []
+    node.create_subscription(TwistStamped, 'bg', lambda m: got.append(m.twist.linear.x), 50)
+    pub = BackgroundPublisher(node.create_publisher(TwistStamped, 'bg', 50))
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        assert pub.in_background          # librcl found: the rcl write, not the fallback
+        for _ in range(100):              # until the subscription has matched
+            pub.publish(_twist(-1))
+            ex.spin_once(timeout_sec=0.05)
+            if got:
+                break
+        assert got, 'nothing arrived'
+        start = len(got)
+        for i in range(20):
+            pub.publish(_twist(i))
+        for _ in range(200):
+            ex.spin_once(timeout_sec=0.05)
+            if len([x for x in got[start:] if x >= 0]) == 20:
+                break
+        assert [x for x in got[start:] if x >= 0] == [float(i) for i in range(20)]
+        st = pub.stats()
+        assert st['dropped'] == 0 and st['failed'] == 0
+    finally:
+        pub.close()
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+class _FakePublisher:
+    topic_name = '/fake'
+
+    def publish(self, msg):
+        raise AssertionError('the background path must not publish in the caller')
+
+
+def test_a_write_that_waits_holds_up_neither_the_caller_nor_the_order():
+    release, entered = threading.Event(), threading.Event()
+    written = []
+
+    def write(data):
+        entered.set()
+        release.wait(10.0)            # the middleware's 333 ms, as long as the test likes
+        written.append(deserialize_message(data, TwistStamped).twist.linear.x)
+        return True
+
+    pub = BackgroundPublisher(_FakePublisher(), capacity=5, write=write)
+    try:
+        pub.publish(_twist(0))
+        assert entered.wait(10.0)     # the thread is inside its (blocked) write
+        for i in range(1, 8):         # the caller goes on; the queue holds 5 at most
+            pub.publish(_twist(i))
+        st = pub.stats()
+        assert st['max_queued'] == 5 and st['dropped'] == 2
+        release.set()
+        assert _wait_until(lambda: len(written) == 6), written
+        assert written == [0.0, 3.0, 4.0, 5.0, 6.0, 7.0]   # the oldest queued were dropped
+    finally:
+        release.set()
+        pub.close()
+
+
+def test_a_failed_write_is_counted():
+    pub = BackgroundPublisher(_FakePublisher(), write=lambda data: False)
+    try:
+        pub.publish(_twist(1))
+        assert _wait_until(lambda: pub.failed == 1)
+    finally:
+        pub.close()
