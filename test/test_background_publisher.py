@@ -104,3 +104,26 @@ def test_a_failed_write_is_counted():
         assert _wait_until(lambda: pub.failed == 1)
     finally:
         pub.close()
+
+
+def test_publishers_sharing_a_thread_go_out_in_publish_order():
+    from cambada_motion.nodes.background_publisher import PublishingThread
+    written = []
+
+    def writer(tag):
+        def write(data):
+            written.append((tag, deserialize_message(data, TwistStamped).twist.linear.x))
+            return True
+        return write
+
+    thread = PublishingThread('test_publishing')
+    a = BackgroundPublisher(_FakePublisher(), thread, write=writer('a'))
+    b = BackgroundPublisher(_FakePublisher(), thread, write=writer('b'))
+    try:
+        a.publish(_twist(1))
+        b.publish(_twist(1))
+        a.publish(_twist(2))
+        assert _wait_until(lambda: len(written) == 3), written
+        assert written == [('a', 1.0), ('b', 1.0), ('a', 2.0)]
+    finally:
+        thread.close()

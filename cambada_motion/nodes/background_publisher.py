@@ -78,49 +78,30 @@ def rcl_serialized_writer(publisher) -> Callable[[bytes], bool] | None:
     return write
 
 
-class BackgroundPublisher:
-    """Publishes ``publisher``'s messages from a thread of its own (see the module).
+class PublishingThread:
+    """One thread that writes the messages of several :class:`BackgroundPublisher` s, in
+    the order they were published (one wake-up per control cycle, not one per topic)."""
 
-    ``write`` (tests) replaces the rcl write. :meth:`stats` gives, since the last call,
-    the most messages queued at once, the longest write (ms), and in all the messages
-    dropped (queue full) and failed writes.
-    """
-
-    def __init__(self, publisher, capacity: int = 100,
-                 write: Callable[[bytes], bool] | None = None,
-                 clock: Callable[[], float] = time.monotonic):
-        self.publisher = publisher
-        self.capacity = capacity
-        self._write = write or rcl_serialized_writer(publisher)
+    def __init__(self, name: str = 'publishing', clock: Callable[[], float] = time.monotonic):
         self._clock = clock
-        self._queue: collections.deque[bytes] = collections.deque()
+        self._queue: collections.deque = collections.deque()
         self._cond = threading.Condition()
         self._closed = False
-        self.dropped = 0
-        self.failed = 0
-        self._max_queued = 0
-        self._max_write = 0.0
-        self._thread = None
-        if self._write is not None:
-            self._thread = threading.Thread(
-                target=self._run, name=f'pub{publisher.topic_name}', daemon=True)
-            self._thread.start()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
 
-    @property
-    def in_background(self) -> bool:
-        return self._thread is not None
-
-    def publish(self, msg) -> None:
-        if self._thread is None:
-            self.publisher.publish(msg)
-            return
-        data = serialize_message(msg)
+    def put(self, pub: 'BackgroundPublisher', data: bytes) -> None:
         with self._cond:
-            if len(self._queue) >= self.capacity:
-                self._queue.popleft()
-                self.dropped += 1
-            self._queue.append(data)
-            self._max_queued = max(self._max_queued, len(self._queue))
+            if pub.queued >= pub.capacity:
+                for i, (p, _) in enumerate(self._queue):   # its oldest goes
+                    if p is pub:
+                        del self._queue[i]
+                        break
+                pub.queued -= 1
+                pub.dropped += 1
+            self._queue.append((pub, data))
+            pub.queued += 1
+            pub.max_queued = max(pub.max_queued, pub.queued)
             self._cond.notify()
 
     def _run(self) -> None:
@@ -130,26 +111,70 @@ class BackgroundPublisher:
                     self._cond.wait()
                 if self._closed:
                     return
-                data = self._queue.popleft()
+                pub, data = self._queue.popleft()
+                pub.queued -= 1
             start = self._clock()
-            ok = self._write(data)
+            ok = pub.write(data)
             took = self._clock() - start
             with self._cond:
-                self.failed += not ok
-                self._max_write = max(self._max_write, took)
+                pub.failed += not ok
+                pub.max_write = max(pub.max_write, took)
 
-    def stats(self) -> dict:
+    def stats(self, pub: 'BackgroundPublisher') -> dict:
         with self._cond:
-            out = {'max_queued': self._max_queued, 'max_write_ms': 1e3 * self._max_write,
-                   'dropped': self.dropped, 'failed': self.failed}
-            self._max_queued, self._max_write = len(self._queue), 0.0
+            out = {'max_queued': pub.max_queued, 'max_write_ms': 1e3 * pub.max_write,
+                   'dropped': pub.dropped, 'failed': pub.failed}
+            pub.max_queued, pub.max_write = pub.queued, 0.0
         return out
 
     def close(self, timeout: float = 1.0) -> None:
         """Stops the thread (messages still queued are not sent); call it before the
-        node is destroyed, as the thread writes through the node's publisher."""
+        node is destroyed, as the thread writes through the node's publishers."""
         with self._cond:
             self._closed = True
             self._cond.notify()
-        if self._thread is not None:
-            self._thread.join(timeout)
+        self._thread.join(timeout)
+
+
+class BackgroundPublisher:
+    """Publishes ``publisher``'s messages from ``thread`` (a :class:`PublishingThread`;
+    None: a thread of its own). See the module.
+
+    ``write`` (tests) replaces the rcl write. :meth:`stats` gives, since the last call,
+    the most messages queued at once and the longest write (ms), and in all the messages
+    dropped (``capacity`` queued already: the oldest goes) and the failed writes.
+    """
+
+    def __init__(self, publisher, thread: PublishingThread | None = None, capacity: int = 100,
+                 write: Callable[[bytes], bool] | None = None):
+        self.publisher = publisher
+        self.capacity = capacity
+        self.write = write or rcl_serialized_writer(publisher)
+        self.queued = self.max_queued = self.dropped = self.failed = 0
+        self.max_write = 0.0
+        self._own = None
+        self._thread = None
+        if self.write is not None:
+            if thread is None:
+                thread = self._own = PublishingThread(f'pub{publisher.topic_name}')
+            self._thread = thread
+
+    @property
+    def in_background(self) -> bool:
+        return self._thread is not None
+
+    def publish(self, msg) -> None:
+        if self._thread is None:
+            self.publisher.publish(msg)
+        else:
+            self._thread.put(self, serialize_message(msg))
+
+    def stats(self) -> dict:
+        if self._thread is None:
+            return {'max_queued': 0, 'max_write_ms': 0.0, 'dropped': 0, 'failed': 0}
+        return self._thread.stats(self)
+
+    def close(self, timeout: float = 1.0) -> None:
+        """Stops its own thread, if it has one (a shared one is closed by its owner)."""
+        if self._own is not None:
+            self._own.close(timeout)

@@ -38,7 +38,7 @@ from ..core.validation import Rejections, check_twist
 from ..process import main_for, set_thread_priority
 from ..throttle import ThrottledLog
 from ..share import package_share_file
-from .background_publisher import BackgroundPublisher
+from .background_publisher import BackgroundPublisher, PublishingThread
 from .diagnostics import diagnostic
 from .params import (FRAME_PREFIX, Param, ParamSet, apply_scheduling, check_geometry, frames_of,
                      robot_from, robot_params)
@@ -129,8 +129,11 @@ class HwcommNode(Node):
                                           set_thread_priority, 'threads')
         # The cycle's two topics are written by threads of their own: a middleware write
         # that waits (333 ms, see background_publisher) must not hold up the CAN frames.
-        self._wheel_pub = BackgroundPublisher(msg_defs.WHEEL_SETPOINTS.publisher(self))
-        self._exec_pub = BackgroundPublisher(msg_defs.CMD_VEL_EXECUTED.publisher(self))
+        self._publishing = PublishingThread('hwcomm_publishing')
+        self._wheel_pub = BackgroundPublisher(msg_defs.WHEEL_SETPOINTS.publisher(self),
+                                              self._publishing)
+        self._exec_pub = BackgroundPublisher(msg_defs.CMD_VEL_EXECUTED.publisher(self),
+                                             self._publishing)
         self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
         cmd = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
         self._cmd_sub = cmd.subscription(self, self._on_cmd_vel)
@@ -438,8 +441,7 @@ class HwcommNode(Node):
     def close(self) -> None:
         if self.bus is not None:
             self.bus.close(self._now())
-        for pub in (self._wheel_pub, self._exec_pub):
-            pub.close()
+        self._publishing.close()
 
 
 def main(args=None):
