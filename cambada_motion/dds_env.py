@@ -5,14 +5,15 @@ is initialised (it is read when a context is created).
 
 - ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` is the network rule: discovery never leaves
   the machine. It is forced, never a default.
-- ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` (a default the user may override), meant to leave
-  Fast DDS's shared-memory transport out: a node killed with SIGKILL can stall the
-  publishing of the nodes it talked to for about a second. But the Fast DDS 2.14.5 of the
-  PyPI wheels still maps its shared-memory ports with it (``/dev/shm/fastrtps_port*`` in
-  ``/proc/<pid>/maps``), so the stall stays possible (``fault_drill --chaos`` has seen
-  hwcomm blocked in a publish after its agent was killed).
-  hwcomm stays safe through it by starting again from rest after a pause of its cycle of
-  ``motor_timeout`` or longer (README, "Fast DDS transports, and a node that dies").
+- Nothing about transports: under LOCALHOST, Jazzy's rmw_fastrtps (8.4) turns Fast DDS's
+  builtin transports off and installs its own shared-memory and UDPv4 transports, so
+  ``FASTDDS_BUILTIN_TRANSPORTS`` and an XML profile's transports have no effect (checked
+  here: ``FASTDDS_BUILTIN_TRANSPORTS=NONE`` still makes a working participant with
+  ``/dev/shm/fastrtps_port*`` files). Earlier versions set ``UDPv4`` meaning to leave
+  shared memory out; it never did. Shared memory's consequences, a node killed with
+  SIGKILL stalling its peers' publishing and the port health check's 333 ms sleeps, are
+  met in the nodes instead (README, "Fast DDS transports, and a node that dies";
+  ``cambada_motion.nodes.background_publisher``).
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ import os
 from typing import MutableMapping
 
 FORCED = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
-DEFAULTS = {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp', 'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
+DEFAULTS = {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
 
 
 def apply(env: MutableMapping[str, str] | None = None) -> MutableMapping[str, str]:

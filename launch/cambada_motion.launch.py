@@ -15,8 +15,8 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
-from launch.substitutions import EnvironmentVariable, LaunchConfiguration
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 PACKAGE = 'cambada_motion'
@@ -75,10 +75,5 @@ def generate_launch_description():
                               description='Also start RViz with rviz/cambada_motion.rviz'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
                               description='Follow /clock'),
-        # Meant to leave Fast DDS's shared memory out unless the user chose otherwise (with
-        # it a crashed node can stall the others' publishing for a second; README).
-        SetEnvironmentVariable('FASTDDS_BUILTIN_TRANSPORTS',
-                               EnvironmentVariable('FASTDDS_BUILTIN_TRANSPORTS',
-                                                   default_value='UDPv4')),
         OpaqueFunction(function=_nodes),
     ])

@@ -4,8 +4,6 @@ _root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 . "$_root/.venv/bin/activate"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
-# Meant to leave shared memory out (Fast DDS 2.14.5 here still maps it: cambada_motion/dds_env.py)
-export FASTDDS_BUILTIN_TRANSPORTS=${FASTDDS_BUILTIN_TRANSPORTS:-UDPv4}
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 100) + 1 ))}
 case ":${AMENT_PREFIX_PATH:-}:" in
   *":$VIRTUAL_ENV:"*) ;;
