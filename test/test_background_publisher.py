@@ -5,7 +5,6 @@ import threading
 import rclpy
 from geometry_msgs.msg import TwistStamped
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.serialization import deserialize_message
 
 from cambada_motion.nodes.background_publisher import BackgroundPublisher
 
@@ -64,6 +63,40 @@ def test_messages_go_out_through_rcl_in_order(domain_id):
         rclpy.try_shutdown(context=ctx)
 
 
+def test_the_bytes_on_the_wire_are_those_of_a_plain_publish(domain_id):
+    """rosbags (the recorder) refuses trailing bytes: a background write must put the
+    same CDR on the wire as rclpy's publish (serialize_message's buffer would not)."""
+    from sensor_msgs.msg import JointState
+    ctx, node = _node(domain_id, 'bg_bytes')
+    raw = []
+    node.create_subscription(JointState, 'bgj', raw.append, 50, raw=True)
+    plain = node.create_publisher(JointState, 'bgj', 50)
+    pub = BackgroundPublisher(node.create_publisher(JointState, 'bgj', 50))
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    js = JointState(name=['wheel_1', 'wheel_2', 'wheel_3'], velocity=[1.0, 2.0, 3.0])
+    js.header.frame_id = 'robot1/base_link'
+    try:
+        for _ in range(100):
+            plain.publish(js)
+            ex.spin_once(timeout_sec=0.05)
+            if raw:
+                break
+        assert raw
+        n = len(raw)
+        for _ in range(100):              # until the background writer has matched too
+            pub.publish(js)
+            ex.spin_once(timeout_sec=0.05)
+            if len(raw) > n:
+                break
+        assert len(raw) > n and raw[-1] == raw[0]
+    finally:
+        pub.close()
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
 class _FakePublisher:
     topic_name = '/fake'
 
@@ -75,13 +108,15 @@ def test_a_write_that_waits_holds_up_neither_the_caller_nor_the_order():
     release, entered = threading.Event(), threading.Event()
     written = []
 
-    def write(data):
+    def write(msg):
         entered.set()
         release.wait(10.0)            # the middleware's 333 ms, as long as the test likes
-        written.append(deserialize_message(data, TwistStamped).twist.linear.x)
+        written.append(msg.twist.linear.x)
         return True
+    freed = []
 
-    pub = BackgroundPublisher(_FakePublisher(), capacity=5, write=write)
+    pub = BackgroundPublisher(_FakePublisher(), capacity=5,
+                              writer=(lambda m: m, write, freed.append))
     try:
         pub.publish(_twist(0))
         assert entered.wait(10.0)     # the thread is inside its (blocked) write
@@ -92,13 +127,14 @@ def test_a_write_that_waits_holds_up_neither_the_caller_nor_the_order():
         release.set()
         assert _wait_until(lambda: len(written) == 6), written
         assert written == [0.0, 3.0, 4.0, 5.0, 6.0, 7.0]   # the oldest queued were dropped
+        assert [m.twist.linear.x for m in freed] == [1.0, 2.0]  # and freed
     finally:
         release.set()
         pub.close()
 
 
 def test_a_failed_write_is_counted():
-    pub = BackgroundPublisher(_FakePublisher(), write=lambda data: False)
+    pub = BackgroundPublisher(_FakePublisher(), writer=(lambda m: m, lambda m: False, None))
     try:
         pub.publish(_twist(1))
         assert _wait_until(lambda: pub.failed == 1)
@@ -111,14 +147,14 @@ def test_publishers_sharing_a_thread_go_out_in_publish_order():
     written = []
 
     def writer(tag):
-        def write(data):
-            written.append((tag, deserialize_message(data, TwistStamped).twist.linear.x))
+        def write(msg):
+            written.append((tag, msg.twist.linear.x))
             return True
-        return write
+        return (lambda m: m, write, None)
 
     thread = PublishingThread('test_publishing')
-    a = BackgroundPublisher(_FakePublisher(), thread, write=writer('a'))
-    b = BackgroundPublisher(_FakePublisher(), thread, write=writer('b'))
+    a = BackgroundPublisher(_FakePublisher(), thread, writer=writer('a'))
+    b = BackgroundPublisher(_FakePublisher(), thread, writer=writer('b'))
     try:
         a.publish(_twist(1))
         b.publish(_twist(1))

@@ -10,12 +10,15 @@ node of a five-robot team at once). rclpy's ``Publisher.publish`` keeps the GIL 
 middleware writes, so a publish that waits stops every Python thread of the process: a
 thread of our own that called ``publish`` would not help.
 
-So: the caller serialises the message (microseconds, C code) and queues the bytes; a
-thread of its own writes them with ``rcl_publish_serialized_message`` called through
-ctypes, which releases the GIL for the length of the call. A write that waits then
-delays only the later messages of this topic, never the caller's cycle (for hwcomm: the
-CAN frames). Messages go out in order, none is dropped unless ``capacity`` are queued.
-Where librcl cannot be found, it publishes in the caller, as a plain publisher.
+So: the caller converts the message to its C struct (rosidl's own conversion, the one
+``publish`` uses; microseconds) and queues it; a thread of its own writes it with
+``rcl_publish``, called through ctypes, which releases the GIL for the length of the call.
+A write that waits then delays only the later messages of these topics, never the
+caller's cycle (for hwcomm: the CAN frames). The bytes on the wire are those of a plain
+``publish`` (``serialize_message`` + ``rcl_publish_serialized_message`` would not do: its
+buffer carries the estimated size, trailing zeros that rosbags refuses). Messages go out
+in order, none is dropped unless ``capacity`` are queued. Where librcl cannot be found,
+it publishes in the caller, as a plain publisher.
 """
 from __future__ import annotations
 
@@ -25,20 +28,6 @@ import threading
 import time
 from typing import Callable
 
-from rclpy.serialization import serialize_message
-
-
-class _Allocator(ctypes.Structure):
-    _fields_ = [('allocate', ctypes.c_void_p), ('deallocate', ctypes.c_void_p),
-                ('reallocate', ctypes.c_void_p), ('zero_allocate', ctypes.c_void_p),
-                ('state', ctypes.c_void_p)]
-
-
-class _SerializedMessage(ctypes.Structure):
-    """rcl_serialized_message_t (rcutils_uint8_array_t): the buffer is ours, so the
-    allocator stays empty and rcl never frees it."""
-    _fields_ = [('buffer', ctypes.c_void_p), ('buffer_length', ctypes.c_size_t),
-                ('buffer_capacity', ctypes.c_size_t), ('allocator', _Allocator)]
 
 
 def _loaded_library(name: str) -> str | None:
@@ -54,28 +43,53 @@ def _loaded_library(name: str) -> str | None:
     return None
 
 
-def rcl_serialized_writer(publisher) -> Callable[[bytes], bool] | None:
-    """A function that writes serialised bytes on ``publisher`` through rcl, releasing
-    the GIL while it does (None where librcl is not found). Returns False on an error."""
+def _capsule_pointer(capsule) -> int:
+    get = ctypes.pythonapi.PyCapsule_GetPointer
+    get.restype, get.argtypes = ctypes.c_void_p, [ctypes.py_object, ctypes.c_char_p]
+    name = ctypes.pythonapi.PyCapsule_GetName
+    name.restype, name.argtypes = ctypes.c_char_p, [ctypes.py_object]
+    return get(capsule, name(capsule))
+
+
+def rcl_writer(publisher):
+    """(prepare, write, free) for ``publisher``: ``prepare(msg)`` makes the message's C
+    struct (needs the GIL), ``write(struct)`` publishes it with ``rcl_publish`` and frees
+    it (the GIL released meanwhile; False on an error), ``free(struct)`` frees one not
+    written. None where librcl is not found."""
     path = _loaded_library('librcl.so')
     if path is None:
         return None
-    rcl = ctypes.CDLL(path)
-    fn = rcl.rcl_publish_serialized_message
-    fn.argtypes = [ctypes.c_void_p, ctypes.POINTER(_SerializedMessage), ctypes.c_void_p]
-    fn.restype = ctypes.c_int
+    msg_type = publisher.msg_type
+    type(msg_type).__import_type_support__()
+    create = ctypes.CFUNCTYPE(ctypes.c_void_p)(_capsule_pointer(msg_type._CREATE_ROS_MESSAGE))
+    convert = ctypes.PYFUNCTYPE(ctypes.c_bool, ctypes.py_object, ctypes.c_void_p)(
+        _capsule_pointer(msg_type._CONVERT_FROM_PY))
+    destroy = ctypes.CFUNCTYPE(None, ctypes.c_void_p)(
+        _capsule_pointer(msg_type._DESTROY_ROS_MESSAGE))
+    publish = ctypes.CDLL(path).rcl_publish
+    publish.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    publish.restype = ctypes.c_int
     reset = ctypes.CDLL(_loaded_library('librcutils.so') or 'librcutils.so').rcutils_reset_error
     pointer = publisher.handle.pointer
 
-    def write(data: bytes) -> bool:
-        buf = ctypes.create_string_buffer(data, len(data))
-        msg = _SerializedMessage(ctypes.cast(buf, ctypes.c_void_p), len(data), len(data),
-                                 _Allocator())
-        if fn(pointer, ctypes.byref(msg), None) != 0:
-            reset()              # rcl's error state is per thread: clear it for the next
-            return False
-        return True
-    return write
+    def prepare(msg):
+        struct = create()
+        if not struct:
+            raise MemoryError(f'no {msg_type.__name__} struct')
+        if not convert(msg, struct):
+            destroy(struct)
+            raise TypeError(f'{msg_type.__name__}: message does not convert')
+        return struct
+
+    def write(struct) -> bool:
+        try:
+            if publish(pointer, struct, None) != 0:
+                reset()          # rcl's error state is per thread: clear it for the next
+                return False
+            return True
+        finally:
+            destroy(struct)
+    return prepare, write, destroy
 
 
 class PublishingThread:
@@ -90,12 +104,13 @@ class PublishingThread:
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
-    def put(self, pub: 'BackgroundPublisher', data: bytes) -> None:
+    def put(self, pub: 'BackgroundPublisher', data) -> None:
         with self._cond:
             if pub.queued >= pub.capacity:
-                for i, (p, _) in enumerate(self._queue):   # its oldest goes
+                for i, (p, old) in enumerate(self._queue):   # its oldest goes
                     if p is pub:
                         del self._queue[i]
+                        pub.free(old)
                         break
                 pub.queued -= 1
                 pub.dropped += 1
@@ -134,27 +149,33 @@ class PublishingThread:
             self._closed = True
             self._cond.notify()
         self._thread.join(timeout)
+        with self._cond:
+            while self._queue:
+                pub, old = self._queue.popleft()
+                pub.free(old)
 
 
 class BackgroundPublisher:
     """Publishes ``publisher``'s messages from ``thread`` (a :class:`PublishingThread`;
     None: a thread of its own). See the module.
 
-    ``write`` (tests) replaces the rcl write. :meth:`stats` gives, since the last call,
-    the most messages queued at once and the longest write (ms), and in all the messages
-    dropped (``capacity`` queued already: the oldest goes) and the failed writes.
+    ``writer`` (tests) replaces :func:`rcl_writer`'s (prepare, write, free). :meth:`stats`
+    gives, since the last call, the most messages queued at once and the longest write
+    (ms), and in all the messages dropped (``capacity`` queued already: the oldest goes)
+    and the failed writes.
     """
 
     def __init__(self, publisher, thread: PublishingThread | None = None, capacity: int = 100,
-                 write: Callable[[bytes], bool] | None = None):
+                 writer=None):
         self.publisher = publisher
         self.capacity = capacity
-        self.write = write or rcl_serialized_writer(publisher)
+        writer = writer or rcl_writer(publisher)
+        self.prepare, self.write, self.free = writer or (None, None, None)
         self.queued = self.max_queued = self.dropped = self.failed = 0
         self.max_write = 0.0
         self._own = None
         self._thread = None
-        if self.write is not None:
+        if writer is not None:
             if thread is None:
                 thread = self._own = PublishingThread(f'pub{publisher.topic_name}')
             self._thread = thread
@@ -167,7 +188,7 @@ class BackgroundPublisher:
         if self._thread is None:
             self.publisher.publish(msg)
         else:
-            self._thread.put(self, serialize_message(msg))
+            self._thread.put(self, self.prepare(msg))
 
     def stats(self) -> dict:
         if self._thread is None:
