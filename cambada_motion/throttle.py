@@ -23,23 +23,34 @@ class ThrottledLog:
         self._clock = clock
         self._last: dict[str, float] = {}
 
-    def _log(self, level: str, key: str, message, period: float) -> bool:
-        """Writes ``message`` (a string, or a callable that makes it, so a held-back line
-        is not even formatted) unless ``key`` wrote less than ``period`` s ago; True if
-        it was written."""
+    def _due(self, key: str, period: float) -> bool:
+        """True (and the time noted) if ``key`` wrote no line in the last ``period`` s."""
         now = self._clock()
         last = self._last.get(key)
         if last is not None and now - last < period:
             return False
         self._last[key] = now
-        getattr(self._logger, level)(message() if callable(message) else message)
         return True
 
+    # ``message``: a string, or a callable that makes it (a held-back line is not even
+    # formatted). Each level calls the logger from a line of its own: rclpy refuses one
+    # calling line that logs at two severities ("Logger severity cannot be changed
+    # between calls"), which would end the node.
+
     def info(self, key: str, message, period: float = 1.0) -> bool:
-        return self._log('info', key, message, period)
+        if not self._due(key, period):
+            return False
+        self._logger.info(message() if callable(message) else message)
+        return True
 
     def warning(self, key: str, message, period: float = 1.0) -> bool:
-        return self._log('warning', key, message, period)
+        if not self._due(key, period):
+            return False
+        self._logger.warning(message() if callable(message) else message)
+        return True
 
     def error(self, key: str, message, period: float = 1.0) -> bool:
-        return self._log('error', key, message, period)
+        if not self._due(key, period):
+            return False
+        self._logger.error(message() if callable(message) else message)
+        return True

@@ -65,3 +65,15 @@ def test_the_nodes_do_not_use_rclpy_throttling():
                         if re.search(r'throttle_duration_sec\s*=', line):
                             hits.append(f'{sub}/{name}:{i}')
     assert not hits, hits
+
+
+def test_levels_can_be_mixed_on_an_rclpy_logger():
+    """rclpy raises when one calling line logs at two severities: each level of
+    ThrottledLog must call the logger from a line of its own (a chaos drill's
+    fake_odometry died of it: an error line, then a warning)."""
+    import rclpy.logging
+    log = ThrottledLog(rclpy.logging.get_logger('test_throttle'))
+    assert log.error('a', 'an error')
+    assert log.warning('b', 'then a warning')
+    assert log.info('c', 'then an info')
+    assert log.error('d', 'and an error again')
