@@ -127,7 +127,7 @@ class HwcommNode(Node):
         self._open_bus()
         self._priority = apply_scheduling(self, 'thread_priority', self.params['thread_priority'],
                                           set_thread_priority, 'threads')
-        # The cycle's two topics are written by threads of their own: a middleware write
+        # The cycle's two topics are written by a thread of their own: a middleware write
         # that waits (333 ms, see background_publisher) must not hold up the CAN frames.
         self._publishing = PublishingThread('hwcomm_publishing')
         self._wheel_pub = BackgroundPublisher(msg_defs.WHEEL_SETPOINTS.publisher(self),
