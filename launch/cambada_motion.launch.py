@@ -1,6 +1,6 @@
 """ros2 launch cambada_motion cambada_motion.launch.py [namespace:=/robot1] [sim:=true]
    [params_file:=a.yaml[,b.yaml...]] [can_interface:=socketcan] [can_channel:=can0]
-   [frame_prefix:=robot1/] [rviz:=false] [use_sim_time:=false]
+   [frame_prefix:=robot1/] [namespaced_tf:=false] [rviz:=false] [use_sim_time:=false]
 
 Starts agent and hwcomm (and, with sim:=true, fake_odometry in place of the robot) with
 the package's config/cambada_motion.yaml, then each file of ``params_file`` (a comma-separated
@@ -39,10 +39,14 @@ def _nodes(context):
     if arg('can_channel') or not sim:
         bus['can_channel'] = arg('can_channel') or 'can0'
     namespace = arg('namespace')
+    # namespaced_tf: this robot's TF tree in its namespace (tf, tf_static), as Nav2's
+    # multi-robot bringup; msg_defs.NAMESPACED_TF_REMAPS says the same for the runner
+    remaps = [('/tf', 'tf'), ('/tf_static', 'tf_static')] \
+        if arg('namespaced_tf').lower() in ('true', '1', 'yes') else []
 
     def node(name, extra=None):
         return Node(package=PACKAGE, executable=name, name=name, namespace=namespace,
-                    output='screen', emulate_tty=True,
+                    output='screen', emulate_tty=True, remappings=remaps,
                     parameters=[*params, common, *([extra] if extra else [])])
     nodes = [node('agent'), node('hwcomm', bus)]
     if sim:
@@ -71,6 +75,9 @@ def generate_launch_description():
                               'can0 without)'),
         DeclareLaunchArgument('frame_prefix', default_value='',
                               description='Prefix of the TF frames ("" = from the namespace)'),
+        DeclareLaunchArgument('namespaced_tf', default_value='false',
+                              description='true: /tf and /tf_static in the namespace (a TF '
+                              'tree per robot, as Nav2 multi-robot); false: one shared tree'),
         DeclareLaunchArgument('rviz', default_value='false',
                               description='Also start RViz with rviz/cambada_motion.rviz'),
         DeclareLaunchArgument('use_sim_time', default_value='false',

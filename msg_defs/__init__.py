@@ -12,6 +12,7 @@ this package.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, replace
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -79,9 +80,15 @@ class TopicDef:
         """``node.create_publisher`` for this topic, with its type, name and QoS."""
         return node.create_publisher(self.type, self.name, self.qos)
 
-    def subscription(self, node, callback):
-        """``node.create_subscription`` for this topic, with its type, name and QoS."""
-        return node.create_subscription(self.type, self.name, callback, self.qos)
+    def subscription(self, node, callback, depth: int | None = None, raw: bool = False):
+        """``node.create_subscription`` for this topic, with its type, name and QoS;
+        ``depth`` replaces the QoS's queue depth (a measuring reader that must lose nothing);
+        ``raw``: the callback gets the serialized message (bytes)."""
+        qos = self.qos
+        if depth is not None:
+            qos = copy.copy(self.qos)
+            qos.depth = depth
+        return node.create_subscription(self.type, self.name, callback, qos, raw=raw)
 
     @property
     def type_name(self) -> str:
@@ -172,6 +179,13 @@ TF_STATIC = TopicDef(
     '/tf_static', TFMessage, TF_STATIC_QOS, '', 'm; rotation as quaternion',
     'Read by the agent: static transforms such as map -> odom, for goals in other frames. '
     'Absolute and latched, as tf2 expects.')
+
+#: A team on one machine with a TF tree per robot (as Nav2's multi-robot bringup does): each
+#: robot's nodes remap /tf and /tf_static into their namespace, so an agent reads its own
+#: robot's transforms, not every robot's (the shared tree costs each agent N times the
+#: messages). Remap rules ('from:=to') for ``--ros-args -r``; the launch file's
+#: ``namespaced_tf:=true``.
+NAMESPACED_TF_REMAPS = tuple((t.name, t.name.lstrip('/')) for t in (TF, TF_STATIC))
 
 ALL_TOPICS = (GOAL_POSE, CMD_VEL, MOTION_PLAN, CMD_VEL_EXECUTED, WHEEL_SETPOINTS, ODOM, GROUND_TRUTH,
               PREDICTED_POSE, EMERGENCY_STOP, DIAGNOSTICS, TF, TF_STATIC)

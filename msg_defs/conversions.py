@@ -5,6 +5,7 @@ tests alike; nothing here knows the suite's topics.
 from __future__ import annotations
 
 import math
+import struct
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion
@@ -13,6 +14,14 @@ from geometry_msgs.msg import Quaternion
 def to_sec(stamp: Time) -> float:
     """A header stamp (or a Duration) in seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+def header_stamp(data: bytes) -> float:
+    """The header stamp (s) of a serialized message that begins with a std_msgs/Header
+    (a raw subscription's bytes): CDR puts a 4-byte encapsulation first (its second byte
+    1 = little-endian), then the stamp's int32 sec and uint32 nanosec."""
+    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return sec + nanosec * 1e-9
 
 
 def to_stamp(t: float) -> Time:

@@ -63,7 +63,10 @@ def test_team_of_two_namespaced_robots(tmp_path, domain_id):
     assert r['robots'] == 2 and r['nodes'] == 6 and r['all_alive']
     assert r['odom_to_can']['count'] > 20 and r['odom_to_can']['median_ms'] > 0.0
     assert r['hwcomm_overruns'] is not None and r['agent_overruns'] is not None
-    text = benchmark.report_team({'executor': 'events', 'seconds': 2.0, 'team': [r]})
+    assert r['probe_missed_frames'] >= 0 and r['probe_cpu_percent'] > 0.0
+    text = benchmark.report_team({'executor': 'events', 'seconds': 2.0, 'team': [r],
+                                  'tf': 'namespaced'})
+    assert 'namespaced TF' in text
     assert '| 2 | 1 | 6 |' in text and '- 2 robots: no hwcomm overrun' in text
 
 

@@ -48,3 +48,30 @@ def test_lookup_through_a_chain_loops_and_age():
     assert tree.set('odom', 'odom', planar(0, 0, 0), 10.0)
     tree.set('odom', 'base_link', planar(5.0, 0.0, 0.0), 9.0)   # older: the newer stays
     assert tree.lookup('odom', 'base_link', 10.0, 1.0).x == pytest.approx(1.0)
+
+
+def test_the_launch_files_tf_remaps_are_msg_defs():
+    """launch/cambada_motion.launch.py's namespaced_tf remaps are msg_defs' (the launch file
+    spells them out: it runs where only launch_ros is imported)."""
+    import ast
+    import pathlib
+    import re
+
+    import msg_defs
+    src = (pathlib.Path(__file__).parents[1] / 'launch' / 'cambada_motion.launch.py').read_text()
+    m = re.search(r"remaps = (\[[^\]]*\])", src)
+    assert m, 'no remaps list in the launch file'
+    assert ast.literal_eval(m.group(1)) == list(msg_defs.NAMESPACED_TF_REMAPS)
+    assert msg_defs.NAMESPACED_TF_REMAPS == (('/tf', 'tf'), ('/tf_static', 'tf_static'))
+
+
+def test_header_stamp_reads_a_serialized_message():
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from msg_defs.conversions import header_stamp
+    for msg in (PoseStamped(), JointState()):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 1765000123, 456789000
+        msg.header.frame_id = 'robot2/odom'
+        assert header_stamp(serialize_message(msg)) == pytest.approx(1765000123.456789, abs=1e-9)

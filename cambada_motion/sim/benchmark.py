@@ -41,7 +41,8 @@ from msg_defs.conversions import to_sec, to_stamp, yaw_to_quaternion
 from ..core.cycle_monitor import latency_summary
 from .. import dds_env
 from ..process import EXECUTOR_ENV
-from .launcher import RobotGraph, robot as robot_description, ros_env
+from ..core.hwcomm_cycle import HwcommConfig
+from .launcher import RobotGraph, node_values, robot as robot_description, ros_env
 from .probe import Probe
 
 EXECUTORS = ('single', 'events')
@@ -265,7 +266,7 @@ def graph_hops(executor: str, domain: int, base: str, seconds: float) -> dict:
             raise RuntimeError('the graph did not come up')
         probe.send_goal(0.0, 0.0, math.pi / 2)
         time.sleep(1.0)
-        t0 = time.monotonic()
+        t0, wall0 = time.monotonic(), time.time()
         usage0 = {p.name: _proc_stats(p.proc.pid) for p in g.processes}
         time.sleep(seconds)
         usage1 = {p.name: _proc_stats(p.proc.pid) for p in g.processes}
@@ -417,7 +418,13 @@ def _status_values(probe: Probe, since: float) -> dict:
     return out
 
 
-def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
+#: The team benchmark's reader queues: 5 s of robot1's wheel_setpoints at 100 Hz, so a
+#: measuring process held up for seconds still loses nothing.
+TEAM_PROBE_DEPTH = 500
+
+
+def team(executor: str, domain: int, base: str, n: int, seconds: float,
+         namespaced_tf: bool = True) -> dict:
     """``n`` robots (namespaces /robot1 .. /robotN, three nodes each) in one domain on this
     machine, all driving toward a goal 40 m away; over ``seconds`` of driving: CPU and
     RSS of all nodes, hwcomm's and the agent's cycle overruns, and robot1's odometry-to-CAN
@@ -426,24 +433,31 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
     that cycle's time + actuation_delay)."""
     r = robot_description(PARAMS_FILE)
     sensing, d_a = r.sensing_delay, r.actuation_delay
+    hw_period = float(node_values('hwcomm', PARAMS_FILE).get('cycle_period', HwcommConfig.cycle_period))
     ov = {'fake_odometry': {'initial_x': 40.0}}
     os.environ[EXECUTOR_ENV] = executor
+    # a TF tree per robot (namespaced_tf): with one shared /tf each agent would read every
+    # robot's transforms, N times its own
+    rules = tuple(f'{a}:={b}' for a, b in msg_defs.NAMESPACED_TF_REMAPS) if namespaced_tf else ()
+    remaps = {node: rules for node in ('agent', 'fake_odometry')}
     graphs = [RobotGraph(os.path.join(base, f'team{n}_{executor}'), namespace=f'/robot{i}',
-                         domain_id=domain, overrides=ov, params=PARAMS_FILE).start()
+                         domain_id=domain, overrides=ov, params=PARAMS_FILE, remaps=remaps).start()
               for i in range(1, n + 1)]
-    probe = Probe('bench_team', namespace='/robot1', domain_id=domain,
-                  topics=(msg_defs.ODOM, msg_defs.PREDICTED_POSE, msg_defs.WHEEL_SETPOINTS, msg_defs.DIAGNOSTICS))
-    # A goal for each robot from a probe of its own. They all stay until the measurement
-    # is over: a participant that leaves makes the others' publishers block for about
-    # 330 ms now and then for some seconds after (every process logs it at once), and
-    # that must not fall in the window.
-    goal_probes = []
+    # One measuring participant: robot1's record, with reader queues deep enough that a
+    # held-up measuring process loses nothing (the latency comes from the stamps, so a
+    # late delivery does not count, a lost one would), and a node of it in each other
+    # robot's namespace that sends that robot its goal. They all stay until the
+    # measurement is over: a participant that leaves makes the others' publishers block
+    # for about 330 ms now and then for some seconds after, and that must not fall in
+    # the window.
+    probe = Probe('bench_team', namespace='/robot1', domain_id=domain, depth=TEAM_PROBE_DEPTH,
+                  topics=(msg_defs.ODOM, msg_defs.PREDICTED_POSE, msg_defs.WHEEL_SETPOINTS,
+                          msg_defs.DIAGNOSTICS), stamps_only=True, autostart=False)
+    goal_probes = [Probe(f'bench_goal{i}', namespace=f'/robot{i}', parent=probe,
+                         topics=(msg_defs.PREDICTED_POSE,), keep=1) for i in range(2, n + 1)]
+    probe.start()
     try:
-        for i, g in enumerate(graphs, 1):
-            p = probe if i == 1 else Probe(f'bench_goal{i}', namespace=f'/robot{i}',
-                                           domain_id=domain, topics=(msg_defs.PREDICTED_POSE,))
-            if p is not probe:
-                goal_probes.append(p)
+        for i, (g, p) in enumerate(zip(graphs, [probe] + goal_probes), 1):
             if not (p.wait_for(p.goal_subscribed, 30.0)
                     and p.send_goal(0.0, 0.0, 0.0, timeout=30.0)):
                 raise RuntimeError(f'robot{i} did not take its goal (logs: {g.log_dir})')
@@ -452,37 +466,47 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
             raise RuntimeError('no diagnostics from some nodes')
         time.sleep(1.5)                        # up to speed
         procs = [pr for g in graphs for pr in g.processes]
-        t0 = time.monotonic()
+        t0, wall0 = time.monotonic(), time.time()
         usage0 = {pr.proc.pid: _proc_stats(pr.proc.pid) for pr in procs}
+        own0 = _proc_stats(os.getpid())[0]
         steal0 = _steal()
         stall_probe = _stall_probe(seconds)
         time.sleep(seconds)
         usage1 = {pr.proc.pid: _proc_stats(pr.proc.pid) for pr in procs}
+        own1 = _proc_stats(os.getpid())[0]
         steal1 = _steal()
         dt = time.monotonic() - t0
         stalls = _stall_result(stall_probe)
         time.sleep(1.1)
         alive = all(g.alive() for g in graphs)
         status = _status_values(probe, t0 - 1.2)
-        odom = [m for t, m in probe.received(msg_defs.ODOM) if t >= t0]
-        cmds = sorted(to_sec(m.header.stamp) - d_a
-                      for _, m in probe.received(msg_defs.PREDICTED_POSE))
-        frames = sorted(to_sec(m.header.stamp)
-                        for _, m in probe.received(msg_defs.WHEEL_SETPOINTS))
+        # the odom frames published in the window (ROS time is the system clock here)
+        odom = [st for _, st in probe.received(msg_defs.ODOM)
+                if wall0 <= st + sensing <= wall0 + dt]
+        cmds = sorted(st - d_a for _, st in probe.received(msg_defs.PREDICTED_POSE))
+        frames = sorted(st for _, st in probe.received(msg_defs.WHEEL_SETPOINTS))
     finally:
-        for p in [probe] + goal_probes:
+        for p in goal_probes + [probe]:
             p.close()
         for g in graphs:
             g.stop()
     import bisect
+    # Each odom frame: from its publication to the first CAN frame of the first agent
+    # cycle at or after it, however late (a cycle that came after a newer frame still
+    # was the first to bring this frame's news, or newer, to the wheels).
     lat = []
-    for m in odom:
-        pub = to_sec(m.header.stamp) + sensing
+    for st in odom:
+        pub = st + sensing
         i = bisect.bisect_left(cmds, pub)
-        if i < len(cmds) and cmds[i] - pub < 0.05:
+        if i < len(cmds):
             j = bisect.bisect_left(frames, cmds[i])
             if j < len(frames):
                 lat.append(frames[j] - pub)
+    # wheel_setpoints of robot1 that the measuring probe missed: stamps further apart
+    # than 1.5 hwcomm periods while hwcomm had no overrun (a lost frame would lengthen
+    # the latency of the odom frames before it)
+    window = [f for f in frames if wall0 <= f <= wall0 + dt]
+    missed = sum(1 for a, b in zip(window, window[1:]) if b - a > 1.5 * hw_period)
     overruns, worst, late_windows = {}, {}, []
     for name, series in status.items():
         kind = name.rsplit('/', 1)[-1]
@@ -513,7 +537,8 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float) -> dict:
             'hwcomm_overruns': overruns.get('hwcomm'), 'agent_overruns': overruns.get('agent'),
             'cpu_percent_by_node': kinds, 'worst_ms': worst,
             'steal_percent': 100.0 * (steal1 - steal0) / dt, 'machine_stalls': stalls,
-            'odom_to_can': latency_summary(lat)}
+            'odom_to_can': latency_summary(lat), 'probe_missed_frames': missed,
+            'probe_cpu_percent': 100.0 * (own1 - own0) / dt}
 
 
 #: The team goal the report checks each run against: no hwcomm overrun at 100 Hz and an
@@ -525,7 +550,7 @@ def team_goal_met(row: dict) -> bool:
     return row['hwcomm_overruns'] == 0 and row['odom_to_can']['p99_ms'] <= TEAM_P99_GOAL_MS
 
 
-def run_team(sizes, seconds: float, repeat: int = 1) -> dict:
+def run_team(sizes, seconds: float, repeat: int = 1, tf: str = 'namespaced') -> dict:
     """The team benchmark for each N in ``sizes``, the whole list ``repeat`` times (a
     run's figures depend on what else the machine does then: say how often a goal holds,
     not what one run showed)."""
@@ -540,22 +565,24 @@ def run_team(sizes, seconds: float, repeat: int = 1) -> dict:
         idle.append({'stalls': stalls['stalls'], 'longest_ms': stalls['longest_ms']})
         for n in sizes:
             k += 1
-            row = team(ex, (domain + k) % 100 + 1, os.path.join(base, f'run{run}'), n, seconds)
+            row = team(ex, (domain + k) % 100 + 1, os.path.join(base, f'run{run}'), n, seconds,
+                       namespaced_tf=tf == 'namespaced')
             rows.append(dict(row, run=run))
-    return {'executor': ex, 'seconds': seconds, 'repeat': repeat, 'team': rows,
+    return {'executor': ex, 'seconds': seconds, 'repeat': repeat, 'tf': tf, 'team': rows,
             'idle_stalls': idle, 'logs': base}
 
 
 def report_team(res: dict) -> str:
     repeat = res.get('repeat', 1)
     lines = [f"## A team on one machine ({res['executor']} executor, "
-             f"{res['seconds']:g} s of driving each"
+             f"{res.get('tf', 'shared')} TF, {res['seconds']:g} s of driving each"
              + (f", {repeat} runs of each size" if repeat > 1 else '') + ')', '',
              '| robots | run | nodes | CPU, % of one core (agents / hwcomms / fake_odometry) | '
              'RSS (MiB) | hwcomm overruns | agent overruns | worst hwcomm cycle interval / '
              'work (ms) | odometry to CAN, median / p99 / max (ms) | machine stalls > 4 ms '
-             '(longest) | host steal (% of one core) | all alive |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|']
+             '(longest) | host steal (% of one core) | measuring process: CPU (% of one '
+             'core) / robot1 frames missed | all alive |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     rows = sorted(res['team'], key=lambda r: (r['robots'], r.get('run', 1)))
     for r in rows:
         o, by, w = r['odom_to_can'], r.get('cpu_percent_by_node', {}), r.get('worst_ms', {})
@@ -569,6 +596,7 @@ def report_team(res: dict) -> str:
             f"{_f(o['median_ms'], 1)} / {_f(o['p99_ms'], 1)} / {_f(o['max_ms'], 1)} "
             f"(n={o['count']}) | {st.get('stalls', '-')} ({_f(st.get('longest_ms'), 1)}) | "
             f"{_f(r.get('steal_percent'), 1)} | "
+            f"{_f(r.get('probe_cpu_percent'), 0)} / {r.get('probe_missed_frames', '-')} | "
             f"{'yes' if r['all_alive'] else 'no'} |")
     lines += ['', 'hwcomm runs under SCHED_FIFO (its `thread_priority`, default 50) when this '
               'user may, and the agents\' and fake_odometry\'s middleware threads at 1 '
@@ -576,7 +604,13 @@ def report_team(res: dict) -> str:
               'on each core, pinned to it, that sleeps 1 ms at a time and counts wake-ups '
               'more than 4 ms late (nothing on that core could run then). An overrun: a '
               'cycle starting more than half a period late, or working longer than a '
-              'period.', '']
+              'period. The measuring process (one DDS participant: robot1\'s record and a '
+              'goal sender in each namespace) is not among the nodes\' CPU; a missed frame '
+              'is a gap of more than 1.5 hwcomm periods between the wheel_setpoints stamps '
+              'it received (which would lengthen the latency it computes). Odometry to CAN, '
+              'per odom frame of robot1: from its publication (stamp + sensing_delay) to the '
+              'first wheel_setpoints of the first agent cycle at or after it, however late.',
+              '']
     idle = res.get('idle_stalls')
     if idle:
         lines += [f"The machine alone, nothing of this package running, for {res['seconds']:g} s "
@@ -713,6 +747,10 @@ def main(argv=None) -> int:
                     'config); its /** section describes the robot')
     ap.add_argument('--robots', metavar='N,N,...', help='only the team benchmark: N '
                     'namespaced robots driving on this machine, for each N given (1,2,3,5)')
+    ap.add_argument('--tf', choices=('namespaced', 'shared'), default='namespaced',
+                    help='with --robots: a TF tree per robot (/tf remapped into each '
+                    'namespace, the launch file\'s namespaced_tf:=true; default) or one '
+                    'shared /tf that every agent reads')
     ap.add_argument('--repeat', type=int, default=1, metavar='K',
                     help='with --robots: run the whole list K times (default 1)')
     args = ap.parse_args(argv)
@@ -727,7 +765,7 @@ def main(argv=None) -> int:
             ap.error('--robots: each N in 1..20')
         if not 1 <= args.repeat <= 50:
             ap.error('--repeat: K in 1..50')
-        res = run_team(sizes, 3.0 if args.quick else 8.0, args.repeat)
+        res = run_team(sizes, 3.0 if args.quick else 8.0, args.repeat, args.tf)
         print(json.dumps(res) if args.json else report_team(res))
         if args.results:
             from .results import demote, write_section

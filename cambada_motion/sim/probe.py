@@ -11,7 +11,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 import msg_defs
-from msg_defs.conversions import to_stamp, yaw_to_quaternion
+from msg_defs.conversions import header_stamp, to_stamp, yaw_to_quaternion
 
 from ..process import set_middleware_priority
 
@@ -25,34 +25,76 @@ class Probe:
     def __init__(self, name: str = 'probe', namespace: str = '', domain_id: int | None = None,
                  topics=(msg_defs.ODOM, msg_defs.GROUND_TRUTH, msg_defs.CMD_VEL_EXECUTED, msg_defs.WHEEL_SETPOINTS,
                          msg_defs.CMD_VEL, msg_defs.PREDICTED_POSE, msg_defs.DIAGNOSTICS),
-                 keep: int | None = None):
-        """``keep``: the newest messages kept per topic (None = all; long runs bound it)."""
-        self.context = rclpy.Context()
-        kwargs = {'domain_id': domain_id} if domain_id is not None else {}
-        rclpy.init(context=self.context, **kwargs)
+                 keep: int | None = None, depth: int | None = None, parent: 'Probe | None' = None,
+                 stamps_only: bool = False, autostart: bool = True):
+        """``keep``: the newest messages kept per topic (None = all; long runs bound it).
+        ``depth``: this probe's reader queue per topic (None = the topic's QoS); a deeper one
+        loses nothing when this process is held up longer than the topic's depth lasts.
+        ``parent``: another probe whose context (one DDS participant) and spinning thread
+        this one shares, e.g. one node per robot namespace in one measuring participant;
+        ``domain_id`` is then the parent's. Close it before its parent.
+        ``stamps_only``: keep only each message's header stamp (seconds), taken from the
+        serialized message (no conversion to Python objects), and spin rclpy's
+        EventsExecutor: a measuring process that costs a fraction of a typed one. Its
+        children must then be made before :meth:`start` (``autostart=False``)."""
+        self._parent = parent
+        if parent is None:
+            self.context = rclpy.Context()
+            kwargs = {'domain_id': domain_id} if domain_id is not None else {}
+            rclpy.init(context=self.context, **kwargs)
+        else:
+            self.context = parent.context
         self.node = Node(name, namespace=namespace or '', context=self.context)
         self.messages: dict[str, collections.deque] = {
             t.name: collections.deque(maxlen=keep) for t in topics}
         self._lock = threading.Lock()
+        self._stamps_only = stamps_only if parent is None else parent._stamps_only
         for t in topics:
-            t.subscription(self.node, self._keeper(t.name))
+            if self._stamps_only and t.frame:       # a message with a header
+                t.subscription(self.node, self._stamp_keeper(t.name), depth=depth, raw=True)
+            else:
+                t.subscription(self.node, self._keeper(t.name), depth=depth)
         self._goal_pub = msg_defs.GOAL_POSE.publisher(self.node)
         self._cmd_pub = msg_defs.CMD_VEL.publisher(self.node)
         self._pubs: dict = {msg_defs.GOAL_POSE.name: self._goal_pub, msg_defs.CMD_VEL.name: self._cmd_pub}
-        self.executor = SingleThreadedExecutor(context=self.context)
+        if parent is not None:
+            self.executor = parent.executor
+            self.executor.add_node(self.node)
+            return
+        if self._stamps_only:
+            from rclpy.experimental import EventsExecutor
+            self.executor = EventsExecutor(context=self.context)
+        else:
+            self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         # The measuring process must not hold up what it measures: its middleware
         # threads as the nodes' (middleware_priority 1) where this user may, else as they
         # are (cambada_motion.process.set_middleware_priority)
         set_middleware_priority(1)
+        self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
+        if autostart:
+            self.start()
+
+    def start(self) -> None:
+        """Starts spinning (done at construction unless ``autostart=False``)."""
         self._thread.start()
 
     def _spin(self) -> None:
         try:
-            self.executor.spin()
+            if self._stamps_only:    # spin_once lets the other threads run between events
+                while not self._stop.is_set():
+                    self.executor.spin_once(timeout_sec=0.05)
+            else:
+                self.executor.spin()
         except Exception:   # context shut down
             pass
+
+    def _stamp_keeper(self, name: str) -> Callable:
+        def keep(data: bytes):
+            with self._lock:
+                self.messages[name].append((time.monotonic(), header_stamp(data)))
+        return keep
 
     def _keeper(self, name: str) -> Callable:
         def keep(msg):
@@ -172,6 +214,14 @@ class Probe:
         return self.goal_readers() > 0
 
     def close(self) -> None:
+        if self._parent is not None:
+            if not self._stamps_only:    # the parent's EventsExecutor goes with it
+                self.executor.remove_node(self.node)
+                self.node.destroy_node()
+            return
+        self._stop.set()
+        if self._stamps_only and self._thread.is_alive():
+            self._thread.join(timeout=2.0)
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
