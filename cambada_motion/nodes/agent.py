@@ -25,6 +25,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 
 import msg_defs
+from msg_defs import cdr
 from msg_defs.conversions import (odom_to_tf, plan_to_trajectory, quaternion_to_yaw,
                                   to_sec, to_stamp, yaw_to_quaternion)
 
@@ -245,7 +246,9 @@ class AgentNode(Node):
         self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
         msg_defs.ODOM.subscription(self, self._on_odom)
         msg_defs.GOAL_POSE.subscription(self, self._on_goal)
-        msg_defs.CMD_VEL_EXECUTED.subscription(self, self._on_executed)
+        # raw: read from the bytes (msg_defs.cdr), not built as message objects; it comes
+        # with every hwcomm cycle
+        msg_defs.CMD_VEL_EXECUTED.subscription(self, self._on_executed, raw=True)
         msg_defs.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
         self.frames = frames_of(self, self.params.values)
         self.tf = TransformTree()
@@ -445,12 +448,13 @@ class AgentNode(Node):
         else:
             log.info('emergency stop released: idle until a new goal')
 
-    def _on_executed(self, msg) -> None:
-        t = msg.twist
+    def _on_executed(self, data: bytes) -> None:
+        msg = cdr.twist_stamped(data)
+        (vx, vy, _), (_, _, w) = msg.linear, msg.angular
         p = self.params
-        err = check_twist(msg_defs.CMD_VEL_EXECUTED.name + '.twist', t.linear.x, t.linear.y,
-                          t.angular.z, p['max_cmd_linear_speed'], p['max_cmd_angular_speed'])
-        stamp = to_sec(msg.header.stamp)
+        err = check_twist(msg_defs.CMD_VEL_EXECUTED.name + '.twist', vx, vy, w,
+                          p['max_cmd_linear_speed'], p['max_cmd_angular_speed'])
+        stamp = msg.stamp
         if err is None and not math.isfinite(stamp):
             err = f'{msg_defs.CMD_VEL_EXECUTED.name}.header.stamp is not finite'
         if err:
@@ -458,12 +462,12 @@ class AgentNode(Node):
             return
         self.executed_latency.add(self._now() - stamp)
         resets = self.core.resets
-        if self.core.on_executed(ExecutedCommand(stamp, t.linear.x, t.linear.y, t.angular.z)):
+        if self.core.on_executed(ExecutedCommand(stamp, vx, vy, w)):
             self._executed_count += 1
             if self.core.resets != resets:     # hwcomm restarted: a gap in the commands
                 self.delay.clear_commands()
             if self.params['delay_estimation'] != 'off':
-                self.delay.add_command(stamp, t.linear.x, t.linear.y, t.angular.z)
+                self.delay.add_command(stamp, vx, vy, w)
         else:
             self._out_of_order += 1
 

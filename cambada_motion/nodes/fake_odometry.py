@@ -18,7 +18,8 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
 import msg_defs
-from msg_defs.conversions import odom_to_tf, to_sec, to_stamp, yaw_to_quaternion
+from msg_defs import cdr
+from msg_defs.conversions import odom_to_tf, to_stamp, yaw_to_quaternion
 
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.cycle_monitor import LatencyWindow
@@ -97,9 +98,11 @@ class FakeOdometryNode(Node):
         self._odom_pub = msg_defs.ODOM.publisher(self)
         self._truth_pub = msg_defs.GROUND_TRUTH.publisher(self)
         self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
-        msg_defs.WHEEL_SETPOINTS.subscription(self, self._on_setpoints)
+        # raw: read from the bytes (msg_defs.cdr), not built as message objects; they come
+        # with every hwcomm cycle
+        msg_defs.WHEEL_SETPOINTS.subscription(self, self._on_setpoints, raw=True)
         self.create_timer(1.0 / p['camera_rate'], self._camera)
-        self.create_timer(1.0 / p['ground_truth_rate'], self._ground_truth)
+        self._truth_timer = self.create_timer(1.0 / p['ground_truth_rate'], self._ground_truth)
         self.create_timer(1.0, self._publish_diagnostics)
         self._received = 0
         self._last_setpoint_at: float | None = None
@@ -120,7 +123,8 @@ class FakeOdometryNode(Node):
                                    history=SENSING_DELAY.hi + 0.1)
         return True
 
-    def _on_setpoints(self, msg) -> None:
+    def _on_setpoints(self, data: bytes) -> None:
+        msg = cdr.joint_state(data)
         v = list(msg.velocity)
         name = msg_defs.WHEEL_SETPOINTS.name
         err = check_wheels(f'{name}.velocity', v, 3, 100.0 * self.params['max_wheel_speed'])
@@ -130,7 +134,7 @@ class FakeOdometryNode(Node):
             self.rejections.add(name, err)
             self.log.error('reject', f'{err}: ignored')
             return
-        t, now = to_sec(msg.header.stamp), self._now()
+        t, now = msg.stamp, self._now()
         self.setpoint_latency.add(now - t)
         if not self._plants(now):
             return
@@ -153,6 +157,7 @@ class FakeOdometryNode(Node):
         now = self._now()
         if not self._plants(now):
             return
+        self._pace_truth()
         t_true = now - self.params['sensing_delay']
         self.truth.advance_to(now)
         pose, twist = self.truth.pose_at(t_true)
@@ -169,6 +174,18 @@ class FakeOdometryNode(Node):
         self._odom_pub.publish(m)
         if self._tf_pub is not None:
             self._tf_pub.publish(odom_to_tf(m))
+
+    def _pace_truth(self) -> None:
+        """ground_truth's timer runs only while something subscribes (looked at with each
+        camera frame): its ticks cost the node about as much as its setpoints when nobody
+        records the truth (a team on one machine). The plant goes on without it: the
+        camera and the setpoints advance it."""
+        wanted = self._truth_pub.get_subscription_count() > 0
+        if wanted and self._truth_timer.is_canceled():
+            self._last_truth = None          # a new record: no backfill from before it
+            self._truth_timer.reset()
+        elif not wanted and not self._truth_timer.is_canceled():
+            self._truth_timer.cancel()
 
     def _ground_truth(self) -> None:
         now = self._now()

@@ -266,7 +266,7 @@ def graph_hops(executor: str, domain: int, base: str, seconds: float) -> dict:
             raise RuntimeError('the graph did not come up')
         probe.send_goal(0.0, 0.0, math.pi / 2)
         time.sleep(1.0)
-        t0, wall0 = time.monotonic(), time.time()
+        t0 = time.monotonic()
         usage0 = {p.name: _proc_stats(p.proc.pid) for p in g.processes}
         time.sleep(seconds)
         usage1 = {p.name: _proc_stats(p.proc.pid) for p in g.processes}
