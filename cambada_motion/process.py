@@ -110,6 +110,23 @@ def middleware_threads() -> list[int]:
     return out
 
 
+def set_executor_priority(priority: int) -> str | None:
+    """Runs the calling thread (a node's executor: its callbacks, the control cycle) under
+    SCHED_FIFO at ``priority`` (1-99; 0 = the normal scheduler) with SCHED_RESET_ON_FORK:
+    the threads and processes it starts later (the agent's optimiser and delay workers)
+    run with the normal scheduler, not above the work they must leave the CPU to. The
+    other threads of the process keep theirs. Returns why it could not, or None."""
+    if priority <= 0:
+        policy, param = os.SCHED_OTHER, os.sched_param(0)
+    else:
+        policy, param = os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority)
+    try:
+        os.sched_setscheduler(0, policy, param)
+    except OSError as exc:
+        return f'{exc.strerror or exc}'
+    return None
+
+
 def set_middleware_priority(priority: int) -> str | None:
     """Runs this process's middleware threads (:func:`middleware_threads`, after
     ``rclpy.init``) under SCHED_FIFO at ``priority`` (1-99; 0 = the normal scheduler),

@@ -84,7 +84,9 @@
     # thread_priority (default 50: SCHED_FIFO, as ros2_control; 0 = the normal scheduler)
     # is per computer too: -p thread_priority:=0 where the user may not use SCHED_FIFO.
     # (The agent and fake_odometry have middleware_priority, default 1: SCHED_FIFO for
-    # their Fast DDS threads only; -p middleware_priority:=0 likewise.)
+    # their Fast DDS threads only; -p middleware_priority:=0 likewise. The agent's
+    # control_priority, default 40: SCHED_FIFO for its executor thread; -p
+    # control_priority:=0 likewise.)
     can_dbc: ""                   # "" = share/cambada_motion/config/cambada_wheels.dbc
     can_send_timeout: 0.005       # s per send, in the writer thread (never the cycle)
     can_reopen_after: 10          # consecutive failed sends -> close and reopen the bus

@@ -722,7 +722,8 @@ def _thread_policies(pid: int) -> dict:
             p = (os.sched_getscheduler(int(t)), os.sched_getparam(int(t)).sched_priority)
         except OSError:
             continue
-        out.setdefault('dds' if name.startswith('dds.') else 'own', set()).add(p)
+        kind = 'dds' if name.startswith('dds.') else 'main' if int(t) == pid else 'own'
+        out.setdefault(kind, set()).add(p)
     return out
 
 
@@ -730,8 +731,9 @@ def test_agent_and_fake_odometry_run_their_middleware_threads_real_time(graphs, 
                                                                        domain_id):
     """middleware_priority 1 (the default): the Fast DDS threads of the agent and of
     fake_odometry run SCHED_FIFO 1 where this user may (a WARN and the normal scheduler
-    where not), their own threads stay on the normal scheduler, and the diagnostics say
-    which; 0 leaves them all normal."""
+    where not); the agent's executor thread runs SCHED_FIFO 40 (control_priority) with
+    SCHED_RESET_ON_FORK, its other threads stay on the normal scheduler, and the
+    diagnostics say which; 0 leaves them all normal."""
     g = start(graphs, tmp_path, domain_id, agent={}, fake_odometry={'middleware_priority': 0},
               only=True)
     probe = Probe(domain_id=domain_id)
@@ -742,10 +744,14 @@ def test_agent_and_fake_odometry_run_their_middleware_threads_real_time(graphs, 
                               .startswith(want), STARTUP), probe.diagnostic('agent', 'scheduling')
         assert probe.wait_for(lambda: probe.diagnostic('fake_odometry', 'scheduling')
                               == 'normal', STARTUP)
+        if root:
+            assert 'control SCHED_FIFO 40' in probe.diagnostic('agent', 'scheduling')
         agent = _thread_policies(g.process('agent').proc.pid)
         assert agent['own'] == {(os.SCHED_OTHER, 0)}, agent
+        assert agent['main'] == ({(os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, 40)} if root
+                                 else {(os.SCHED_OTHER, 0)}), agent
         assert agent['dds'] == ({(os.SCHED_FIFO, 1)} if root else {(os.SCHED_OTHER, 0)}), agent
         sim = _thread_policies(g.process('fake_odometry').proc.pid)
-        assert sim['own'] | sim['dds'] == {(os.SCHED_OTHER, 0)}, sim
+        assert sim['own'] | sim['main'] | sim['dds'] == {(os.SCHED_OTHER, 0)}, sim
     finally:
         probe.close()

@@ -43,11 +43,12 @@ from ..core.geometry import Pose2D, wrap_angle
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
                                check_quaternion, check_twist)
-from ..process import die_with_parent, main_for, run_in_background
+from ..process import die_with_parent, main_for, run_in_background, set_executor_priority
 from ..throttle import ThrottledLog
 from .diagnostics import diagnostic
 from .params import (FRAME_PREFIX, MIDDLEWARE_PRIORITY, Param, ParamSet,
-                     apply_middleware_priority, frames_of, robot_from, robot_params)
+                     apply_middleware_priority, apply_scheduling, frames_of, robot_from,
+                     robot_params)
 
 CONTROL_TRIGGERS = ('odom', 'timer')
 
@@ -57,6 +58,13 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
                       'max_angular_speed', 'max_angular_accel', 'actuation_delay',
                       'sensing_delay') + (
     FRAME_PREFIX, MIDDLEWARE_PRIORITY,
+    Param('control_priority', 40, 'SCHED_FIFO priority (1-99) of the agent\'s executor thread '
+          '(each camera frame to its command), below hwcomm\'s thread_priority, so that '
+          'other work on the computer (other robots\' nodes in a team) does not delay it; '
+          'the optimiser and delay workers it starts do not inherit it '
+          '(SCHED_RESET_ON_FORK). 0 = the normal scheduler. Needs root, CAP_SYS_NICE or an '
+          'rtprio limit; without them a WARN and the normal scheduler; per computer '
+          '(-p control_priority:=0)', lo=0, hi=99, read_only=True, per_robot=True),
     Param('publish_tf', False, 'Publish odom -> base_link on /tf from each odom message '
           '(when the pose source, e.g. a localisation, does not; fake_odometry does)',
           read_only=True),
@@ -236,6 +244,9 @@ class AgentNode(Node):
         self._plan_ready = None
         self.params = ParamSet(self, PARAMS, on_change=self._configure)
         self._scheduling = apply_middleware_priority(self, self.params['middleware_priority'])
+        control = apply_scheduling(self, 'control_priority', self.params['control_priority'],
+                                   set_executor_priority, 'the control thread', 'control ')
+        self._scheduling = f'{self._scheduling}; {control}'
         self.core: AgentCycle | None = None
         self._configure(set())
         self._cmd_topic = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL

@@ -127,14 +127,16 @@ class HwcommNode(Node):
         self._open_bus()
         self._priority = apply_scheduling(self, 'thread_priority', self.params['thread_priority'],
                                           set_thread_priority, 'threads')
-        # The cycle's two topics are written by a thread of their own: a middleware write
-        # that waits (333 ms, see background_publisher) must not hold up the CAN frames.
+        # Every topic of hwcomm is written by a thread of its own: a middleware write that
+        # waits (333 ms, see background_publisher; or Fast DDS's 100 ms max_blocking_time)
+        # must not hold up the CAN frames, not even the diagnostics' once a second.
         self._publishing = PublishingThread('hwcomm_publishing')
         self._wheel_pub = BackgroundPublisher(msg_defs.WHEEL_SETPOINTS.publisher(self),
                                               self._publishing)
         self._exec_pub = BackgroundPublisher(msg_defs.CMD_VEL_EXECUTED.publisher(self),
                                              self._publishing)
-        self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
+        self._diag_pub = BackgroundPublisher(msg_defs.DIAGNOSTICS.publisher(self),
+                                             self._publishing, capacity=10)
         cmd = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
         self._cmd_sub = cmd.subscription(self, self._on_cmd_vel)
         self._cmd_type = cmd.type_name
@@ -429,14 +431,14 @@ class HwcommNode(Node):
                    self.get_subscriptions_info_by_topic(self._wheel_pub.publisher.topic_name))
 
     def _publishing_stats(self) -> dict:
-        """The cycle's topics over the last window: the longest middleware write (ms; the
+        """hwcomm's topics over the last window: the longest middleware write (ms; the
         cycle did not wait for it), the most messages queued, and messages dropped."""
-        w, e = self._wheel_pub.stats(), self._exec_pub.stats()
+        st = [p.stats() for p in (self._wheel_pub, self._exec_pub, self._diag_pub)]
         return {'publish_in_background': self._wheel_pub.in_background,
-                'publish_max_write_ms': f"{max(w['max_write_ms'], e['max_write_ms']):.1f}",
-                'publish_max_queued': max(w['max_queued'], e['max_queued']),
-                'publish_dropped': w['dropped'] + e['dropped'],
-                'publish_failed': w['failed'] + e['failed']}
+                'publish_max_write_ms': f"{max(s['max_write_ms'] for s in st):.1f}",
+                'publish_max_queued': max(s['max_queued'] for s in st),
+                'publish_dropped': sum(s['dropped'] for s in st),
+                'publish_failed': sum(s['failed'] for s in st)}
 
     def close(self) -> None:
         if self.bus is not None:
