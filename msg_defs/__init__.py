@@ -174,16 +174,17 @@ TF = TopicDef(
     'odom -> base_link (REP 105) from the node that publishes the pose (fake_odometry, or '
     'the agent with publish_tf), at the camera rate, stamped as odom, frames with the '
     'robot\'s frame_prefix; the agent also reads it to take goals in other frames. '
-    'Absolute, as tf2 expects.')
+    'Absolute, as tf2 expects (one tree for all robots); remapped into the namespace, '
+    'tf, for a tree per robot (NAMESPACED_TF_REMAPS, the launch file\'s namespaced_tf).')
 TF_STATIC = TopicDef(
     '/tf_static', TFMessage, TF_STATIC_QOS, '', 'm; rotation as quaternion',
     'Read by the agent: static transforms such as map -> odom, for goals in other frames. '
-    'Absolute and latched, as tf2 expects.')
+    'Absolute and latched, as tf2 expects; tf_static in the namespace as /tf is.')
 
 #: A team on one machine with a TF tree per robot (as Nav2's multi-robot bringup does): each
 #: robot's nodes remap /tf and /tf_static into their namespace, so an agent reads its own
 #: robot's transforms, not every robot's (the shared tree costs each agent N times the
-#: messages). Remap rules ('from:=to') for ``--ros-args -r``; the launch file's
+#: messages). (from, to) pairs: ``--ros-args -r from:=to``, the launch file's
 #: ``namespaced_tf:=true``.
 NAMESPACED_TF_REMAPS = tuple((t.name, t.name.lstrip('/')) for t in (TF, TF_STATIC))
 

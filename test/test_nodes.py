@@ -174,7 +174,10 @@ def test_time_optimal_sends_a_plan_that_hwcomm_follows_and_cmd_vel_takes_over(
                 moved = True
                 break
         assert moved
-        assert int(probe.diagnostic('hwcomm', 'motion_plans_received') or 0) > 10
+        # hwcomm counts the plans in its diagnostics, once a second: the next one that
+        # comes after the drive
+        assert probe.wait_for(lambda: int(probe.diagnostic('hwcomm', 'motion_plans_received')
+                                          or 0) > 10, 3.0), probe.diagnostic('hwcomm')
     finally:
         probe.close()
 
