@@ -3,9 +3,8 @@ subscription), without rclpy building Python message objects.
 
 hwcomm sends ``cmd_vel_executed`` (TwistStamped) to the agent and ``wheel_setpoints``
 (JointState) to fake_odometry with every cycle, 100-125 a second each. rclpy turns each into
-nested message objects through their generated Python constructors; here that costs about
-a third of what receiving one costs a node (``benchmark`` prints the per-message figures).
-These readers give the same fields as plain tuples. The layout is OMG CDR (XCDR1), what
+nested message objects through their generated Python constructors, a good part of what
+receiving one costs a node. These readers give the same fields as plain tuples. The layout is OMG CDR (XCDR1), what
 ROS 2's middlewares use for ROS types: a 4-byte encapsulation header (its second byte 1 =
 little-endian), then the fields in order, each aligned to its size (8 for a double)
 counted from the end of that header; a string is a uint32 length (with its NUL) and the
