@@ -769,8 +769,14 @@ def main(argv=None) -> int:
         print(json.dumps(res) if args.json else report_team(res))
         if args.results:
             from .results import demote, write_section
-            write_section(args.results, 'team', 'A team on one machine (`benchmark --robots`)',
-                          demote(report_team(res), 2), argv)
+            if args.tf == 'namespaced':
+                write_section(args.results, 'team', 'A team on one machine (`benchmark --robots`)',
+                              demote(report_team(res), 2), argv)
+            else:     # the comparison keeps a section of its own
+                write_section(args.results, 'team-shared-tf',
+                              'A team on one machine, one shared TF tree '
+                              '(`benchmark --robots --tf shared`)',
+                              demote(report_team(res), 2), argv)
         return 0
     res = run(args.quick)
     print(json.dumps(res) if args.json else report(res))
