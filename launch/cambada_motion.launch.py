@@ -26,11 +26,14 @@ def _nodes(context):
     def arg(name):
         return LaunchConfiguration(name).perform(context)
 
+    def flag(name):
+        return arg(name).lower() in ('true', '1', 'yes')
+
     share = get_package_share_directory(PACKAGE)
     params = [os.path.join(share, 'config', 'cambada_motion.yaml')]
     params += [p.strip() for p in arg('params_file').split(',') if p.strip()]
-    sim = arg('sim').lower() in ('true', '1', 'yes')
-    common = {'use_sim_time': arg('use_sim_time').lower() in ('true', '1', 'yes')}
+    sim = flag('sim')
+    common = {'use_sim_time': flag('use_sim_time')}
     if arg('frame_prefix'):
         common['frame_prefix'] = arg('frame_prefix')
     bus = {}
@@ -41,8 +44,7 @@ def _nodes(context):
     namespace = arg('namespace')
     # namespaced_tf: this robot's TF tree in its namespace (tf, tf_static), as Nav2's
     # multi-robot bringup; msg_defs.NAMESPACED_TF_REMAPS says the same for the runner
-    remaps = [('/tf', 'tf'), ('/tf_static', 'tf_static')] \
-        if arg('namespaced_tf').lower() in ('true', '1', 'yes') else []
+    remaps = [('/tf', 'tf'), ('/tf_static', 'tf_static')] if flag('namespaced_tf') else []
 
     def node(name, extra=None):
         return Node(package=PACKAGE, executable=name, name=name, namespace=namespace,
@@ -51,7 +53,7 @@ def _nodes(context):
     nodes = [node('agent'), node('hwcomm', bus)]
     if sim:
         nodes.append(node('fake_odometry'))
-    if arg('rviz').lower() in ('true', '1', 'yes'):
+    if flag('rviz'):
         nodes.append(Node(package='rviz2', executable='rviz2', name='rviz2', output='screen',
                           arguments=['-d', os.path.join(share, 'rviz', 'cambada_motion.rviz')],
                           parameters=[{'use_sim_time': common['use_sim_time']}]))

@@ -128,8 +128,8 @@ class HwcommNode(Node):
         self._priority = apply_scheduling(self, 'thread_priority', self.params['thread_priority'],
                                           set_thread_priority, 'threads')
         # Every topic of hwcomm is written by a thread of its own: a middleware write that
-        # waits (333 ms, see background_publisher; or Fast DDS's 100 ms max_blocking_time)
-        # must not hold up the CAN frames, not even the diagnostics' once a second.
+        # waits (333 ms, see background_publisher) must not hold up the CAN frames, not
+        # even the diagnostics' once a second.
         self._publishing = PublishingThread('hwcomm_publishing')
         self._wheel_pub = BackgroundPublisher(msg_defs.WHEEL_SETPOINTS.publisher(self),
                                               self._publishing)

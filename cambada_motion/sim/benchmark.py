@@ -424,13 +424,14 @@ TEAM_PROBE_DEPTH = 500
 
 
 def team(executor: str, domain: int, base: str, n: int, seconds: float,
-         namespaced_tf: bool = True) -> dict:
+         tf: str = 'namespaced') -> dict:
     """``n`` robots (namespaces /robot1 .. /robotN, three nodes each) in one domain on this
     machine, all driving toward a goal 40 m away; over ``seconds`` of driving: CPU and
     RSS of all nodes, hwcomm's and the agent's cycle overruns, and robot1's odometry-to-CAN
     latency (each odom frame's publish time, its stamp + sensing_delay, to the first CAN
-    frame stamped at or after the agent's cycle on it: the stamp of its predicted_pose is
-    that cycle's time + actuation_delay)."""
+    frame stamped at or after the first agent cycle at or after it: the stamp of a
+    predicted_pose is its cycle's time + actuation_delay). ``tf``: 'namespaced' (a TF
+    tree per robot) or 'shared' (one /tf)."""
     r = robot_description(PARAMS_FILE)
     sensing, d_a = r.sensing_delay, r.actuation_delay
     hw_period = float(node_values('hwcomm', PARAMS_FILE).get('cycle_period', HwcommConfig.cycle_period))
@@ -438,7 +439,8 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float,
     os.environ[EXECUTOR_ENV] = executor
     # a TF tree per robot (namespaced_tf): with one shared /tf each agent would read every
     # robot's transforms, N times its own
-    rules = tuple(f'{a}:={b}' for a, b in msg_defs.NAMESPACED_TF_REMAPS) if namespaced_tf else ()
+    rules = tuple(f'{a}:={b}' for a, b in msg_defs.NAMESPACED_TF_REMAPS) \
+        if tf == 'namespaced' else ()
     remaps = {node: rules for node in ('agent', 'fake_odometry')}
     graphs = [RobotGraph(os.path.join(base, f'team{n}_{executor}'), namespace=f'/robot{i}',
                          domain_id=domain, overrides=ov, params=PARAMS_FILE, remaps=remaps).start()
@@ -503,8 +505,8 @@ def team(executor: str, domain: int, base: str, n: int, seconds: float,
             if j < len(frames):
                 lat.append(frames[j] - pub)
     # wheel_setpoints of robot1 that the measuring probe missed: stamps further apart
-    # than 1.5 hwcomm periods while hwcomm had no overrun (a lost frame would lengthen
-    # the latency of the odom frames before it)
+    # than 1.5 hwcomm periods (a lost frame would lengthen the latency of the odom frames
+    # before it; a late hwcomm cycle counts too, and shows as an overrun)
     window = [f for f in frames if wall0 <= f <= wall0 + dt]
     missed = sum(1 for a, b in zip(window, window[1:]) if b - a > 1.5 * hw_period)
     overruns, worst, late_windows = {}, {}, []
@@ -566,7 +568,7 @@ def run_team(sizes, seconds: float, repeat: int = 1, tf: str = 'namespaced') -> 
         for n in sizes:
             k += 1
             row = team(ex, (domain + k) % 100 + 1, os.path.join(base, f'run{run}'), n, seconds,
-                       namespaced_tf=tf == 'namespaced')
+                       tf)
             rows.append(dict(row, run=run))
     return {'executor': ex, 'seconds': seconds, 'repeat': repeat, 'tf': tf, 'team': rows,
             'idle_stalls': idle, 'logs': base}
@@ -769,14 +771,12 @@ def main(argv=None) -> int:
         print(json.dumps(res) if args.json else report_team(res))
         if args.results:
             from .results import demote, write_section
-            if args.tf == 'namespaced':
-                write_section(args.results, 'team', 'A team on one machine (`benchmark --robots`)',
-                              demote(report_team(res), 2), argv)
-            else:     # the comparison keeps a section of its own
-                write_section(args.results, 'team-shared-tf',
-                              'A team on one machine, one shared TF tree '
-                              '(`benchmark --robots --tf shared`)',
-                              demote(report_team(res), 2), argv)
+            # the shared-tree comparison keeps a section of its own
+            name, title = (('team', 'A team on one machine (`benchmark --robots`)')
+                           if args.tf == 'namespaced' else
+                           ('team-shared-tf', 'A team on one machine, one shared TF tree '
+                            '(`benchmark --robots --tf shared`)'))
+            write_section(args.results, name, title, demote(report_team(res), 2), argv)
         return 0
     res = run(args.quick)
     print(json.dumps(res) if args.json else report(res))

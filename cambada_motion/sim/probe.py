@@ -32,7 +32,7 @@ class Probe:
         loses nothing when this process is held up longer than the topic's depth lasts.
         ``parent``: another probe whose context (one DDS participant) and spinning thread
         this one shares, e.g. one node per robot namespace in one measuring participant;
-        ``domain_id`` is then the parent's. Close it before its parent.
+        ``domain_id`` and ``stamps_only`` are then the parent's. Close it before its parent.
         ``stamps_only``: keep only each message's header stamp (seconds), taken from the
         serialized message (no conversion to Python objects), and spin rclpy's
         EventsExecutor: a measuring process that costs a fraction of a typed one. Its
