@@ -398,8 +398,11 @@ def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
         p = d.probe
         d.go()
         d.wait_fast()
-        p.publish(msg_defs.EMERGENCY_STOP, msg_defs.EMERGENCY_STOP.type(data=True))
+        # the time before the publish: hwcomm (SCHED_FIFO) may answer before this process
+        # runs again, and a clock read after it would then miss that zero setpoint and
+        # take the next cycle's (10 ms later)
         t0 = d.now()
+        p.publish(msg_defs.EMERGENCY_STOP, msg_defs.EMERGENCY_STOP.type(data=True))
         p.wait_for(lambda: any(to_sec(m.header.stamp) >= t0 and not any(m.velocity)
                                for m in p.get(msg_defs.WHEEL_SETPOINTS)), 2.0)
         zero = [to_sec(m.header.stamp) for m in p.get(msg_defs.WHEEL_SETPOINTS)
