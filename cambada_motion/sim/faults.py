@@ -398,9 +398,8 @@ def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
         p = d.probe
         d.go()
         d.wait_fast()
-        # the time before the publish: hwcomm (SCHED_FIFO) may answer before this process
-        # runs again, and a clock read after it would then miss that zero setpoint and
-        # take the next cycle's (10 ms later)
+        # timed from before the publish, so that the publish itself counts (read after it,
+        # once it gave 2.4e-07 s: hwcomm had answered while this process waited)
         t0 = d.now()
         p.publish(msg_defs.EMERGENCY_STOP, msg_defs.EMERGENCY_STOP.type(data=True))
         p.wait_for(lambda: any(to_sec(m.header.stamp) >= t0 and not any(m.velocity)
