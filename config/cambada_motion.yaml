@@ -20,6 +20,7 @@
     actuation_delay: 0.045
     sensing_delay: 0.12           # camera: 0.045 + 0.12 = the paper's 0.165 s
     motor_timeout: 0.2            # s without setpoints -> the motor boards stop the wheels
+    limiter_frame: world          # a_max over the floor (body: of the base_link velocity, as the paper)
     # Frame ids: frame_prefix is per robot and not set here (a node section would beat
     # -p); "" = from the namespace (/robot2 -> robot2/odom, robot2/base_link).
 
@@ -36,7 +37,6 @@
     use_odom_stamps: true
     strategy: pid                 # or rotate_first, time_optimal (predictive: old name of pid)
     plan_output: plan             # time_optimal: the whole plan on motion_plan, or cmd_vel
-    plan_limiter_frame: body      # time_optimal + plan: hwcomm's limiter_frame (set both)
     plan_horizon: 0.6             # time_optimal + plan: s of the plan per message (bridges late cycles)
     plan_optimizer: ipopt         # time_optimal + plan: refine each plan with IPOPT (casadi), or off
     plan_optimizer_lead: 0.25     # s: the optimum takes over this long after the plan it refines
@@ -56,7 +56,7 @@
     approach_decel_fraction: 0.8  # braking curves at 0.8 of a_max and max_angular_accel
     constant_angular_speed: 0.0   # nonzero: Fig. 9, rotate constantly while moving
     cmd_vel_stamped: false        # true: TwistStamped on cmd_vel (set hwcomm's alike)
-    odom_timeout: 0.25            # s without odom -> command zero (6 frames at 25 fps)
+    odom_timeout: 0.5             # s: steer on the prediction through a dropout, then zero
     feedback_timeout: 0.5         # s without cmd_vel_executed -> hwcomm down, clean buffer
     max_goal_distance: 100.0      # m; further goals are refused
     max_coordinate: 10000.0       # m; odom beyond is refused
@@ -70,7 +70,6 @@
     cycle_period: 0.01
     cycle_on_cmd: true            # also a cycle at once on a fresh cmd_vel (<= 2 frames/period)
     limiter: direction_priority   # or classic
-    limiter_frame: body           # or world
     chord_arc: true
     saturation_scaling: true
     cmd_timeout: 0.5              # s without cmd_vel -> brake to zero through the limiter
@@ -106,3 +105,6 @@
     noise_xy_std: 0.0
     noise_yaw_std: 0.0
     noise_seed: 0
+    dropout_rate: 0.0             # camera dropouts per second (0 = none)
+    dropout_min_duration: 0.1     # s
+    dropout_max_duration: 0.4     # s

@@ -76,7 +76,9 @@ def test_setpoints_never_exceed_the_saturation_value(seq, chord, scaling, limite
 @settings(max_examples=60, deadline=None)
 @given(st.lists(cmds, min_size=1, max_size=10))
 def test_each_cycle_changes_velocity_by_at_most_a_max_dt(seq):
-    cfg = HwcommConfig(cycle_period=0.01, chord_arc=False, max_wheel_speed=1e6)
+    # the body-frame limiter: the base_link velocity changes by at most a_max dt a cycle
+    cfg = HwcommConfig(cycle_period=0.01, limiter_frame='body', chord_arc=False,
+                       max_wheel_speed=1e6)
     hw = HwcommCycle(cfg, KIN)
     prev = (0.0, 0.0, 0.0)
     for i, c in enumerate(seq):

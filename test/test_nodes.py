@@ -628,9 +628,8 @@ def test_a_killed_agent_leaves_no_worker_behind(graphs, tmp_path, domain_id):
     orphans (66 MB each for the estimation's). The optimiser reports itself ready in the
     agent's diagnostics, and its plans drive the robot (optimizer_taken)."""
     g = start(graphs, tmp_path, domain_id,
-              agent={'delay_window': 2.0, 'strategy': 'time_optimal',
-                     'plan_limiter_frame': 'world'},
-              hwcomm={'limiter_frame': 'world'}, fake_odometry={})
+              agent={'delay_window': 2.0, 'strategy': 'time_optimal'},
+              hwcomm={}, fake_odometry={})
     probe = Probe(domain_id=domain_id)
     try:
         ready(probe)

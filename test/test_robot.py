@@ -104,3 +104,28 @@ def test_robot_description_reads_partial_sections_and_derives():
     assert r.delay == pytest.approx(r.actuation_delay + r.sensing_delay)
     assert r.replace(max_linear_accel=7.0).max_linear_accel == 7.0
     assert dataclasses.asdict(r)['wheel_angles'] == DEFAULT_ROBOT.wheel_angles
+
+
+def test_the_limiter_frame_is_one_fact_of_the_robot(tmp_path):
+    """hwcomm's limiter, the agent's plans, the experiment's runs and analyze's optimum all
+    take the limiter frame from the robot description: a params file that says body gives
+    body to each of them, and no node declares a frame parameter of its own."""
+    assert DEFAULT_ROBOT.limiter_frame == 'world'
+    with open(CONFIG) as f:
+        doc = yaml.safe_load(f)
+    doc['/**']['ros__parameters']['limiter_frame'] = 'body'
+    path = tmp_path / 'body.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    assert hwcomm.hwcomm_config(node_values('hwcomm', str(path))).limiter_frame == 'body'
+    assert agent.controller_config(node_values('agent', str(path))).plan_frame == 'body'
+    for mod in NODES.values():
+        assert not any('frame' in p.name and p.name != 'frame_prefix' and
+                       p.name not in ROBOT_PARAMS for p in mod.PARAMS), mod.__name__
+    cfg, _ = experiment.parse_settings([], str(path))
+    moves = experiment.build_runs(cfg, ['moves'])
+    assert {r.overrides[n]['limiter_frame'] for r in moves for n in NODES} == {'body'}
+    cfg, _ = experiment.parse_settings([], CONFIG)
+    moves = experiment.build_runs(cfg, ['moves'])
+    assert {r.overrides[n]['limiter_frame'] for r in moves for n in NODES} == {'world'}
+    with pytest.raises(ValueError):
+        RobotDescription.from_values({'limiter_frame': 'map'})

@@ -35,15 +35,15 @@ def limits(args) -> Limits:
 
 
 def optimum_for(args):
-    """(start, goal) -> the move's true optimum under the params file's robot, hwcomm's
-    limiter frame and cycle."""
+    """(start, goal) -> the move's true optimum under the params file's robot (its
+    limiter frame) and hwcomm's cycle."""
     import yaml
     from .optimum import move_optimum
     path = args.params_file or config_file()
     robot = RobotDescription.from_yaml(path)
     with open(path) as f:
         hw = (yaml.safe_load(f).get('/**/hwcomm') or {}).get('ros__parameters') or {}
-    frame = args.frame or hw.get('limiter_frame', 'body')
+    frame = args.frame or robot.limiter_frame
     return lambda start, goal: move_optimum(start, goal, robot, frame,
                                             hw.get('cycle_period', 0.01),
                                             check_yaw=not args.no_yaw)
@@ -64,7 +64,7 @@ def main(argv=None) -> int:
                     help='saturation value C, rad/s (max_wheel_speed)')
     ap.add_argument('--no-yaw', action='store_true', help='arrival by position only (Fig. 9)')
     ap.add_argument('--frame', choices=('body', 'world'), help='the limiter frame of the '
-                    'optimum (default: hwcomm\'s limiter_frame in the params file)')
+                    'optimum (default: the robot\'s limiter_frame in the params file)')
     ap.add_argument('--json', action='store_true', help='print the metrics as one JSON '
                     'object (default: a readable summary)')
     args = ap.parse_args(argv)

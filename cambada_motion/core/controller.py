@@ -112,7 +112,7 @@ class ControllerConfig:
     # time_optimal with plan_output 'plan': the wheels themselves (geometry and C)
     plan_output: str = 'plan'
     plan_max_speed: float = 0.0         # m/s; 0 = the wheels' limit in each direction
-    plan_frame: str = 'body'            # hwcomm's limiter_frame (where a_max holds)
+    plan_frame: str = _R.limiter_frame  # the robot's limiter_frame (where a_max holds)
     wheel_angles: tuple[float, float, float] = _R.wheel_angles   # rad
     wheel_radius: float = _R.wheel_radius   # m
     max_wheel_speed: float = _R.max_wheel_speed  # C, rad/s

@@ -51,10 +51,9 @@ from .kinematics import OmniKinematics
 from .limiters import LIMITERS, angular_limit
 from .motion_plan import MotionPlan
 from .robot import DEFAULT_ROBOT as _R
+from .robot import LIMITER_FRAMES
 from .saturation import clip_setpoints, scale_setpoints
 
-
-LIMITER_FRAMES = ('body', 'world')
 #: A command beyond this (m/s, rad/s) is refused even by the core: no robot moves so, and
 #: squares of it overflow (the nodes refuse far smaller ones, by parameter).
 ABSURD = 1e6
@@ -66,7 +65,7 @@ class HwcommConfig:
 
     cycle_period: float = 0.01          # s
     limiter: str = 'direction_priority'  # or 'classic'
-    limiter_frame: str = 'body'         # or 'world'
+    limiter_frame: str = _R.limiter_frame            # 'world' or 'body'
     max_linear_accel: float = _R.max_linear_accel    # m/s^2 (a_max)
     max_angular_accel: float = _R.max_angular_accel  # rad/s^2
     chord_arc: bool = True

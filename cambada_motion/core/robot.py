@@ -9,6 +9,10 @@ given here), the planner's limits, the simulated robot, and the tools (``experim
 ``test/test_robot.py`` changes a_max and C in a params file and checks that every
 consumer follows.
 
+The limiter frame (where a_max holds: over the floor or in base_link) is a fact about
+the robot too: hwcomm's limiter enforces it and the agent's plans are made for it, so it is
+declared here once and both read it.
+
 Derived quantities: the rim speed C·r (the largest wheel surface speed, the speed limit
 of a translation in the wheels' slowest direction), the whole delay d_a + d_s, and the
 kinematics.
@@ -21,6 +25,9 @@ from typing import Any, Mapping
 
 from .kinematics import DEFAULT_WHEEL_ANGLES, OmniKinematics
 
+#: The frames an acceleration limit can hold in (:data:`RobotDescription.limiter_frame`).
+LIMITER_FRAMES = ('body', 'world')
+
 
 @dataclass(frozen=True)
 class RobotField:
@@ -29,9 +36,10 @@ class RobotField:
     name: str
     default: Any
     description: str
-    lo: float
-    hi: float
+    lo: float | None
+    hi: float | None
     length: int | None = None
+    choices: tuple[str, ...] | None = None
 
 
 #: The robot's quantities, in the order of the config's ``/**`` section.
@@ -60,6 +68,12 @@ FIELDS = (
     RobotField('motor_timeout', 0.2, 'The motor boards stop the wheels when no setpoint has '
                'taken effect for this long, s (0 = never); after a pause of its cycle this '
                'long, hwcomm starts again from rest', 0.0, 10.0),
+    RobotField('limiter_frame', 'world', 'The frame in which a_max holds: world = the '
+               'acceleration over the floor (hwcomm turns the previous velocity by the '
+               'executed rotation; the straightest paths); body = the change of the '
+               'base_link velocity, as the paper. hwcomm\'s acceleration limiter applies it '
+               'and the time-optimal plans are made for it', None, None,
+               choices=LIMITER_FRAMES),
 )
 FIELD_NAMES = tuple(f.name for f in FIELDS)
 _D = {f.name: f.default for f in FIELDS}
@@ -79,6 +93,7 @@ class RobotDescription:
     actuation_delay: float = _D['actuation_delay']
     sensing_delay: float = _D['sensing_delay']
     motor_timeout: float = _D['motor_timeout']
+    limiter_frame: str = _D['limiter_frame']
 
     @property
     def rim_speed(self) -> float:
@@ -101,7 +116,10 @@ class RobotDescription:
         if 'wheel_angles' in kw:
             kw['wheel_angles'] = tuple(float(a) for a in kw['wheel_angles'])
         for k, v in kw.items():
-            if k != 'wheel_angles':
+            if k == 'limiter_frame':
+                if v not in LIMITER_FRAMES:
+                    raise ValueError(f'limiter_frame {v!r} is not one of {LIMITER_FRAMES}')
+            elif k != 'wheel_angles':
                 kw[k] = float(v)
         return cls(**kw)
 

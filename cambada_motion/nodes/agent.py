@@ -11,9 +11,10 @@ effect and publishes the controller's body twist on ``cmd_vel`` and that pose on
 Safety (README, "Safety"): goals, odometry and executed commands are checked field by
 field (:mod:`cambada_motion.core.validation`); a bad one is refused, counted and logged
 (throttled), and the agent keeps its last safe behaviour. Out-of-order or duplicated
-odom and executed commands are refused by stamp; without odom for ``odom_timeout`` it
-commands zero; after ``feedback_timeout`` without executed commands (hwcomm down) the
-predictor's buffer starts clean. Diagnostics on ``/diagnostics`` once a second.
+odom and executed commands are refused by stamp; through a camera dropout it steers on
+its prediction, and without odom for ``odom_timeout`` it commands zero; after
+``feedback_timeout`` without executed commands (hwcomm down) the predictor's buffer starts
+clean. Diagnostics on ``/diagnostics`` once a second.
 """
 from __future__ import annotations
 
@@ -56,7 +57,7 @@ CONTROL_TRIGGERS = ('odom', 'timer')
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
                       'max_linear_accel',
                       'max_angular_speed', 'max_angular_accel', 'actuation_delay',
-                      'sensing_delay') + (
+                      'sensing_delay', 'limiter_frame') + (
     FRAME_PREFIX, MIDDLEWARE_PRIORITY,
     Param('control_priority', 40, 'SCHED_FIFO priority (1-99) of the agent\'s executor thread '
           '(each camera frame to its command), below hwcomm\'s thread_priority, so that '
@@ -100,15 +101,11 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'evaluates it at its own cycle, so a late agent cycle costs nothing); cmd_vel = one '
           'velocity per cycle on cmd_vel, with the margins below (for a base driver that '
           'takes only cmd_vel)', choices=PLAN_OUTPUTS),
-    Param('plan_limiter_frame', 'body', 'time_optimal, plan_output plan: the frame of '
-          'hwcomm\'s acceleration limiter (its limiter_frame; set both alike): with body the '
-          'plan leaves room for the turn of the velocity while rotating',
-          choices=('body', 'world')),
     Param('plan_horizon', 0.6, 'time_optimal, plan_output plan: seconds of the plan put on '
           'motion_plan each cycle (every 20 ms); a late agent cycle is bridged up to this '
           'long, after which hwcomm brakes to rest', lo=0.05, hi=30.0),
-    Param('plan_optimizer', 'ipopt', 'time_optimal, plan_output plan, plan_limiter_frame '
-          'world: ipopt = refine each '
+    Param('plan_optimizer', 'ipopt', 'time_optimal, plan_output plan, the robot\'s '
+          'limiter_frame world: ipopt = refine each '
           'new plan by direct optimal control (CasADi + IPOPT, in a worker process; '
           'core/optimal_plan.py): the robot starts on the plan at once and the optimum takes '
           'over plan_optimizer_lead later if it is back by then; off = the plans alone',
@@ -149,9 +146,11 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           lo=-30.0, hi=30.0),
     Param('cmd_vel_stamped', False, 'Publish cmd_vel as geometry_msgs/TwistStamped instead '
           'of Twist (match hwcomm\'s setting)', read_only=True),
-    Param('odom_timeout', 0.25, 'Without odom for this long the agent commands zero, s '
-          '(about 6 frames at 25 fps)',
-          lo=0.01, hi=10.0),
+    Param('odom_timeout', 0.5, 'Without odom for this long the agent commands zero, s '
+          '(12 frames at 25 fps); until then, through a camera dropout, it steers on its '
+          'prediction from the last frame and the commands executed since (control_trigger '
+          'odom: a cycle on the fallback timer when a frame is more than 1.5 control_period '
+          'late)', lo=0.01, hi=10.0),
     Param('feedback_timeout', 0.5, 'Without cmd_vel_executed for this long hwcomm is taken '
           'as down: the predictor\'s buffer is cleared (the motor boards have stopped), s',
           lo=0.02, hi=10.0),
@@ -230,7 +229,7 @@ def controller_config(values: dict) -> ControllerConfig:
         plan_terminal_gain=values['plan_terminal_gain'], plan_lookahead=values['plan_lookahead'],
         rim_speed=robot.rim_speed, robot_radius=robot.robot_radius,
         plan_output=values['plan_output'], wheel_angles=robot.wheel_angles,
-        wheel_radius=robot.wheel_radius, plan_frame=values['plan_limiter_frame'],
+        wheel_radius=robot.wheel_radius, plan_frame=robot.limiter_frame,
         max_wheel_speed=robot.max_wheel_speed, plan_max_speed=values['max_speed'])
 
 
@@ -279,6 +278,7 @@ class AgentNode(Node):
         self._delay_tick: float | None = None
         self.create_timer(1.0, self._on_delay_timer)
         self._odom_received_at: float | None = None
+        self._predicted_cycles = 0      # cycles on the prediction alone (camera dropouts)
         self._executed_count = 0
         self._odom_count = 0
         self._goal_count = 0
@@ -316,10 +316,10 @@ class AgentNode(Node):
         p = self.params
         if not controller.plans or p['plan_optimizer'] == 'off':
             return None
-        if p['plan_limiter_frame'] != 'world':
+        if p['limiter_frame'] != 'world':
             self.get_logger().info('plan_optimizer: only with the world-frame limiter '
-                                   '(plan_limiter_frame world, hwcomm limiter_frame world); '
-                                   'the plans are not refined', once=True)
+                                   '(the robot\'s limiter_frame world); the plans are not '
+                                   'refined', once=True)
             return None
         import importlib.util
         if importlib.util.find_spec('casadi') is None:
@@ -575,12 +575,19 @@ class AgentNode(Node):
         if self.params['control_trigger'] == 'timer':
             self._cycle()
             return
-        # odom-triggered: the timer is the fallback that commands zero when odom stops
+        # odom-triggered: the timer is the fallback. A frame late by more than half a
+        # period (a camera dropout): a cycle on the prediction, which knows every command
+        # executed since the last frame; odom silent for odom_timeout: zero.
         now = self._now()
-        if self.core.goal is not None and not self._odom_fresh(now):
+        if self.core.goal is None or self._odom_received_at is None:
+            return
+        if not self._odom_fresh(now):
             self._publish_cmd(now, (0.0, 0.0, 0.0))
             self.monitor.restart()     # a silent camera is not a late control cycle
             self._last_cycle = None
+        elif now - self._odom_received_at > 1.5 * self.params['control_period']:
+            self._predicted_cycles += 1
+            self._cycle()
 
     def _cycle(self) -> None:
         start = time.monotonic()
@@ -653,6 +660,7 @@ class AgentNode(Node):
                   'out_of_order': self._out_of_order,
                   'last_rejection': '; '.join(self.rejections.last.values()),
                   'odom_watchdog': 'fresh' if self._odom_fresh(now) else 'stale',
+                  'cycles_on_prediction': self._predicted_cycles,
                   'executed_buffer': len(core.history),
                   'executed_feedback': 'stale' if core.feedback_stale(now) else 'fresh',
                   'predictor_resets': core.resets,

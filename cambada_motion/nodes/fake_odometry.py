@@ -23,6 +23,7 @@ from msg_defs.conversions import odom_to_tf, to_stamp, yaw_to_quaternion
 
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.cycle_monitor import LatencyWindow
+from ..core.dropouts import DropoutConfig, DropoutSchedule
 from ..core.plant import OmniPlant, PlantConfig
 from ..core.validation import Rejections, check_wheels
 from ..process import main_for
@@ -64,8 +65,30 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           lo=0.0, hi=1.0),
     Param('noise_yaw_std', 0.0, 'Standard deviation of the odom yaw noise, rad',
           lo=0.0, hi=1.0),
-    Param('noise_seed', 0, 'Seed of the odom noise', lo=0, hi=2**31 - 1, read_only=True),
+    Param('noise_seed', 0, 'Seed of the odom noise and of the dropouts', lo=0, hi=2**31 - 1,
+          read_only=True),
+    Param('dropout_rate', 0.0, 'Camera dropouts per second (at random moments, a Poisson '
+          'process; 0 = none): every odom frame (and its TF) inside one is lost',
+          lo=0.0, hi=100.0, read_only=True),
+    Param('dropout_min_duration', 0.1, 'Shortest camera dropout, s', lo=0.0, hi=10.0,
+          read_only=True),
+    Param('dropout_max_duration', 0.4, 'Longest camera dropout, s (each lasts a uniform '
+          'random time between the two)', lo=0.0, hi=10.0, read_only=True),
 )
+
+
+def _check(values: dict) -> str | None:
+    """The combination check: usable wheel geometry, dropout durations in order."""
+    if values['dropout_min_duration'] > values['dropout_max_duration']:
+        return (f"dropout_min_duration {values['dropout_min_duration']} is above "
+                f"dropout_max_duration {values['dropout_max_duration']}")
+    return check_geometry(values)
+
+
+def dropout_config(values: dict) -> DropoutConfig:
+    """The simulated camera's dropouts from the node's parameter values."""
+    return DropoutConfig(values['dropout_rate'], values['dropout_min_duration'],
+                         values['dropout_max_duration'], values['noise_seed'])
 
 
 def plant_config(values: dict) -> PlantConfig:
@@ -82,7 +105,7 @@ class FakeOdometryNode(Node):
     def __init__(self):
         super().__init__('fake_odometry')
         self.log = ThrottledLog(self.get_logger())
-        self.params = ParamSet(self, PARAMS, check=check_geometry)
+        self.params = ParamSet(self, PARAMS, check=_check)
         p = self.params
         self._scheduling = apply_middleware_priority(self, p['middleware_priority'])
         self._plant_config = plant_config(p.values)
@@ -91,6 +114,8 @@ class FakeOdometryNode(Node):
         # The simulated robot; the camera sees its pose of sensing_delay ago (exactly, from
         # the plant's history). Made at the first tick, when the clock (maybe /clock) runs.
         self.truth: OmniPlant | None = None
+        self.dropouts: DropoutSchedule | None = None
+        self._frames_lost = 0
         self._last_truth: float | None = None      # the last ground_truth sample's time
         self._rng = random.Random(p['noise_seed'])
         self.frames = frames_of(self, p.values)
@@ -121,6 +146,7 @@ class FakeOdometryNode(Node):
             # largest sensing_delay (settable while running) needs.
             self.truth = OmniPlant(self._plant_config, self._kinematics, self._start, now,
                                    history=SENSING_DELAY.hi + 0.1)
+            self.dropouts = DropoutSchedule(dropout_config(self.params.values), now)
         return True
 
     def _on_setpoints(self, data: bytes) -> None:
@@ -160,6 +186,9 @@ class FakeOdometryNode(Node):
         self._pace_truth()
         t_true = now - self.params['sensing_delay']
         self.truth.advance_to(now)
+        if self.dropouts.lost(now):
+            self._frames_lost += 1
+            return
         pose, twist = self.truth.pose_at(t_true)
         sxy, syaw = self.params['noise_xy_std'], self.params['noise_yaw_std']
         if sxy > 0.0 or syaw > 0.0:
@@ -223,7 +252,9 @@ class FakeOdometryNode(Node):
         values = {'setpoints_received': self._received, 'setpoints_rejected': rejected,
                   'last_rejection': '; '.join(self.rejections.last.values()),
                   'motor_watchdog': 'stopped: no setpoints' if silent else 'driving',
-                  'scheduling': self._scheduling}
+                  'scheduling': self._scheduling,
+                  'camera_frames_lost': self._frames_lost,
+                  'camera_dropouts': 0 if self.dropouts is None else self.dropouts.count}
         lat = self.setpoint_latency.window()
         values.update(setpoint_latency_median_ms=f"{lat['median_ms']:.3f}",
                       setpoint_latency_p99_ms=f"{lat['p99_ms']:.3f}")

@@ -46,7 +46,7 @@ from .params import (FRAME_PREFIX, Param, ParamSet, apply_scheduling, check_geom
 #: The robot's quantities (the config's /** section) first, then hwcomm's own.
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
                       'max_linear_accel', 'max_angular_accel', 'actuation_delay',
-                      'motor_timeout') + (
+                      'motor_timeout', 'limiter_frame') + (
     FRAME_PREFIX,
     Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
           'of chord-arc compensation and of the acceleration limits', lo=0.001, hi=0.5),
@@ -55,10 +55,6 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'reaches the bus without waiting for the next tick; false = the fixed-rate loop'),
     Param('limiter', 'direction_priority', 'Acceleration limiter: classic (paper §2.2, '
           'Fig. 5) or direction_priority (paper §3.1, Fig. 7)', choices=tuple(LIMITERS)),
-    Param('limiter_frame', 'body', 'body = limit the change of the base_link velocity, '
-          'as the paper (what the wheels feel); world = limit the acceleration over the '
-          'floor, turning the previous velocity by the executed rotation',
-          choices=LIMITER_FRAMES),
     Param('chord_arc', True, 'Chord-arc compensation (paper §2.1)'),
     Param('saturation_scaling', True, 'Scale all setpoints by C/|S| on saturation (paper '
           '§2.3); false = each wheel clips on its own'),
@@ -104,7 +100,7 @@ def hwcomm_config(values: dict) -> HwcommConfig:
     robot = robot_from(values)
     return HwcommConfig(
         cycle_period=values['cycle_period'], limiter=values['limiter'],
-        limiter_frame=values['limiter_frame'], max_linear_accel=robot.max_linear_accel,
+        limiter_frame=robot.limiter_frame, max_linear_accel=robot.max_linear_accel,
         max_angular_accel=robot.max_angular_accel, chord_arc=values['chord_arc'],
         saturation_scaling=values['saturation_scaling'],
         max_wheel_speed=robot.max_wheel_speed, cmd_timeout=values['cmd_timeout'],

@@ -190,7 +190,7 @@ def check_geometry(values: dict) -> str | None:
 
 #: The robot's quantities as parameters, by name (:data:`cambada_motion.core.robot.FIELDS`).
 ROBOT_PARAMS = {f.name: Param(f.name, f.default, f.description, lo=f.lo, hi=f.hi,
-                              length=f.length) for f in FIELDS}
+                              length=f.length, choices=f.choices) for f in FIELDS}
 
 
 #: The TF frame prefix, declared by every node (per robot: -p or the launch argument).

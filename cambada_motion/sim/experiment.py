@@ -42,6 +42,9 @@ from .recorder import BagRecorder
 
 EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation', 'moves',
                'identification')
+#: Run only when named (--only), through the node graph like the others: the standard
+#: moves under the conditions of a real robot (see ROBUSTNESS).
+ON_REQUEST = ('robustness',)
 #: Run only when named (--only): the online delay estimator (cambada_motion.sim.adaptation,
 #: about 6 minutes of driving).
 EXTRA_EXPERIMENTS = ('adaptation',)
@@ -49,8 +52,8 @@ EXTRA_EXPERIMENTS = ('adaptation',)
 #: The settings that describe the robot and its loop: read from the params file (the
 #: robot description in its /** section, the nodes' periods), never typed here.
 ROBOT_SETTINGS = ('delay', 'actuation_delay', 'camera_rate', 'v_max', 'a_max',
-                  'max_angular_speed', 'max_angular_accel', 'wheel_radius', 'agent_period',
-                  'hwcomm_period')
+                  'max_angular_speed', 'max_angular_accel', 'wheel_radius', 'limiter_frame',
+                  'agent_period', 'hwcomm_period')
 
 
 def robot_settings(path: str | None = None) -> dict:
@@ -65,6 +68,7 @@ def robot_settings(path: str | None = None) -> dict:
         'max_angular_speed': r.max_angular_speed,  # rad/s
         'max_angular_accel': r.max_angular_accel,  # rad/s^2
         'wheel_radius': r.wheel_radius,            # m
+        'limiter_frame': r.limiter_frame,          # where a_max holds: world or body
         'agent_period': float(node_values('agent', path)['control_period']),     # s
         'hwcomm_period': float(node_values('hwcomm', path)['cycle_period']),     # s
     }
@@ -79,18 +83,46 @@ DEFAULTS = {
     'noise_yaw': 0.003,        # rad
     'runs': 10,                # timing runs per strategy
     'fig6_a_max': '3,5,7,10',  # m/s^2
-    'traction_limit': 4.0,     # m/s^2 floor traction in fig6 (wheels slip beyond)
+    'fig6_traction_limit': 4.0,  # m/s^2 floor traction in fig6 (wheels slip beyond)
     'fig9_omega': 2.0,         # rad/s
     'timeout': 10.0,           # s after the goal
     # m:deg[:start_heading_deg], distance, turn (and start heading) of each standard move
     'moves': '1:90,2:0,2:90,3:170,4:45,1.5:180,3:0:90,5:90',
     'moves_strategies': 'rotate_first,pid,time_optimal',
-    'moves_limiter_frame': 'world',  # the limiter frame of the moves runs
+    'moves_limiter_frame': '',  # the limiter frame of the moves runs ('' = the robot's)
     'moves_repeats': 1,        # each move and strategy this many times (the report: worst)
     'ident_delays': '0.08,0.12,0.165,0.2,0.25',  # s, true delays of the identification
     'ident_sensing': 0.04,     # s, sensing part of its second split (the first: actuation_delay)
     'ident_duration': 8.0,     # s of exciting motion per identification run
     'hold': 0.5,               # s at the goal before a run ends
+    'robustness_repeats': 3,   # each move, strategy and condition with this many noise seeds
+    'robustness_strategies': 'pid,time_optimal',
+    'robustness_conditions': '',   # '' = all of ROBUSTNESS, else names separated by commas
+}
+
+#: fake_odometry's parameters that describe the robot's world rather than the robot: a
+#: ``--set`` of one of them (``--set motor_time_constant=0.05``) applies to every run of
+#: every experiment, so that any move can be run under any condition.
+CONDITION_KEYS = ('noise_xy_std', 'noise_yaw_std', 'motor_time_constant', 'traction_limit',
+                  'stamp_mode', 'dropout_rate', 'dropout_min_duration', 'dropout_max_duration')
+
+#: The robustness experiment's conditions: name -> (fake_odometry's parameters, the
+#: agent's). Unknown to the agent unless its parameters say so; the traction limit is the
+#: floor's, as a fraction of the robot's a_max (TRACTION_FRACTION).
+TRACTION_FRACTION = 0.8
+ROBUSTNESS = {
+    'noise': ({'noise_xy_std': 0.01, 'noise_yaw_std': math.radians(1.0)}, {}),
+    'lag_30ms': ({'motor_time_constant': 0.03}, {}),
+    'lag_80ms': ({'motor_time_constant': 0.08}, {}),
+    'slip': ({'traction_limit': TRACTION_FRACTION}, {}),
+    # a camera without trustworthy stamps; the agent is told so (the paper's single delay)
+    'receive_stamps': ({'stamp_mode': 'receive'}, {'use_odom_stamps': False}),
+    'dropouts': ({'dropout_rate': 1.0, 'dropout_min_duration': 0.1,
+                  'dropout_max_duration': 0.4}, {}),
+    'all': ({'noise_xy_std': 0.01, 'noise_yaw_std': math.radians(1.0),
+             'motor_time_constant': 0.03, 'traction_limit': TRACTION_FRACTION,
+             'dropout_rate': 1.0, 'dropout_min_duration': 0.1, 'dropout_max_duration': 0.4},
+            {}),
 }
 
 
@@ -117,7 +149,8 @@ def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', c
     its 25 Hz timer and hwcomm on its 100 Hz timer only (the figures of the paper);
     otherwise the agent acts on each camera frame and hwcomm on each fresh command."""
     a = float(a_max if a_max is not None else cfg['a_max'])
-    r = robot_of(a, cfg)     # the robot description, as every node reads it
+    # the robot description, as every node reads it (the limiter frame is the robot's)
+    r = robot_of(a, cfg).replace(limiter_frame=frame)
     robot = {f: (list(getattr(r, f)) if f == 'wheel_angles' else getattr(r, f))
              for f in FIELD_NAMES}
     return {
@@ -125,11 +158,10 @@ def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', c
             'control_period': cfg['agent_period'], 'use_predictor': predictor,
             'control_trigger': 'timer' if fixed_rate else 'odom',
             'strategy': strategy, 'constant_angular_speed': float(omega),
-            'plan_limiter_frame': frame,      # the plan leaves what hwcomm's limiter takes
         }),
         'hwcomm': dict(robot, **{
             'cycle_period': cfg['hwcomm_period'], 'cycle_on_cmd': not fixed_rate,
-            'limiter': limiter, 'limiter_frame': frame,
+            'limiter': limiter,
             'chord_arc': chord_arc, 'saturation_scaling': saturation,
         }),
         'fake_odometry': dict(robot, **{
@@ -191,14 +223,14 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
                             node_overrides(run_cfg, strategy=strategy, a_max=a, seed=seed,
                                            **base, **kw)))
 
-    want = set(only) or set(EXPERIMENTS)
+    want = set(only) or set(EXPERIMENTS)     # ON_REQUEST ones only when named
     if 'fig3' in want:
         add('fig3', 'pid', 'fig3_no_prediction_classic', cw, 'no_prediction',
             predictor=False, limiter='classic', fixed_rate=True)
     if 'fig6' in want:
         for a in [float(v) for v in str(cfg['fig6_a_max']).split(',')]:
             add('fig6', 'pid', f'fig6_a{a:g}', cw, 'classic_limiter', a=a,
-                limiter='classic', traction=cfg['traction_limit'], fixed_rate=True)
+                limiter='classic', traction=cfg['fig6_traction_limit'], fixed_rate=True)
     if 'fig8' in want:
         add('fig8', 'pid', 'fig8_pid', ccw, fixed_rate=True)
     if 'timing' in want:
@@ -213,7 +245,7 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
         for variant, kw, settings in ABLATION:
             add('ablation', 'pid', f'ablation_{variant}', ccw, variant,
                 settings=settings, fixed_rate=True, **kw)
-    if 'moves' in want:
+    def move_runs(exp, strategies, repeats, fake=None, agent=None, condition=''):
         for move in str(cfg['moves']).split(','):
             dist, turn, heading = parse_move(move)
             h0 = yaw0 if heading is None else heading
@@ -222,18 +254,35 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
             if heading is not None:
                 name += f', from {math.degrees(heading):.0f} deg'
                 tag += f'_from{math.degrees(heading):.0f}deg'
-            for rep, strategy in ((k, st) for k in range(int(cfg['moves_repeats']))
-                                  for st in str(cfg['moves_strategies']).split(',')):
-                suffix = f'_r{rep}' if int(cfg['moves_repeats']) > 1 else ''
-                runs.append(RunSpec('moves', strategy, f'moves_{tag}_{strategy}{suffix}',
-                                    name, rep,
+            for rep, strategy in ((k, st) for k in range(repeats)
+                                  for st in strategies.split(',')):
+                suffix = f'_r{rep}' if repeats > 1 else ''
+                over = node_overrides(dict(cfg, start_x=cfg['goal_x'] + dist,
+                                           start_y=cfg['goal_y']),
+                                      strategy=strategy, frame=moves_frame(cfg),
+                                      start_yaw=h0, seed=rep)
+                over['fake_odometry'].update(fake or {})
+                over['agent'].update(agent or {})
+                prefix = f'{exp}_{condition}_' if condition else f'{exp}_'
+                runs.append(RunSpec(exp, strategy, f'{prefix}{tag}_{strategy}{suffix}',
+                                    f'{condition}: {name}' if condition else name, rep,
                                     float(cfg['a_max']), True,
-                                    (cfg['goal_x'], cfg['goal_y'], h0 + turn),
-                                    node_overrides(dict(cfg, start_x=cfg['goal_x'] + dist,
-                                                        start_y=cfg['goal_y']),
-                                                   strategy=strategy,
-                                                   frame=cfg['moves_limiter_frame'],
-                                                   start_yaw=h0)))
+                                    (cfg['goal_x'], cfg['goal_y'], h0 + turn), over))
+
+    if 'moves' in want:
+        move_runs('moves', str(cfg['moves_strategies']), int(cfg['moves_repeats']))
+    if 'robustness' in want:
+        names = [n for n in str(cfg['robustness_conditions']).split(',') if n] or \
+            list(ROBUSTNESS)
+        for name in names:
+            if name not in ROBUSTNESS:
+                raise SystemExit(f'--set robustness_conditions: {name!r} is not one of '
+                                 f'{", ".join(ROBUSTNESS)}')
+            fake, agent = ROBUSTNESS[name]
+            if 'traction_limit' in fake:     # a fraction of a_max: the floor's, in m/s^2
+                fake = dict(fake, traction_limit=fake['traction_limit'] * float(cfg['a_max']))
+            move_runs('robustness', str(cfg['robustness_strategies']),
+                      int(cfg['robustness_repeats']), fake, agent, name)
     if 'identification' in want:
         for k, delay in enumerate(float(v) for v in str(cfg['ident_delays']).split(',')):
             splits = {round(min(cfg['actuation_delay'], delay), 6),
@@ -245,6 +294,11 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
                     seed=k, settings=settings, noise=True)
                 runs[-1].delay, runs[-1].actuation = delay, act
     return runs
+
+
+def moves_frame(cfg: dict) -> str:
+    """The limiter frame of the moves (and robustness) runs: the robot's unless set."""
+    return cfg.get('moves_limiter_frame') or cfg.get('limiter_frame') or 'world'
 
 
 def robot_of(a_max: float, cfg: dict):
@@ -259,12 +313,23 @@ def robot_of(a_max: float, cfg: dict):
 
 def optimum_of(spec: RunSpec, cfg: dict):
     """(start, goal) -> the true optimum of the run's move (:mod:`..analysis.optimum`),
-    under the run's robot, limiter frame and hwcomm cycle."""
+    under the run's robot, limiter frame and hwcomm cycle. On a floor that transmits less
+    than a_max (fake_odometry's ``traction_limit``) also ``condition_rest_optimum_s``: the
+    rest optimum of a robot whose a_max is that traction, the bound of that condition."""
     from ..analysis.optimum import move_optimum
     hw = spec.overrides['hwcomm']
-    return lambda start, goal: move_optimum(start, goal, robot_of(spec.a_max, cfg),
-                                            hw['limiter_frame'], hw['cycle_period'],
-                                            check_yaw=spec.check_yaw)
+    traction = float(spec.overrides.get('fake_odometry', {}).get('traction_limit') or 0.0)
+
+    def optimum(start, goal):
+        out = move_optimum(start, goal, robot_of(spec.a_max, cfg), hw['limiter_frame'],
+                           hw['cycle_period'], check_yaw=spec.check_yaw)
+        if 0.0 < traction < spec.a_max:
+            floor = move_optimum(start, goal, robot_of(traction, cfg), hw['limiter_frame'],
+                                 hw['cycle_period'], check_yaw=spec.check_yaw)
+            if 'rest_optimum_s' in floor:
+                out['condition_rest_optimum_s'] = floor['rest_optimum_s']
+        return out
+    return optimum
 
 
 def limits_of(cfg: dict, a_max: float) -> Limits:
@@ -430,7 +495,9 @@ def parse_settings(items, params: str | None = None) -> tuple[dict, dict]:
         key, sep, val = item.partition('=')
         if not sep:
             raise SystemExit(f'--set {item!r}: expected name=value')
-        if key in cfg:
+        if key in CONDITION_KEYS:    # the simulated world's, for every run
+            nodes.setdefault('fake_odometry', {})[key] = parse_literal(val)
+        elif key in cfg:
             default = base[key]
             try:
                 cfg[key] = type(default)(val) if not isinstance(default, str) else val
@@ -440,8 +507,8 @@ def parse_settings(items, params: str | None = None) -> tuple[dict, dict]:
             node, _, name = key.partition('.')
             nodes.setdefault(node, {})[name] = parse_literal(val)
         else:
-            raise SystemExit(f'--set {key}: unknown; one of {", ".join(base)} '
-                             f'or node.parameter')
+            raise SystemExit(f'--set {key}: unknown; one of {", ".join(base)}, '
+                             f'{", ".join(CONDITION_KEYS)} or node.parameter')
     explicit = {item.partition('=')[0] for item in items}
     if 'delay' in explicit and 'ident_delays' not in explicit:
         cfg['ident_delays'] = str(cfg['delay'])   # --set delay=X: identify that delay only
@@ -477,7 +544,7 @@ def report(out: str, records: list, cfg: dict, wall: float | None, args, argv) -
     path = write_report(out, records, cfg, wall, argv if argv is not None else sys.argv[1:],
                         optimum_profile=lambda r: cached_minimum_time(
                             r['start'], r['goal'], robot_of(r['a_max'], cfg),
-                            cfg['moves_limiter_frame']))
+                            moves_frame(cfg)))
     if args.results:
         from .results import demote, write_section
         with open(path) as f:
@@ -492,14 +559,17 @@ def report(out: str, records: list, cfg: dict, wall: float | None, args, argv) -
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='experiment', description=__doc__.split('\n\n')[0])
     ap.add_argument('--out', required=True, help='results folder (bags, plots, report.md)')
-    ap.add_argument('--only', action='append', choices=EXPERIMENTS + EXTRA_EXPERIMENTS,
+    ap.add_argument('--only', action='append',
+                    choices=EXPERIMENTS + ON_REQUEST + EXTRA_EXPERIMENTS,
                     default=[], metavar='NAME', help='run only this experiment (repeatable): '
                     + ', '.join(EXPERIMENTS) + '; and, only when named, '
-                    + ', '.join(EXTRA_EXPERIMENTS))
+                    + ', '.join(ON_REQUEST + EXTRA_EXPERIMENTS))
     ap.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                     help='change a setting (' + ', '.join(ROBOT_SETTINGS) + ' (from the params '
                     'file), ' + ', '.join(f'{k}={v}' for k, v in DEFAULTS.items())
-                    + ') or a node parameter (hwcomm.cycle_period=0.02)')
+                    + '), a condition of the simulated robot\'s world for every run ('
+                    + ', '.join(CONDITION_KEYS) + ': fake_odometry\'s parameters) or a node '
+                    'parameter (hwcomm.cycle_period=0.02)')
     ap.add_argument('--results', metavar='FILE', help='also write the report into the '
                     'experiment section of this results document (RESULTS.md)')
     ap.add_argument('--report-only', action='store_true', help='run nothing: write report.md '

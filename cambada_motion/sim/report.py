@@ -38,23 +38,31 @@ def _f(v, scale=1.0, digits=2, unit=''):
     return '–' if v is None else f'{v * scale:.{digits}f}{unit}'
 
 
+def _ratio(ttg, ref) -> str:
+    """time to goal / a reference time, or a dash."""
+    return '–' if ttg is None or not ref else f'{ttg / ref:.3f}'
+
+
 def _row(r):
     note = ' (did not settle)' if r['time_to_goal_s'] is None else ''
+    ttg = r['time_to_goal_s']
     return (f"| {r['run']}{note} | {r['strategy']} | {r['variant']} | {r['a_max']:g} | "
-            f"{_f(r['time_to_goal_s'])} | {_f(r.get('optimum_s'))} | "
+            f"{_f(ttg)} | {_ratio(ttg, r.get('rest_optimum_s'))} | "
+            f"{_ratio(ttg, r.get('line_optimum_s'))} | "
             f"{_f(r['max_line_deviation_m'], 100, 1)} | {_f(r['rms_line_deviation_m'], 100, 1)} | "
             f"{_f(r['overshoot_m'], 100, 1)} | {_f(r['final_error_m'], 1000, 1)} | "
             f"{_f(r['final_error_rad'], 57.29577951308232, 2)} | "
             f"{_f(r['prediction_error_m'], 1000, 2)} |")
 
 
-HEADER = ('| run | strategy | variant | a_max | time to goal (s) | optimum (s) | max dev (cm) | '
-          'RMS dev (cm) | overshoot (cm) | final error (mm) | final error (°) | '
-          'prediction error (mm) |\n|' + '---|' * 12)
+HEADER = ('| run | strategy | variant | a_max | time to goal (s) | time / rest optimum | '
+          'time / line optimum | max dev (cm) | RMS dev (cm) | overshoot (cm) | '
+          'final error (mm) | final error (°) | prediction error (mm) |\n|' + '---|' * 13)
 
 
 def timing_table(records) -> list[str]:
-    lines = ['| strategy | runs | arrived | time to goal, mean ± std (s) | optimum (s) | paper (s) |',
+    lines = ['| strategy | runs | arrived | time to goal, mean ± std (s) | rest optimum (s) | '
+             'paper (s) |',
              '|---|---|---|---|---|---|']
     paper = {'rotate_first': '3.62 ± 0.11', 'pid': '3.28 ± 0.16'}
     for strategy in ('rotate_first', 'pid'):
@@ -65,7 +73,7 @@ def timing_table(records) -> list[str]:
         mean = statistics.mean(ts) if ts else None
         std = statistics.stdev(ts) if len(ts) > 1 else 0.0
         lines.append(f"| {strategy} | {len(rs)} | {len(ts)} | "
-                     f"{_f(mean)} ± {_f(std if ts else None)} | {_f(rs[0].get('optimum_s'))} | "
+                     f"{_f(mean)} ± {_f(std if ts else None)} | {_f(rs[0].get('rest_optimum_s'))} | "
                      f"{paper[strategy]} |")
     return lines
 
@@ -83,25 +91,18 @@ def ablation_table(records) -> list[str]:
     return lines
 
 
-def _floor(r) -> str:
-    """rest_optimum_s / line_optimum_s: the best a robot that stops on the goal can do."""
-    rest = r.get('rest_optimum_s')
-    return '–' if rest is None else f"{rest / r['line_optimum_s']:.3f}"
-
-
 def moves_table(records) -> list[str]:
-    lines = ['| move | strategy | time to goal (s) | optimum (s) | time / optimum | line optimum '
-             '(s) | time / line optimum | floor | max dev (cm) | overshoot (cm) | saturated '
-             'cycles | prediction error, mean / max (mm) |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|']
+    lines = ['| move | strategy | time to goal (s) | rest optimum (s) | time / rest optimum | '
+             'line optimum (s) | time / line optimum | max dev (cm) | overshoot (cm) | '
+             'saturated cycles | prediction error, mean / max (mm) |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
     for r in records:
         if r['experiment'] != 'moves':
             continue
         ttg = r['time_to_goal_s']
-        ratio = '–' if ttg is None else f"{ttg / r['optimum_s']:.2f}"
-        line = '–' if ttg is None else f"{ttg / r['line_optimum_s']:.2f}"
-        lines.append(f"| {r['variant']} | {r['strategy']} | {_f(ttg)} | {_f(r.get('optimum_s'))} | "
-                     f"{ratio} | {_f(r.get('line_optimum_s'))} | {line} | {_floor(r)} | "
+        lines.append(f"| {r['variant']} | {r['strategy']} | {_f(ttg)} | "
+                     f"{_f(r.get('rest_optimum_s'))} | {_ratio(ttg, r.get('rest_optimum_s'))} | "
+                     f"{_f(r.get('line_optimum_s'))} | {_ratio(ttg, r.get('line_optimum_s'))} | "
                      f"{_f(r['max_line_deviation_m'], 100, 1)} | "
                      f"{_f(r['overshoot_m'], 100, 1)} | {r['saturated_fraction'] * 100:.0f} % | "
                      f"{_f(r['prediction_error_m'], 1000, 2)} / "
@@ -109,19 +110,27 @@ def moves_table(records) -> list[str]:
     return lines
 
 
+def _ratios(rs, key) -> list[float]:
+    """Sorted time to goal / ``key`` of the runs ``rs`` (inf for a run that did not arrive)."""
+    ref = rs[0].get(key)
+    if not ref:
+        return []
+    return sorted(r['time_to_goal_s'] / ref if r['time_to_goal_s'] is not None else math.inf
+                  for r in rs)
+
+
 def moves_repeats_table(records) -> list[str]:
-    """Repeated moves: per move and strategy the median and the worst of the runs; the
-    issue-12 goal per move (time_optimal within 1.05 of the line optimum in every repeat,
-    the fastest strategy by median, at most 1 cm off the line, overshoot under 5 mm)."""
+    """Repeated moves: per move and strategy the median and the worst of the runs against
+    the rest optimum (the reference: a robot sent to a pose stops on it), then against the
+    line optimum (the lower bound), the worst line deviation and overshoot."""
     groups: dict = {}
     for r in records:
         if r['experiment'] == 'moves':
             groups.setdefault((r['variant'], r['strategy']), []).append(r)
-    lines = ['| move | strategy | runs | time to goal, median / worst (s) | time / line '
-             'optimum, median / worst | floor | runs within 1.05 | time / rest optimum, '
-             'median / worst | runs within 1.05 of it | max dev, worst (cm) | '
-             'overshoot, worst (cm) | fastest by median |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|']
+    lines = ['| move | strategy | runs | time to goal, median / worst (s) | time / rest '
+             'optimum, median / worst | runs within 1.05 of it | time / line optimum, '
+             'median / worst | max dev, worst (cm) | overshoot, worst (cm) | fastest by median |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     medians: dict = {}
     for (variant, strategy), rs in groups.items():
         t = sorted(r['time_to_goal_s'] if r['time_to_goal_s'] is not None else math.inf
@@ -130,18 +139,13 @@ def moves_repeats_table(records) -> list[str]:
     for (variant, strategy), rs in groups.items():
         t = sorted(r['time_to_goal_s'] if r['time_to_goal_s'] is not None else math.inf
                    for r in rs)
-        q = [x / rs[0]['line_optimum_s'] for x in t]
-        rest = rs[0].get('rest_optimum_s')
-        if rest:
-            qr = [x / rest for x in t]
-            vs_rest = (f"{qr[len(qr) // 2]:.3f} / {qr[-1]:.3f} | "
-                       f"{sum(1 for x in qr if x <= 1.05)}")
-        else:
-            vs_rest = '– | –'
+        qr, ql = _ratios(rs, 'rest_optimum_s'), _ratios(rs, 'line_optimum_s')
+        vs_rest = (f"{qr[len(qr) // 2]:.3f} / {qr[-1]:.3f} | {sum(1 for x in qr if x <= 1.05)}"
+                   if qr else '– | –')
+        vs_line = f"{ql[len(ql) // 2]:.3f} / {ql[-1]:.3f}" if ql else '–'
         best = min(m for (v, _), m in medians.items() if v == variant)
         lines.append(f"| {variant} | {strategy} | {len(rs)} | {t[len(t) // 2]:.2f} / "
-                     f"{t[-1]:.2f} | {q[len(q) // 2]:.3f} / {q[-1]:.3f} | {_floor(rs[0])} | "
-                     f"{sum(1 for x in q if x <= 1.05)} | {vs_rest} | "
+                     f"{t[-1]:.2f} | {vs_rest} | {vs_line} | "
                      f"{max(r['max_line_deviation_m'] for r in rs) * 100:.1f} | "
                      f"{max(r['overshoot_m'] for r in rs) * 100:.2f} | "
                      f"{'yes' if medians[(variant, strategy)] <= best else ''} |")
@@ -149,26 +153,88 @@ def moves_repeats_table(records) -> list[str]:
 
 
 def moves_summary(records) -> list[str]:
-    """Per strategy, over its runs: within 1.05 of the line optimum, within 1 cm of the
-    line, overshoot under 5 mm (the goal of the time-optimal strategy)."""
+    """Per strategy, over its runs: time against the rest optimum (within 1.05×, its
+    range), against the line optimum, within 1 cm of the line, overshoot under 5 mm."""
     out = []
     for strategy in dict.fromkeys(r['strategy'] for r in records if r['experiment'] == 'moves'):
         rs = [r for r in records if r['experiment'] == 'moves' and r['strategy'] == strategy]
-        ratios = [r['time_to_goal_s'] / r['line_optimum_s'] for r in rs if r['time_to_goal_s']]
-        fast = sum(1 for q in ratios if q <= 1.05)
+        arrived = [r for r in rs if r['time_to_goal_s']]
+        rest = [r['time_to_goal_s'] / r['rest_optimum_s'] for r in arrived
+                if r.get('rest_optimum_s')]
+        line = [r['time_to_goal_s'] / r['line_optimum_s'] for r in arrived]
         straight = sum(1 for r in rs if r['max_line_deviation_m'] <= 0.01)
         tidy = sum(1 for r in rs if r['overshoot_m'] < 0.005)
-        span = f'{min(ratios):.2f}–{max(ratios):.2f}' if ratios else '–'
-        rest = [r['time_to_goal_s'] / r['rest_optimum_s'] for r in rs
-                if r['time_to_goal_s'] and r.get('rest_optimum_s')]
-        vs_rest = '' if not rest else (
-            f'; against the rest optimum (the least a robot that stops on the goal needs): '
-            f'{sum(1 for q in rest if q <= 1.05)}/{len(rest)} within 1.05× '
-            f'({min(rest):.3f}–{max(rest):.3f}× it)')
-        out.append(f'{strategy}: {fast}/{len(rs)} runs within 1.05× the line optimum '
-                   f'({span}× it), {straight}/{len(rs)} within 1 cm of the line, '
-                   f'{tidy}/{len(rs)} with overshoot under 5 mm{vs_rest}')
+        vs_rest = (f'{sum(1 for q in rest if q <= 1.05)}/{len(rs)} runs within 1.05× the rest '
+                   f'optimum ({min(rest):.3f}–{max(rest):.3f}× it)') if rest else \
+            f'{len(arrived)}/{len(rs)} runs arrived'
+        vs_line = f'{min(line):.2f}–{max(line):.2f}× the line optimum' if line else ''
+        out.append(f'{strategy}: {vs_rest}, {vs_line}, {straight}/{len(rs)} within 1 cm of '
+                   f'the line, {tidy}/{len(rs)} with overshoot under 5 mm')
     return out
+
+
+#: The goals of a run under a robustness condition, per strategy: (time / reference, worst
+#: and median; line deviation, m; overshoot, m; final error, m and rad). None: no goal.
+ROBUSTNESS_GOALS = {
+    'time_optimal': (1.10, 1.05, 0.02, 0.01, 0.01, math.radians(1.0)),
+    'pid': (None, None, 0.03, 0.01, 0.01, None),
+}
+
+
+def _reference(r) -> float | None:
+    """The time a run is measured against: the rest optimum, or the bound of its
+    condition where that is larger (a floor that transmits less than a_max)."""
+    refs = [r.get('rest_optimum_s'), r.get('condition_rest_optimum_s')]
+    refs = [x for x in refs if x]
+    return max(refs) if refs else None
+
+
+def robustness_misses(r) -> list[str]:
+    """The goals a robustness run missed (ROBUSTNESS_GOALS), each with its figure."""
+    goals = ROBUSTNESS_GOALS.get(r['strategy'])
+    if goals is None:
+        return []
+    worst, _, dev, over, err, err_yaw = goals
+    ttg, ref = r['time_to_goal_s'], _reference(r)
+    if ttg is None:
+        return ['did not arrive']
+    out = []
+    if worst is not None and ref and ttg / ref > worst:
+        out.append(f'time {ttg / ref:.3f}x')
+    if r['max_line_deviation_m'] > dev:
+        out.append(f"line {r['max_line_deviation_m'] * 100:.1f} cm")
+    if r['overshoot_m'] > over:
+        out.append(f"overshoot {r['overshoot_m'] * 100:.1f} cm")
+    if r['final_error_m'] > err:
+        out.append(f"final {r['final_error_m'] * 1000:.1f} mm")
+    if err_yaw is not None and r['final_error_rad'] > err_yaw:
+        out.append(f"final {math.degrees(r['final_error_rad']):.2f} deg")
+    return out
+
+
+def robustness_table(records) -> list[str]:
+    """Per condition and strategy over its moves and seeds: arrivals, time against the
+    reference (median / worst), the worst line deviation, overshoot and final errors, and
+    how many runs met every goal of ROBUSTNESS_GOALS."""
+    groups: dict = {}
+    for r in records:
+        if r['experiment'] == 'robustness':
+            groups.setdefault((r['variant'].split(':')[0], r['strategy']), []).append(r)
+    lines = ['| condition | strategy | runs | arrived | time / reference, median / worst | '
+             'max dev, worst (cm) | overshoot, worst (cm) | final error, worst (mm / °) | '
+             'runs meeting every goal |', '|---|---|---|---|---|---|---|---|---|']
+    for (cond, strategy), rs in groups.items():
+        arrived = [r for r in rs if r['time_to_goal_s'] is not None]
+        q = sorted(r['time_to_goal_s'] / _reference(r) for r in arrived if _reference(r))
+        ratio = f'{q[len(q) // 2]:.3f} / {q[-1]:.3f}' if q else '–'
+        good = sum(1 for r in rs if not robustness_misses(r))
+        lines.append(f"| {cond} | {strategy} | {len(rs)} | {len(arrived)} | {ratio} | "
+                     f"{max(r['max_line_deviation_m'] for r in rs) * 100:.1f} | "
+                     f"{max(r['overshoot_m'] for r in rs) * 100:.1f} | "
+                     f"{max(r['final_error_m'] for r in rs) * 1000:.1f} / "
+                     f"{max(math.degrees(r['final_error_rad']) for r in rs):.2f} | "
+                     f"{good}/{len(rs)} |")
+    return lines
 
 
 def identification_table(records) -> list[str]:
@@ -220,6 +286,10 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
             for line in tt[2:]) + '.')
     if by.get('moves'):
         summary += ['Moves: ' + line for line in moves_summary(records)]
+    for strategy in dict.fromkeys(r['strategy'] for r in by.get('robustness', [])):
+        rs = [r for r in by['robustness'] if r['strategy'] == strategy]
+        summary.append(f'Robustness: {strategy}, {sum(1 for r in rs if not robustness_misses(r))}'
+                       f'/{len(rs)} runs met every goal of their condition.')
     if ident:
         worst = max(abs(r['estimate_error_s']) for r in ident)
         summary.append(f'Delay identification: {len(ident)} recordings of known delays, '
@@ -247,7 +317,8 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
                '![Fig. 6](fig6.png)', '',
                f"Dashed: the true path; solid: the agent's predicted path (the paper's "
                f"\"simulated robot path\"). The simulated floor transmits at most "
-               f"{cfg['traction_limit']:g} m/s²; beyond it the wheels slip, which the predictor "
+               f"{cfg.get('fig6_traction_limit', cfg.get('traction_limit')):g} m/s²; beyond it "
+               "the wheels slip, which the predictor "
                'does not model. The paper: raising a_max reduces the classic limiter\'s bend but '
                'the slip makes the prediction, and so the path, inaccurate.', '',
                HEADER] + [_row(r) for r in by['fig6']] + ['']
@@ -312,15 +383,15 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
         repeats = int(cfg.get('moves_repeats', 1))
         md += ['## Moves — the time-optimal strategy against PID and rotate-first', '',
                f"Standard moves (distance and turn) with each strategy, limiter frame "
-               f"`{cfg['moves_limiter_frame']}`"
+               f"`{cfg.get('moves_limiter_frame') or cfg.get('limiter_frame') or 'world'}`"
                + (f', each {repeats} times' if repeats > 1 else '') + '. `time_optimal` '
                'sends a time-stamped plan at the limits, kept while the robot follows it and '
                'refined by an optimiser (with the world-frame limiter), which hwcomm '
                'evaluates at its own cycle (`cambada_motion/core/motion_plan.py`, '
-               '`optimal_plan.py`); *floor*: `rest_optimum_s` / `line_optimum_s`, the best '
-               'a robot that stops on the goal can do. Goal: within 1.05 of the line '
-               'optimum, fastest of the strategies, within 1 cm of the line, overshoot under '
-               '5 mm.', ''] + \
+               '`optimal_plan.py`). The reference is `rest_optimum_s`, the least time of a '
+               'robot that stops on the goal; `line_optimum_s` (arriving still moving) is the '
+               'lower bound. Goal: within 1.05 of the rest optimum, fastest of the '
+               'strategies, within 1 cm of the line, overshoot under 5 mm.', ''] + \
             [f'- {line}' for line in moves_summary(records)] + [''] + \
             (moves_repeats_table(records) if repeats > 1 else moves_table(records)) + \
             ['', '![moves](moves.png)', '']
@@ -331,6 +402,22 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
              optimum_profile(first[v]) if optimum_profile else None) for v in variants])
         md += ['Speed and heading against time, each strategy, with the free optimum of the '
                'move dashed:', '', '![moves profiles](moves_profiles.png)', '']
+    if 'robustness' in by:
+        misses = [(r['run'], robustness_misses(r)) for r in by['robustness']]
+        misses = [(run, m) for run, m in misses if m]
+        md += ['## Robustness — the standard moves under the conditions of a real robot', '',
+               'Each standard move with each strategy and several noise seeds under one '
+               'condition of the simulated robot\'s world at a time, unknown to the agent '
+               '(`cambada_motion.sim.experiment.ROBUSTNESS`; fake_odometry\'s parameters). '
+               '*reference*: the rest optimum of the move, or on the slippery floor the rest '
+               'optimum of a robot whose a_max is the floor\'s traction (the bound of that '
+               'condition), whichever is larger. The goals (`report.ROBUSTNESS_GOALS`): '
+               '`time_optimal` within 1.10× the reference (median 1.05×), 2 cm of the line, '
+               '1 cm of overshoot, final error 1 cm and 1°; `pid` within 3 cm of the line, '
+               '1 cm of overshoot and 1 cm of final error.', ''] + \
+            robustness_table(records) + [''] + \
+            ([f'Runs that missed a goal ({len(misses)}):', ''] +
+             [f"- {run}: {', '.join(m)}" for run, m in misses] + [''] if misses else [])
     dev_panels = [(name, items(name)) for name in ('fig3', 'fig8', 'fig9', 'ablation')
                   if name in by]
     if dev_panels:
