@@ -86,3 +86,43 @@ def test_prediction_equals_the_true_pose_when_the_command_takes_effect(agent_per
     for _, pred, true in moving:
         assert pred.distance_to(true) < 1e-3
         assert abs(wrap_angle(pred.theta - true.theta)) < math.radians(0.1)
+
+
+def test_the_pose_filter_fuses_the_camera_with_the_prediction():
+    """p = prior + K (z - prior), per axis and on the wrapped heading; a jump beyond
+    max_innovation is taken as measured; the noise shrinks by sqrt(K / (2 - K))."""
+    from cambada_motion.core.pose_filter import PoseFilterConfig, fuse, noise_factor
+    cfg = PoseFilterConfig(gain_xy=0.25, gain_yaw=0.5)
+    p = fuse(Pose2D(1.0, 2.0, 3.1), Pose2D(1.04, 1.96, -3.13), cfg)
+    assert (p.x, p.y) == pytest.approx((1.01, 1.99))
+    # heading: -3.13 is 2 pi - 6.23 = 0.0532 past 3.1; half of it
+    assert p.theta == pytest.approx(3.1 + 0.5 * (2 * math.pi - 6.23))
+    jump = fuse(Pose2D(0.0, 0.0, 0.0), Pose2D(0.5, 0.0, 0.0), cfg)
+    assert jump == Pose2D(0.5, 0.0, 0.0)
+    assert noise_factor(1.0) == 1.0 and noise_factor(0.25) == pytest.approx(math.sqrt(1 / 7))
+
+
+def test_the_agent_filters_camera_noise_through_the_executed_commands():
+    """A robot driving at 1 m/s, its camera 1 cm noisy: with gain 0.25 the filtered pose's
+    error is about 0.38 of the camera's, and a noise-free camera gives the exact pose."""
+    import random
+    from cambada_motion.core.agent_cycle import AgentCycle
+    from cambada_motion.core.controller import ControllerConfig, PidGains, PoseController
+    from cambada_motion.core.pose_filter import PoseFilterConfig
+    ctl = PoseController(ControllerConfig(linear=PidGains(4.0), angular=PidGains(6.0)))
+    errors = {}
+    for sigma in (0.0, 0.01):
+        core = AgentCycle(ctl, 0.045, pose_filter=PoseFilterConfig(0.25, 0.25))
+        rng = random.Random(1)
+        err = []
+        for k in range(1, 90):
+            t = k * 0.04
+            for j in range(4 * k - 4, 4 * k):      # hwcomm's cycles until the frame
+                core.on_executed(ExecutedCommand(j * 0.01, 1.0, 0.0, 0.0))
+            true_x = max(0.0, t - 0.045)
+            core.on_pose(Pose2D(true_x + rng.gauss(0, sigma), rng.gauss(0, sigma), 0.0), t)
+            if k > 20:
+                err.append(math.hypot(core.sensed.x - true_x, core.sensed.y))
+        errors[sigma] = math.sqrt(sum(e * e for e in err) / len(err))
+    assert errors[0.0] < 1e-9
+    assert 0.2 * 0.01 * math.sqrt(2) < errors[0.01] < 0.55 * 0.01 * math.sqrt(2)

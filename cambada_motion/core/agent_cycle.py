@@ -36,6 +36,7 @@ from .controller import PoseController
 from .geometry import Pose2D, rotate, wrap_angle
 from .motion_plan import MotionPlan, body_command
 from .optimal_plan import PlanRefiner
+from .pose_filter import PoseFilterConfig, fuse
 from .predictor import CommandHistory, ExecutedCommand, predict_pose
 
 
@@ -56,7 +57,8 @@ class AgentCycle:
     def __init__(self, controller: PoseController, actuation_delay: float,
                  use_predictor: bool = True, history_horizon: float = HISTORY_HORIZON,
                  feedback_timeout: float = 0.5, refiner: PlanRefiner | None = None,
-                 clock: Callable[[], float] | None = None):
+                 clock: Callable[[], float] | None = None,
+                 pose_filter: PoseFilterConfig = PoseFilterConfig()):
         #: the clock of ``now`` (the node's), read after planning: a plan from rest starts
         #: when it can be on the bus, instead of losing its beginning (see _new_plan)
         self.clock = clock
@@ -73,10 +75,12 @@ class AgentCycle:
         self.replans = 0
         self.emergency_stop = False
         self._plan: MotionPlan | None = None
-        self.reconfigure(controller, actuation_delay, use_predictor, feedback_timeout)
+        self.reconfigure(controller, actuation_delay, use_predictor, feedback_timeout,
+                         pose_filter)
 
     def reconfigure(self, controller: PoseController, actuation_delay: float,
-                    use_predictor: bool = True, feedback_timeout: float = 0.5) -> None:
+                    use_predictor: bool = True, feedback_timeout: float = 0.5,
+                    pose_filter: PoseFilterConfig = PoseFilterConfig()) -> None:
         """New settings; what was learned (the executed commands, the sensed pose, the
         goal) is kept, and the new controller starts on the goal from a clean state."""
         self.controller = controller
@@ -87,8 +91,14 @@ class AgentCycle:
         #: Executed commands older than this (s) mean HWcomm stopped: the motor boards
         #: have stopped the wheels, so the buffer is cleared and the robot predicted still.
         self.feedback_timeout = feedback_timeout
+        #: how each camera pose is fused with the prediction (core/pose_filter.py)
+        self.pose_filter = pose_filter
         self.controller.reset()
         self._drop_plan()
+
+    def set_actuation_delay(self, actuation_delay: float) -> None:
+        """A new d_a (the delay measured while driving); nothing else changes."""
+        self.actuation_delay = actuation_delay
 
     def _drop_plan(self) -> None:
         """time_optimal: the plan and any answer the optimiser owes for it are void."""
@@ -119,9 +129,18 @@ class AgentCycle:
         return dropped
 
     def on_pose(self, pose: Pose2D, t_sensed: float) -> bool:
-        """A sensed pose; one not newer than the last (out of order, duplicated) is refused."""
+        """A sensed pose; one not newer than the last (out of order, duplicated) is refused.
+        With a filter gain below 1 it is fused with the last pose carried to ``t_sensed``
+        through the executed commands (:mod:`cambada_motion.core.pose_filter`), unless the
+        last pose is older than ``feedback_timeout``."""
         if t_sensed <= self.t_sensed:
             return False
+        f = self.pose_filter
+        if (f.gain_xy < 1.0 or f.gain_yaw < 1.0) and self.sensed is not None and \
+                t_sensed - self.t_sensed <= self.feedback_timeout:
+            prior = predict_pose(self.sensed, self.t_sensed, t_sensed, self.history,
+                                 self.actuation_delay)
+            pose = fuse(prior, pose, f)
         self.sensed = pose
         self.t_sensed = t_sensed
         return True

@@ -41,6 +41,7 @@ from ..core.online_delay import MODES as ONLINE_MODES
 from ..core.online_delay import (OnlineDelayConfig, OnlineDelayEstimator, estimate_window,
                                  quick_verdict)
 from ..core.geometry import Pose2D, wrap_angle
+from ..core.pose_filter import PoseFilterConfig
 from ..core.predictor import ExecutedCommand
 from ..core.validation import (Rejections, check_frame, check_goal_distance, check_position,
                                check_quaternion, check_twist)
@@ -84,6 +85,11 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
     Param('use_odom_stamps', True, 'Trust odom header stamps as the time the pose was true; '
           'false = the paper\'s single delay: the pose is taken as true at its receipt - '
           'sensing_delay'),
+    Param('pose_filter_gain', 1.0, 'Each camera position is fused with the last one carried '
+          'to its instant through the executed commands: p = prior + gain (camera - prior) '
+          '(core/pose_filter.py); 1 = the camera alone (the paper), smaller averages the '
+          'camera\'s noise over more frames', lo=0.01, hi=1.0),
+    Param('pose_filter_gain_yaw', 1.0, 'The same for the heading', lo=0.01, hi=1.0),
     Param('delay_estimation', 'monitor', 'The delay measured while driving (core/'
           'online_delay.py, in a worker process): off; monitor = report it in diagnostics; '
           'adapt = also drive the predictor with it (gradually, within the delays\' ranges)',
@@ -296,7 +302,9 @@ class AgentNode(Node):
                 f"{DEPRECATED_STRATEGIES[p['strategy']]!r}, which replaces it in the next release)")
         settings = dict(controller=PoseController(controller_config(p.values)),
                         actuation_delay=p['actuation_delay'], use_predictor=p['use_predictor'],
-                        feedback_timeout=p['feedback_timeout'])
+                        feedback_timeout=p['feedback_timeout'],
+                        pose_filter=PoseFilterConfig(p['pose_filter_gain'],
+                                                     p['pose_filter_gain_yaw']))
         if self.core is None:
             self.core = AgentCycle(**settings)
         else:   # keep what was learned across a reconfiguration
@@ -543,7 +551,7 @@ class AgentNode(Node):
             d_a = min(max(applied - s, PARAM_RANGES['actuation_delay'][0]),
                       PARAM_RANGES['actuation_delay'][1])
             if abs(d_a - self.core.actuation_delay) > 1e-6:
-                self.core.actuation_delay = d_a
+                self.core.set_actuation_delay(d_a)
         else:
             self._sensing_in_use = min(max(applied - p['actuation_delay'],
                                            PARAM_RANGES['sensing_delay'][0]),
