@@ -20,6 +20,7 @@
     actuation_delay: 0.045
     sensing_delay: 0.12           # camera: 0.045 + 0.12 = the paper's 0.165 s
     motor_timeout: 0.2            # s without setpoints -> the motor boards stop the wheels
+    motor_time_constant: 0.0      # s, the wheels' first-order lag behind their setpoints
     limiter_frame: world          # a_max over the floor (body: of the base_link velocity, as the paper)
     # Frame ids: frame_prefix is per robot and not set here (a node section would beat
     # -p); "" = from the namespace (/robot2 -> robot2/odom, robot2/base_link).
@@ -28,6 +29,8 @@
   ros__parameters:
     publish_tf: false             # true: odom -> base_link on /tf from odom (fake_odometry does)
     tf_max_age: 1.0               # s; goals in other frames (map) through /tf and /tf_static
+    pose_filter_gain: 0.1         # camera fused with the prediction (1 = the camera alone)
+    pose_filter_gain_yaw: 0.1
     delay_estimation: monitor     # off | monitor | adapt: the delay measured while driving
     delay_window: 10.0            # s of odom and executed commands per estimate
     delay_adapt_rate: 0.005       # s/s: adapt changes the delay in use at most this fast
@@ -96,7 +99,6 @@
     camera_rate: 25.0
     ground_truth_rate: 100.0
     stamp_mode: capture
-    motor_time_constant: 0.0
     traction_limit: 0.0
     sim_step: 0.001
     initial_x: 0.0

@@ -129,3 +129,10 @@ def test_the_limiter_frame_is_one_fact_of_the_robot(tmp_path):
     assert {r.overrides[n]['limiter_frame'] for r in moves for n in NODES} == {'world'}
     with pytest.raises(ValueError):
         RobotDescription.from_values({'limiter_frame': 'map'})
+
+
+def test_the_pose_filter_defaults_are_the_agents():
+    from cambada_motion.core.pose_filter import PoseFilterConfig
+    d = defaults(agent)
+    assert (d['pose_filter_gain'], d['pose_filter_gain_yaw']) == \
+        (PoseFilterConfig().gain_xy, PoseFilterConfig().gain_yaw)

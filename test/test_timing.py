@@ -163,3 +163,51 @@ def test_single_delay_mode_without_stamps():
     errors = [p.distance_to(q) for tt, p, q in tr.predictions if tt > 0.2]
     assert len(errors) > 50 and max(errors) < 2e-3          # 0.5 ms at up to 2.2 m/s
     assert tr.true_pose[-1].distance_to(goal) < 0.02
+
+
+@pytest.mark.parametrize('strategy', ['pid', 'time_optimal'])
+def test_a_known_motor_lag_is_predicted_as_delay(strategy):
+    """3 m with a 170 deg turn on motors that lag 30 ms (first order): taken for an
+    instant response the path leaves the line by 4-12 cm; with the robot description's
+    motor_time_constant the agent predicts and plans 30 ms later (time_optimal's plan goes
+    to hwcomm shifted, so hwcomm needs nothing) and the path stays within 1.5 cm."""
+    from cambada_motion.core.agent_cycle import AgentCycle
+    start, goal = Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(170.0))
+    tau, d_a = 0.03, AGENT['actuation_delay']
+    devs = {}
+    for known in (False, True):
+        lagging = OmniPlant(replace(fake_odometry.plant_config(ROBOT), motor_time_constant=tau),
+                            kinematics(), start)
+        core = AgentCycle(controller(strategy=strategy), d_a + (tau if known else 0.0),
+                          bus_delay=d_a)
+        tr = simulate(core, hwcomm_cycle(limiter_frame='world'), lagging,
+                      agent_period=AGENT['control_period'],
+                      camera_period=1.0 / ROBOT['camera_rate'],
+                      sensing_delay=ROBOT['sensing_delay'], duration=4.0, goal=goal,
+                      hop=0.0005, hwcomm_offset=0.005, agent_trigger='odom', hwcomm_on_cmd=True)
+        assert tr.true_pose[-1].distance_to(goal) < 0.02
+        devs[known] = _line_deviation(tr, start, goal)
+    assert devs[False] > 0.03 and devs[True] < 0.015, devs
+
+
+def test_through_a_camera_dropout_the_agent_steers_on_its_prediction():
+    """The 4 m / 45 deg move with frames lost for 0.3 s while it brakes: the agent's
+    fallback cycles (1.1 periods after the last cycle) keep the robot braking on time: no
+    overshoot, as without the dropout."""
+    from cambada_motion.core import simulation
+    start, goal = Pose2D(4.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(45.0))
+    lost = lambda t, pose: None if 2.0 <= t < 2.3 else pose       # noqa: E731
+    over = {}
+    for name, camera in (('none', None), ('dropout', lost)):
+        tr = simulate(agent_cycle(), hwcomm_cycle(limiter_frame='world'), plant(start),
+                      agent_period=AGENT['control_period'],
+                      camera_period=1.0 / ROBOT['camera_rate'],
+                      sensing_delay=ROBOT['sensing_delay'], duration=4.0, goal=goal,
+                      hop=0.0005, hwcomm_offset=0.005, agent_trigger='odom',
+                      hwcomm_on_cmd=True, camera=camera)
+        assert tr.true_pose[-1].distance_to(goal) < 0.02
+        over[name] = max(0.0, -min(p.x for p in tr.true_pose))
+    assert over['dropout'] < 0.002 and over['none'] < 0.002, over
+    assert simulation.FALLBACK_DELAY == 1.1
+    fallback = [t for t, *_ in tr.predictions if 2.12 < t - AGENT['actuation_delay'] < 2.42]
+    assert len(fallback) >= 6            # the 0.3 s gap is bridged by cycles of its own

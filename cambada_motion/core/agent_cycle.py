@@ -40,6 +40,13 @@ from .pose_filter import PoseFilterConfig, fuse
 from .predictor import CommandHistory, ExecutedCommand, predict_pose
 
 
+#: A cycle on each camera frame: without a frame for this many control periods after the
+#: last cycle (a camera dropout), the agent runs a cycle on its prediction alone, which
+#: knows every command executed since the last frame. (Later than one period, so that a
+#: frame that is a little late is not preempted.)
+FALLBACK_DELAY = 1.1
+
+
 @dataclass(frozen=True)
 class AgentOutput:
     command: tuple[float, float, float]   # body twist for cmd_vel
@@ -58,7 +65,8 @@ class AgentCycle:
                  use_predictor: bool = True, history_horizon: float = HISTORY_HORIZON,
                  feedback_timeout: float = 0.5, refiner: PlanRefiner | None = None,
                  clock: Callable[[], float] | None = None,
-                 pose_filter: PoseFilterConfig = PoseFilterConfig()):
+                 pose_filter: PoseFilterConfig = PoseFilterConfig(),
+                 bus_delay: float | None = None):
         #: the clock of ``now`` (the node's), read after planning: a plan from rest starts
         #: when it can be on the bus, instead of losing its beginning (see _new_plan)
         self.clock = clock
@@ -76,17 +84,23 @@ class AgentCycle:
         self.emergency_stop = False
         self._plan: MotionPlan | None = None
         self.reconfigure(controller, actuation_delay, use_predictor, feedback_timeout,
-                         pose_filter)
+                         pose_filter, bus_delay)
 
     def reconfigure(self, controller: PoseController, actuation_delay: float,
                     use_predictor: bool = True, feedback_timeout: float = 0.5,
-                    pose_filter: PoseFilterConfig = PoseFilterConfig()) -> None:
+                    pose_filter: PoseFilterConfig = PoseFilterConfig(),
+                    bus_delay: float | None = None) -> None:
         """New settings; what was learned (the executed commands, the sensed pose, the
         goal) is kept, and the new controller starts on the goal from a clean state."""
         self.controller = controller
-        #: d_a, s: from setpoints put on the bus (the executed commands' stamps) to the
-        #: wheels moving. Nothing else: HWcomm accounts for its own wait.
+        #: d_a in use, s: from setpoints put on the bus (the executed commands' stamps) to
+        #: the motion they ask for (the robot's d_a, plus its motors' lag, or as measured
+        #: while driving). Nothing else: HWcomm accounts for its own wait.
         self.actuation_delay = actuation_delay
+        #: the robot's d_a, with which HWcomm samples a plan (None: the one in use). A plan
+        #: goes out shifted by their difference, so that HWcomm puts each point on the bus
+        #: actuation_delay before it is due.
+        self.bus_delay = actuation_delay if bus_delay is None else bus_delay
         self.use_predictor = use_predictor
         #: Executed commands older than this (s) mean HWcomm stopped: the motor boards
         #: have stopped the wheels, so the buffer is cleared and the robot predicted still.
@@ -97,8 +111,14 @@ class AgentCycle:
         self._drop_plan()
 
     def set_actuation_delay(self, actuation_delay: float) -> None:
-        """A new d_a (the delay measured while driving); nothing else changes."""
+        """A new d_a in use (the delay measured while driving); nothing else changes."""
         self.actuation_delay = actuation_delay
+
+    def _for_hwcomm(self, plan: MotionPlan) -> MotionPlan:
+        """``plan`` as HWcomm is to sample it: HWcomm takes a point due at t to the bus at
+        t - bus_delay, the agent wants it there at t - actuation_delay."""
+        shift = self.actuation_delay - self.bus_delay
+        return plan if abs(shift) < 1e-12 else replace(plan, t0=plan.t0 - shift)
 
     def _drop_plan(self) -> None:
         """time_optimal: the plan and any answer the optimiser owes for it are void."""
@@ -299,6 +319,7 @@ class AgentCycle:
                 self.replans += 1
                 if refiner is not None:
                     refiner.planned(plan, self.goal, now)
-            return AgentOutput(body_command(plan, t_target, pose.theta), pose, t_target, plan)
+            return AgentOutput(body_command(plan, t_target, pose.theta), pose, t_target,
+                               self._for_hwcomm(plan))
         cmd = self.controller.compute(pose, self.goal, dt, velocity)
         return AgentOutput(cmd, pose, t_target)

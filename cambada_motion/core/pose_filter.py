@@ -25,8 +25,8 @@ from .geometry import Pose2D, wrap_angle
 
 @dataclass(frozen=True)
 class PoseFilterConfig:
-    gain_xy: float = 1.0                 # K of x and y; 1 = the camera's pose alone
-    gain_yaw: float = 1.0                # K of the heading
+    gain_xy: float = 0.1                 # K of x and y; 1 = the camera's pose alone
+    gain_yaw: float = 0.1                # K of the heading
     max_innovation_xy: float = 0.2       # m; beyond: the camera's pose is taken as it is
     max_innovation_yaw: float = 0.5      # rad
 

@@ -68,6 +68,11 @@ FIELDS = (
     RobotField('motor_timeout', 0.2, 'The motor boards stop the wheels when no setpoint has '
                'taken effect for this long, s (0 = never); after a pause of its cycle this '
                'long, hwcomm starts again from rest', 0.0, 10.0),
+    RobotField('motor_time_constant', 0.0, 'First-order lag of the wheel speeds behind their '
+               'setpoints, s (0 = none): the agent predicts and plans as if setpoints took '
+               'effect actuation_delay + this after they were put on the bus (a first-order '
+               'lag delays a smooth motion by about its time constant); the simulated robot\'s '
+               'motors lag this much', 0.0, 5.0),
     RobotField('limiter_frame', 'world', 'The frame in which a_max holds: world = the '
                'acceleration over the floor (hwcomm turns the previous velocity by the '
                'executed rotation; the straightest paths); body = the change of the '
@@ -93,12 +98,20 @@ class RobotDescription:
     actuation_delay: float = _D['actuation_delay']
     sensing_delay: float = _D['sensing_delay']
     motor_timeout: float = _D['motor_timeout']
+    motor_time_constant: float = _D['motor_time_constant']
     limiter_frame: str = _D['limiter_frame']
 
     @property
     def rim_speed(self) -> float:
         """C·r, m/s: the wheels' largest surface speed."""
         return self.max_wheel_speed * self.wheel_radius
+
+    @property
+    def motion_delay(self) -> float:
+        """d_a + the motors' lag, s: from setpoints put on the bus to the motion they ask
+        for, as the agent predicts it (exact for d_a, a first-order approximation of the
+        lag)."""
+        return self.actuation_delay + self.motor_time_constant
 
     @property
     def delay(self) -> float:

@@ -17,15 +17,16 @@ from __future__ import annotations
 
 import heapq
 from dataclasses import dataclass, field
+from typing import Callable
 
-from .agent_cycle import AgentCycle
+from .agent_cycle import FALLBACK_DELAY, AgentCycle
 from .geometry import Pose2D
 from .hwcomm_cycle import HwcommCycle
 from .plant import OmniPlant
 from .predictor import ExecutedCommand
 
 # Event kinds; at one instant they run in this order.
-_ODOM, _EXECUTED, _AGENT, _CMD, _HWCOMM, _CAMERA = range(6)
+_ODOM, _EXECUTED, _AGENT, _FALLBACK, _CMD, _HWCOMM, _CAMERA = range(7)
 AGENT_TRIGGERS = ('timer', 'odom')
 
 
@@ -44,12 +45,14 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
              agent_period: float, camera_period: float, sensing_delay: float,
              duration: float, goal: Pose2D, hop: float = 0.0, hwcomm_offset: float = 0.0,
              agent_trigger: str = 'timer', hwcomm_on_cmd: bool = False,
-             single_delay: float | None = None) -> SimTrace:
+             single_delay: float | None = None,
+             camera: Callable[[float, Pose2D], Pose2D | None] | None = None) -> SimTrace:
     """Runs ``duration`` seconds of the loop (see the module doc) towards ``goal``.
 
     ``single_delay``: odom without trustworthy stamps (the agent's ``use_odom_stamps:
     false``): the pose is taken as true at its receipt - (single_delay - actuation_delay),
-    i.e. receipt - sensing_delay, as the agent node does."""
+    i.e. receipt - sensing_delay, as the agent node does. ``camera(t, true pose)``: the
+    pose the camera sees at ``t`` (noise), or None for a lost frame (a dropout)."""
     if agent_trigger not in AGENT_TRIGGERS:
         raise ValueError(f'agent_trigger must be one of {AGENT_TRIGGERS}')
     period = hwcomm.config.cycle_period
@@ -66,9 +69,13 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
         push(i * camera_period, _CAMERA)
     generation = 0                # HWcomm's regular cycle: restarted by an extra one
     push(hwcomm_offset, _HWCOMM, (generation, False))
+    # 'timer': a cycle every agent_period; 'odom': one on each frame, and the agent node's
+    # fallback: a cycle on the prediction FALLBACK_DELAY periods after the last cycle
+    # while no frame has come (a dropout)
     if agent_trigger == 'timer':
         for i in range(int(duration / agent_period + 1e-9) + 1):
             push(i * agent_period, _AGENT)
+    cycles = 0                                    # agent cycles so far: a fallback's tag
 
     agent.set_goal(goal)
     trace = SimTrace()
@@ -86,7 +93,11 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
         t, kind, _, payload = heapq.heappop(queue)
         check_predictions(t)
         if kind == _CAMERA:
-            push(t + sensing_delay + hop, _ODOM, (t, plant.advance_to(t)))
+            seen = plant.advance_to(t)
+            if camera is not None:
+                seen = camera(t, seen)
+            if seen is not None:
+                push(t + sensing_delay + hop, _ODOM, (t, seen))
         elif kind == _ODOM:
             tc, pose = payload
             if single_delay is not None:
@@ -95,9 +106,15 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
                 push(t, _AGENT)
         elif kind == _EXECUTED:
             agent.on_executed(payload)
+        elif kind == _FALLBACK:
+            if payload == cycles:                 # no cycle since: the frame is late
+                push(t, _AGENT)
         elif kind == _AGENT:
             dt = agent_period if last_agent is None else max(t - last_agent, 1e-6)
             last_agent = t
+            cycles += 1
+            if agent_trigger == 'odom':
+                push(t + FALLBACK_DELAY * agent_period, _FALLBACK, cycles)
             out = agent.step(t, dt)
             if out is not None:
                 push(t + hop, _CMD, (out.command, t, out.plan))

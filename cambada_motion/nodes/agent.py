@@ -30,7 +30,7 @@ from msg_defs import cdr
 from msg_defs.conversions import (odom_to_tf, plan_to_trajectory, quaternion_to_yaw,
                                   to_sec, to_stamp, yaw_to_quaternion)
 
-from ..core.agent_cycle import AgentCycle
+from ..core.agent_cycle import FALLBACK_DELAY, AgentCycle
 from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, PLAN_OUTPUTS,
                                STRATEGIES, ControllerConfig, PidGains, PoseController)
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
@@ -58,7 +58,7 @@ CONTROL_TRIGGERS = ('odom', 'timer')
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
                       'max_linear_accel',
                       'max_angular_speed', 'max_angular_accel', 'actuation_delay',
-                      'sensing_delay', 'limiter_frame') + (
+                      'sensing_delay', 'motor_time_constant', 'limiter_frame') + (
     FRAME_PREFIX, MIDDLEWARE_PRIORITY,
     Param('control_priority', 40, 'SCHED_FIFO priority (1-99) of the agent\'s executor thread '
           '(each camera frame to its command), below hwcomm\'s thread_priority, so that '
@@ -74,7 +74,8 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'if every moving transform on the way is at most this old (static ones never '
           'age), s', lo=0.01, hi=3600.0),
     Param('control_trigger', 'odom', 'odom = compute a command on each odom message (each '
-          'camera frame, as the paper\'s agent; the timer only commands zero when odom stops); '
+          'camera frame, as the paper\'s agent; a fallback timer steers on the prediction '
+          'through a camera dropout and commands zero when odom stops); '
           'timer = every control_period, free-running (the fixed-rate loop)',
           choices=CONTROL_TRIGGERS),
     Param('control_period', 0.04, 'timer: the control cycle, s (the paper: 25 Hz camera '
@@ -85,11 +86,12 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
     Param('use_odom_stamps', True, 'Trust odom header stamps as the time the pose was true; '
           'false = the paper\'s single delay: the pose is taken as true at its receipt - '
           'sensing_delay'),
-    Param('pose_filter_gain', 1.0, 'Each camera position is fused with the last one carried '
+    Param('pose_filter_gain', 0.1, 'Each camera position is fused with the last one carried '
           'to its instant through the executed commands: p = prior + gain (camera - prior) '
           '(core/pose_filter.py); 1 = the camera alone (the paper), smaller averages the '
-          'camera\'s noise over more frames', lo=0.01, hi=1.0),
-    Param('pose_filter_gain_yaw', 1.0, 'The same for the heading', lo=0.01, hi=1.0),
+          'camera\'s noise over more frames (0.1: about 19, the noise divided by 4.4)',
+          lo=0.01, hi=1.0),
+    Param('pose_filter_gain_yaw', 0.1, 'The same for the heading', lo=0.01, hi=1.0),
     Param('delay_estimation', 'monitor', 'The delay measured while driving (core/'
           'online_delay.py, in a worker process): off; monitor = report it in diagnostics; '
           'adapt = also drive the predictor with it (gradually, within the delays\' ranges)',
@@ -155,8 +157,8 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
     Param('odom_timeout', 0.5, 'Without odom for this long the agent commands zero, s '
           '(12 frames at 25 fps); until then, through a camera dropout, it steers on its '
           'prediction from the last frame and the commands executed since (control_trigger '
-          'odom: a cycle on the fallback timer when a frame is more than 1.5 control_period '
-          'late)', lo=0.01, hi=10.0),
+          'odom: a cycle on the prediction 1.1 control_period after the last cycle while no '
+          'frame comes)', lo=0.01, hi=10.0),
     Param('feedback_timeout', 0.5, 'Without cmd_vel_executed for this long hwcomm is taken '
           'as down: the predictor\'s buffer is cleared (the motor boards have stopped), s',
           lo=0.02, hi=10.0),
@@ -271,12 +273,12 @@ class AgentNode(Node):
         msg_defs.TF.subscription(self, lambda m: self._on_tf(m, static=False))
         msg_defs.TF_STATIC.subscription(self, lambda m: self._on_tf(m, static=True))
         self._tf_pub = msg_defs.TF.publisher(self) if self.params['publish_tf'] else None
-        self._timer = self.create_timer(self.params['control_period'], self._on_timer)
+        self._timer = self.create_timer(self._timer_period(), self._on_timer)
         self._last_cycle: float | None = None
         self.create_timer(1.0, self._publish_diagnostics)
         r = robot_from(self.params.values)
         self.delay = OnlineDelayEstimator(OnlineDelayConfig(window=self.params['delay_window']),
-                                          r.delay)
+                                          r.motion_delay + r.sensing_delay)
         self._delay_job = None          # the worker's pending estimate
         self._delay_pool = None
         self._start_delay_worker()
@@ -300,8 +302,10 @@ class AgentNode(Node):
             self.get_logger().warning(
                 f"strategy {p['strategy']!r} is deprecated (it is the same as "
                 f"{DEPRECATED_STRATEGIES[p['strategy']]!r}, which replaces it in the next release)")
+        robot = robot_from(p.values)
         settings = dict(controller=PoseController(controller_config(p.values)),
-                        actuation_delay=p['actuation_delay'], use_predictor=p['use_predictor'],
+                        actuation_delay=robot.motion_delay, bus_delay=robot.actuation_delay,
+                        use_predictor=p['use_predictor'],
                         feedback_timeout=p['feedback_timeout'],
                         pose_filter=PoseFilterConfig(p['pose_filter_gain'],
                                                      p['pose_filter_gain_yaw']))
@@ -314,9 +318,15 @@ class AgentNode(Node):
         self.monitor.period = p['control_period']
         if 'delay_estimation' in changed:
             self._start_delay_worker()
-        if 'control_period' in changed:
+        if changed & {'control_period', 'control_trigger'}:
             self.destroy_timer(self._timer)
-            self._timer = self.create_timer(p['control_period'], self._on_timer)
+            self._timer = self.create_timer(self._timer_period(), self._on_timer)
+
+    def _timer_period(self) -> float:
+        """timer: the control period; odom: the fallback's, FALLBACK_DELAY periods, restarted
+        by every cycle, so that it fires only while frames are missing."""
+        p = self.params
+        return p['control_period'] * (1.0 if p['control_trigger'] == 'timer' else FALLBACK_DELAY)
 
     def _refiner(self, controller: PoseController) -> PlanRefiner | None:
         """The optimiser for time_optimal's plans (plan_optimizer), with its worker
@@ -553,7 +563,7 @@ class AgentNode(Node):
             if abs(d_a - self.core.actuation_delay) > 1e-6:
                 self.core.set_actuation_delay(d_a)
         else:
-            self._sensing_in_use = min(max(applied - p['actuation_delay'],
+            self._sensing_in_use = min(max(applied - robot_from(p.values).motion_delay,
                                            PARAM_RANGES['sensing_delay'][0]),
                                        PARAM_RANGES['sensing_delay'][1])
 
@@ -583,9 +593,9 @@ class AgentNode(Node):
         if self.params['control_trigger'] == 'timer':
             self._cycle()
             return
-        # odom-triggered: the timer is the fallback. A frame late by more than half a
-        # period (a camera dropout): a cycle on the prediction, which knows every command
-        # executed since the last frame; odom silent for odom_timeout: zero.
+        # odom-triggered: the timer is the fallback, restarted by every cycle. No frame for
+        # FALLBACK_DELAY periods (a camera dropout): a cycle on the prediction, which knows
+        # every command executed since the last frame; odom silent for odom_timeout: zero.
         now = self._now()
         if self.core.goal is None or self._odom_received_at is None:
             return
@@ -593,7 +603,7 @@ class AgentNode(Node):
             self._publish_cmd(now, (0.0, 0.0, 0.0))
             self.monitor.restart()     # a silent camera is not a late control cycle
             self._last_cycle = None
-        elif now - self._odom_received_at > 1.5 * self.params['control_period']:
+        else:
             self._predicted_cycles += 1
             self._cycle()
 
@@ -603,6 +613,8 @@ class AgentNode(Node):
             self._control(self._now())
         finally:
             self.monitor.record(start, time.monotonic())
+            if self.params['control_trigger'] == 'odom':
+                self._timer.reset()      # the fallback waits for the next missing frame
 
     def _control(self, now: float) -> None:
         if self.core.goal is None:

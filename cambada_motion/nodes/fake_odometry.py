@@ -40,7 +40,8 @@ TRUTH_BACKFILL = 1.5
 # The simulated robot is built once: the robot's quantities (the config's /** section:
 # geometry, the motors' C, the delays) are fixed for the node's life.
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
-                      'actuation_delay', 'motor_timeout', read_only=True) + \
+                      'actuation_delay', 'motor_timeout', 'motor_time_constant',
+                      read_only=True) + \
     robot_params('sensing_delay') + (
     FRAME_PREFIX, MIDDLEWARE_PRIORITY,
     Param('publish_tf', True, 'Publish odom -> base_link on /tf with each odom message (the '
@@ -51,8 +52,6 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           lo=1.0, hi=1000.0, read_only=True),
     Param('stamp_mode', 'capture', 'odom stamp: capture = when the pose was true; '
           'receive = when it was published', choices=('capture', 'receive')),
-    Param('motor_time_constant', 0.0, 'First-order lag of the wheel speeds, s (0 = none)',
-          lo=0.0, hi=5.0, read_only=True),
     Param('traction_limit', 0.0, 'Largest linear acceleration the floor transmits, m/s^2; '
           'beyond it the wheels slip (0 = no slip)', lo=0.0, hi=1000.0, read_only=True),
     Param('sim_step', 0.001, 'Integration sub-step with lag or slip, s', lo=1e-5, hi=0.05,
@@ -95,7 +94,7 @@ def plant_config(values: dict) -> PlantConfig:
     """The simulated robot's settings from the node's parameter values."""
     robot = robot_from(values)
     return PlantConfig(actuation_delay=robot.actuation_delay,
-                       motor_time_constant=values['motor_time_constant'],
+                       motor_time_constant=robot.motor_time_constant,
                        max_wheel_speed=robot.max_wheel_speed,
                        traction_limit=values['traction_limit'], step=values['sim_step'],
                        motor_timeout=robot.motor_timeout)

@@ -114,6 +114,8 @@ ROBUSTNESS = {
     'noise': ({'noise_xy_std': 0.01, 'noise_yaw_std': math.radians(1.0)}, {}),
     'lag_30ms': ({'motor_time_constant': 0.03}, {}),
     'lag_80ms': ({'motor_time_constant': 0.08}, {}),
+    # the same lag, declared in the robot description (the agent predicts and plans with it)
+    'lag_80ms_known': ({'motor_time_constant': 0.08}, {'motor_time_constant': 0.08}),
     'slip': ({'traction_limit': TRACTION_FRACTION}, {}),
     # a camera without trustworthy stamps; the agent is told so (the paper's single delay)
     'receive_stamps': ({'stamp_mode': 'receive'}, {'use_odom_stamps': False}),
