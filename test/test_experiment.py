@@ -181,3 +181,32 @@ def test_time_optimal_move_through_the_nodes(tmp_path):
         <= 1.4 * rec['line_optimum_s'], rec
     assert rec['max_line_deviation_m'] <= 0.02 and rec['overshoot_m'] < 0.01, rec
     assert '## Moves' in (out / 'report.md').read_text()
+
+
+def test_the_robustness_runs_and_the_condition_keys():
+    """Each condition changes fake_odometry only (unknown to the agent), except where the
+    agent is told (stamps on receipt; the declared lag); the slip is a fraction of a_max;
+    a condition key given with --set reaches fake_odometry in every run."""
+    from cambada_motion.sim.experiment import ROBUSTNESS, TRACTION_FRACTION
+    cfg, nodes = parse_settings(['robustness_repeats=2'])
+    runs = build_runs(cfg, ['robustness'])
+    assert len(runs) == len(ROBUSTNESS) * 8 * 2 * 2
+    assert {r.experiment for r in runs} == {'robustness'}
+    assert len({r.label for r in runs}) == len(runs)
+    by = {}
+    for r in runs:
+        by.setdefault(r.variant.split(':')[0], []).append(r)
+    slip = by['slip'][0].overrides
+    assert slip['fake_odometry']['traction_limit'] == pytest.approx(TRACTION_FRACTION * 3.0)
+    lag = by['lag_80ms'][0].overrides
+    assert lag['fake_odometry']['motor_time_constant'] == 0.08
+    assert lag['agent']['motor_time_constant'] == 0.0          # unknown to the agent
+    assert by['lag_80ms_known'][0].overrides['agent']['motor_time_constant'] == 0.08
+    assert by['receive_stamps'][0].overrides['agent']['use_odom_stamps'] is False
+    seeds = {r.overrides['fake_odometry']['noise_seed'] for r in by['noise']}
+    assert seeds == {0, 1}
+    assert build_runs(cfg) and not any(r.experiment == 'robustness' for r in build_runs(cfg))
+    _, nodes = parse_settings(['motor_time_constant=0.05', 'stamp_mode=receive'])
+    assert nodes == {'fake_odometry': {'motor_time_constant': 0.05, 'stamp_mode': 'receive'}}
+    with pytest.raises(SystemExit):
+        build_runs(parse_settings(['robustness_conditions=ice'])[0], ['robustness'])

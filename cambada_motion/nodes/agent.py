@@ -597,7 +597,7 @@ class AgentNode(Node):
         # FALLBACK_DELAY periods (a camera dropout): a cycle on the prediction, which knows
         # every command executed since the last frame; odom silent for odom_timeout: zero.
         now = self._now()
-        if self.core.goal is None or self._odom_received_at is None:
+        if self.core.goal is None:
             return
         if not self._odom_fresh(now):
             self._publish_cmd(now, (0.0, 0.0, 0.0))
