@@ -90,29 +90,30 @@ def test_prediction_equals_the_true_pose_when_the_command_takes_effect(agent_per
 
 def test_the_pose_filter_fuses_the_camera_with_the_prediction():
     """p = prior + K (z - prior), per axis and on the wrapped heading; a jump beyond
-    max_innovation is taken as measured; the noise shrinks by sqrt(K / (2 - K))."""
-    from cambada_motion.core.pose_filter import PoseFilterConfig, fuse, noise_factor
-    cfg = PoseFilterConfig(gain_xy=0.25, gain_yaw=0.5)
-    p = fuse(Pose2D(1.0, 2.0, 3.1), Pose2D(1.04, 1.96, -3.13), cfg)
+    max_innovation is taken as measured. K is the steady-state Kalman gain: q = 1 mm,
+    r = 1 cm: (sqrt(1e-12 + 4e-10) - 1e-6) / 2e-4 = 0.0951; no camera noise: 1."""
+    from cambada_motion.core.pose_filter import fuse, noise_factor, steady_gain
+    p = fuse(Pose2D(1.0, 2.0, 3.1), Pose2D(1.04, 1.96, -3.13), 0.25, 0.5)
     assert (p.x, p.y) == pytest.approx((1.01, 1.99))
     # heading: -3.13 is 2 pi - 6.23 = 0.0532 past 3.1; half of it
     assert p.theta == pytest.approx(3.1 + 0.5 * (2 * math.pi - 6.23))
-    jump = fuse(Pose2D(0.0, 0.0, 0.0), Pose2D(0.5, 0.0, 0.0), cfg)
-    assert jump == Pose2D(0.5, 0.0, 0.0)
+    assert fuse(Pose2D(0.0, 0.0, 0.0), Pose2D(0.5, 0.0, 0.0), 0.25, 0.5) == Pose2D(0.5, 0.0, 0.0)
+    assert steady_gain(0.001, 0.01) == pytest.approx(0.0951, abs=1e-4)
+    assert steady_gain(0.001, 0.0) == 1.0 and steady_gain(0.0, 0.01) == 1.0
+    assert steady_gain(0.001, float('nan')) == 1.0
     assert noise_factor(1.0) == 1.0 and noise_factor(0.25) == pytest.approx(math.sqrt(1 / 7))
 
 
 def test_the_agent_filters_camera_noise_through_the_executed_commands():
-    """A robot driving at 1 m/s, its camera 1 cm noisy: with gain 0.25 the filtered pose's
-    error is about 0.38 of the camera's, and a noise-free camera gives the exact pose."""
+    """A robot driving at 1 m/s, its camera 1 cm noisy (and saying so): the filtered pose's
+    error is about 0.3 of the camera's; a camera that reports no noise is taken as it is."""
     import random
     from cambada_motion.core.agent_cycle import AgentCycle
     from cambada_motion.core.controller import ControllerConfig, PidGains, PoseController
-    from cambada_motion.core.pose_filter import PoseFilterConfig
     ctl = PoseController(ControllerConfig(linear=PidGains(4.0), angular=PidGains(6.0)))
     errors = {}
-    for sigma in (0.0, 0.01):
-        core = AgentCycle(ctl, 0.045, pose_filter=PoseFilterConfig(0.25, 0.25))
+    for sigma, said in ((0.0, 0.0), (0.01, 0.01), (0.01, 0.0)):
+        core = AgentCycle(ctl, 0.045)
         rng = random.Random(1)
         err = []
         for k in range(1, 90):
@@ -120,9 +121,12 @@ def test_the_agent_filters_camera_noise_through_the_executed_commands():
             for j in range(4 * k - 4, 4 * k):      # hwcomm's cycles until the frame
                 core.on_executed(ExecutedCommand(j * 0.01, 1.0, 0.0, 0.0))
             true_x = max(0.0, t - 0.045)
-            core.on_pose(Pose2D(true_x + rng.gauss(0, sigma), rng.gauss(0, sigma), 0.0), t)
+            core.on_pose(Pose2D(true_x + rng.gauss(0, sigma), rng.gauss(0, sigma), 0.0), t,
+                         std_xy=said)
             if k > 20:
                 err.append(math.hypot(core.sensed.x - true_x, core.sensed.y))
-        errors[sigma] = math.sqrt(sum(e * e for e in err) / len(err))
-    assert errors[0.0] < 1e-9
-    assert 0.2 * 0.01 * math.sqrt(2) < errors[0.01] < 0.55 * 0.01 * math.sqrt(2)
+        errors[(sigma, said)] = math.sqrt(sum(e * e for e in err) / len(err))
+    camera = 0.01 * math.sqrt(2)
+    assert errors[(0.0, 0.0)] < 1e-9
+    assert 0.15 * camera < errors[(0.01, 0.01)] < 0.5 * camera
+    assert errors[(0.01, 0.0)] == pytest.approx(camera, rel=0.3)     # unfiltered

@@ -134,5 +134,5 @@ def test_the_limiter_frame_is_one_fact_of_the_robot(tmp_path):
 def test_the_pose_filter_defaults_are_the_agents():
     from cambada_motion.core.pose_filter import PoseFilterConfig
     d = defaults(agent)
-    assert (d['pose_filter_gain'], d['pose_filter_gain_yaw']) == \
-        (PoseFilterConfig().gain_xy, PoseFilterConfig().gain_yaw)
+    assert (d['pose_filter_model_error'], d['pose_filter_model_error_yaw']) == \
+        (PoseFilterConfig().model_error_xy, PoseFilterConfig().model_error_yaw)

@@ -36,7 +36,7 @@ from .controller import PoseController
 from .geometry import Pose2D, rotate, wrap_angle
 from .motion_plan import MotionPlan, body_command
 from .optimal_plan import PlanRefiner
-from .pose_filter import PoseFilterConfig, fuse
+from .pose_filter import PoseFilterConfig, fuse, steady_gain
 from .predictor import CommandHistory, ExecutedCommand, predict_pose
 
 
@@ -148,19 +148,23 @@ class AgentCycle:
         self.emergency_stop = active
         return dropped
 
-    def on_pose(self, pose: Pose2D, t_sensed: float) -> bool:
+    def on_pose(self, pose: Pose2D, t_sensed: float, std_xy: float = 0.0,
+                std_yaw: float = 0.0) -> bool:
         """A sensed pose; one not newer than the last (out of order, duplicated) is refused.
-        With a filter gain below 1 it is fused with the last pose carried to ``t_sensed``
-        through the executed commands (:mod:`cambada_motion.core.pose_filter`), unless the
-        last pose is older than ``feedback_timeout``."""
+        ``std_xy``, ``std_yaw``: the camera's noise (the message's covariance); with noise
+        the pose is fused with the last one carried to ``t_sensed`` through the executed
+        commands (:mod:`cambada_motion.core.pose_filter`), unless the last pose is older
+        than ``feedback_timeout``."""
         if t_sensed <= self.t_sensed:
             return False
         f = self.pose_filter
-        if (f.gain_xy < 1.0 or f.gain_yaw < 1.0) and self.sensed is not None and \
+        k_xy, k_yaw = steady_gain(f.model_error_xy, std_xy), steady_gain(f.model_error_yaw,
+                                                                          std_yaw)
+        if (k_xy < 1.0 or k_yaw < 1.0) and self.sensed is not None and \
                 t_sensed - self.t_sensed <= self.feedback_timeout:
             prior = predict_pose(self.sensed, self.t_sensed, t_sensed, self.history,
                                  self.actuation_delay)
-            pose = fuse(prior, pose, f)
+            pose = fuse(prior, pose, k_xy, k_yaw, f)
         self.sensed = pose
         self.t_sensed = t_sensed
         return True

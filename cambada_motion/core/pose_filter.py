@@ -4,16 +4,22 @@ The paper's predictor starts each prediction from the newest camera pose, so the
 camera's noise goes straight into the command. The commands executed since the previous
 frame are known exactly, so the previous (filtered) pose carried through them to the new
 frame's instant (:func:`~cambada_motion.core.predictor.predict_pose`) is a second,
-independent estimate of the same pose. A constant-gain filter takes
+independent estimate of the same pose. The filter takes
 
     p = p_prior + K * (z - p_prior)
 
-per position axis (gain ``K_xy``) and for the heading (``K_yaw``, on the wrapped
-difference): K = 1 is the camera alone (the paper), a smaller K averages the noise over
-about (2 - K) / K frames (the noise's standard deviation times sqrt(K / (2 - K))), at the
-price of following an error of the motion model (slip, an unmodelled motor lag) about
-(1 - K) / K frames late. A difference beyond ``max_innovation`` (the robot was moved, or
-the camera jumped) takes the camera's pose as it is.
+per position axis and for the heading (on the wrapped difference), with the steady-state
+Kalman gain of a pose that the motion model carries with an error of ``q`` per frame and
+a camera of standard deviation ``r`` (from the odometry message's covariance):
+
+    K = (sqrt(q^4 + 4 q^2 r^2) - q^2) / (2 r^2)      (K = 1 for r = 0)
+
+A camera that reports no noise (a zero covariance, as a simulator without noise or a
+source that does not say) is taken as it is; with r = 1 cm and q = 1 mm, K = 0.095: the
+noise is averaged over about 20 frames and its standard deviation divided by 4.5
+(sqrt(K / (2 - K))). A larger q follows an error of the motion model (slip, an unmodelled
+motor lag) sooner and filters less. A difference beyond ``max_innovation`` (the robot was
+moved, the localisation jumped) takes the camera's pose as it is.
 """
 from __future__ import annotations
 
@@ -25,10 +31,19 @@ from .geometry import Pose2D, wrap_angle
 
 @dataclass(frozen=True)
 class PoseFilterConfig:
-    gain_xy: float = 0.1                 # K of x and y; 1 = the camera's pose alone
-    gain_yaw: float = 0.1                # K of the heading
+    model_error_xy: float = 0.001        # q, m per camera frame (0 = no filter)
+    model_error_yaw: float = 0.002       # q of the heading, rad per frame
     max_innovation_xy: float = 0.2       # m; beyond: the camera's pose is taken as it is
     max_innovation_yaw: float = 0.5      # rad
+
+
+def steady_gain(model_error: float, camera_std: float) -> float:
+    """The steady-state gain K for a model error ``q`` per frame and a camera noise ``r``
+    (standard deviations, the same unit): 1 without camera noise or without a model."""
+    q2, r2 = model_error * model_error, camera_std * camera_std
+    if not r2 > 0.0 or not q2 > 0.0 or not math.isfinite(r2):
+        return 1.0
+    return (math.sqrt(q2 * q2 + 4.0 * q2 * r2) - q2) / (2.0 * r2)
 
 
 def noise_factor(gain: float) -> float:
@@ -37,12 +52,13 @@ def noise_factor(gain: float) -> float:
     return math.sqrt(gain / (2.0 - gain))
 
 
-def fuse(prior: Pose2D, measured: Pose2D, config: PoseFilterConfig) -> Pose2D:
+def fuse(prior: Pose2D, measured: Pose2D, gain_xy: float, gain_yaw: float,
+         config: PoseFilterConfig = PoseFilterConfig()) -> Pose2D:
     """The filtered pose from the prediction ``prior`` and the camera's ``measured``,
     both for the same instant."""
     dx, dy = measured.x - prior.x, measured.y - prior.y
     dth = wrap_angle(measured.theta - prior.theta)
     if math.hypot(dx, dy) > config.max_innovation_xy or abs(dth) > config.max_innovation_yaw:
         return measured
-    k, kth = config.gain_xy, config.gain_yaw
-    return Pose2D(prior.x + k * dx, prior.y + k * dy, wrap_angle(prior.theta + kth * dth))
+    return Pose2D(prior.x + gain_xy * dx, prior.y + gain_xy * dy,
+                  wrap_angle(prior.theta + gain_yaw * dth))

@@ -86,12 +86,13 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
     Param('use_odom_stamps', True, 'Trust odom header stamps as the time the pose was true; '
           'false = the paper\'s single delay: the pose is taken as true at its receipt - '
           'sensing_delay'),
-    Param('pose_filter_gain', 0.1, 'Each camera position is fused with the last one carried '
-          'to its instant through the executed commands: p = prior + gain (camera - prior) '
-          '(core/pose_filter.py); 1 = the camera alone (the paper), smaller averages the '
-          'camera\'s noise over more frames (0.1: about 19, the noise divided by 4.4)',
-          lo=0.01, hi=1.0),
-    Param('pose_filter_gain_yaw', 0.1, 'The same for the heading', lo=0.01, hi=1.0),
+    Param('pose_filter_model_error', 0.001, 'How far the motion model may carry the pose '
+          'off between camera frames, m (standard deviation): each camera position is fused '
+          'with the last one carried to its instant through the executed commands, with the '
+          'gain this and the odom message\'s covariance give (core/pose_filter.py); a zero '
+          'covariance takes the camera\'s pose as it is; 0 = never filter', lo=0.0, hi=1.0),
+    Param('pose_filter_model_error_yaw', 0.002, 'The same for the heading, rad',
+          lo=0.0, hi=1.0),
     Param('delay_estimation', 'monitor', 'The delay measured while driving (core/'
           'online_delay.py, in a worker process): off; monitor = report it in diagnostics; '
           'adapt = also drive the predictor with it (gradually, within the delays\' ranges)',
@@ -307,8 +308,8 @@ class AgentNode(Node):
                         actuation_delay=robot.motion_delay, bus_delay=robot.actuation_delay,
                         use_predictor=p['use_predictor'],
                         feedback_timeout=p['feedback_timeout'],
-                        pose_filter=PoseFilterConfig(p['pose_filter_gain'],
-                                                     p['pose_filter_gain_yaw']))
+                        pose_filter=PoseFilterConfig(p['pose_filter_model_error'],
+                                                     p['pose_filter_model_error_yaw']))
         if self.core is None:
             self.core = AgentCycle(**settings)
         else:   # keep what was learned across a reconfiguration
@@ -398,7 +399,10 @@ class AgentNode(Node):
             t_sensed = to_sec(msg.header.stamp)
         else:
             t_sensed = now - self._sensing_in_use
-        if not self.core.on_pose(pose, t_sensed):
+        cov = msg.pose.covariance      # the camera's noise: x, y and yaw variances
+        std_xy = math.sqrt(max(cov[0], cov[7])) if cov[0] >= 0.0 and cov[7] >= 0.0 else 0.0
+        std_yaw = math.sqrt(cov[35]) if cov[35] >= 0.0 else 0.0
+        if not self.core.on_pose(pose, t_sensed, std_xy, std_yaw):
             self._out_of_order += 1
             self.log.warning('odom_order', 'odom not newer than the last one (out of order '
                              'or duplicated): ignored')
