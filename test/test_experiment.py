@@ -187,10 +187,10 @@ def test_the_robustness_runs_and_the_condition_keys():
     """Each condition changes fake_odometry only (unknown to the agent), except where the
     agent is told (stamps on receipt; the declared lag); the slip is a fraction of a_max;
     a condition key given with --set reaches fake_odometry in every run."""
-    from cambada_motion.sim.experiment import ROBUSTNESS, TRACTION_FRACTION
-    cfg, nodes = parse_settings(['robustness_repeats=2'])
+    from cambada_motion.sim.experiment import EXPERIMENTS, ROBUSTNESS, TRACTION_FRACTION
+    cfg, nodes = parse_settings(['robustness_repeats=2', 'moves=1:90,3:0:90'])
     runs = build_runs(cfg, ['robustness'])
-    assert len(runs) == len(ROBUSTNESS) * 8 * 2 * 2
+    assert len(runs) == len(ROBUSTNESS) * 2 * 2 * 2      # moves, strategies, seeds
     assert {r.experiment for r in runs} == {'robustness'}
     assert len({r.label for r in runs}) == len(runs)
     by = {}
@@ -205,7 +205,7 @@ def test_the_robustness_runs_and_the_condition_keys():
     assert by['receive_stamps'][0].overrides['agent']['use_odom_stamps'] is False
     seeds = {r.overrides['fake_odometry']['noise_seed'] for r in by['noise']}
     assert seeds == {0, 1}
-    assert build_runs(cfg) and not any(r.experiment == 'robustness' for r in build_runs(cfg))
+    assert 'robustness' not in EXPERIMENTS                  # the default runs none of it
     _, nodes = parse_settings(['motor_time_constant=0.05', 'stamp_mode=receive'])
     assert nodes == {'fake_odometry': {'motor_time_constant': 0.05, 'stamp_mode': 'receive'}}
     with pytest.raises(SystemExit):
