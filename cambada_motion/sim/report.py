@@ -62,8 +62,8 @@ HEADER = ('| run | strategy | variant | a_max | time to goal (s) | time / rest o
 
 def timing_table(records) -> list[str]:
     lines = ['| strategy | runs | arrived | time to goal, mean ± std (s) | rest optimum (s) | '
-             'paper (s) |',
-             '|---|---|---|---|---|---|']
+             'optimum (s) | paper (s) |',
+             '|---|---|---|---|---|---|---|']
     paper = {'rotate_first': '3.62 ± 0.11', 'pid': '3.28 ± 0.16'}
     for strategy in ('rotate_first', 'pid'):
         rs = [r for r in records if r['experiment'] == 'timing' and r['strategy'] == strategy]
@@ -74,6 +74,7 @@ def timing_table(records) -> list[str]:
         std = statistics.stdev(ts) if len(ts) > 1 else 0.0
         lines.append(f"| {strategy} | {len(rs)} | {len(ts)} | "
                      f"{_f(mean)} ± {_f(std if ts else None)} | {_f(rs[0].get('rest_optimum_s'))} | "
+                     f"{_f(rs[0].get('optimum_s'))} | "
                      f"{paper[strategy]} |")
     return lines
 
