@@ -22,7 +22,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, String
 from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -160,6 +160,19 @@ PING = TopicDef('benchmark_ping', TwistStamped, RELIABLE, BASE_FRAME, 's (stamp)
 CLOCK = TopicDef(
     '/clock', Clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), '', 's',
     'Simulated time, when nodes run with use_sim_time (absolute by ROS convention).')
+#: The lockstep clock driver's /clock (cambada_motion.sim.clock): reliable, as each message
+#: starts a round in every lockstep node; best-effort readers (rclpy's time source) match it.
+LOCKSTEP_CLOCK = replace(CLOCK, qos=QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                                               reliability=ReliabilityPolicy.RELIABLE,
+                                               durability=DurabilityPolicy.VOLATILE))
+LOCKSTEP = TopicDef(
+    '/lockstep', String, QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                                    reliability=ReliabilityPolicy.RELIABLE,
+                                    durability=DurabilityPolicy.VOLATILE), '', 'JSON',
+    'Lockstep nodes\' reports to the clock driver (docs/simulated-time.md): JSON with the '
+    'node, its rounds, clock (ns), next timer due (ns), messages waiting, busy, and per topic '
+    'the messages taken (sub) and published with the matched readers (pub). Absolute: one '
+    'driver for every robot.')
 
 #: As tf2_ros's TransformBroadcaster and TransformListener: reliable, volatile, last 100.
 TF_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,

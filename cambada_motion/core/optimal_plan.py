@@ -236,11 +236,16 @@ def warm_up(config: OptimizerConfig) -> None:
                           (1.0, 0.0, -1.0, 0.0), config.line_tolerance, plan))
 
 
+#: s from a request to the optimiser's answer in simulated time (the virtual-time loop, a
+#: lockstep agent): about a solve's wall time here.
+SIMULATED_SOLVE_TIME = 0.05
+
+
 class InlineSolver:
     """Solves at once and hands the answer out ``latency`` seconds later (virtual time):
     the worker process, for the virtual-time loop and the tests."""
 
-    def __init__(self, config: OptimizerConfig, latency: float = 0.05):
+    def __init__(self, config: OptimizerConfig, latency: float = SIMULATED_SOLVE_TIME):
         self.config, self.latency = config, latency
 
     def __call__(self, job: Job, now: float) -> 'Pending':

@@ -19,11 +19,9 @@ clean. Diagnostics on ``/diagnostics`` once a second.
 from __future__ import annotations
 
 import math
-import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.node import Node
 
 import msg_defs
 from msg_defs import cdr
@@ -35,8 +33,8 @@ from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, PL
                                STRATEGIES, ControllerConfig, PidGains, PoseController)
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.frames import Transform, TransformTree
-from ..core.optimal_plan import (OPTIMIZERS, OptimizerConfig, Pending, PlanRefiner, solve_job,
-                                 warm_up)
+from ..core.optimal_plan import (OPTIMIZERS, SIMULATED_SOLVE_TIME, OptimizerConfig, Pending,
+                                 PlanRefiner, solve_job, warm_up)
 from ..core.online_delay import MODES as ONLINE_MODES
 from ..core.online_delay import (OnlineDelayConfig, OnlineDelayEstimator, estimate_window,
                                  quick_verdict)
@@ -48,6 +46,7 @@ from ..core.validation import (Rejections, check_frame, check_goal_distance, che
 from ..process import die_with_parent, main_for, run_in_background, set_executor_priority
 from ..throttle import ThrottledLog
 from .diagnostics import diagnostic
+from .lockstep import LOCKSTEP, LockstepNode
 from .params import (FRAME_PREFIX, MIDDLEWARE_PRIORITY, Param, ParamSet,
                      apply_middleware_priority, apply_scheduling, frames_of, robot_from,
                      robot_params)
@@ -59,7 +58,7 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
                       'max_linear_accel',
                       'max_angular_speed', 'max_angular_accel', 'actuation_delay',
                       'sensing_delay', 'motor_time_constant', 'limiter_frame') + (
-    FRAME_PREFIX, MIDDLEWARE_PRIORITY,
+    FRAME_PREFIX, MIDDLEWARE_PRIORITY, LOCKSTEP,
     Param('control_priority', 40, 'SCHED_FIFO priority (1-99) of the agent\'s executor thread '
           '(each camera frame to its command), below hwcomm\'s thread_priority, so that '
           'other work on the computer (other robots\' nodes in a team) does not delay it; '
@@ -242,7 +241,7 @@ def controller_config(values: dict) -> ControllerConfig:
         max_wheel_speed=robot.max_wheel_speed, plan_max_speed=values['max_speed'])
 
 
-class AgentNode(Node):
+class AgentNode(LockstepNode):
     def __init__(self):
         super().__init__('agent')
         self.log = ThrottledLog(self.get_logger())
@@ -251,6 +250,9 @@ class AgentNode(Node):
         self._plan_config = None
         self._plan_ready = None
         self.params = ParamSet(self, PARAMS, on_change=self._configure)
+        self.setup_lockstep(self.params['lockstep'])
+        if self.lockstep:    # the clock waits for the optimiser's warm-up
+            self.holds.append(lambda: self._plan_ready is not None and not self._plan_ready.done())
         self._scheduling = apply_middleware_priority(self, self.params['middleware_priority'])
         control = apply_scheduling(self, 'control_priority', self.params['control_priority'],
                                    set_executor_priority, 'the control thread', 'control ')
@@ -370,6 +372,8 @@ class AgentNode(Node):
                 except Exception as exc:           # the worker died, or IPOPT raised
                     self.log.error('plan_optimizer', f'plan optimizer: {exc!r}', 5.0)
                     return None
+            if self.lockstep:    # a fixed simulated time after the request; the clock waits
+                return Pending(lambda t: t >= now + SIMULATED_SOLVE_TIME, result)
             return Pending(lambda t: fut.done(), result)
         return PlanRefiner(submit, lead=p['plan_optimizer_lead'])
 
@@ -516,7 +520,7 @@ class AgentNode(Node):
         if mode == 'off':
             return
         job = self._delay_job
-        if job is not None and job.done():
+        if job is not None and (job.done() or self.lockstep):   # lockstep: a second on
             self._delay_job = None
             try:
                 self.delay.update(job.result())
@@ -612,11 +616,11 @@ class AgentNode(Node):
             self._cycle()
 
     def _cycle(self) -> None:
-        start = time.monotonic()
+        start = self.work_time()
         try:
             self._control(self._now())
         finally:
-            self.monitor.record(start, time.monotonic())
+            self.monitor.record(start, self.work_time())
             if self.params['control_trigger'] == 'odom':
                 self._timer.reset()      # the fallback waits for the next missing frame
 

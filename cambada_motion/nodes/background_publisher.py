@@ -166,10 +166,11 @@ class BackgroundPublisher:
     """
 
     def __init__(self, publisher, thread: PublishingThread | None = None, capacity: int = 100,
-                 writer=None):
+                 writer=None, inline: bool = False):
         self.publisher = publisher
         self.capacity = capacity
-        writer = writer or rcl_writer(publisher)
+        # inline: publish in the caller (a lockstep node: simulated time waits for it)
+        writer = None if inline else writer or rcl_writer(publisher)
         self.prepare, self.write, self.free = writer or (None, None, None)
         self.queued = self.max_queued = self.dropped = self.failed = 0
         self.max_write = 0.0

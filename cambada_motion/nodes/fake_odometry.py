@@ -15,7 +15,6 @@ import random
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 
 import msg_defs
 from msg_defs import cdr
@@ -29,6 +28,7 @@ from ..core.validation import Rejections, check_wheels
 from ..process import main_for
 from ..throttle import ThrottledLog
 from .diagnostics import diagnostic
+from .lockstep import LOCKSTEP, LockstepNode
 from .params import (FRAME_PREFIX, MIDDLEWARE_PRIORITY, ROBOT_PARAMS, Param, ParamSet,
                      apply_middleware_priority, check_geometry, frames_of, robot_from,
                      robot_params)
@@ -43,7 +43,7 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
                       'actuation_delay', 'motor_timeout', 'motor_time_constant',
                       read_only=True) + \
     robot_params('sensing_delay') + (
-    FRAME_PREFIX, MIDDLEWARE_PRIORITY,
+    FRAME_PREFIX, MIDDLEWARE_PRIORITY, LOCKSTEP,
     Param('publish_tf', True, 'Publish odom -> base_link on /tf with each odom message (the '
           'simulated camera is the pose source)', read_only=True),
     Param('camera_rate', 25.0, 'odom publishing rate, Hz (the paper\'s 25 fps)',
@@ -100,12 +100,13 @@ def plant_config(values: dict) -> PlantConfig:
                        motor_timeout=robot.motor_timeout)
 
 
-class FakeOdometryNode(Node):
+class FakeOdometryNode(LockstepNode):
     def __init__(self):
         super().__init__('fake_odometry')
         self.log = ThrottledLog(self.get_logger())
         self.params = ParamSet(self, PARAMS, check=_check)
         p = self.params
+        self.setup_lockstep(p['lockstep'])
         self._scheduling = apply_middleware_priority(self, p['middleware_priority'])
         self._plant_config = plant_config(p.values)
         self._kinematics = robot_from(p.values).kinematics()

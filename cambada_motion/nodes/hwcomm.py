@@ -19,11 +19,8 @@ true sends zero at once until false. CAN sends never block the cycle
 """
 from __future__ import annotations
 
-import time
-
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 import msg_defs
@@ -40,6 +37,7 @@ from ..throttle import ThrottledLog
 from ..share import package_share_file
 from .background_publisher import BackgroundPublisher, PublishingThread
 from .diagnostics import diagnostic
+from .lockstep import LOCKSTEP, LockstepNode
 from .params import (FRAME_PREFIX, Param, ParamSet, apply_scheduling, check_geometry, frames_of,
                      robot_from, robot_params)
 
@@ -47,7 +45,7 @@ from .params import (FRAME_PREFIX, Param, ParamSet, apply_scheduling, check_geom
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
                       'max_linear_accel', 'max_angular_accel', 'actuation_delay',
                       'motor_timeout', 'limiter_frame') + (
-    FRAME_PREFIX,
+    FRAME_PREFIX, LOCKSTEP,
     Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
           'of chord-arc compensation and of the acceleration limits', lo=0.001, hi=0.5),
     Param('cycle_on_cmd', True, 'Also run a cycle as soon as a fresh cmd_vel arrives and '
@@ -107,11 +105,12 @@ def hwcomm_config(values: dict) -> HwcommConfig:
         actuation_delay=robot.actuation_delay, motor_timeout=robot.motor_timeout)
 
 
-class HwcommNode(Node):
+class HwcommNode(LockstepNode):
     def __init__(self):
         super().__init__('hwcomm')
         self.log = ThrottledLog(self.get_logger())
         self.params = ParamSet(self, PARAMS, check=_check, on_change=self._configure)
+        self.setup_lockstep(self.params['lockstep'])
         self.frames = frames_of(self, self.params.values)
         self.cycle: HwcommCycle | None = None
         self._timer = None
@@ -127,12 +126,13 @@ class HwcommNode(Node):
         # waits (333 ms, see background_publisher) must not hold up the CAN frames, not
         # even the diagnostics' once a second.
         self._publishing = PublishingThread('hwcomm_publishing')
+        inline = self.lockstep     # in lockstep the simulated clock waits for a write
         self._wheel_pub = BackgroundPublisher(msg_defs.WHEEL_SETPOINTS.publisher(self),
-                                              self._publishing)
+                                              self._publishing, inline=inline)
         self._exec_pub = BackgroundPublisher(msg_defs.CMD_VEL_EXECUTED.publisher(self),
-                                             self._publishing)
+                                             self._publishing, inline=inline)
         self._diag_pub = BackgroundPublisher(msg_defs.DIAGNOSTICS.publisher(self),
-                                             self._publishing, capacity=10)
+                                             self._publishing, capacity=10, inline=inline)
         cmd = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
         self._cmd_sub = cmd.subscription(self, self._on_cmd_vel)
         self._cmd_type = cmd.type_name
@@ -295,7 +295,7 @@ class HwcommNode(Node):
         self._step()
 
     def _step(self) -> None:
-        start = time.monotonic()
+        start = self.work_time()
         now = self._now()
         # Setpoints that cannot reach the motors: the boards stop the wheels, so zero is
         # what is executed, and the robot restarts from rest once the bus works again.
@@ -306,10 +306,10 @@ class HwcommNode(Node):
             self.log.warning('pause', 'no cycle for motor_timeout or longer: the motor boards '
                              'have stopped the wheels; starting again from rest')
         stamp = to_stamp(now)
-        t_cycle = time.monotonic()
+        t_cycle = self.work_time()
         if self.bus is not None:
             self.bus.submit(out.setpoints, now)
-        t_bus = time.monotonic()
+        t_bus = self.work_time()
         js = JointState()
         js.header.stamp = stamp
         js.header.frame_id = self.frames.base
@@ -324,7 +324,7 @@ class HwcommNode(Node):
         self._last = out
         self._saturated += out.saturation_factor < 1.0
         self._limited += out.limited
-        end = time.monotonic()
+        end = self.work_time()
         if self.monitor.record(start, end) and end - start > self.monitor.period:
             self.log.warning('overrun', lambda: (
                 f'cycle overran its period: {1e3 * (end - start):.1f} ms of work (cycle '

@@ -340,19 +340,30 @@ def limits_of(cfg: dict, a_max: float) -> Limits:
                   wheel_speed_limit=cfg['v_max'] / cfg['wheel_radius'])
 
 
+CLOCKS = ('sim', 'wall')
+#: What --clock sim adds to every node's parameters (docs/simulated-time.md).
+LOCKSTEP_OVERRIDES = {'use_sim_time': True, 'lockstep': True}
+#: The topics the experiment's probe keeps.
+PROBE_TOPICS = (msg_defs.GROUND_TRUTH, msg_defs.CMD_VEL_EXECUTED, msg_defs.ODOM,
+                msg_defs.PREDICTED_POSE, msg_defs.DIAGNOSTICS)
+
+
 @contextlib.contextmanager
 def recorded_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
-                   params: str | None = None):
+                   params: str | None = None, clock: str = 'wall'):
     """Starts the run's nodes and a probe, waits until they talk, records a bag.
 
-    Yields (probe, bag path, exit codes: filled once the graph has stopped)."""
+    Yields (probe, bag path, exit codes: filled once the graph has stopped). ``clock``
+    sim: the nodes in lockstep with a clock driver on the probe (:func:`lockstep_graph`)."""
+    if clock == 'sim':
+        with lockstep_graph(spec, out, domain, nodes, params) as got:
+            yield got
+        return
     bag = os.path.join(out, 'bags', spec.label)
     graph = RobotGraph(os.path.join(out, 'logs', spec.label), domain_id=domain,
                        params=params,
                        overrides=spec.overrides, nodes=tuple(nodes)).start()
-    probe = Probe('experiment', domain_id=domain, topics=(msg_defs.GROUND_TRUTH, msg_defs.CMD_VEL_EXECUTED,
-                                                          msg_defs.ODOM, msg_defs.PREDICTED_POSE,
-                                                          msg_defs.DIAGNOSTICS))
+    probe = Probe('experiment', domain_id=domain, topics=PROBE_TOPICS)
     codes: dict = {}
     agent = 'agent' in nodes
     try:
@@ -401,12 +412,45 @@ def recorded_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
         codes.update(graph.stop())
 
 
+@contextlib.contextmanager
+def lockstep_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
+                   params: str | None = None):
+    """recorded_graph on the simulated clock: the nodes with :data:`LOCKSTEP_OVERRIDES`,
+    the probe and the recorder subscribed before the clock starts (they see every message
+    from t = 0), the driver started once everything is connected, and a second of
+    simulated time for the graph to settle (the first camera frames, the executed-command
+    feedback). The run's speed (simulated s per wall s) is left in ``probe.sim_speed``."""
+    from .clock import LockstepDriver
+    bag = os.path.join(out, 'bags', spec.label)
+    overrides = {n: {**spec.overrides.get(n, {}), **LOCKSTEP_OVERRIDES} for n in nodes}
+    graph = RobotGraph(os.path.join(out, 'logs', spec.label), domain_id=domain,
+                       params=params, overrides=overrides, nodes=tuple(nodes)).start()
+    probe = Probe('experiment', domain_id=domain, topics=PROBE_TOPICS, lockstep=True)
+    codes: dict = {}
+    try:
+        driver = LockstepDriver(probe.node, [f'/{n}' for n in nodes])
+        recorder = BagRecorder(probe.node, bag, clock=lambda: driver.t_ns)
+        recorder.start()
+        driver.start()
+        probe.driver = driver
+        probe.sleep(1.0)
+        if not probe.last(msg_defs.CMD_VEL_EXECUTED) or not probe.last(msg_defs.GROUND_TRUTH):
+            raise RuntimeError(f'{spec.label}: no feedback after 1 s of simulated time '
+                               f'(logs: {graph.log_dir})')
+        yield probe, bag, codes
+        probe.sim_speed = driver.speed()
+        recorder.close()
+    finally:
+        probe.close()
+        codes.update(graph.stop())
+
+
 def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
     """Runs one spec through the node graph; returns its metrics record."""
     if spec.experiment == 'identification':
         return execute_identification(spec, cfg, out, domain)
-    with recorded_graph(spec, out, domain, params=cfg.get('params_file') or None) as (
-            probe, bag, codes):
+    with recorded_graph(spec, out, domain, params=cfg.get('params_file') or None,
+                        clock=cfg.get('clock', 'wall')) as (probe, bag, codes):
         gx, gy, gyaw = spec.goal
         goal = (gx, gy, gyaw)
         # First the start pose as a goal (the robot stays where it is): the first message
@@ -417,14 +461,14 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
         sx, sy, syaw = here.position.x, here.position.y, quaternion_to_yaw(here.orientation)
         if not probe.send_goal(sx, sy, syaw):
             raise RuntimeError(f'{spec.label}: the agent did not take the start as a goal')
-        time.sleep(0.2)    # a few frames at the start pose, then the move (unconfirmed:
+        probe.sleep(0.2)   # a few frames at the start pose, then the move (unconfirmed:
         probe.send_goal(gx, gy, gyaw, confirm=False)   # predicted_pose flows already)
-        t_sent = time.monotonic()
+        t_sent = probe.now()
         hold_n = max(1, int(cfg['hold'] * 100))     # ground truth at 100 Hz
 
         def settled():
             msgs = probe.get(msg_defs.GROUND_TRUTH)[-hold_n:]
-            if len(msgs) < hold_n or time.monotonic() - t_sent < cfg['hold']:
+            if len(msgs) < hold_n or probe.now() - t_sent < cfg['hold']:
                 return False
             xs = [m.pose.pose.position.x for m in msgs]
             ys = [m.pose.pose.position.y for m in msgs]
@@ -436,6 +480,7 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
         'experiment': spec.experiment, 'strategy': spec.strategy, 'run': spec.label,
         'variant': spec.variant, 'seed': spec.seed, 'a_max': spec.a_max,
         'delay_s': cfg['delay'], 'bag': os.path.relpath(bag, out), 'exit_codes': codes,
+        'clock': cfg.get('clock', 'wall'), 'sim_speed': getattr(probe, 'sim_speed', None),
     }
     rec.update(run_metrics(data, limits_of(cfg, spec.a_max), spec.check_yaw,
                            optimum=optimum_of(spec, cfg)))
@@ -572,6 +617,10 @@ def main(argv=None) -> int:
                     + '), a condition of the simulated robot\'s world for every run ('
                     + ', '.join(CONDITION_KEYS) + ': fake_odometry\'s parameters) or a node '
                     'parameter (hwcomm.cycle_period=0.02)')
+    ap.add_argument('--clock', choices=CLOCKS, default='wall', help='sim: the nodes in '
+                    'lockstep with a simulated clock (exact and repeatable, as fast as the '
+                    'machine allows; docs/simulated-time.md); wall: on the wall clock, as a '
+                    'robot runs')
     ap.add_argument('--results', metavar='FILE', help='also write the report into the '
                     'experiment section of this results document (RESULTS.md)')
     ap.add_argument('--report-only', action='store_true', help='run nothing: write report.md '
@@ -589,6 +638,7 @@ def main(argv=None) -> int:
         ap.error(f'--domain {args.domain}: a ROS_DOMAIN_ID is 0..101 on Linux')
     cfg, node_sets = parse_settings(args.set, args.params_file)
     cfg['params_file'] = os.path.abspath(args.params_file) if args.params_file else ''
+    cfg['clock'] = args.clock
 
     dds_env.apply()   # the network rule
     out = os.path.abspath(args.out)

@@ -26,7 +26,7 @@ class Probe:
                  topics=(msg_defs.ODOM, msg_defs.GROUND_TRUTH, msg_defs.CMD_VEL_EXECUTED, msg_defs.WHEEL_SETPOINTS,
                          msg_defs.CMD_VEL, msg_defs.PREDICTED_POSE, msg_defs.DIAGNOSTICS),
                  keep: int | None = None, depth: int | None = None, parent: 'Probe | None' = None,
-                 stamps_only: bool = False, autostart: bool = True):
+                 stamps_only: bool = False, autostart: bool = True, lockstep: bool = False):
         """``keep``: the newest messages kept per topic (None = all; long runs bound it).
         ``depth``: this probe's reader queue per topic (None = the topic's QoS); a deeper one
         loses nothing when this process is held up longer than the topic's depth lasts.
@@ -36,7 +36,11 @@ class Probe:
         ``stamps_only``: keep only each message's header stamp (seconds), taken from the
         serialized message (no conversion to Python objects), and spin rclpy's
         EventsExecutor: a measuring process that costs a fraction of a typed one. Its
-        children must then be made before :meth:`start` (``autostart=False``)."""
+        children must then be made before :meth:`start` (``autostart=False``).
+        ``lockstep``: the node is a lockstep observer (its messages counted) for a
+        :class:`~cambada_motion.sim.clock.LockstepDriver`; once one is attached
+        (:attr:`driver`), receive times, :meth:`wait_for` and :meth:`sleep` are in
+        simulated time."""
         self._parent = parent
         if parent is None:
             self.context = rclpy.Context()
@@ -44,7 +48,13 @@ class Probe:
             rclpy.init(context=self.context, **kwargs)
         else:
             self.context = parent.context
-        self.node = Node(name, namespace=namespace or '', context=self.context)
+        self.driver = None
+        if lockstep:
+            from ..nodes.lockstep import LockstepNode
+            self.node = LockstepNode(name, namespace=namespace or '', context=self.context)
+            self.node.setup_lockstep(True, observer=True)
+        else:
+            self.node = Node(name, namespace=namespace or '', context=self.context)
         self.messages: dict[str, collections.deque] = {
             t.name: collections.deque(maxlen=keep) for t in topics}
         self._lock = threading.Lock()
@@ -93,13 +103,13 @@ class Probe:
     def _stamp_keeper(self, name: str) -> Callable:
         def keep(data: bytes):
             with self._lock:
-                self.messages[name].append((time.monotonic(), header_stamp(data)))
+                self.messages[name].append((self.now(), header_stamp(data)))
         return keep
 
     def _keeper(self, name: str) -> Callable:
         def keep(msg):
             with self._lock:
-                self.messages[name].append((time.monotonic(), msg))
+                self.messages[name].append((self.now(), msg))
         return keep
 
     def received(self, topic) -> list:
@@ -115,7 +125,21 @@ class Probe:
         msgs = self.get(topic)
         return msgs[-1] if msgs else None
 
+    def now(self) -> float:
+        """The probe's time: simulated with a driver, else time.monotonic()."""
+        return time.monotonic() if self.driver is None else self.driver.now()
+
+    def sleep(self, duration: float) -> None:
+        if self.driver is None:
+            time.sleep(duration)
+        else:
+            self.driver.sleep(duration)
+
     def wait_for(self, condition: Callable[[], bool], timeout: float, period: float = 0.02) -> bool:
+        """True once ``condition()``; False after ``timeout`` s (simulated with a driver,
+        which checks it between instants; else polled every ``period``)."""
+        if self.driver is not None:
+            return self.driver.run_until(condition, timeout)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if condition():
@@ -137,16 +161,17 @@ class Probe:
             msg_defs.frame_prefix('', self.node.get_namespace())).odom
         msg.pose.position.x, msg.pose.position.y = float(x), float(y)
         msg.pose.orientation = yaw_to_quaternion(yaw)
-        deadline = time.monotonic() + timeout
+        deadline = self.now() + timeout
         while True:
-            sent = time.monotonic()
-            msg.header.stamp = to_stamp(self.node.get_clock().now().nanoseconds * 1e-9)
+            sent = self.now()
+            msg.header.stamp = to_stamp(sent if self.driver is not None
+                                        else self.node.get_clock().now().nanoseconds * 1e-9)
             self._goal_pub.publish(msg)
             if not confirm:
                 return True
             if self.wait_for(lambda: self._received_since(msg_defs.PREDICTED_POSE, sent), 0.5):
                 return True
-            if time.monotonic() > deadline:
+            if self.now() > deadline:
                 return False
 
     def _received_since(self, topic, t: float) -> bool:

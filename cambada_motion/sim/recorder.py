@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import threading
+from typing import Callable
 from io import BytesIO
 
 from rclpy.duration import Duration
@@ -82,8 +83,11 @@ class BagRecorder:
     :meth:`close` to write metadata.yaml and the MCAP summary.
     """
 
-    def __init__(self, node: Node, path: str, topics=msg_defs.ALL_TOPICS):
+    def __init__(self, node: Node, path: str, topics=msg_defs.ALL_TOPICS,
+                 clock: Callable[[], int] | None = None):
         self.node = node
+        #: receive time, ns: the node's clock, or (lockstep) the driver's simulated one
+        self.clock = clock or (lambda: node.get_clock().now().nanoseconds)
         self.path = path
         self.topics = topics
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -132,7 +136,7 @@ class BagRecorder:
 
     def _writer_for(self, conn: dict, full: str, t):
         def write(raw: bytes) -> None:
-            stamp = self.node.get_clock().now().nanoseconds
+            stamp = self.clock()
             if conn['c'] is None:     # the first message of a topic discovered late
                 conn['c'] = self._connect(full, t)
                 if conn['c'] is None:

@@ -1,0 +1,216 @@
+"""Lockstep simulated time: a node that runs only when the clock driver says so.
+
+With ``lockstep: true`` (and ``use_sim_time: true``) a node's timers and message
+callbacks run in *rounds* that the clock driver (:mod:`cambada_motion.sim.clock`) starts
+by publishing ``/clock``. In a round at time t the node
+
+1. sets its clock to t,
+2. runs every timer due at or before t (in the order they are due, then made),
+3. runs the callbacks of the messages that arrived since the last round, sorted by topic
+   (each topic's messages in their order), and
+4. reports on ``/lockstep``: what it has taken and published per topic, when its next
+   timer is due, how many messages wait for the next round, and whether it is busy.
+
+Messages are taken at once but handled only in the next round; after every take the
+node reports its counts, so the driver knows when everything published has arrived.
+The order in which messages of one instant are handled is therefore fixed, not the order
+in which the middleware delivered them: two runs handle the same messages in the same
+order. Timers are the node's own (:class:`VirtualTimer`), never the middleware's or
+rclpy's, so nothing in the control path reads the wall clock. Without ``lockstep`` the
+class is rclpy's Node, unchanged. Design: docs/simulated-time.md.
+"""
+from __future__ import annotations
+
+import json
+import threading
+import time
+import traceback
+from typing import Callable
+
+from rclpy.clock import ClockType
+from rclpy.node import Node
+from rclpy.time import Time
+
+import msg_defs
+
+from .params import Param
+
+LOCKSTEP = Param('lockstep', False, 'Run in lockstep with a clock driver (with use_sim_time: '
+                 'timers and callbacks run in the rounds it starts on /clock, and the node '
+                 'reports what it took and published on /lockstep; docs/simulated-time.md); '
+                 'false = the usual timers on the node\'s clock (wall or /clock)',
+                 read_only=True)
+
+
+#: The driver's own topics: never counted.
+_UNCOUNTED = (msg_defs.LOCKSTEP.name, msg_defs.LOCKSTEP_CLOCK.name)
+
+
+class VirtualTimer:
+    """A timer of a lockstep node: due times on the simulated clock, fired by the round.
+
+    The part of rclpy's Timer the nodes use: cancel, reset, is_canceled,
+    time_until_next_call, timer_period_ns, callback."""
+
+    def __init__(self, owner: 'LockstepNode', period_ns: int, callback: Callable, seq: int):
+        self._owner = owner
+        self.timer_period_ns = period_ns
+        self.callback = callback
+        self.seq = seq
+        self.due_ns = owner._now_ns() + period_ns
+        self._canceled = False
+
+    def cancel(self) -> None:
+        self._canceled = True
+
+    def is_canceled(self) -> bool:
+        return self._canceled
+
+    def reset(self) -> None:
+        self._canceled = False
+        self.due_ns = self._owner._now_ns() + self.timer_period_ns
+
+    def time_until_next_call(self) -> int | None:
+        return None if self._canceled else self.due_ns - self._owner._now_ns()
+
+    def destroy(self) -> None:
+        self._owner._virtual_timers.pop(self.seq, None)
+
+
+class LockstepNode(Node):
+    """rclpy's Node; after :meth:`setup_lockstep` with ``enabled``, a lockstep node (module
+    doc). ``observer``: the clock driver's own node (the experiment's probe and recorder):
+    its callbacks run at once and it does not report, but its counts are kept the same
+    way, for the driver to read."""
+
+    _lockstep = False
+    _observer = False
+
+    def setup_lockstep(self, enabled: bool, observer: bool = False,
+                       on_change: Callable[[], None] | None = None) -> None:
+        """Call before the node makes its publishers, subscriptions and timers."""
+        if not enabled:
+            return
+        if not observer and not self.get_parameter('use_sim_time').value:
+            from ..process import StartupError
+            raise StartupError('lockstep needs use_sim_time: true')
+        self._lockstep, self._observer = True, observer
+        self._lock = threading.Lock()
+        self._virtual_timers: dict[int, VirtualTimer] = {}
+        self._seq = 0
+        self._pending: list[tuple[str, int, Callable, object]] = []
+        self.taken: dict[str, list[int]] = {}    # topic -> per subscription
+        self.published: dict[str, list] = {}     # topic -> [count, publisher]
+        self.holds: list[Callable[[], bool]] = []   # busy while any says True
+        self._on_change = on_change
+        self._steps = 0
+        self._reports = 0
+        if not observer:
+            self._report_pub = msg_defs.LOCKSTEP.publisher(self)
+            msg_defs.LOCKSTEP_CLOCK.subscription(self, self._round)
+
+    @property
+    def lockstep(self) -> bool:
+        return self._lockstep
+
+    def work_time(self) -> float:
+        """The clock a cycle's work is timed with (overrun monitors): the wall clock, or
+        in lockstep the simulated one (on which work takes no time)."""
+        return self._now_ns() * 1e-9 if self._lockstep else time.monotonic()
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    # --- what the node makes ----------------------------------------------------------
+    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+        if not self._lockstep or self._observer:
+            return super().create_timer(timer_period_sec, callback, *args, **kwargs)
+        self._seq += 1
+        t = VirtualTimer(self, round(timer_period_sec * 1e9), callback, self._seq)
+        self._virtual_timers[t.seq] = t
+        return t
+
+    def destroy_timer(self, timer) -> bool:
+        if isinstance(timer, VirtualTimer):
+            timer.destroy()
+            return True
+        return super().destroy_timer(timer)
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        if self._lockstep and topic not in _UNCOUNTED:
+            entry = self.published.setdefault(self.resolve_topic_name(topic), [0, pub])
+            publish = pub.publish
+
+            def counted(msg):
+                with self._lock:
+                    entry[0] += 1
+                publish(msg)
+            pub.publish = counted
+        return pub
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        if not self._lockstep or topic in _UNCOUNTED:
+            return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+        name = self.resolve_topic_name(topic)
+        with self._lock:
+            counts = self.taken.setdefault(name, [])
+            index = len(counts)
+            counts.append(0)
+
+        def take(msg):
+            with self._lock:
+                counts[index] += 1
+                if not self._observer:
+                    self._pending.append((name, counts[index], callback, msg))
+            if self._observer:
+                callback(msg)
+                if self._on_change is not None:
+                    self._on_change()
+            else:
+                self._report()
+        return super().create_subscription(msg_type, topic, take, qos_profile, **kwargs)
+
+    # --- the round ----------------------------------------------------------------------
+    def _round(self, msg) -> None:
+        """One round at the driver's time (module doc)."""
+        t_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        self.get_clock().set_ros_time_override(Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))
+        self._steps += 1
+        while True:       # due timers, earliest first (one firing each: a late one skips)
+            due = [t for t in self._virtual_timers.values() if not t.is_canceled() and t.due_ns <= t_ns]
+            if not due:
+                break
+            timer = min(due, key=lambda t: (t.due_ns, t.seq))
+            while timer.due_ns <= t_ns:
+                timer.due_ns += timer.timer_period_ns
+            self._call(timer.callback)
+        with self._lock:
+            pending, self._pending = self._pending, []
+        for _, _, callback, m in sorted(pending, key=lambda p: (p[0], p[1])):
+            self._call(callback, m)
+        self._report()
+
+    def _call(self, callback, *args) -> None:
+        try:
+            callback(*args)
+        except Exception:     # as main_for does: log it, the node goes on
+            self.get_logger().error('callback failed, node goes on:\n' + traceback.format_exc())
+
+    def counts(self) -> dict:
+        """What this node has taken and published, per topic, and its state."""
+        with self._lock:
+            timers = [t.due_ns for t in self._virtual_timers.values() if not t.is_canceled()]
+            return {'node': self.get_fully_qualified_name(), 'step': self._steps,
+                    'seq': self._reports, 't': self._now_ns(),
+                    'next': min(timers) if timers else None, 'pending': len(self._pending),
+                    'busy': any(h() for h in self.holds),
+                    'sub': {k: list(v) for k, v in self.taken.items()},
+                    'pub': {k: [n, p.get_subscription_count()]
+                            for k, (n, p) in self.published.items()}}
+
+    def _report(self) -> None:
+        self._reports += 1
+        m = msg_defs.LOCKSTEP.type()
+        m.data = json.dumps(self.counts(), separators=(',', ':'))
+        self._report_pub.publish(m)
