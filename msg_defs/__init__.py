@@ -160,19 +160,20 @@ PING = TopicDef('benchmark_ping', TwistStamped, RELIABLE, BASE_FRAME, 's (stamp)
 CLOCK = TopicDef(
     '/clock', Clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), '', 's',
     'Simulated time, when nodes run with use_sim_time (absolute by ROS convention).')
-#: The lockstep clock driver's /clock (cambada_motion.sim.clock): reliable, as each message
-#: starts a round in every lockstep node; best-effort readers (rclpy's time source) match it.
-LOCKSTEP_CLOCK = replace(CLOCK, qos=QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
-                                               reliability=ReliabilityPolicy.RELIABLE,
-                                               durability=DurabilityPolicy.VOLATILE))
+#: Reliable, volatile, deep: the lockstep driver's topics (none of their messages may go).
+LOCKSTEP_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+LOCKSTEP_ROUND = TopicDef(
+    '/lockstep_round', String, LOCKSTEP_QOS, '', 'JSON',
+    'The lockstep clock driver\'s rounds (docs/simulated-time.md): JSON with the round, the '
+    'simulated time (ns), the nodes that run in it and the messages published per topic so '
+    'far. Absolute: one driver for every robot.')
 LOCKSTEP = TopicDef(
-    '/lockstep', String, QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
-                                    reliability=ReliabilityPolicy.RELIABLE,
-                                    durability=DurabilityPolicy.VOLATILE), '', 'JSON',
-    'Lockstep nodes\' reports to the clock driver (docs/simulated-time.md): JSON with the '
-    'node, its rounds, clock (ns), next timer due (ns), messages waiting, busy, and per topic '
-    'the messages taken (sub) and published with the matched readers (pub). Absolute: one '
-    'driver for every robot.')
+    '/lockstep', String, LOCKSTEP_QOS, '', 'JSON',
+    'Lockstep nodes\' reports to the clock driver, one per round run (docs/'
+    'simulated-time.md): JSON with the node, the round, its clock and next timer due (ns), '
+    'busy, and per topic the messages taken (sub) and published (pub). Absolute.')
 
 #: As tf2_ros's TransformBroadcaster and TransformListener: reliable, volatile, last 100.
 TF_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,

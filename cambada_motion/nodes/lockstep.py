@@ -2,25 +2,27 @@
 
 With ``lockstep: true`` (and ``use_sim_time: true``) a node's timers and message
 callbacks run in *rounds* that the clock driver (:mod:`cambada_motion.sim.clock`) starts
-by publishing ``/clock``. In a round at time t the node
+on ``/lockstep_round``. A round names the time t, the nodes that run in it, and how many
+messages have been published on each topic so far. A node named in it waits until it
+has taken that many on each topic it reads, then
 
 1. sets its clock to t,
 2. runs every timer due at or before t (in the order they are due, then made),
-3. runs the callbacks of the messages that arrived since the last round, sorted by topic
-   (each topic's messages in their order), and
-4. reports on ``/lockstep``: what it has taken and published per topic, when its next
-   timer is due, how many messages wait for the next round, and whether it is busy.
+3. runs the callbacks of the messages taken since its last round, sorted by topic (each
+   topic's messages in their order), and
+4. reports on ``/lockstep``: the round, how many messages it has published per topic,
+   and when its next timer is due.
 
-Messages are taken at once but handled only in the next round; after every take the
-node reports its counts, so the driver knows when everything published has arrived.
-The order in which messages of one instant are handled is therefore fixed, not the order
-in which the middleware delivered them: two runs handle the same messages in the same
-order. Timers are the node's own (:class:`VirtualTimer`), never the middleware's or
-rclpy's, so nothing in the control path reads the wall clock. Without ``lockstep`` the
-class is rclpy's Node, unchanged. Design: docs/simulated-time.md.
+Messages are taken at once but handled only in the node's next round, so the order in
+which the messages of one instant are handled is fixed, not the order in which the
+middleware delivered them: two runs handle the same messages in the same order. Timers
+are the node's own (:class:`VirtualTimer`), never rclpy's, so nothing in the control path
+reads the wall clock. Without ``lockstep`` the class is rclpy's Node, unchanged. Design:
+docs/simulated-time.md.
 """
 from __future__ import annotations
 
+import inspect
 import json
 import threading
 import time
@@ -43,7 +45,16 @@ LOCKSTEP = Param('lockstep', False, 'Run in lockstep with a clock driver (with u
 
 
 #: The driver's own topics: never counted.
-_UNCOUNTED = (msg_defs.LOCKSTEP.name, msg_defs.LOCKSTEP_CLOCK.name)
+_UNCOUNTED = (msg_defs.LOCKSTEP.name, msg_defs.LOCKSTEP_ROUND.name, msg_defs.CLOCK.name)
+
+
+def _takes_info(callback) -> bool:
+    """A subscription callback that wants (message, message info), as rclpy decides it."""
+    try:
+        inspect.signature(callback).bind(object())
+        return False
+    except TypeError:
+        return True
 
 
 class VirtualTimer:
@@ -103,11 +114,13 @@ class LockstepNode(Node):
         self.published: dict[str, list] = {}     # topic -> [count, publisher]
         self.holds: list[Callable[[], bool]] = []   # busy while any says True
         self._on_change = on_change
-        self._steps = 0
-        self._reports = 0
+        self._round_id = 0           # the last round run
+        self._waiting = None         # a round waiting for its messages
+        self._name = self.get_fully_qualified_name()
+        self._quoted = json.dumps(self._name)
         if not observer:
             self._report_pub = msg_defs.LOCKSTEP.publisher(self)
-            msg_defs.LOCKSTEP_CLOCK.subscription(self, self._round)
+            msg_defs.LOCKSTEP_ROUND.subscription(self, self._on_round)
 
     @property
     def lockstep(self) -> bool:
@@ -158,27 +171,52 @@ class LockstepNode(Node):
             index = len(counts)
             counts.append(0)
 
-        def take(msg):
+        def handle(*args):     # the message (and its info, if the callback takes it)
             with self._lock:
                 counts[index] += 1
                 if not self._observer:
-                    self._pending.append((name, counts[index], callback, msg))
+                    self._pending.append((name, counts[index], callback, args))
             if self._observer:
-                callback(msg)
+                callback(*args)
                 if self._on_change is not None:
                     self._on_change()
-            else:
-                self._report()
+            elif self._waiting is not None:
+                self._try_round()
+        if _takes_info(callback):    # rclpy tells the two kinds apart by the signature
+            def take(msg, info):
+                handle(msg, info)
+        else:
+            def take(msg):
+                handle(msg)
         return super().create_subscription(msg_type, topic, take, qos_profile, **kwargs)
 
     # --- the round ----------------------------------------------------------------------
-    def _round(self, msg) -> None:
+    def _on_round(self, msg) -> None:
+        if self._quoted not in msg.data:    # not named: nothing to parse
+            return
+        r = json.loads(msg.data)
+        if self._name in r['run']:
+            self._waiting = r
+            self._try_round()
+
+    def _try_round(self) -> None:
+        """Runs the waiting round once every message it counts has been taken."""
+        r = self._waiting
+        targets = r['targets']
+        with self._lock:
+            for topic, counts in self.taken.items():
+                want = targets.get(topic, 0)
+                if any(n < want for n in counts):
+                    return
+        self._waiting = None
+        self._round(r['round'], r['t'])
+
+    def _round(self, round_id: int, t_ns: int) -> None:
         """One round at the driver's time (module doc)."""
-        t_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
         self.get_clock().set_ros_time_override(Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))
-        self._steps += 1
         while True:       # due timers, earliest first (one firing each: a late one skips)
-            due = [t for t in self._virtual_timers.values() if not t.is_canceled() and t.due_ns <= t_ns]
+            due = [t for t in self._virtual_timers.values()
+                   if not t.is_canceled() and t.due_ns <= t_ns]
             if not due:
                 break
             timer = min(due, key=lambda t: (t.due_ns, t.seq))
@@ -187,9 +225,10 @@ class LockstepNode(Node):
             self._call(timer.callback)
         with self._lock:
             pending, self._pending = self._pending, []
-        for _, _, callback, m in sorted(pending, key=lambda p: (p[0], p[1])):
-            self._call(callback, m)
-        self._report()
+        for _, _, callback, args in sorted(pending, key=lambda p: (p[0], p[1])):
+            self._call(callback, *args)
+        self._round_id = round_id
+        self._report(matched=t_ns == 0)
 
     def _call(self, callback, *args) -> None:
         try:
@@ -197,20 +236,23 @@ class LockstepNode(Node):
         except Exception:     # as main_for does: log it, the node goes on
             self.get_logger().error('callback failed, node goes on:\n' + traceback.format_exc())
 
-    def counts(self) -> dict:
-        """What this node has taken and published, per topic, and its state."""
+    def counts(self, matched: bool = False) -> dict:
+        """This node's state: the last round run, its clock, its next timer due, busy,
+        the messages taken per topic (per subscription) and published per topic (with
+        ``matched``, also the readers each publisher matches: the start's check)."""
         with self._lock:
             timers = [t.due_ns for t in self._virtual_timers.values() if not t.is_canceled()]
-            return {'node': self.get_fully_qualified_name(), 'step': self._steps,
-                    'seq': self._reports, 't': self._now_ns(),
-                    'next': min(timers) if timers else None, 'pending': len(self._pending),
-                    'busy': any(h() for h in self.holds),
-                    'sub': {k: list(v) for k, v in self.taken.items()},
-                    'pub': {k: [n, p.get_subscription_count()]
-                            for k, (n, p) in self.published.items()}}
+            out = {'node': self._name, 'round': self._round_id, 't': self._now_ns(),
+                   'next': min(timers) if timers else None,
+                   'busy': any(h() for h in self.holds),
+                   'sub': {k: list(v) for k, v in self.taken.items()},
+                   'pub': {k: n for k, (n, _) in self.published.items()}}
+            if matched:
+                out['matched'] = {k: p.get_subscription_count()
+                                  for k, (_, p) in self.published.items()}
+            return out
 
-    def _report(self) -> None:
-        self._reports += 1
+    def _report(self, matched: bool = False) -> None:
         m = msg_defs.LOCKSTEP.type()
-        m.data = json.dumps(self.counts(), separators=(',', ':'))
+        m.data = json.dumps(self.counts(matched), separators=(',', ':'))
         self._report_pub.publish(m)

@@ -2,10 +2,12 @@
 
 It runs in the experiment's process, on the probe's node (an observer: its subscriptions
 and the recorder's are counted, see :class:`~cambada_motion.nodes.lockstep.LockstepNode`).
-At each instant it starts rounds by publishing ``/clock``; a round is over when every
-lockstep node has reported it and every message published so far has been taken by every
-reader (:func:`unbalanced`). While a node has messages waiting it starts another round at
-the same instant; then it moves the clock to the earliest timer due anywhere. Work a node
+At each instant it publishes ``/clock`` (for other programs) and starts rounds on
+``/lockstep_round``: each names the nodes that have something to do (a timer due, or
+messages not yet handled: :func:`needs_round`) and the messages published so far; a
+round is over when each of them has reported it and the observer has taken every message.
+When no node has anything left at the instant, the clock moves to the earliest timer due
+anywhere. Work a node
 waits for (the plan optimiser's answer, due a fixed simulated time after it was asked
 for) simply holds the round: the clock waits. Design: docs/simulated-time.md.
 """
@@ -21,20 +23,14 @@ from rosgraph_msgs.msg import Clock
 import msg_defs
 
 
-def unbalanced(reports: Iterable[dict]) -> str | None:
-    """Why the graph is not quiet yet: a reader that has not taken every message published
-    on its topic by the reporting nodes (None: all delivered)."""
-    reports = list(reports)
-    published: dict[str, int] = {}
-    for r in reports:
-        for topic, (n, _) in r['pub'].items():
-            published[topic] = published.get(topic, 0) + n
-    for r in reports:
-        for topic, counts in r['sub'].items():
-            want = published.get(topic, 0)
-            for n in counts:
-                if n < want:
-                    return f"{r['node']} has taken {n} of the {want} messages on {topic}"
+def behind(reader: dict, totals: dict[str, int]) -> str | None:
+    """Why ``reader`` (a node's counts) has not taken every message of ``totals`` (messages
+    published per topic) on the topics it reads; None if it has."""
+    for topic, counts in reader['sub'].items():
+        want = totals.get(topic, 0)
+        for n in counts:
+            if n < want:
+                return f"{reader['node']} has taken {n} of the {want} messages on {topic}"
     return None
 
 
@@ -47,14 +43,22 @@ def unmatched(reports: Iterable[dict]) -> str | None:
         for topic, counts in r['sub'].items():
             readers[topic] = readers.get(topic, 0) + len(counts)
     for r in reports:
-        for topic, (_, matched) in r['pub'].items():
+        for topic, matched in r.get('matched', {}).items():
             if matched < readers.get(topic, 0):
                 return f"{r['node']}'s {topic} matches {matched} of {readers[topic]} readers"
     return None
 
 
+def needs_round(report: dict, t_ns: int, totals: dict[str, int], ran: dict[str, int]) -> bool:
+    """A node runs at ``t_ns`` if a timer of its is due, or a topic it reads has messages
+    beyond those counted in the last round it ran (``ran``)."""
+    if report['next'] is not None and report['next'] <= t_ns:
+        return True
+    return any(totals.get(topic, 0) > ran.get(topic, 0) for topic in report['sub'])
+
+
 class LockstepDriver:
-    """Drives ``/clock`` for the lockstep nodes ``nodes`` (fully qualified names).
+    """Drives simulated time for the lockstep nodes ``nodes`` (fully qualified names).
 
     :meth:`start` waits (wall clock) until they run and are connected; then
     :meth:`run_until` / :meth:`sleep` advance simulated time. ``stall`` s of wall time
@@ -62,17 +66,17 @@ class LockstepDriver:
 
     def __init__(self, observer, nodes: Iterable[str], stall: float = 30.0):
         self.node = observer
-        self.expected = set(nodes)
+        self.expected = sorted(set(nodes))
         self.stall = stall
         self.t_ns = 0
-        self.step = 0
+        self.round_id = 0
         self.instants = 0
+        self.rounds = 0
         self.reports: dict[str, dict] = {}
-        # the driver's round count minus each node's (a node misses the rounds sent
-        # before it matched /clock): set at start
-        self._offset: dict[str, int] = {}
+        self._ran: dict[str, dict[str, int]] = {}    # node -> the targets of its last round
         self._cond = threading.Condition()
-        self._pub = msg_defs.LOCKSTEP_CLOCK.publisher(observer)
+        self._round_pub = msg_defs.LOCKSTEP_ROUND.publisher(observer)
+        self._clock_pub = msg_defs.CLOCK.publisher(observer)
         msg_defs.LOCKSTEP.subscription(observer, self._on_report)
         observer._on_change = self._notify
         self._wall_start: float | None = None
@@ -83,7 +87,7 @@ class LockstepDriver:
         r = json.loads(msg.data)
         with self._cond:
             old = self.reports.get(r['node'])
-            if old is None or r['seq'] > old['seq']:
+            if old is None or r['round'] >= old['round']:
                 self.reports[r['node']] = r
             self._cond.notify_all()
 
@@ -91,20 +95,20 @@ class LockstepDriver:
         with self._cond:
             self._cond.notify_all()
 
-    def _all(self) -> list[dict]:
-        return [r for n, r in self.reports.items() if n in self.expected] + [self.node.counts()]
+    def published(self) -> dict[str, int]:
+        """Messages published so far per topic, by the nodes and the observer."""
+        totals: dict[str, int] = {}
+        for r in [self.reports[n] for n in self.expected if n in self.reports] + [self.node.counts()]:
+            for topic, n in r['pub'].items():
+                totals[topic] = totals.get(topic, 0) + n
+        return totals
 
-    def _round_done(self) -> str | None:
-        missing = self.expected - set(self.reports)
-        if missing:
-            return f'no report from {", ".join(sorted(missing))}'
-        for n in self.expected:
-            r = self.reports[n]
-            if r['step'] + self._offset.get(n, 0) < self.step:
-                return f'{n} has not run round {self.step}'
-            if r['busy']:
-                return f'{n} is busy'
-        return unbalanced(self._all())
+    def _done(self, run) -> str | None:
+        for n in run:
+            r = self.reports.get(n)
+            if r is None or r['round'] < self.round_id:
+                return f'{n} has not run round {self.round_id}'
+        return behind(self.node.counts(), self.published())
 
     def _wait(self, why: Callable[[], str | None], timeout: float | None = None) -> str | None:
         """Waits until ``why()`` is None; returns the last reason if ``timeout`` passed."""
@@ -124,52 +128,60 @@ class LockstepDriver:
     def now(self) -> float:
         return self.t_ns * 1e-9
 
-    def _publish(self) -> None:
-        self.step += 1
-        m = Clock()
-        m.clock.sec, m.clock.nanosec = divmod(self.t_ns, 1_000_000_000)
-        self._pub.publish(m)
+    def _round(self, run: list[str]) -> None:
+        """Starts a round of ``run`` at the current instant and waits until it is over (and
+        the observer has taken everything published)."""
+        self.round_id += 1
+        self.rounds += 1
+        totals = self.published()
+        for n in run:
+            self._ran[n] = totals
+        m = msg_defs.LOCKSTEP_ROUND.type()
+        m.data = json.dumps({'round': self.round_id, 't': self.t_ns, 'run': run,
+                             'targets': totals}, separators=(',', ':'))
+        self._round_pub.publish(m)
+        self._wait(lambda: self._done(run))
 
     def start(self, timeout: float = 60.0) -> None:
         """Rounds at t = 0 (nothing is due) until every node has answered, every publisher
-        is matched to every reader and no node is busy (the optimiser's warm-up); then,
-        once the rounds sent meanwhile have landed, each node's count of rounds is
-        aligned with the driver's."""
+        is matched to every reader and no node is busy (the optimiser's warm-up)."""
         deadline = time.monotonic() + timeout
         reason = 'not started'
 
         def ready():
-            missing = self.expected - set(self.reports)
+            missing = [n for n in self.expected
+                       if self.reports.get(n, {}).get('round', 0) < self.round_id]
             if missing:
-                return f'no report from {", ".join(sorted(missing))}'
+                return f'no answer from {", ".join(missing)}'
             busy = [n for n in self.expected if self.reports[n]['busy']]
-            return f'{busy[0]} is busy' if busy else unmatched(self._all())
+            return f'{busy[0]} is busy' if busy else unmatched(
+                [self.reports[n] for n in self.expected] + [self.node.counts(matched=True)])
         while time.monotonic() < deadline:
-            self._publish()
+            self.round_id += 1
+            m = msg_defs.LOCKSTEP_ROUND.type()
+            m.data = json.dumps({'round': self.round_id, 't': 0, 'run': self.expected,
+                                 'targets': {}})
+            self._round_pub.publish(m)
             reason = self._wait(ready, 0.2)
             if reason is None:
-                time.sleep(0.5)         # rounds still on their way land (a wall-clock wait)
-                with self._cond:
-                    self._offset = {n: self.step - self.reports[n]['step']
-                                    for n in self.expected}
-                self.round()
                 self._wall_start, self._sim_start = time.monotonic(), self.t_ns
+                self.rounds = self.instants = 0
                 return
         raise RuntimeError(f'lockstep: the graph did not come up in {timeout:.0f} s: {reason}')
-
-    def round(self) -> None:
-        """One round at the current instant: once everything sent so far has arrived (a
-        goal the experiment just published too), /clock, then wait until it is over."""
-        self._wait(lambda: unbalanced(self._all()))
-        self._publish()
-        self._wait(self._round_done)
 
     def advance(self, until_ns: int) -> None:
         """Every round due at the current instant, then the clock to the earliest timer
         due (at most ``until_ns``)."""
-        self.round()
-        while any(self.reports[n]['pending'] for n in self.expected):
-            self.round()
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = divmod(self.t_ns, 1_000_000_000)
+        self._clock_pub.publish(c)          # for other programs (RViz, a bag)
+        while True:
+            totals = self.published()
+            run = [n for n in self.expected
+                   if needs_round(self.reports[n], self.t_ns, totals, self._ran.get(n, {}))]
+            if not run:
+                break
+            self._round(run)
         self.instants += 1
         due = [self.reports[n]['next'] for n in self.expected
                if self.reports[n]['next'] is not None]
@@ -189,6 +201,12 @@ class LockstepDriver:
 
     def sleep(self, duration: float) -> None:
         self.run_until(lambda: False, duration)
+
+    def stats(self) -> dict:
+        """The run so far: its speed, simulated seconds, instants and rounds."""
+        sim = (self.t_ns - self._sim_start) * 1e-9
+        return {'sim_speed': self.speed(), 'sim_seconds': sim, 'sim_instants': self.instants,
+                'sim_rounds': self.rounds}
 
     def speed(self) -> float | None:
         """Simulated seconds per wall second since :meth:`start`."""

@@ -419,26 +419,31 @@ def lockstep_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
     the probe and the recorder subscribed before the clock starts (they see every message
     from t = 0), the driver started once everything is connected, and a second of
     simulated time for the graph to settle (the first camera frames, the executed-command
-    feedback). The run's speed (simulated s per wall s) is left in ``probe.sim_speed``."""
+    feedback). The driver's figures (:meth:`LockstepDriver.stats`) are left in
+    ``probe.sim_stats``."""
     from .clock import LockstepDriver
     bag = os.path.join(out, 'bags', spec.label)
     overrides = {n: {**spec.overrides.get(n, {}), **LOCKSTEP_OVERRIDES} for n in nodes}
     graph = RobotGraph(os.path.join(out, 'logs', spec.label), domain_id=domain,
                        params=params, overrides=overrides, nodes=tuple(nodes)).start()
-    probe = Probe('experiment', domain_id=domain, topics=PROBE_TOPICS, lockstep=True)
+    # the run needs these typed (the recorder keeps everything): the harness's work
+    # limits the simulation's speed
+    probe = Probe('experiment', domain_id=domain, lockstep=True,
+                  topics=(msg_defs.GROUND_TRUTH, msg_defs.PREDICTED_POSE))
     codes: dict = {}
     try:
         driver = LockstepDriver(probe.node, [f'/{n}' for n in nodes])
-        recorder = BagRecorder(probe.node, bag, clock=lambda: driver.t_ns)
+        recorder = BagRecorder(probe.node, bag, clock=lambda: driver.t_ns, ordered=True)
         recorder.start()
         driver.start()
         probe.driver = driver
         probe.sleep(1.0)
-        if not probe.last(msg_defs.CMD_VEL_EXECUTED) or not probe.last(msg_defs.GROUND_TRUTH):
+        if not recorder.counts.get(probe.node.resolve_topic_name(msg_defs.CMD_VEL_EXECUTED.name)) \
+                or not probe.last(msg_defs.GROUND_TRUTH):
             raise RuntimeError(f'{spec.label}: no feedback after 1 s of simulated time '
                                f'(logs: {graph.log_dir})')
         yield probe, bag, codes
-        probe.sim_speed = driver.speed()
+        probe.sim_stats = driver.stats()
         recorder.close()
     finally:
         probe.close()
@@ -480,7 +485,7 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
         'experiment': spec.experiment, 'strategy': spec.strategy, 'run': spec.label,
         'variant': spec.variant, 'seed': spec.seed, 'a_max': spec.a_max,
         'delay_s': cfg['delay'], 'bag': os.path.relpath(bag, out), 'exit_codes': codes,
-        'clock': cfg.get('clock', 'wall'), 'sim_speed': getattr(probe, 'sim_speed', None),
+        'clock': cfg.get('clock', 'wall'), **getattr(probe, 'sim_stats', {}),
     }
     rec.update(run_metrics(data, limits_of(cfg, spec.a_max), spec.check_yaw,
                            optimum=optimum_of(spec, cfg)))

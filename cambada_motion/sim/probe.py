@@ -71,7 +71,8 @@ class Probe:
             self.executor = parent.executor
             self.executor.add_node(self.node)
             return
-        if self._stamps_only:
+        self._events = self._stamps_only or lockstep
+        if self._events:     # a measuring or lockstep process: rclpy's cheaper executor
             from rclpy.experimental import EventsExecutor
             self.executor = EventsExecutor(context=self.context)
         else:
@@ -92,7 +93,7 @@ class Probe:
 
     def _spin(self) -> None:
         try:
-            if self._stamps_only:    # spin_once lets the other threads run between events
+            if self._events:    # spin_once lets the other threads run between events
                 while not self._stop.is_set():
                     self.executor.spin_once(timeout_sec=0.05)
             else:
@@ -245,7 +246,7 @@ class Probe:
                 self.node.destroy_node()
             return
         self._stop.set()
-        if self._stamps_only and self._thread.is_alive():
+        if self._events and self._thread.is_alive():
             self._thread.join(timeout=2.0)
         self.executor.shutdown()
         self.node.destroy_node()

@@ -80,11 +80,16 @@ class BagRecorder:
     """Subscribes raw to ``topics`` on ``node`` and writes every message to ``path``.
 
     Call :meth:`start` once the publishers are discovered (their QoS is recorded), and
-    :meth:`close` to write metadata.yaml and the MCAP summary.
+    :meth:`close` to write metadata.yaml and the MCAP summary. ``clock``: the receive time
+    (ns) each message is logged with (default: the node's clock). ``ordered``: the messages
+    of one receive time are written in a fixed order, by topic, then as published where a
+    topic has one publisher and by their bytes where it has several (/diagnostics), not in
+    the order the middleware delivered them: with the lockstep clock two runs then give
+    the same bag.
     """
 
     def __init__(self, node: Node, path: str, topics=msg_defs.ALL_TOPICS,
-                 clock: Callable[[], int] | None = None):
+                 clock: Callable[[], int] | None = None, ordered: bool = False):
         self.node = node
         #: receive time, ns: the node's clock, or (lockstep) the driver's simulated one
         self.clock = clock or (lambda: node.get_clock().now().nanoseconds)
@@ -94,6 +99,10 @@ class BagRecorder:
         self._lock = threading.Lock()
         self._subs = []
         self.counts: dict[str, int] = {}
+        self.ordered = ordered
+        self._held: list = []        # ordered: the messages of the newest receive time
+        self._held_at: int | None = None
+        self._publishers: dict[str, int] = {}
 
     def start(self) -> None:
         self.writer.open()
@@ -142,10 +151,30 @@ class BagRecorder:
                 if conn['c'] is None:
                     return
             with self._lock:
-                if self.writer is not None:
+                if self.writer is None:
+                    return
+                self.counts[full] += 1
+                if not self.ordered:
                     self.writer.write(conn['c'], stamp, raw)
-                    self.counts[full] += 1
+                    return
+                if stamp != self._held_at:
+                    self._flush()
+                    self._held_at = stamp
+                raw = bytes(raw)
+                self._held.append((full, raw if self._shared(full) else len(self._held), raw,
+                                   conn['c']))
         return write
+
+    def _shared(self, full: str) -> bool:
+        """``full`` has several publishers (looked up once per topic)."""
+        if full not in self._publishers:
+            self._publishers[full] = len(self.node.get_publishers_info_by_topic(full))
+        return self._publishers[full] > 1
+
+    def _flush(self) -> None:
+        for _, _, raw, c in sorted(self._held, key=lambda m: m[:3]):
+            self.writer.write(c, self._held_at, raw)
+        self._held = []
 
     def close(self) -> None:
         for s in self._subs:
@@ -153,6 +182,7 @@ class BagRecorder:
         self._subs = []
         with self._lock:
             if self.writer is not None:
+                self._flush()
                 self.writer.close()
                 self.writer = None
         meta = os.path.join(self.path, 'metadata.yaml')    # rosbags writes its own name
