@@ -192,6 +192,43 @@ def test_time_optimal_move_through_the_nodes(tmp_path):
     assert '## Moves' in (out / 'report.md').read_text()
 
 
+def _bag_messages(bag) -> dict:
+    """Every message of a bag per topic: (log time, bytes), in the bag's order."""
+    out: dict = {}
+    with Reader(bag) as reader:
+        for conn, t, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((t, bytes(raw)))
+    return out
+
+
+def test_the_simulated_clock_repeats_a_run_exactly(tmp_path):
+    """--clock sim twice: every metric and every recorded message equal (a standard move
+    with time_optimal, its optimiser's answers included, and Fig. 8); and on the simulated
+    clock the move is judged without wall-clock margins."""
+    args = ('--clock', 'sim', '--only', 'moves', '--only', 'fig8', '--set', 'moves=2:90',
+            '--set', 'moves_strategies=time_optimal', '--set', 'hold=0.3')
+    first = run_experiment(tmp_path / 'a', EXPERIMENT_DOMAIN + 6, *args)
+    second = run_experiment(tmp_path / 'b', EXPERIMENT_DOMAIN + 7, *args)
+    assert [r['experiment'] for r in first] == ['fig8', 'moves']
+    for a, b in zip(first, second):
+        assert a['clock'] == 'sim' and a['sim_speed'] > 0.2, a
+        assert {k: v for k, v in a.items() if k != 'sim_speed'} == \
+            {k: v for k, v in b.items() if k != 'sim_speed'}
+        msgs_a, msgs_b = _bag_messages(tmp_path / 'a' / a['bag']), \
+            _bag_messages(tmp_path / 'b' / b['bag'])
+        assert msgs_a.keys() == msgs_b.keys() and '/ground_truth' in msgs_a
+        for topic in msgs_a:
+            assert msgs_a[topic] == msgs_b[topic], topic
+    fig8, move = first
+    assert fig8['max_line_deviation_m'] < 0.05 and fig8['final_error_m'] < 0.01, fig8
+    assert fig8['prediction_error_m'] < 0.001, fig8      # exact stamps, no noise
+    assert '/motion_plan' in _bag_messages(tmp_path / 'a' / move['bag'])
+    # at the physical limit, to the ground truth's 10 ms: never below the optimum at rest
+    assert move['rest_optimum_s'] - 0.01 <= move['time_to_goal_s'] <= \
+        1.05 * move['rest_optimum_s'], move
+    assert move['max_line_deviation_m'] <= 0.005 and move['overshoot_m'] < 0.002, move
+
+
 def test_the_robustness_runs_and_the_condition_keys():
     """Each condition changes fake_odometry only (unknown to the agent), except where the
     agent is told (stamps on receipt; the declared lag); the slip is a fraction of a_max;

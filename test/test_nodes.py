@@ -757,3 +757,34 @@ def test_agent_and_fake_odometry_run_their_middleware_threads_real_time(graphs, 
         assert sim['own'] | sim['main'] | sim['dds'] == {(os.SCHED_OTHER, 0)}, sim
     finally:
         probe.close()
+
+
+def test_nodes_on_an_outside_simulators_clock_and_without_one(graphs, tmp_path, domain_id):
+    """use_sim_time without lockstep: no /clock, and every node says so (a WARN status
+    within a few seconds) and publishes no odometry; then a /clock from another program (as
+    Gazebo's) and the simulated robot runs on it, its stamps in simulated time."""
+    sim = {'use_sim_time': True}
+    start(graphs, tmp_path, domain_id, agent=sim, hwcomm=sim, fake_odometry=sim)
+    probe = Probe(domain_id=domain_id)
+    try:
+        def warned(node):
+            st = probe.diagnostic(node)
+            return st is not None and st.level == b'\x01' and 'no /clock' in st.message
+        assert probe.wait_for(lambda: all(warned(n) for n in NODES), STARTUP)
+        assert probe.last(msg_defs.ODOM) is None
+        clock = probe.advertise(msg_defs.CLOCK)
+        from rosgraph_msgs.msg import Clock
+        t_ns = 1_000_000_000
+
+        def tick() -> bool:       # 10 ms of simulated time per call
+            nonlocal t_ns
+            t_ns += 10_000_000
+            m = Clock()
+            m.clock.sec, m.clock.nanosec = divmod(t_ns, 1_000_000_000)
+            clock.publish(m)
+            return probe.last(msg_defs.ODOM) is not None
+        assert probe.wait_for(tick, 10.0, period=0.005)
+        stamp = to_sec(probe.last(msg_defs.ODOM).header.stamp)
+        assert 0.0 < stamp <= t_ns * 1e-9          # simulated time, not the wall clock
+    finally:
+        probe.close()

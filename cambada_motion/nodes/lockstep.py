@@ -29,7 +29,7 @@ import time
 import traceback
 from typing import Callable
 
-from rclpy.clock import ClockType
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.time import Time
 
@@ -40,9 +40,12 @@ from .params import Param
 LOCKSTEP = Param('lockstep', False, 'Run in lockstep with a clock driver (with use_sim_time: '
                  'timers and callbacks run in the rounds it starts on /clock, and the node '
                  'reports what it took and published on /lockstep; docs/simulated-time.md); '
-                 'false = the usual timers on the node\'s clock (wall or /clock)',
-                 read_only=True)
+                 'false = the usual timers on the node\'s clock (wall or /clock); per run',
+                 read_only=True, per_robot=True)
 
+
+#: s of standing simulated time (use_sim_time, no lockstep) before a node says so.
+CLOCK_SILENCE = 3.0
 
 #: The driver's own topics: never counted.
 _UNCOUNTED = (msg_defs.LOCKSTEP.name, msg_defs.LOCKSTEP_ROUND.name, msg_defs.CLOCK.name)
@@ -99,8 +102,16 @@ class LockstepNode(Node):
 
     def setup_lockstep(self, enabled: bool, observer: bool = False,
                        on_change: Callable[[], None] | None = None) -> None:
-        """Call before the node makes its publishers, subscriptions and timers."""
+        """Call before the node makes its publishers, subscriptions and timers. Not
+        enabled but with ``use_sim_time``: the node runs from another program's /clock
+        (a simulator's) and says so when none comes (:meth:`_watch_clock`)."""
         if not enabled:
+            if not observer and self.get_parameter('use_sim_time').value:
+                self._clock_seen, self._clock_since = None, time.monotonic()
+                self._clock_silent = False
+                self._clock_diag = None
+                self.create_timer(1.0, self._watch_clock,
+                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
             return
         if not observer and not self.get_parameter('use_sim_time').value:
             from ..process import StartupError
@@ -121,6 +132,35 @@ class LockstepNode(Node):
         if not observer:
             self._report_pub = msg_defs.LOCKSTEP.publisher(self)
             msg_defs.LOCKSTEP_ROUND.subscription(self, self._on_round)
+
+    def _watch_clock(self) -> None:
+        """Once a (wall) second with use_sim_time: simulated time that has not moved for
+        CLOCK_SILENCE s (no /clock yet, or it stopped) is a WARN in the log (once) and on
+        /diagnostics (every second, as the node's own timers wait for the clock too)."""
+        now = self._now_ns()
+        if now != self._clock_seen:
+            if self._clock_silent:
+                self.get_logger().info(f'/clock runs again (t = {now * 1e-9:.3f} s)')
+            self._clock_seen, self._clock_since, self._clock_silent = now, time.monotonic(), False
+            return
+        silent = time.monotonic() - self._clock_since
+        if silent < CLOCK_SILENCE:
+            return
+        text = ('use_sim_time is true and no /clock has come: the node waits for simulated '
+                'time (start the simulator, or set use_sim_time false)' if now == 0 else
+                f'simulated time has stood at {now * 1e-9:.3f} s for {silent:.0f} s: '
+                '/clock stopped')
+        if not self._clock_silent:
+            self.get_logger().warning(text)
+            self._clock_silent = True
+        if self._clock_diag is None:
+            self._clock_diag = msg_defs.DIAGNOSTICS.publisher(self)
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        from .diagnostics import diagnostic
+        self._clock_diag.publish(diagnostic(self, DiagnosticStatus.WARN, text,
+                                            {'sim_time_s': f'{now * 1e-9:.3f}',
+                                             'clock_silent_s': f'{silent:.1f}'}))
 
     @property
     def lockstep(self) -> bool:

@@ -1,0 +1,106 @@
+"""The lockstep clock: the driver's bookkeeping (pure) and a lockstep node's round order."""
+import pytest
+
+from cambada_motion.sim.clock import behind, needs_round, unmatched
+
+
+def _report(node, sub=None, pub=None, next_due=None, matched=None):
+    r = {'node': node, 'round': 1, 't': 0, 'next': next_due, 'busy': False,
+         'sub': sub or {}, 'pub': pub or {}}
+    if matched is not None:
+        r['matched'] = matched
+    return r
+
+
+def test_a_reader_is_behind_until_it_has_taken_every_message():
+    reader = _report('/probe', sub={'/odom': [3, 2]})      # two subscriptions of /odom
+    assert behind(reader, {'/odom': 2}) is None
+    assert 'has taken 2 of the 3' in behind(reader, {'/odom': 3})
+    assert behind(reader, {'/cmd_vel': 5}) is None          # a topic it does not read
+
+
+def test_a_publisher_must_match_every_reader_before_the_clock_starts():
+    pub = _report('/hwcomm', pub={'/wheel_setpoints': 0}, matched={'/wheel_setpoints': 1})
+    readers = [_report('/fake_odometry', sub={'/wheel_setpoints': [0]}),
+               _report('/probe', sub={'/wheel_setpoints': [0]})]
+    assert 'matches 1 of 2' in unmatched([pub] + readers)
+    pub['matched']['/wheel_setpoints'] = 2
+    assert unmatched([pub] + readers) is None
+
+
+def test_a_node_runs_for_a_due_timer_or_new_messages_only():
+    r = _report('/agent', sub={'/odom': [4]}, next_due=2_000)
+    assert needs_round(r, 2_000, {'/odom': 4}, {'/odom': 4})        # its timer is due
+    assert not needs_round(r, 1_999, {'/odom': 4}, {'/odom': 4})    # nothing to do
+    assert needs_round(r, 1_999, {'/odom': 5}, {'/odom': 4})        # a new frame
+    assert not needs_round(r, 1_999, {'/cmd_vel': 9}, {})           # not its topic
+
+
+@pytest.fixture
+def lockstep_node():
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from cambada_motion.nodes.lockstep import LockstepNode
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = LockstepNode('lockstep_test', context=ctx,
+                        parameter_overrides=[Parameter('use_sim_time', value=True)])
+    node.setup_lockstep(True)
+    yield node
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def test_a_round_runs_due_timers_in_order_then_messages_by_topic(lockstep_node):
+    from std_msgs.msg import String
+    node, log = lockstep_node, []
+    node.create_timer(0.02, lambda: log.append(('slow', node._now_ns())))
+    node.create_timer(0.01, lambda: log.append(('fast', node._now_ns())))
+    node.create_subscription(String, 'b_topic', lambda m: log.append(('b', m.data)), 10)
+    node.create_subscription(String, 'a_topic', lambda m: log.append(('a', m.data)), 10)
+    node._round(1, 5_000_000)                  # nothing due at 5 ms
+    assert log == []
+    # messages as they arrive (b before a), handled at the next round sorted by topic
+    for name, data in (('/b_topic', 'b1'), ('/a_topic', 'a1'), ('/b_topic', 'b2')):
+        sub = next(s for s in node.subscriptions if s.topic_name == name)
+        sub.callback(String(data=data))
+    node._round(2, 20_000_000)                 # both due: the 10 ms timer first (due at 10)
+    assert log == [('fast', 20_000_000), ('slow', 20_000_000),
+                   ('a', 'a1'), ('b', 'b1'), ('b', 'b2')]
+    c = node.counts()
+    assert c['round'] == 2 and c['next'] == 30_000_000      # fast again at 30 ms
+    assert c['sub'] == {'/a_topic': [1], '/b_topic': [2]}
+
+
+def test_a_virtual_timer_resets_and_cancels_on_the_simulated_clock(lockstep_node):
+    node, fired = lockstep_node, []
+    timer = node.create_timer(0.044, lambda: fired.append(node._now_ns()))
+    node._round(1, 40_000_000)
+    timer.reset()                              # a cycle at 40 ms restarts it: due at 84
+    assert timer.time_until_next_call() == 44_000_000
+    node._round(2, 80_000_000)
+    assert fired == []
+    node._round(3, 84_000_000)
+    assert fired == [84_000_000]
+    timer.cancel()
+    node._round(4, 200_000_000)
+    assert fired == [84_000_000] and node.counts()['next'] is None
+    node.destroy_timer(timer)
+    assert node.counts()['next'] is None
+
+
+def test_lockstep_refuses_a_node_without_sim_time():
+    import rclpy
+
+    from cambada_motion.nodes.lockstep import LockstepNode
+    from cambada_motion.process import StartupError
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = LockstepNode('lockstep_wall', context=ctx)
+    try:
+        with pytest.raises(StartupError, match='use_sim_time'):
+            node.setup_lockstep(True)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
