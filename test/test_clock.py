@@ -104,3 +104,18 @@ def test_lockstep_refuses_a_node_without_sim_time():
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def test_a_message_beyond_the_rounds_count_waits_for_the_next_round(lockstep_node):
+    """A frame published by a node running beside this one in the same round (the camera's,
+    while the agent runs its timers) is not the round's: it is handled in the next."""
+    from std_msgs.msg import String
+    node, log = lockstep_node, []
+    node.create_subscription(String, 'odom', lambda m: log.append(m.data), 10)
+    sub = next(s for s in node.subscriptions if s.topic_name == '/odom')
+    sub.callback(String(data='frame 1'))
+    sub.callback(String(data='frame 2'))       # arrived while the round was starting
+    node._round(1, 10_000_000, {'/odom': 1})
+    assert log == ['frame 1']
+    node._round(2, 10_000_000, {'/odom': 2})
+    assert log == ['frame 1', 'frame 2']

@@ -309,6 +309,8 @@ class HwcommNode(LockstepNode):
         t_cycle = self.work_time()
         if self.bus is not None:
             self.bus.submit(out.setpoints, now)
+            if self.lockstep:    # sent before the round ends: no frame is ever superseded
+                self.bus.flush()
         t_bus = self.work_time()
         js = JointState()
         js.header.stamp = stamp

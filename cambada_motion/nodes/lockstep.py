@@ -8,8 +8,9 @@ has taken that many on each topic it reads, then
 
 1. sets its clock to t,
 2. runs every timer due at or before t (in the order they are due, then made),
-3. runs the callbacks of the messages taken since its last round, sorted by topic (each
-   topic's messages in their order), and
+3. runs the callbacks of the messages it has taken up to those counts, sorted by topic
+   (each topic's messages in their order; one published in this same round, by a node
+   running beside it, waits for its next round), and
 4. reports on ``/lockstep``: the round, how many messages it has published per topic,
    and when its next timer is due.
 
@@ -249,9 +250,9 @@ class LockstepNode(Node):
                 if any(n < want for n in counts):
                     return
         self._waiting = None
-        self._round(r['round'], r['t'])
+        self._round(r['round'], r['t'], targets)
 
-    def _round(self, round_id: int, t_ns: int) -> None:
+    def _round(self, round_id: int, t_ns: int, targets: dict | None = None) -> None:
         """One round at the driver's time (module doc)."""
         self.get_clock().set_ros_time_override(Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME))
         while True:       # due timers, earliest first (one firing each: a late one skips)
@@ -263,8 +264,11 @@ class LockstepNode(Node):
             while timer.due_ns <= t_ns:
                 timer.due_ns += timer.timer_period_ns
             self._call(timer.callback)
-        with self._lock:
-            pending, self._pending = self._pending, []
+        with self._lock:     # a message published in this same round waits for the next
+            pending, later = [], []
+            for p in self._pending:
+                (pending if targets is None or p[1] <= targets.get(p[0], 0) else later).append(p)
+            self._pending = later
         for _, _, callback, args in sorted(pending, key=lambda p: (p[0], p[1])):
             self._call(callback, *args)
         self._round_id = round_id
