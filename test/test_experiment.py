@@ -10,7 +10,7 @@ from rosbags.rosbag2 import Reader
 
 from cambada_motion.analysis.bagio import read_run
 from cambada_motion.analysis.metrics import run_metrics
-from cambada_motion.sim.experiment import build_runs, limits_of, parse_settings
+from cambada_motion.sim.experiment import WALL_KEYS, build_runs, limits_of, parse_settings
 from cambada_motion.sim.launcher import executable
 from conftest import EXPERIMENT_DOMAIN
 
@@ -72,11 +72,26 @@ def run_experiment(out, domain, *args, timeout=180) -> list:
     return records
 
 
-def test_runner_end_to_end(tmp_path):
-    out = tmp_path / 'results'
-    records = run_experiment(out, EXPERIMENT_DOMAIN, '--only', 'fig3', '--only', 'fig8',
-                             '--set', 'timeout=6', '--set', 'hold=0.3')
-    assert [r['experiment'] for r in records] == ['fig3', 'fig8']
+#: Fig. 3, Fig. 8 and a standard move with time_optimal on the simulated clock.
+SIM_ARGS = ('--clock', 'sim', '--only', 'fig3', '--only', 'fig8', '--only', 'moves',
+            '--set', 'moves=2:90', '--set', 'moves_strategies=time_optimal',
+            '--set', 'timeout=6', '--set', 'hold=0.3')
+
+
+@pytest.fixture(scope='module')
+def sim_twice(tmp_path_factory):
+    """SIM_ARGS run twice: [(out, records), (out, records)]."""
+    got = []
+    for k in range(2):
+        out = tmp_path_factory.mktemp('sim') / 'results'
+        got.append((out, run_experiment(out, EXPERIMENT_DOMAIN + 6 + 3 * k, *SIM_ARGS)))
+    return got
+
+
+def test_runner_end_to_end(sim_twice):
+    out, records = sim_twice[0]
+    assert [r['experiment'] for r in records] == ['fig3', 'fig8', 'moves']
+    records = records[:2]
     for r in records:
         assert all(k in r for k in KEYS)
         assert r['exit_codes'] == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
@@ -152,10 +167,11 @@ def assert_independent_mcap_reader_decodes(bag, meta):
 
 
 def test_identification_through_the_nodes(tmp_path):
-    """A short recording of the real hwcomm and fake_odometry, measured by the estimator,
-    in the runner and with the installed estimate_delay on its bag."""
+    """A short recording of the real hwcomm and fake_odometry (on the simulated clock),
+    measured by the estimator, in the runner and with the installed estimate_delay on its
+    bag."""
     out = tmp_path / 'ident'
-    (rec,) = run_experiment(out, EXPERIMENT_DOMAIN + 10, '--only', 'identification',
+    (rec,) = run_experiment(out, EXPERIMENT_DOMAIN + 10, '--clock', 'sim', '--only', 'identification',
                             '--set', 'delay=0.1', '--set', 'actuation_delay=0.06',
                             '--set', 'ident_duration=4')
     assert rec['delay_s'] == 0.1 and rec['actuation_delay_s'] == 0.06
@@ -170,28 +186,6 @@ def test_identification_through_the_nodes(tmp_path):
     assert est['stamp_lag_s'] == pytest.approx(0.04, abs=0.005)     # the sensing part
 
 
-def test_time_optimal_move_through_the_nodes(tmp_path):
-    """One standard move with the time-optimal strategy through the real graph: near the
-    true optimum but never below it, straight, no overshoot. The move is timed here from
-    its first command: on the wall clock of a shared machine the goal's delivery and the
-    first plan now and then take tenths of a second (up to 0.7 s seen), which is not the
-    strategy's."""
-    out = tmp_path / 'moves'
-    (rec,) = run_experiment(out, EXPERIMENT_DOMAIN + 5, '--only', 'moves', '--set', 'moves=2:90',
-                            '--set', 'moves_strategies=time_optimal', '--set', 'hold=0.3')
-    assert rec['strategy'] == 'time_optimal' and rec['time_to_goal_s'] is not None
-    run = read_run(str(out / rec['bag']))
-    t0, ex = run.goals[-1][0], run.executed
-    first = next(t for t, vx, vy, w in zip(ex.t, ex['vx'], ex['vy'], ex['w'])
-                 if t > t0 and abs(vx) + abs(vy) + abs(w) > 0.05) - t0
-    assert first < 1.5, rec                       # it starts (late only by the wall clock)
-    assert rec['optimum_s'] <= rec['line_optimum_s'] <= rec['time_to_goal_s'], rec
-    assert rec['time_to_goal_s'] - first <= 1.4 * rec['line_optimum_s'], (first, rec)
-    # a run of this test overshot by 1.06 cm (its cause is open): the bound is 1.5 cm
-    assert rec['max_line_deviation_m'] <= 0.02 and rec['overshoot_m'] < 0.015, rec
-    assert '## Moves' in (out / 'report.md').read_text()
-
-
 def _bag_messages(bag) -> dict:
     """Every message of a bag per topic: (log time, bytes), in the bag's order."""
     out: dict = {}
@@ -201,28 +195,23 @@ def _bag_messages(bag) -> dict:
     return out
 
 
-def test_the_simulated_clock_repeats_a_run_exactly(tmp_path):
-    """--clock sim twice: every metric and every recorded message equal (a standard move
-    with time_optimal, its optimiser's answers included, and Fig. 8); and on the simulated
-    clock the move is judged without wall-clock margins."""
-    args = ('--clock', 'sim', '--only', 'moves', '--only', 'fig8', '--set', 'moves=2:90',
-            '--set', 'moves_strategies=time_optimal', '--set', 'hold=0.3')
-    first = run_experiment(tmp_path / 'a', EXPERIMENT_DOMAIN + 6, *args)
-    second = run_experiment(tmp_path / 'b', EXPERIMENT_DOMAIN + 7, *args)
-    assert [r['experiment'] for r in first] == ['fig8', 'moves']
+def test_the_simulated_clock_repeats_a_run_exactly(sim_twice):
+    """--clock sim twice: every metric and every recorded message equal (Fig. 3, Fig. 8 and
+    a standard move with time_optimal, its optimiser's answers included); and on the
+    simulated clock the move is judged without wall-clock margins."""
+    (out_a, first), (out_b, second) = sim_twice
     for a, b in zip(first, second):
         assert a['clock'] == 'sim' and a['sim_speed'] > 0.2, a
-        assert {k: v for k, v in a.items() if k != 'sim_speed'} == \
-            {k: v for k, v in b.items() if k != 'sim_speed'}
-        msgs_a, msgs_b = _bag_messages(tmp_path / 'a' / a['bag']), \
-            _bag_messages(tmp_path / 'b' / b['bag'])
+        assert {k: v for k, v in a.items() if k not in WALL_KEYS} == \
+            {k: v for k, v in b.items() if k not in WALL_KEYS}
+        msgs_a, msgs_b = _bag_messages(out_a / a['bag']), _bag_messages(out_b / b['bag'])
         assert msgs_a.keys() == msgs_b.keys() and '/ground_truth' in msgs_a
         for topic in msgs_a:
             assert msgs_a[topic] == msgs_b[topic], topic
-    fig8, move = first
+    fig8, move = first[1:]
     assert fig8['max_line_deviation_m'] < 0.05 and fig8['final_error_m'] < 0.01, fig8
     assert fig8['prediction_error_m'] < 0.001, fig8      # exact stamps, no noise
-    assert '/motion_plan' in _bag_messages(tmp_path / 'a' / move['bag'])
+    assert '/motion_plan' in _bag_messages(out_a / move['bag'])
     # at the physical limit, to the ground truth's 10 ms: never below the optimum at rest
     assert move['rest_optimum_s'] - 0.01 <= move['time_to_goal_s'] <= \
         1.05 * move['rest_optimum_s'], move

@@ -64,8 +64,11 @@ class LockstepDriver:
     :meth:`run_until` / :meth:`sleep` advance simulated time. ``stall`` s of wall time
     without any progress is an error (a node died or hangs)."""
 
-    def __init__(self, observer, nodes: Iterable[str], stall: float = 30.0):
+    def __init__(self, observer, nodes: Iterable[str], stall: float = 30.0,
+                 observers: Iterable = ()):
         self.node = observer
+        #: every observer node (a probe per robot of a team): counted as the first
+        self.observers = [observer] + [o for o in observers if o is not observer]
         self.expected = sorted(set(nodes))
         self.stall = stall
         self.t_ns = 0
@@ -78,7 +81,8 @@ class LockstepDriver:
         self._round_pub = msg_defs.LOCKSTEP_ROUND.publisher(observer)
         self._clock_pub = msg_defs.CLOCK.publisher(observer)
         msg_defs.LOCKSTEP.subscription(observer, self._on_report)
-        observer._on_change = self._notify
+        for o in self.observers:
+            o._on_change = self._notify
         self._wall_start: float | None = None
         self._sim_start = 0
 
@@ -98,7 +102,8 @@ class LockstepDriver:
     def published(self) -> dict[str, int]:
         """Messages published so far per topic, by the nodes and the observer."""
         totals: dict[str, int] = {}
-        for r in [self.reports[n] for n in self.expected if n in self.reports] + [self.node.counts()]:
+        for r in [self.reports[n] for n in self.expected if n in self.reports] + \
+                [o.counts() for o in self.observers]:
             for topic, n in r['pub'].items():
                 totals[topic] = totals.get(topic, 0) + n
         return totals
@@ -108,7 +113,12 @@ class LockstepDriver:
             r = self.reports.get(n)
             if r is None or r['round'] < self.round_id:
                 return f'{n} has not run round {self.round_id}'
-        return behind(self.node.counts(), self.published())
+        totals = self.published()
+        for o in self.observers:
+            why = behind(o.counts(), totals)
+            if why:
+                return why
+        return None
 
     def _wait(self, why: Callable[[], str | None], timeout: float | None = None) -> str | None:
         """Waits until ``why()`` is None; returns the last reason if ``timeout`` passed."""
@@ -155,7 +165,8 @@ class LockstepDriver:
                 return f'no answer from {", ".join(missing)}'
             busy = [n for n in self.expected if self.reports[n]['busy']]
             return f'{busy[0]} is busy' if busy else unmatched(
-                [self.reports[n] for n in self.expected] + [self.node.counts(matched=True)])
+                [self.reports[n] for n in self.expected]
+                + [o.counts(matched=True) for o in self.observers])
         while time.monotonic() < deadline:
             self.round_id += 1
             m = msg_defs.LOCKSTEP_ROUND.type()

@@ -47,7 +47,7 @@ EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation', 'moves',
 ON_REQUEST = ('robustness',)
 #: Run only when named (--only): the online delay estimator (cambada_motion.sim.adaptation,
 #: about 6 minutes of driving).
-EXTRA_EXPERIMENTS = ('adaptation',)
+EXTRA_EXPERIMENTS = ('adaptation', 'match')
 
 #: The settings that describe the robot and its loop: read from the params file (the
 #: robot description in its /** section, the nodes' periods), never typed here.
@@ -98,6 +98,9 @@ DEFAULTS = {
     'robustness_repeats': 3,   # each move, strategy and condition with this many noise seeds
     'robustness_strategies': 'pid,time_optimal',
     'robustness_conditions': '',   # '' = all of ROBUSTNESS, else names separated by commas
+    'match_duration': 60.0,    # s of simulated time the match lasts
+    'match_seed': 0,           # seeds each robot's random goals
+    'match_strategy': 'pid',
 }
 
 #: fake_odometry's parameters that describe the robot's world rather than the robot: a
@@ -419,9 +422,11 @@ def lockstep_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
     the probe and the recorder subscribed before the clock starts (they see every message
     from t = 0), the driver started once everything is connected, and a second of
     simulated time for the graph to settle (the first camera frames, the executed-command
-    feedback). The driver's figures (:meth:`LockstepDriver.stats`) are left in
+    feedback). The driver's figures (:meth:`LockstepDriver.stats`) and the wall time of
+    the start (processes, discovery, the optimiser's warm-up) and of the stop are left in
     ``probe.sim_stats``."""
     from .clock import LockstepDriver
+    t_spawn = time.monotonic()
     bag = os.path.join(out, 'bags', spec.label)
     overrides = {n: {**spec.overrides.get(n, {}), **LOCKSTEP_OVERRIDES} for n in nodes}
     graph = RobotGraph(os.path.join(out, 'logs', spec.label), domain_id=domain,
@@ -436,6 +441,7 @@ def lockstep_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
         recorder = BagRecorder(probe.node, bag, clock=lambda: driver.t_ns, ordered=True)
         recorder.start()
         driver.start()
+        started = time.monotonic() - t_spawn      # processes, discovery, warm-up
         probe.driver = driver
         probe.sleep(1.0)
         if not recorder.counts.get(probe.node.resolve_topic_name(msg_defs.CMD_VEL_EXECUTED.name)) \
@@ -443,11 +449,14 @@ def lockstep_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
             raise RuntimeError(f'{spec.label}: no feedback after 1 s of simulated time '
                                f'(logs: {graph.log_dir})')
         yield probe, bag, codes
-        probe.sim_stats = driver.stats()
+        probe.sim_stats = dict(driver.stats(), wall_startup_s=started)
         recorder.close()
     finally:
         probe.close()
+        t_stop = time.monotonic()
         codes.update(graph.stop())
+        if hasattr(probe, 'sim_stats'):
+            probe.sim_stats['wall_stop_s'] = time.monotonic() - t_stop
 
 
 def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
@@ -496,11 +505,12 @@ def execute_identification(spec: RunSpec, cfg: dict, out: str, domain: int) -> d
     """hwcomm and fake_odometry driven on cmd_vel through :func:`excitation` (no agent),
     recorded, and the bag measured with the delay estimator."""
     with recorded_graph(spec, out, domain, nodes=('hwcomm', 'fake_odometry'),
-                        params=cfg.get('params_file') or None) as (probe, bag, codes):
-        t0 = time.monotonic()
-        while (t := time.monotonic() - t0) < cfg['ident_duration']:
+                        params=cfg.get('params_file') or None,
+                        clock=cfg.get('clock', 'wall')) as (probe, bag, codes):
+        t0 = probe.now()
+        while (t := probe.now() - t0) < cfg['ident_duration']:
             probe.send_twist(*(float(v) for v in excitation(t)))
-            time.sleep(0.02)                  # a 50 Hz teleop-like command stream
+            probe.sleep(0.02)                 # a 50 Hz teleop-like command stream
         probe.send_twist(0.0, 0.0, 0.0)
     series = read_delay_series(bag, '/' + msg_defs.ODOM.name, '/' + msg_defs.CMD_VEL_EXECUTED.name)
     est = estimate_delay(series.cmd_t, *series.cmd.T, series.pose_received, *series.pose.T,
@@ -513,6 +523,7 @@ def execute_identification(spec: RunSpec, cfg: dict, out: str, domain: int) -> d
         'noise_xy_m': cfg['noise_xy'], 'noise_yaw_rad': cfg['noise_yaw'],
         'camera_rate_hz': cfg['camera_rate'],
         'bag': os.path.relpath(bag, out), 'exit_codes': codes,
+        'clock': cfg.get('clock', 'wall'), **getattr(probe, 'sim_stats', {}),
     }
     rec.update({f'estimate_{k}': v for k, v in est.as_dict().items()})
     rec['estimate_error_s'] = est.delay_s - spec.delay
@@ -608,6 +619,98 @@ def report(out: str, records: list, cfg: dict, wall: float | None, args, argv) -
                       + demote(body), argv)
 
 
+#: The fields of a record that are wall-clock by nature (on the simulated clock the rest of
+#: a record is the same on every run).
+WALL_KEYS = ('sim_speed', 'wall_startup_s', 'wall_stop_s', 'wall_s')
+
+
+def _execute_timed(spec: RunSpec, cfg: dict, out: str, domain: int) -> tuple[dict, float]:
+    t0 = time.monotonic()
+    rec = execute(spec, cfg, out, domain)
+    rec['wall_s'] = time.monotonic() - t0
+    return rec, rec['wall_s']
+
+
+def run_all(runs: list, cfg: dict, out: str, jobs: int, domain_of) -> list[dict]:
+    """Every run, ``jobs`` at a time (each in a worker process and a ROS domain of its own:
+    on the simulated clock the runs do not disturb each other); prints each as it ends and
+    keeps metrics.json up to date, in the runs' order. A failed run is reported and left
+    out."""
+    done: dict[int, dict] = {}
+
+    def finish(i: int, spec: RunSpec, got) -> None:
+        if isinstance(got, Exception):     # one broken run must not lose the others
+            print(f'[{i}/{len(runs)}] {spec.label}: FAILED: {got}', flush=True)
+            return
+        rec, seconds = got
+        done[i] = rec
+        print(f'[{i}/{len(runs)}] {spec.label}: {summary_line(rec)} ({seconds:.1f} s)',
+              flush=True)
+        with open(os.path.join(out, 'metrics.json'), 'w') as f:
+            json.dump([done[k] for k in sorted(done)], f, indent=1)
+    if jobs <= 1:
+        for i, spec in enumerate(runs, 1):
+            try:
+                got = _execute_timed(spec, cfg, out, domain_of(i))
+            except Exception as exc:
+                got = exc
+            finish(i, spec, got)
+    else:
+        import concurrent.futures
+        import multiprocessing
+        with concurrent.futures.ProcessPoolExecutor(
+                jobs, mp_context=multiprocessing.get_context('spawn')) as pool:
+            futures = {pool.submit(_execute_timed, spec, cfg, out, domain_of(i)): (i, spec)
+                       for i, spec in enumerate(runs, 1)}
+            for fut in concurrent.futures.as_completed(futures):
+                i, spec = futures[fut]
+                try:
+                    got = fut.result()
+                except Exception as exc:
+                    got = exc
+                finish(i, spec, got)
+    return [done[k] for k in sorted(done)]
+
+
+def run_match(out: str, cfg: dict, node_sets: dict, args, argv) -> None:
+    """``--only match``: the team on the simulated clock (:mod:`.match`), then its first
+    robot alone on the same goals; match.json, match.md and the results section."""
+    from . import match
+    from .launcher import NODES as _NODES
+
+    def overrides_of(k):
+        x, y, yaw = match.start_pose(k)
+        over = node_overrides(dict(cfg, start_x=x, start_y=y), strategy=cfg['match_strategy'],
+                              frame=moves_frame(cfg), start_yaw=yaw)
+        over['agent']['delay_estimation'] = 'off'     # no worker per robot
+        for n in _NODES:
+            over[n].update(node_sets.get(n, {}))
+        return over
+    spec = RunSpec('match', cfg['match_strategy'], 'match', 'match', 0, float(cfg['a_max']),
+                   True, (0.0, 0.0, 0.0), overrides_of(0))
+    domain = args.domain if args.domain is not None else \
+        int(os.environ.get('ROS_DOMAIN_ID') or random.randrange(1, 60))
+    common = dict(cfg=cfg, duration=float(cfg['match_duration']), overrides_of=overrides_of,
+                  limits=limits_of(cfg, float(cfg['a_max'])), optimum=optimum_of(spec, cfg),
+                  params=cfg.get('params_file') or None)
+    print(f"match: {args.robots} robots, {cfg['match_duration']:g} s -> {out}", flush=True)
+    result = match.run_match(os.path.join(out, 'match'), domain=domain, robots=args.robots,
+                             **common)
+    alone = match.run_match(os.path.join(out, 'match_alone'), domain=domain % 100 + 1,
+                            robots=1, **common) if args.robots > 1 else None
+    with open(os.path.join(out, 'match.json'), 'w') as f:
+        json.dump({'match': result, 'alone': alone}, f, indent=1)
+    body = match.table(result, alone)
+    with open(os.path.join(out, 'match.md'), 'w') as f:
+        f.write('# A match on the simulated clock (`experiment --only match`)\n\n' + body + '\n')
+    print(body, flush=True)
+    if args.results:
+        from .results import write_section
+        write_section(args.results, 'match', 'A match on the simulated clock '
+                      '(`experiment --only match`)',
+                      f'match.json of this run: `{os.path.relpath(out)}`.\n\n' + body, argv)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='experiment', description=__doc__.split('\n\n')[0])
     ap.add_argument('--out', required=True, help='results folder (bags, plots, report.md)')
@@ -626,6 +729,12 @@ def main(argv=None) -> int:
                     'lockstep with a simulated clock (exact and repeatable, as fast as the '
                     'machine allows; docs/simulated-time.md); wall: on the wall clock, as a '
                     'robot runs')
+    ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1, metavar='N',
+                    help='--clock sim: run N runs at once, each in a process and a ROS '
+                    'domain of its own (default: the number of CPUs); --clock wall runs '
+                    'one at a time')
+    ap.add_argument('--robots', type=int, default=10, metavar='N',
+                    help='match: robots in the two teams (default 10)')
     ap.add_argument('--results', metavar='FILE', help='also write the report into the '
                     'experiment section of this results document (RESULTS.md)')
     ap.add_argument('--report-only', action='store_true', help='run nothing: write report.md '
@@ -639,6 +748,10 @@ def main(argv=None) -> int:
                     'plus 1), a fresh domain per run, so that no run hears the departed '
                     'participants of the one before')
     args = ap.parse_args(argv)
+    if args.jobs < 1:
+        ap.error(f'--jobs {args.jobs}: at least 1')
+    if args.domain is not None and args.jobs > 1 and args.clock == 'sim':
+        args.jobs = 1          # one domain: the runs must not share it
     if args.domain is not None and not 0 <= args.domain <= 101:
         ap.error(f'--domain {args.domain}: a ROS_DOMAIN_ID is 0..101 on Linux')
     cfg, node_sets = parse_settings(args.set, args.params_file)
@@ -682,27 +795,21 @@ def main(argv=None) -> int:
         args.only = [n for n in args.only if n != 'adaptation']
         if not args.only:
             return 0
+    if 'match' in args.only:
+        run_match(out, cfg, node_sets, args, argv)
+        args.only = [n for n in args.only if n != 'match']
+        if not args.only:
+            return 0
     runs = build_runs(cfg, args.only)
     for spec in runs:
         for node, values in node_sets.items():
             spec.overrides.setdefault(node, {}).update(values)
     base_domain = int(os.environ.get('ROS_DOMAIN_ID') or random.randrange(1, 60))
     print(f'{len(runs)} runs of {", ".join(args.only or EXPERIMENTS)} -> {out}', flush=True)
-    records = []
     t_start = time.monotonic()
-    for i, spec in enumerate(runs, 1):
-        t0 = time.monotonic()
-        try:
-            domain = args.domain if args.domain is not None else (base_domain + i) % 100 + 1
-            rec = execute(spec, cfg, out, domain)
-        except Exception as exc:     # one broken run must not lose the others
-            print(f'[{i}/{len(runs)}] {spec.label}: FAILED: {exc}', flush=True)
-            continue
-        records.append(rec)
-        print(f'[{i}/{len(runs)}] {spec.label}: {summary_line(rec)} '
-              f'({time.monotonic() - t0:.1f} s)', flush=True)
-        with open(os.path.join(out, 'metrics.json'), 'w') as f:
-            json.dump(records, f, indent=1)
+    records = run_all(runs, cfg, out, args.jobs if cfg['clock'] == 'sim' else 1,
+                      lambda i: args.domain if args.domain is not None
+                      else (base_domain + i) % 100 + 1)
     wall = time.monotonic() - t_start
     report(out, records, cfg, wall, args, argv)
     print(f'wrote {os.path.join(out, "report.md")} ({len(records)}/{len(runs)} runs, '

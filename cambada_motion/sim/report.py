@@ -250,6 +250,31 @@ def identification_table(records) -> list[str]:
     return lines
 
 
+def _clock_text(cfg: dict) -> str:
+    return ('the simulated clock in lockstep: the same numbers on every run'
+            if cfg.get('clock') == 'sim' else 'the wall clock')
+
+
+def speed_section(records: list[dict]) -> list[str]:
+    """The simulated clock's speed per run (simulated s per wall s), with its instants and
+    rounds (docs/simulated-time.md); nothing for wall-clock runs."""
+    rs = [r for r in records if r.get('sim_speed')]
+    if not rs:
+        return []
+    speeds = [r['sim_speed'] for r in rs]
+    md = ['## Simulated time — the speed of each run', '',
+          f'Simulated seconds per wall second, from the clock driver\'s start to the end of '
+          f'the run (the processes\' start and stop not included): median '
+          f'{statistics.median(speeds):.2f}, range {min(speeds):.2f}–{max(speeds):.2f}.', '',
+          '| run | simulated s | speed | instants | rounds | rounds per instant |',
+          '|---|---|---|---|---|---|']
+    for r in rs:
+        md.append(f"| {r['run']} | {r['sim_seconds']:.2f} | {r['sim_speed']:.2f} | "
+                  f"{r['sim_instants']} | {r['sim_rounds']} | "
+                  f"{r['sim_rounds'] / max(1, r['sim_instants']):.2f} |")
+    return md + ['']
+
+
 def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None, argv,
                  optimum_profile=None) -> str:
     """report.md of ``records`` in ``out``; ``optimum_profile(record)``: the time optimum
@@ -269,8 +294,8 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
           f"`experiment {' '.join(argv)}`: {len(records)} runs"
           + (f", {wall_s:.0f} s wall time. " if wall_s is not None else " (report regenerated). ")
           + 'Each run started agent, hwcomm and fake_odometry as separate processes on real '
-          'topics (wall clock), recorded a rosbag2 (MCAP) under `bags/`, and was measured from '
-          'that bag. Per-run numbers are in `metrics.json`.', '',
+          f"topics ({_clock_text(cfg)}), recorded a rosbag2 (MCAP) under `bags/`, and was "
+          'measured from that bag. Per-run numbers are in `metrics.json`.', '',
           'Settings: ' + ', '.join(f'`{k}={v}`' for k, v in cfg.items()) + '.', '']
 
     summary = []
@@ -440,6 +465,7 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
             if r['estimate_warnings']:
                 md.append(f"- {r['run']}: " + '; '.join(r['estimate_warnings']))
         md.append('')
+    md += speed_section(records + ident)
     md += ['## Method', '', METRICS_TEXT, '', OPTIMUM_TEXT, '',
            'Bags: `bags/<run>/` (rosbag2, MCAP storage, metadata version 9, offered QoS and type '
            'hashes) open in `ros2 bag info`, `ros2 bag play` and Foxglove. The analysis '
