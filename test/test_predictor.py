@@ -64,6 +64,19 @@ def test_history_refuses_the_past_and_keeps_what_is_in_effect():
     assert predict_pose(Pose2D(), 0.0, 0.9, h, 0.0) == Pose2D()
 
 
+def test_a_second_command_of_the_same_instant_replaces_the_first():
+    """Two hwcomm cycles at one instant (the simulated clock: a fresh command's cycle at a
+    regular one's instant): the motors take the later frame, and so does the predictor;
+    the same command again is a duplicate, refused."""
+    h = CommandHistory(horizon=1.0)
+    assert h.add(ExecutedCommand(1.0, 0.0, 0, 0))
+    assert h.add(ExecutedCommand(1.0, 0.5, 0, 0))
+    assert not h.add(ExecutedCommand(1.0, 0.5, 0, 0))
+    assert len(h) == 1 and h.newest == ExecutedCommand(1.0, 0.5, 0, 0)
+    moved = predict_pose(Pose2D(), 1.0, 1.2, h, 0.0)
+    assert moved.x == pytest.approx(0.1)
+
+
 def _loop(agent_period, hw_period, lag, sensing, goal, start, duration=4.0):
     kin = OmniKinematics()
     ctl = PoseController(ControllerConfig(PidGains(4.0), PidGains(6.0), max_angular_speed=4.0,

@@ -106,8 +106,14 @@ class CommandHistory:
 
     def add(self, cmd: ExecutedCommand) -> bool:
         """Append a command; one not newer than the newest (out of order, duplicated) is
-        refused (returns False), so the buffer stays ordered."""
+        refused (returns False), so the buffer stays ordered. Another command with the
+        newest one's stamp replaces it: two cycles at one instant (on the simulated clock,
+        a cycle on a fresh command at the instant of a regular one), where the motors take
+        the later frame."""
         if self._cmds and cmd.stamp <= self._stamps[-1]:
+            if cmd.stamp == self._stamps[-1] and cmd != self._cmds[-1]:
+                self._cmds[-1] = cmd
+                return True
             return False
         self._cmds.append(cmd)
         self._stamps.append(cmd.stamp)

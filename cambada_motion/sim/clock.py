@@ -128,11 +128,16 @@ class LockstepDriver:
                 reason = why()
                 if reason is None:
                     return None
-                if not self._cond.wait(limit):
-                    if timeout is not None:
-                        return reason
-                    raise RuntimeError(f'lockstep: no progress for {self.stall:.0f} s at '
-                                       f't = {self.now():.3f} s: {reason}')
+                waited = 0.0
+                while not self._cond.wait(min(0.5, limit - waited)):
+                    waited += 0.5
+                    if not self.node.context.ok():      # Ctrl-C (rclpy's handler)
+                        raise KeyboardInterrupt('lockstep: the context was shut down')
+                    if waited >= limit:
+                        if timeout is not None:
+                            return reason
+                        raise RuntimeError(f'lockstep: no progress for {self.stall:.0f} s at '
+                                           f't = {self.now():.3f} s: {reason}')
 
     # --- time ---------------------------------------------------------------------------
     def now(self) -> float:
@@ -173,7 +178,7 @@ class LockstepDriver:
             m.data = json.dumps({'round': self.round_id, 't': 0, 'run': self.expected,
                                  'targets': {}})
             self._round_pub.publish(m)
-            reason = self._wait(ready, 0.2)
+            reason = self._wait(ready, 0.05)
             if reason is None:
                 self._wall_start, self._sim_start = time.monotonic(), self.t_ns
                 self.rounds = self.instants = 0

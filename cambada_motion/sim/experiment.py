@@ -316,25 +316,41 @@ def robot_of(a_max: float, cfg: dict):
         sensing_delay=cfg['delay'] - act)
 
 
-def optimum_of(spec: RunSpec, cfg: dict):
-    """(start, goal) -> the true optimum of the run's move (:mod:`..analysis.optimum`),
-    under the run's robot, limiter frame and hwcomm cycle. On a floor that transmits less
-    than a_max (fake_odometry's ``traction_limit``) also ``condition_rest_optimum_s``: the
-    rest optimum of a robot whose a_max is that traction, the bound of that condition."""
-    from ..analysis.optimum import move_optimum
-    hw = spec.overrides['hwcomm']
-    traction = float(spec.overrides.get('fake_odometry', {}).get('traction_limit') or 0.0)
+@dataclass(frozen=True)
+class MoveOptimum:
+    """(start, goal) -> the true optimum of a move (:mod:`..analysis.optimum`) under
+    ``robot``, its limiter frame and hwcomm's cycle; with ``floor`` (a robot whose a_max
+    is the floor's traction) also ``condition_rest_optimum_s``. A plain object: it goes to
+    worker processes."""
 
-    def optimum(start, goal):
-        out = move_optimum(start, goal, robot_of(spec.a_max, cfg), hw['limiter_frame'],
-                           hw['cycle_period'], check_yaw=spec.check_yaw)
-        if 0.0 < traction < spec.a_max:
-            floor = move_optimum(start, goal, robot_of(traction, cfg), hw['limiter_frame'],
-                                 hw['cycle_period'], check_yaw=spec.check_yaw)
+    robot: object
+    frame: str
+    cycle_period: float
+    check_yaw: bool = True
+    floor: object | None = None
+
+    def __call__(self, start, goal) -> dict:
+        from ..analysis.optimum import move_optimum
+        out = move_optimum(start, goal, self.robot, self.frame, self.cycle_period,
+                           check_yaw=self.check_yaw)
+        if self.floor is not None:
+            floor = move_optimum(start, goal, self.floor, self.frame, self.cycle_period,
+                                 check_yaw=self.check_yaw)
             if 'rest_optimum_s' in floor:
                 out['condition_rest_optimum_s'] = floor['rest_optimum_s']
         return out
-    return optimum
+
+
+def optimum_of(spec: RunSpec, cfg: dict) -> MoveOptimum:
+    """The true optimum of the run's move, under the run's robot, limiter frame and hwcomm
+    cycle. On a floor that transmits less than a_max (fake_odometry's ``traction_limit``)
+    also ``condition_rest_optimum_s``: the rest optimum of a robot whose a_max is that
+    traction, the bound of that condition."""
+    hw = spec.overrides['hwcomm']
+    traction = float(spec.overrides.get('fake_odometry', {}).get('traction_limit') or 0.0)
+    floor = robot_of(traction, cfg) if 0.0 < traction < spec.a_max else None
+    return MoveOptimum(robot_of(spec.a_max, cfg), hw['limiter_frame'], hw['cycle_period'],
+                       spec.check_yaw, floor)
 
 
 def limits_of(cfg: dict, a_max: float) -> Limits:
@@ -454,7 +470,7 @@ def lockstep_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
     finally:
         probe.close()
         t_stop = time.monotonic()
-        codes.update(graph.stop())
+        codes.update(graph.stop(together=True))
         if hasattr(probe, 'sim_stats'):
             probe.sim_stats['wall_stop_s'] = time.monotonic() - t_stop
 
@@ -713,7 +729,10 @@ def run_match(out: str, cfg: dict, node_sets: dict, args, argv) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='experiment', description=__doc__.split('\n\n')[0])
-    ap.add_argument('--out', required=True, help='results folder (bags, plots, report.md)')
+    ap.add_argument('--out', help='results folder (bags, plots, report.md)')
+    ap.add_argument('--compare', nargs=2, metavar=('SIM_DIR', 'WALL_DIR'),
+                    help='run nothing: compare two finished --out folders of the same '
+                    'experiment, one on each clock, run by run (sim/compare.py)')
     ap.add_argument('--only', action='append',
                     choices=EXPERIMENTS + ON_REQUEST + EXTRA_EXPERIMENTS,
                     default=[], metavar='NAME', help='run only this experiment (repeatable): '
@@ -725,10 +744,10 @@ def main(argv=None) -> int:
                     + '), a condition of the simulated robot\'s world for every run ('
                     + ', '.join(CONDITION_KEYS) + ': fake_odometry\'s parameters) or a node '
                     'parameter (hwcomm.cycle_period=0.02)')
-    ap.add_argument('--clock', choices=CLOCKS, default='wall', help='sim: the nodes in '
-                    'lockstep with a simulated clock (exact and repeatable, as fast as the '
-                    'machine allows; docs/simulated-time.md); wall: on the wall clock, as a '
-                    'robot runs')
+    ap.add_argument('--clock', choices=CLOCKS, default='sim', help='sim (the default): the '
+                    'nodes in lockstep with a simulated clock (exact and repeatable, as fast '
+                    'as the machine allows; docs/simulated-time.md); wall: on the wall clock, '
+                    'as a robot runs')
     ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1, metavar='N',
                     help='--clock sim: run N runs at once, each in a process and a ROS '
                     'domain of its own (default: the number of CPUs); --clock wall runs '
@@ -748,6 +767,17 @@ def main(argv=None) -> int:
                     'plus 1), a fresh domain per run, so that no run hears the departed '
                     'participants of the one before')
     args = ap.parse_args(argv)
+    if args.compare:
+        from .compare import table
+        body = table(*args.compare)
+        print(body, flush=True)
+        if args.results:
+            from .results import write_section
+            write_section(args.results, 'clocks', 'The simulated clock against the wall clock '
+                          '(`experiment --compare`)', body, argv)
+        return 0
+    if not args.out:
+        ap.error('--out is required (unless --compare)')
     if args.jobs < 1:
         ap.error(f'--jobs {args.jobs}: at least 1')
     if args.domain is not None and args.jobs > 1 and args.clock == 'sim':

@@ -165,23 +165,44 @@ class RobotGraph:
         self.processes.append(p)
         return p
 
+    def signal_all(self, sig: int = signal.SIGINT) -> None:
+        """Sends ``sig`` to every running node at once."""
+        for p in self.processes:
+            if p.proc.poll() is None:
+                p.proc.send_signal(sig)
+
     def alive(self) -> bool:
         """Every node running (its newest process: a killed one may have been restarted)."""
         return all(self.process(n).proc.poll() is None for n in {p.name for p in self.processes})
 
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> dict[str, int]:
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0,
+             together: bool = False) -> dict[str, int]:
         """Signals the nodes one after the other (agent first, so the commands stop
         before hwcomm sends motors-off) and returns their exit codes (of the newest
-        process of each node), killing a node that has not exited within ``timeout`` s."""
+        process of each node), killing a node that has not exited within ``timeout`` s.
+        ``together``: all at once (a simulated robot whose clock has stopped: no command
+        can move it any more)."""
+        if together:
+            self.signal_all(sig)
+            return self.wait(timeout)
         codes = {}
         for p in self.processes:
             if p.proc.poll() is None:
                 p.proc.send_signal(sig)
-            try:
-                codes[p.name] = p.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                p.proc.send_signal(signal.SIGUSR1)     # stacks into its log, then kill
-                time.sleep(0.5)
-                p.proc.kill()
-                codes[p.name] = p.proc.wait()
+            codes[p.name] = self._wait(p, timeout)
         return codes
+
+    def wait(self, timeout: float = 10.0) -> dict[str, int]:
+        """The exit codes of nodes already signalled (:meth:`signal_all`), each killed if
+        it has not exited within ``timeout`` s."""
+        return {p.name: self._wait(p, timeout) for p in self.processes}
+
+    @staticmethod
+    def _wait(p: NodeProcess, timeout: float) -> int:
+        try:
+            return p.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            p.proc.send_signal(signal.SIGUSR1)     # stacks into its log, then kill
+            time.sleep(0.5)
+            p.proc.kill()
+            return p.proc.wait()

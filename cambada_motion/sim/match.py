@@ -121,8 +121,10 @@ def team(out: str, domain: int, overrides_of, robots: int, params: str | None):
         for p in probes:
             p.close()
         parent.close()
+        for g in graphs:       # every robot's clock has stopped: all at once
+            g.signal_all()
         for g in graphs:
-            g.stop()
+            g.wait()
 
 
 def play(driver, probes, goals, duration: float, hold: float, timeout: float) -> None:
@@ -160,12 +162,23 @@ def run_match(out: str, cfg: dict, domain: int, robots: int, duration: float,
                  for k in range(robots)]
         play(driver, probes, goals, duration, cfg['hold'], cfg['timeout'])
         stats = driver.stats()
-    per_robot = []
-    for k, bag in enumerate(bags):
-        goals = goal_metrics(read_run(bag, namespaces(robots)[k]), limits, optimum)
-        per_robot.append({'robot': namespaces(robots)[k], 'bag': os.path.relpath(bag, out),
-                          'goals': goals})
-    return {'robots': per_robot, 'wall_s': time.monotonic() - wall0, **stats}
+    stats['wall_s'] = time.monotonic() - wall0       # start, simulation and stop
+    spaces = namespaces(robots)
+    # each robot's goals measured in a process of its own (each goal's optimum is a solve)
+    import concurrent.futures
+    import multiprocessing
+    with concurrent.futures.ProcessPoolExecutor(
+            min(robots, os.cpu_count() or 1),
+            mp_context=multiprocessing.get_context('spawn')) as pool:
+        measured = list(pool.map(_measure, bags, spaces, [limits] * robots,
+                                 [optimum] * robots))
+    per_robot = [{'robot': ns, 'bag': os.path.relpath(bag, out), 'goals': goals}
+                 for ns, bag, goals in zip(spaces, bags, measured)]
+    return {'robots': per_robot, **stats}
+
+
+def _measure(bag: str, namespace: str, limits, optimum) -> list[dict]:
+    return goal_metrics(read_run(bag, namespace), limits, optimum)
 
 
 def robot_summary(r: dict) -> dict:
