@@ -187,11 +187,16 @@ def test_identification_through_the_nodes(tmp_path):
 
 
 def _bag_messages(bag) -> dict:
-    """Every message of a bag per topic: (log time, bytes), in the bag's order."""
+    """Every message of a bag per topic: (log time, its bytes as rosbags writes the message
+    again), in the bag's order. Written again: Fast DDS leaves the CDR alignment padding
+    uninitialised, so two equal messages can differ in those bytes."""
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
     out: dict = {}
     with Reader(bag) as reader:
         for conn, t, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((t, bytes(raw)))
+            again = ts.serialize_cdr(ts.deserialize_cdr(raw, conn.msgtype), conn.msgtype)
+            out.setdefault(conn.topic, []).append((t, bytes(again)))
     return out
 
 

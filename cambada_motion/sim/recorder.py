@@ -83,7 +83,7 @@ class BagRecorder:
     :meth:`close` to write metadata.yaml and the MCAP summary. ``clock``: the receive time
     (ns) each message is logged with (default: the node's clock). ``ordered``: the messages
     of one receive time are written in a fixed order, by topic, then as published where a
-    topic has one publisher and by their bytes where it has several (/diagnostics), not in
+    topic has one publisher and by their content where it has several (/diagnostics), not in
     the order the middleware delivered them: with the lockstep clock two runs then give
     the same bag.
     """
@@ -161,9 +161,17 @@ class BagRecorder:
                     self._flush()
                     self._held_at = stamp
                 raw = bytes(raw)
-                self._held.append((full, raw if self._shared(full) else len(self._held), raw,
-                                   conn['c']))
+                self._held.append((full, self._normal(raw, t) if self._shared(full)
+                                   else len(self._held), raw, conn['c']))
         return write
+
+    @staticmethod
+    def _normal(raw: bytes, t) -> bytes:
+        """The message's bytes with zeroed padding (as rosbags writes it): Fast DDS leaves
+        the CDR alignment padding uninitialised, so raw bytes do not order equal messages
+        alike."""
+        return bytes(_TYPESTORE.serialize_cdr(_TYPESTORE.deserialize_cdr(raw, t.type_name),
+                                              t.type_name))
 
     def _shared(self, full: str) -> bool:
         """``full`` has several publishers (looked up once per topic)."""
