@@ -313,7 +313,8 @@ def test_a_bad_value_at_start_up_stops_the_node_with_the_reason(tmp_path, domain
 def test_stale_cmd_vel_decelerates_to_zero_and_bad_twists_are_ignored(graphs, tmp_path, domain_id):
     g = start(graphs, tmp_path, domain_id, hwcomm={'cmd_timeout': 0.3}, fake_odometry={},
               only=True)
-    probe = Probe(domain_id=domain_id)
+    # a deep queue: every cycle's message is kept even when this process is held up
+    probe = Probe(domain_id=domain_id, depth=1000)
     try:
         assert probe.wait_for(lambda: probe.node.count_subscribers('cmd_vel') > 0
                               and probe.last(msg_defs.CMD_VEL_EXECUTED) is not None, STARTUP)
