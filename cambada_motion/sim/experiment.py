@@ -748,10 +748,10 @@ def main(argv=None) -> int:
                     'nodes in lockstep with a simulated clock (exact and repeatable, as fast '
                     'as the machine allows; docs/simulated-time.md); wall: on the wall clock, '
                     'as a robot runs')
-    ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1, metavar='N',
+    ap.add_argument('--jobs', type=int, default=(os.cpu_count() or 1) + 1, metavar='N',
                     help='--clock sim: run N runs at once, each in a process and a ROS '
-                    'domain of its own (default: the number of CPUs); --clock wall runs '
-                    'one at a time')
+                    'domain of its own (default: the number of CPUs + 1: a run waits on '
+                    'its hops part of the time); --clock wall runs one at a time')
     ap.add_argument('--robots', type=int, default=10, metavar='N',
                     help='match: robots in the two teams (default 10)')
     ap.add_argument('--results', metavar='FILE', help='also write the report into the '
