@@ -9,10 +9,10 @@ is initialised (it is read when a context is created).
   builtin transports off and installs its own shared-memory and UDPv4 transports, so
   ``FASTDDS_BUILTIN_TRANSPORTS`` and an XML profile's transports have no effect (checked
   here: ``FASTDDS_BUILTIN_TRANSPORTS=NONE`` still makes a working participant with
-  ``/dev/shm/fastrtps_port*`` files). Earlier versions set ``UDPv4`` meaning to leave
-  shared memory out; it never did. Shared memory's consequences, a node killed with
+  ``/dev/shm/fastrtps_port*`` files). Setting ``UDPv4`` does not leave
+  shared memory out. Shared memory's consequences, a node killed with
   SIGKILL stalling its peers' publishing and the port health check's 333 ms sleeps, are
-  met in the nodes instead (README, "Fast DDS transports, and a node that dies";
+  met in the nodes instead (docs/middleware.md;
   ``cambada_motion.nodes.background_publisher``).
 """
 from __future__ import annotations

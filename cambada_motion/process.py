@@ -20,7 +20,7 @@ from .throttle import ThrottledLog
 #: Environment variable choosing the nodes' executor: ``events``
 #: (rclpy.experimental.EventsExecutor, the default) or ``single`` (SingleThreadedExecutor).
 #: ``benchmark`` compares the two: EventsExecutor took about half the CPU, with smaller
-#: hop latencies and timer jitter, in two of three runs here (README, Performance).
+#: hop latencies and timer jitter, in two of three runs here (docs/tools.md, "benchmark").
 EXECUTOR_ENV = 'CAMBADA_MOTION_EXECUTOR'
 
 
@@ -133,7 +133,7 @@ def set_middleware_priority(priority: int) -> str | None:
     the rest of the process as it was. On the normal scheduler, with five robots on two
     cores, the nodes' publishes (hwcomm's, in its 100 Hz cycle, among them) now and then
     took tens of ms and the agents' cycles came late; with these threads raised, much less
-    often (README, "Real-time scheduling": measured, the lock they waited on not found).
+    often (docs/middleware.md, "Real-time scheduling").
     These threads only hand messages on, so the lowest real-time priority is enough.
     Returns why it could not, or None."""
     policy = os.SCHED_FIFO if priority > 0 else os.SCHED_OTHER

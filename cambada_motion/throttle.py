@@ -2,8 +2,7 @@
 
 rclpy's own throttle (a logger call's ``throttle_duration_sec``) decides only
 after it has identified the calling line (``inspect`` and ``os.path.realpath`` on every
-call): about 0.5 ms per call in an ad hoc timing on the 2-core test machine
-(2026-12-17, no project command reproduces it), held back or not.
+call), held back or not.
 A flood of bad messages, or a run of late control cycles, then pays that on every
 message or cycle, just when time is short. :class:`ThrottledLog` decides first, with
 one clock read, and calls the logger only for a line that is written.

@@ -1,4 +1,4 @@
-"""Prints the README's parameter and topic tables from the code (the single source)."""
+"""Prints the parameter and topic tables of docs/reference.md from the code (the single source)."""
 import msg_defs
 from cambada_motion.nodes import agent, fake_odometry, hwcomm
 

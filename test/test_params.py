@@ -41,9 +41,10 @@ def test_every_parameter_has_a_description_and_the_config_matches():
         assert not extra, f'{node}: config has unknown parameters {extra}'
 
 
-def test_the_readme_documents_every_parameter_and_topic():
+def test_the_reference_documents_every_parameter_and_topic():
+    """docs/reference.md (the README links it) has a row for every parameter and topic."""
     import msg_defs
-    with open(os.path.join(os.path.dirname(__file__), '..', 'README.md')) as f:
+    with open(os.path.join(os.path.dirname(__file__), '..', 'docs', 'reference.md')) as f:
         readme = f.read()
     for mod in (agent, hwcomm, fake_odometry):
         for p in mod.PARAMS:

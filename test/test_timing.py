@@ -1,4 +1,4 @@
-"""The timing model (core/agent_cycle.py; README, "Where the delay lives"): each delay is
+"""The timing model (core/agent_cycle.py; docs/timing.md): each delay is
 counted once, from stamps. The values come from the package's config file, as the nodes
 get them, so a hand-kept copy of a delay fails here."""
 import math

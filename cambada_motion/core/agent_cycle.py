@@ -1,6 +1,6 @@
 """One agent cycle: sensed pose + executed commands -> predicted pose -> desired twist.
 
-**The timing model** (the one statement of it; README, "Where the delay lives", says
+**The timing model** (the one statement of it; docs/timing.md says
 the same). Each delay is counted once, from stamps:
 
 * *sensing* d_s: a pose true at t is received later; with ``use_odom_stamps`` its

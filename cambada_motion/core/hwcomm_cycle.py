@@ -4,7 +4,7 @@ The order, and why:
 
 1. **Hold the command's world direction.** ``cmd_vel`` is expressed in base_link as the
    robot will be when setpoints put on the bus at the command's reference instant take
-   effect (the agent predicts that pose: README, "Where the delay lives"). The reference
+   effect (the agent predicts that pose: docs/timing.md). The reference
    instant is the command's stamp when it has one, else its arrival. Setpoints put on
    the bus later take effect later, after the robot has turned further, so the linear
    velocity is turned back by the rotation executed since the reference instant. That

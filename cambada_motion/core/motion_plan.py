@@ -1,4 +1,4 @@
-"""A time-stamped motion plan, its planner, and how HWcomm samples it (issue 12).
+"""A time-stamped motion plan, its planner, and how HWcomm samples it.
 
 Beyond the paper. ``time_optimal`` used to send one velocity per agent cycle; a late agent
 cycle (50-130 ms on a busy machine) then left HWcomm holding a cruise command, so the plan

@@ -1,4 +1,4 @@
-"""The time-optimal plan by direct optimal control, refined while the robot drives (issue 12).
+"""The time-optimal plan by direct optimal control, refined while the robot drives.
 
 Beyond the paper. :func:`~cambada_motion.core.motion_plan.plan_motion` builds its plan
 from a translation profile and a rotation inside the wheel bounds; it cannot translate

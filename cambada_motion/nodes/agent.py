@@ -8,7 +8,7 @@ effect and publishes the controller's body twist on ``cmd_vel`` and that pose on
 ``predicted_pose``. The timing model is stated once, in
 :mod:`cambada_motion.core.agent_cycle`.
 
-Safety (README, "Safety"): goals, odometry and executed commands are checked field by
+Safety (docs/safety.md): goals, odometry and executed commands are checked field by
 field (:mod:`cambada_motion.core.validation`); a bad one is refused, counted and logged
 (throttled), and the agent keeps its last safe behaviour. Out-of-order or duplicated
 odom and executed commands are refused by stamp; through a camera dropout it steers on

@@ -10,7 +10,7 @@ kinematics, saturation), sends the wheel setpoints as a CAN frame (layout in
 ``config/cambada_wheels.dbc``) and publishes them on ``wheel_setpoints``, and publishes the
 executed body twist on ``cmd_vel_executed`` for the agent's predictor.
 
-Safety (README, "Safety"): a non-finite or absurd ``cmd_vel`` is refused, counted and
+Safety (docs/safety.md): a non-finite or absurd ``cmd_vel`` is refused, counted and
 logged (throttled), and the last good command ages into the watchdog; when ``cmd_vel``
 goes stale (``cmd_timeout``) it decelerates to zero through the limiter; ``emergency_stop``
 true sends zero at once until false. CAN sends never block the cycle
