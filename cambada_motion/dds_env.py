@@ -14,6 +14,10 @@ is initialised (it is read when a context is created).
   SIGKILL stalling its peers' publishing and the port health check's 333 ms sleeps, are
   met in the nodes instead (docs/middleware.md;
   ``cambada_motion.nodes.background_publisher``).
+- Discovery timing from :data:`PROFILE` (``fastdds_discovery.xml`` beside this module) unless
+  the user names a Fast DDS profile file of their own: a participant announces itself every
+  50 ms for its first 2 s, so that processes started together find each other at once
+  (``benchmark --startup 5`` measures the graph's start with and without it).
 """
 from __future__ import annotations
 
@@ -22,6 +26,9 @@ from typing import MutableMapping
 
 FORCED = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
 DEFAULTS = {'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}
+#: The participant profile (discovery timing only); Fast DDS 2.x reads the first variable.
+PROFILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'fastdds_discovery.xml')
+PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
 def apply(env: MutableMapping[str, str] | None = None) -> MutableMapping[str, str]:
@@ -31,4 +38,6 @@ def apply(env: MutableMapping[str, str] | None = None) -> MutableMapping[str, st
     env.update(FORCED)
     for k, v in DEFAULTS.items():
         env.setdefault(k, v)
+    if not any(env.get(k) for k in PROFILE_VARIABLES) and os.path.isfile(PROFILE):
+        env[PROFILE_VARIABLES[0]] = PROFILE
     return env

@@ -753,11 +753,27 @@ def main(argv=None) -> int:
                     help='with --robots: a TF tree per robot (/tf remapped into each '
                     'namespace, the launch file\'s namespaced_tf:=true; default) or one '
                     'shared /tf that every agent reads')
+    ap.add_argument('--startup', type=int, metavar='K',
+                    help='only the start-up benchmark: K starts of the graph on the '
+                    'simulated clock with the package\'s Fast DDS discovery profile and K '
+                    'with Fast DDS\'s defaults')
     ap.add_argument('--repeat', type=int, default=1, metavar='K',
                     help='with --robots: run the whole list K times (default 1)')
     args = ap.parse_args(argv)
     global PARAMS_FILE
     PARAMS_FILE = os.path.abspath(args.params_file) if args.params_file else None
+    if args.startup is not None:
+        if not 1 <= args.startup <= 50:
+            ap.error('--startup: K in 1..50')
+        from . import startup
+        dds_env.apply()   # the network rule
+        res = startup.measure(args.startup)
+        print(json.dumps(res) if args.json else startup.report(res))
+        if args.results:
+            from .results import demote, write_section
+            write_section(args.results, 'startup', 'Start-up (`benchmark --startup`)',
+                          demote(startup.report(res), 2), argv)
+        return 0
     if args.robots:
         try:
             sizes = [int(v) for v in args.robots.split(',')]
