@@ -17,7 +17,7 @@ def test_latency_window_by_hand():
 
 
 def test_core_costs_cover_every_stage():
-    costs = benchmark.core_costs()
+    costs = benchmark.core_costs(repeat=1, calls=100)
     for stage in ('chord-arc compensation', 'classic limiter', 'direction-priority limiter',
                   'saturation scaling', 'inverse kinematics', 'forward kinematics',
                   'predictor (0.165 s of 100 Hz commands)', 'PID controller',

@@ -90,6 +90,19 @@ def test_a_virtual_timer_resets_and_cancels_on_the_simulated_clock(lockstep_node
     assert node.counts()['next'] is None
 
 
+def test_a_timer_of_no_period_fires_once_in_the_instant_it_is_due(lockstep_node):
+    """hwcomm's start-of-plan timer can be made with a wait that rounds to 0 ns: it fires
+    in the round of the instant it is due, once, and the round ends."""
+    node, fired = lockstep_node, []
+    node._round(1, 40_000_000)
+    timer = node.create_timer(1e-10, lambda: fired.append(node._now_ns()))
+    node._round(2, 40_000_000)
+    assert fired == [40_000_000]
+    node.destroy_timer(timer)
+    node._round(3, 50_000_000)
+    assert fired == [40_000_000]
+
+
 def test_lockstep_refuses_a_node_without_sim_time():
     import rclpy
 

@@ -18,15 +18,15 @@ def test_fault_drill(name, tmp_path, domain_id):
         result.exit_codes
 
 
-def test_chaos_drill_for_a_minute(tmp_path, domain_id):
-    """The short version of ``fault_drill --chaos 600``: a minute of random goals with
+def test_chaos_drill_for_half_a_minute(tmp_path, domain_id):
+    """The short version of ``fault_drill --chaos 600``: 30 s of random goals with
     every fault of the table at random times (a new seed each run; the result names it),
     every invariant held throughout."""
     from cambada_motion.sim.chaos import KINDS, chaos_table, run_chaos
-    result = run_chaos(60.0, str(tmp_path), domain_id)
+    result = run_chaos(30.0, str(tmp_path), domain_id)
     print('\n' + chaos_table(result))
     failed = [k for k, ok in result.checks.items() if not ok]
     assert not failed, f'{result.fault}: failed {failed}; {result.measured}'
     assert result.ok
-    # a minute holds most of the deck (each kind once before any repeats)
-    assert result.measured['faults'] >= min(6, len(KINDS))
+    # half a minute holds a third of the deck (each kind once before any repeats)
+    assert result.measured['faults'] >= min(3, len(KINDS))

@@ -48,6 +48,34 @@ def start(graphs, tmp_path, domain_id, namespace='', **overrides):
     return g
 
 
+#: The nodes' parameters on the simulated clock (docs/simulated-time.md).
+SIM = {'use_sim_time': True, 'lockstep': True}
+
+
+def start_sim(graphs, tmp_path, domain_id, namespace='', only=False, **overrides):
+    """:func:`start` on the simulated clock: every node of the graph in lockstep."""
+    nodes = [n for n in NODES if n in overrides or not only]
+    return start(graphs, tmp_path, domain_id, namespace, only=only,
+                 **{n: {**overrides.get(n, {}), **SIM} for n in nodes})
+
+
+def sim_probe(*args, graphs=(), children=(), **kwargs):
+    """A lockstep Probe (``args``/``kwargs`` as Probe's) with a clock driver for the nodes
+    of ``graphs`` attached and started: from then on its waits run simulated time, and a
+    timeout is a bound in simulated seconds, the same on every run. ``children``: the
+    Probe keywords of further probes sharing its participant, returned after it."""
+    from cambada_motion.sim.clock import LockstepDriver
+    probe = Probe(*args, lockstep=True, autostart=False, **kwargs)
+    kids = [Probe(parent=probe, lockstep=True, **kw) for kw in children]
+    probe.start()
+    driver = LockstepDriver(probe.node, [f'{g.namespace}/{n}' for g in graphs for n in g.nodes],
+                            observers=[k.node for k in kids])
+    driver.start()
+    for p in (probe, *kids):
+        p.driver = driver
+    return (probe, *kids) if kids else probe
+
+
 def ready(probe, timeout=STARTUP):
     assert probe.wait_for(lambda: probe.goal_subscribed() and probe.last(msg_defs.ODOM) is not None
                           and probe.last(msg_defs.GROUND_TRUTH) is not None
@@ -74,12 +102,12 @@ def test_goal_3m_away_with_a_half_turn(graphs, tmp_path, domain_id):
     """Moves toward the goal; feedback reaches the agent; CAN frames match the setpoints;
     arrives within 2 cm and 2 deg; exits cleanly."""
     frames = str(tmp_path / 'frames.log')
-    g = start(graphs, tmp_path, domain_id, fake_odometry={'initial_x': 3.0},
-              hwcomm={'can_log_file': frames}, agent={})
-    probe = Probe(domain_id=domain_id)
+    g = start_sim(graphs, tmp_path, domain_id, fake_odometry={'initial_x': 3.0},
+                  hwcomm={'can_log_file': frames}, agent={})
+    probe = sim_probe(domain_id=domain_id, graphs=[g])
     try:
         ready(probe)
-        t_goal = probe.node.get_clock().now().nanoseconds * 1e-9
+        t_goal = probe.now()
         assert probe.send_goal(0.0, 0.0, math.pi)
 
         def at_goal():
@@ -141,11 +169,11 @@ def test_time_optimal_sends_a_plan_that_hwcomm_follows_and_cmd_vel_takes_over(
     """strategy time_optimal: the agent publishes motion_plan (MultiDOFJointTrajectory in
     odom, first point at stamp = its cycle + d_a), hwcomm drives by it and the robot
     arrives; a teleop cmd_vel afterwards takes over from the plan."""
-    start(graphs, tmp_path, domain_id, fake_odometry={'initial_x': 2.0},
-          agent={'strategy': 'time_optimal'}, hwcomm={})
+    g = start_sim(graphs, tmp_path, domain_id, fake_odometry={'initial_x': 2.0},
+                  agent={'strategy': 'time_optimal'}, hwcomm={})
     topics = (msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.CMD_VEL_EXECUTED,
               msg_defs.MOTION_PLAN, msg_defs.PREDICTED_POSE, msg_defs.DIAGNOSTICS)
-    probe = Probe(domain_id=domain_id, topics=topics)
+    probe = sim_probe(domain_id=domain_id, topics=topics, graphs=[g])
     try:
         ready(probe)
         assert probe.wait_for(lambda: probe.node.count_subscribers(
@@ -183,14 +211,17 @@ def test_time_optimal_sends_a_plan_that_hwcomm_follows_and_cmd_vel_takes_over(
 
 
 def test_two_namespaced_robots_without_cross_talk(graphs, tmp_path, domain_id):
-    g1 = start(graphs, tmp_path, domain_id, '/robot1', agent={}, hwcomm={},
-               fake_odometry={'initial_x': 0.0, 'initial_y': 0.0})
+    g1 = start_sim(graphs, tmp_path, domain_id, '/robot1', agent={}, hwcomm={},
+                   fake_odometry={'initial_x': 0.0, 'initial_y': 0.0})
     # robot2 speaks TwistStamped on cmd_vel, as Nav2 with enable_stamped_cmd_vel would
-    g2 = start(graphs, tmp_path, domain_id, '/robot2', agent={'cmd_vel_stamped': True},
-               hwcomm={'cmd_vel_stamped': True},
-               fake_odometry={'initial_x': 0.0, 'initial_y': 5.0})
-    p1 = Probe('probe1', '/robot1', domain_id)
-    p2 = Probe('probe2', '/robot2', domain_id)
+    g2 = start_sim(graphs, tmp_path, domain_id, '/robot2', agent={'cmd_vel_stamped': True},
+                   hwcomm={'cmd_vel_stamped': True},
+                   fake_odometry={'initial_x': 0.0, 'initial_y': 5.0})
+    topics = (msg_defs.ODOM, msg_defs.GROUND_TRUTH, msg_defs.CMD_VEL_EXECUTED,
+              msg_defs.PREDICTED_POSE)
+    p1, p2 = sim_probe('probe1', '/robot1', domain_id, topics=topics, graphs=[g1, g2],
+                       children=[dict(name='probe2', namespace='/robot2', topics=topics,
+                                      publishes=(msg_defs.GOAL_POSE,))])
     try:
         ready(p1)
         ready(p2)
@@ -219,10 +250,12 @@ def test_two_namespaced_robots_without_cross_talk(graphs, tmp_path, domain_id):
             assert not {e.node_namespace for e in node.get_publishers_info_by_topic(topic)
                         } & {'/robot1', '/robot2'}
     finally:
-        p1.close()
         p2.close()
-    assert g1.stop(signal.SIGINT) == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
-    assert g2.stop(signal.SIGTERM) == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
+        p1.close()
+    g1.signal_all(signal.SIGINT)      # both clocks have stopped: all at once
+    g2.signal_all(signal.SIGTERM)
+    assert g1.wait() == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
+    assert g2.wait() == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
 
 
 def _call(probe, future, timeout=5.0):
@@ -311,10 +344,9 @@ def test_a_bad_value_at_start_up_stops_the_node_with_the_reason(tmp_path, domain
         assert 'Traceback' not in log, log
 
 def test_stale_cmd_vel_decelerates_to_zero_and_bad_twists_are_ignored(graphs, tmp_path, domain_id):
-    g = start(graphs, tmp_path, domain_id, hwcomm={'cmd_timeout': 0.3}, fake_odometry={},
-              only=True)
-    # a deep queue: every cycle's message is kept even when this process is held up
-    probe = Probe(domain_id=domain_id, depth=1000)
+    g = start_sim(graphs, tmp_path, domain_id, hwcomm={'cmd_timeout': 0.3}, fake_odometry={},
+                  only=True)
+    probe = sim_probe(domain_id=domain_id, graphs=[g])
     try:
         assert probe.wait_for(lambda: probe.node.count_subscribers('cmd_vel') > 0
                               and probe.last(msg_defs.CMD_VEL_EXECUTED) is not None, STARTUP)
@@ -325,17 +357,21 @@ def test_stale_cmd_vel_decelerates_to_zero_and_bad_twists_are_ignored(graphs, tm
             return probe.last(msg_defs.CMD_VEL_EXECUTED).twist.linear.x
         for _ in range(200):                            # teleop at 100 Hz until fast
             probe.send_twist(1.0, 0.0, 0.0)
-            if probe.wait_for(lambda: speed() > 1.0 - 1e-9, 0.01, period=0.002):
+            if probe.wait_for(lambda: speed() > 1.0 - 1e-9, 0.01):
                 break
         assert speed() == pytest.approx(1.0)
         n = len(probe.get(msg_defs.CMD_VEL_EXECUTED))
-        # silence: after cmd_timeout it brakes through the limiter, 3 m/s^2 -> ~0.33 s
-        assert probe.wait_for(lambda: speed() == 0.0, 0.3 + 0.33 + 1.0)
+        t_last = to_sec(probe.last(msg_defs.CMD_VEL_EXECUTED).header.stamp)
+        # silence: after cmd_timeout it brakes through the limiter, 3 m/s^2 -> 0.33 s
+        assert probe.wait_for(lambda: speed() == 0.0, 0.3 + 1.0 / 3.0 + 0.05)
         msgs = probe.get(msg_defs.CMD_VEL_EXECUTED)[n:]
         v = [m.twist.linear.x for m in msgs]
         t = [to_sec(m.header.stamp) for m in msgs]
-        for i in range(1, len(v)):     # a_max = 3 m/s^2 over the time that really passed
-            assert -1e-9 <= v[i - 1] - v[i] <= 3.0 * min(t[i] - t[i - 1], 0.05) + 1e-9
+        stopped = t[v.index(0.0)] - t_last
+        # the timeout, then a_max = 3 m/s^2 from 1 m/s, to the cycle (10 ms)
+        assert 0.3 + 1.0 / 3.0 - 0.011 <= stopped <= 0.3 + 1.0 / 3.0 + 0.011, stopped
+        for i in range(1, len(v)):     # a_max = 3 m/s^2 per cycle
+            assert -1e-9 <= v[i - 1] - v[i] <= 3.0 * (t[i] - t[i - 1]) + 1e-9
         assert sum(1 for a, b in zip(v, v[1:]) if a > b) > 20      # braked gradually
         assert g.alive()
     finally:
@@ -509,10 +545,12 @@ def test_tf_in_a_namespace_and_a_goal_in_map(graphs, tmp_path, domain_id):
     stamped as odom; a goal given in ``map``, with map -> robot2/odom on /tf_static, is
     taken into odom and reached; a goal in a frame /tf does not know is refused."""
     from geometry_msgs.msg import TransformStamped
-    start(graphs, tmp_path, domain_id, namespace='/robot2')
-    probe = Probe('probe2', '/robot2', domain_id,
-                  topics=(msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.TF, msg_defs.DIAGNOSTICS,
-                          msg_defs.CMD_VEL_EXECUTED, msg_defs.PREDICTED_POSE))
+    g = start_sim(graphs, tmp_path, domain_id, namespace='/robot2')
+    probe = sim_probe('probe2', '/robot2', domain_id, graphs=[g],
+                      topics=(msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.TF,
+                              msg_defs.DIAGNOSTICS, msg_defs.CMD_VEL_EXECUTED,
+                              msg_defs.PREDICTED_POSE),
+                      publishes=(msg_defs.GOAL_POSE, msg_defs.TF_STATIC))
     try:
         ready(probe)
         static = TransformStamped()          # map -> robot2/odom: 2 m ahead, turned 90 deg
@@ -524,8 +562,9 @@ def test_tf_in_a_namespace_and_a_goal_in_map(graphs, tmp_path, domain_id):
             return [(to_sec(t.header.stamp), t) for m in probe.get(msg_defs.TF)
                     for t in m.transforms if t.header.frame_id == 'robot2/odom'
                     and t.child_frame_id == 'robot2/base_link']
-        t0 = probe.node.get_clock().now().nanoseconds * 1e-9
-        assert probe.wait_for(lambda: any(s >= t0 + 2.0 for s, _ in ours()), 5.0)
+        t0 = probe.now()
+        # stamped at the camera's exposure: up to the sensing delay (0.12 s) behind
+        assert probe.wait_for(lambda: any(s >= t0 + 2.0 for s, _ in ours()), 2.2)
         recent = [s for s, _ in ours() if s >= t0]
         assert len(recent) / (max(recent) - min(recent)) >= 24.0       # >= the camera rate
         odom_stamps = {to_sec(m.header.stamp) for m in probe.get(msg_defs.ODOM)}
@@ -546,13 +585,13 @@ def test_tf_in_a_namespace_and_a_goal_in_map(graphs, tmp_path, domain_id):
 def test_the_agent_measures_its_delay_while_driving(graphs, tmp_path, domain_id):
     """A robot of 0.200 s whole delay, an agent configured for 0.165 s, a camera stamping
     on receipt: driving random goals, the agent's diagnostics report the measured delay
-    within 3 ms (plus the ~1 ms hop the delay really includes), with its interval and
+    within 3 ms (on the simulated clock no hop adds to it), with its interval and
     state; with adapt, the delay in use follows."""
     import random
-    start(graphs, tmp_path, domain_id,
-              fake_odometry={'sensing_delay': 0.155, 'stamp_mode': 'receive'},
-              agent={'delay_estimation': 'adapt', 'use_odom_stamps': False})
-    probe = Probe(domain_id=domain_id)
+    g = start_sim(graphs, tmp_path, domain_id,
+                  fake_odometry={'sensing_delay': 0.155, 'stamp_mode': 'receive'},
+                  agent={'delay_estimation': 'adapt', 'use_odom_stamps': False})
+    probe = sim_probe(domain_id=domain_id, graphs=[g])
     rng = random.Random(3)
     try:
         ready(probe)
@@ -561,8 +600,8 @@ def test_the_agent_measures_its_delay_while_driving(graphs, tmp_path, domain_id)
             return {k: probe.diagnostic('agent', k) for k in (
                 'estimated_delay_s', 'estimated_delay_ci_s', 'delay_estimate_state',
                 'delay_in_use_s')}
-        deadline = time.monotonic() + 40.0
-        while time.monotonic() < deadline:
+        deadline = probe.now() + 40.0
+        while probe.now() < deadline:
             x, y, _ = pose_of(probe.last(msg_defs.GROUND_TRUTH))
             a = rng.uniform(-math.pi, math.pi)
             goal = (max(-3, min(3, x + 2 * math.cos(a))), max(-3, min(3, y + 2 * math.sin(a))),

@@ -261,8 +261,8 @@ class LockstepNode(Node):
             if not due:
                 break
             timer = min(due, key=lambda t: (t.due_ns, t.seq))
-            while timer.due_ns <= t_ns:
-                timer.due_ns += timer.timer_period_ns
+            period = max(timer.timer_period_ns, 1)     # a 0-period timer: once an instant
+            timer.due_ns += ((t_ns - timer.due_ns) // period + 1) * period
             self._call(timer.callback)
         with self._lock:     # a message published in this same round waits for the next
             pending, later = [], []

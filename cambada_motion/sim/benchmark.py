@@ -52,8 +52,9 @@ PARAMS_FILE: str | None = None
 
 # --- core stages -----------------------------------------------------------------------
 
-def core_costs() -> dict:
-    """Microseconds per call (best of 5 repeats)."""
+def core_costs(repeat: int = 5, calls: int = 2000) -> dict:
+    """Microseconds per call: the best of ``repeat`` timings of ``calls`` calls (a hundredth
+    of them for the plan builders and the optimiser)."""
     import numpy as np
 
     from ..core.agent_cycle import AgentCycle
@@ -148,8 +149,8 @@ def core_costs() -> dict:
     }
     out = {}
     for name, fn in stages.items():
-        n = 2000 if 'plan,' not in name and 'optimiser' not in name else 20
-        best = min(timeit.repeat(fn, number=n, repeat=5)) / n
+        n = calls if 'plan,' not in name and 'optimiser' not in name else max(1, calls // 100)
+        best = min(timeit.repeat(fn, number=n, repeat=repeat)) / n
         out[name] = best * 1e6
     return out
 

@@ -26,7 +26,8 @@ class Probe:
                  topics=(msg_defs.ODOM, msg_defs.GROUND_TRUTH, msg_defs.CMD_VEL_EXECUTED, msg_defs.WHEEL_SETPOINTS,
                          msg_defs.CMD_VEL, msg_defs.PREDICTED_POSE, msg_defs.DIAGNOSTICS),
                  keep: int | None = None, depth: int | None = None, parent: 'Probe | None' = None,
-                 stamps_only: bool = False, autostart: bool = True, lockstep: bool = False):
+                 stamps_only: bool = False, autostart: bool = True, lockstep: bool = False,
+                 publishes=(msg_defs.GOAL_POSE, msg_defs.CMD_VEL)):
         """``keep``: the newest messages kept per topic (None = all; long runs bound it).
         ``depth``: this probe's reader queue per topic (None = the topic's QoS); a deeper one
         loses nothing when this process is held up longer than the topic's depth lasts.
@@ -40,7 +41,11 @@ class Probe:
         ``lockstep``: the node is a lockstep observer (its messages counted) for a
         :class:`~cambada_motion.sim.clock.LockstepDriver`; once one is attached
         (:attr:`driver`), receive times, :meth:`wait_for` and :meth:`sleep` are in
-        simulated time."""
+        simulated time.
+        ``publishes``: the topics advertised at once (:meth:`send_goal`, :meth:`send_twist`);
+        others are advertised on first use. A lockstep clock starts only once every
+        publisher matches every reader of its topic: leave out one whose readers take
+        another type (``cmd_vel`` of a robot on TwistStamped)."""
         self._parent = parent
         if parent is None:
             self.context = rclpy.Context()
@@ -64,9 +69,7 @@ class Probe:
                 t.subscription(self.node, self._stamp_keeper(t.name), depth=depth, raw=True)
             else:
                 t.subscription(self.node, self._keeper(t.name), depth=depth)
-        self._goal_pub = msg_defs.GOAL_POSE.publisher(self.node)
-        self._cmd_pub = msg_defs.CMD_VEL.publisher(self.node)
-        self._pubs: dict = {msg_defs.GOAL_POSE.name: self._goal_pub, msg_defs.CMD_VEL.name: self._cmd_pub}
+        self._pubs: dict = {t.name: t.publisher(self.node) for t in publishes}
         if parent is not None:
             self.executor = parent.executor
             self.executor.add_node(self.node)
@@ -167,7 +170,7 @@ class Probe:
             sent = self.now()
             msg.header.stamp = to_stamp(sent if self.driver is not None
                                         else self.node.get_clock().now().nanoseconds * 1e-9)
-            self._goal_pub.publish(msg)
+            self.publish(msg_defs.GOAL_POSE, msg)
             if not confirm:
                 return True
             if self.wait_for(lambda: self._received_since(msg_defs.PREDICTED_POSE, sent), 0.5):
@@ -184,7 +187,7 @@ class Probe:
         """Drive hwcomm directly on cmd_vel, as teleop or Nav2 would."""
         msg = msg_defs.CMD_VEL.type()
         msg.linear.x, msg.linear.y, msg.angular.z = float(vx), float(vy), float(w)
-        self._cmd_pub.publish(msg)
+        self.publish(msg_defs.CMD_VEL, msg)
 
     def advertise(self, topic):
         """This probe's publisher of ``topic`` (a TopicDef), made on first use. Make it
@@ -234,7 +237,7 @@ class Probe:
     def goal_readers(self) -> int:
         """How many readers the goal writer matches (a killed node's stays counted until
         its DDS lease runs out)."""
-        return self._goal_pub.get_subscription_count()
+        return self.advertise(msg_defs.GOAL_POSE).get_subscription_count()
 
     def goal_subscribed(self) -> bool:
         return self.goal_readers() > 0
