@@ -38,6 +38,30 @@ def quaternion_to_yaw(q: Quaternion) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
+def pose_stamped(t: float, x: float, y: float, yaw: float, frame_id: str):
+    """A geometry_msgs/PoseStamped of a planar pose at ``t`` in ``frame_id``."""
+    from geometry_msgs.msg import PoseStamped
+    msg = PoseStamped()
+    msg.header.stamp = to_stamp(t)
+    msg.header.frame_id = frame_id
+    msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+    msg.pose.orientation = yaw_to_quaternion(yaw)
+    return msg
+
+
+def body_twist(msg_type, twist, t: float, frame_id: str):
+    """``twist`` (vx, vy, w) as a ``msg_type``: Twist, or TwistStamped at ``t`` in
+    ``frame_id``."""
+    msg = msg_type()
+    body = msg
+    if hasattr(msg, 'header'):
+        msg.header.stamp = to_stamp(t)
+        msg.header.frame_id = frame_id
+        body = msg.twist
+    body.linear.x, body.linear.y, body.angular.z = (float(v) for v in twist)
+    return msg
+
+
 def odom_to_tf(odom):
     """The TFMessage (parent = header.frame_id, child = child_frame_id) of an Odometry's
     pose, stamped as it: what a pose source publishes on /tf (REP 105 odom -> base_link)."""

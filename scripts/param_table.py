@@ -1,6 +1,8 @@
 """Prints the parameter and topic tables of docs/reference.md from the code (the single source)."""
 import msg_defs
-from cambada_motion.nodes import agent, fake_odometry, hwcomm
+from cambada_motion.nodes import agent_params as agent
+from cambada_motion.nodes import fake_odometry_params as fake_odometry
+from cambada_motion.nodes import hwcomm_params as hwcomm
 
 print('| topic | type | frame | unit | what |\n|---|---|---|---|---|')
 for t in msg_defs.ALL_TOPICS:

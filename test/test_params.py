@@ -3,7 +3,9 @@ import os
 
 import yaml
 
-from cambada_motion.nodes import agent, fake_odometry, hwcomm
+from cambada_motion.nodes import agent_params as agent
+from cambada_motion.nodes import fake_odometry_params as fake_odometry
+from cambada_motion.nodes import hwcomm_params as hwcomm
 from cambada_motion.nodes.params import Param, check_value
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'cambada_motion.yaml')

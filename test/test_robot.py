@@ -12,7 +12,9 @@ from cambada_motion.core.controller import ControllerConfig
 from cambada_motion.core.hwcomm_cycle import HwcommConfig
 from cambada_motion.core.plant import PlantConfig
 from cambada_motion.core.robot import DEFAULT_ROBOT, FIELDS, RobotDescription
-from cambada_motion.nodes import agent, fake_odometry, hwcomm
+from cambada_motion.nodes import agent_params as agent
+from cambada_motion.nodes import fake_odometry_params as fake_odometry
+from cambada_motion.nodes import hwcomm_params as hwcomm
 from cambada_motion.nodes.params import ROBOT_PARAMS
 from cambada_motion.sim import experiment, faults
 from cambada_motion.sim.launcher import node_values

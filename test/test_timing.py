@@ -17,7 +17,9 @@ from cambada_motion.core.kinematics import OmniKinematics
 from cambada_motion.core.plant import OmniPlant
 from cambada_motion.core.predictor import CommandHistory, ExecutedCommand, predict_pose
 from cambada_motion.core.simulation import simulate
-from cambada_motion.nodes import agent, fake_odometry, hwcomm
+from cambada_motion.nodes import agent_params as agent
+from cambada_motion.nodes import fake_odometry_params as fake_odometry
+from cambada_motion.nodes import hwcomm_params as hwcomm
 from cambada_motion.nodes.params import robot_from
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'cambada_motion.yaml')

@@ -168,7 +168,7 @@ def test_fuzz_hwcomm_cycle_outputs_only_finite_bounded_setpoints(cmds, limiter, 
 # --- the HWcomm cycle over the parameter ranges the node accepts ---------------------------
 
 def _hwcomm_specs():
-    from cambada_motion.nodes import hwcomm as node   # the declared ranges (imports rclpy)
+    from cambada_motion.nodes import hwcomm_params as node   # the declared ranges (imports rclpy)
     return node, {p.name: p for p in node.PARAMS}
 
 
@@ -190,7 +190,7 @@ def accepted_hwcomm_values(draw):
         values[name] = draw(st.sampled_from(spec[name].choices))
     for name in ('chord_arc', 'saturation_scaling'):
         values[name] = draw(st.booleans())
-    assume(node._check(values) is None)
+    assume(node.check_values(values) is None)
     return values
 
 

@@ -84,15 +84,17 @@ class AgentCycle:
         self.emergency_stop = False
         self._plan: MotionPlan | None = None
         self.reconfigure(controller, actuation_delay, use_predictor, feedback_timeout,
-                         pose_filter, bus_delay)
+                         pose_filter, bus_delay, refiner)
 
     def reconfigure(self, controller: PoseController, actuation_delay: float,
                     use_predictor: bool = True, feedback_timeout: float = 0.5,
                     pose_filter: PoseFilterConfig = PoseFilterConfig(),
-                    bus_delay: float | None = None) -> None:
+                    bus_delay: float | None = None,
+                    refiner: PlanRefiner | None = None) -> None:
         """New settings; what was learned (the executed commands, the sensed pose, the
         goal) is kept, and the new controller starts on the goal from a clean state."""
         self.controller = controller
+        self.refiner = refiner
         #: d_a in use, s: from setpoints put on the bus (the executed commands' stamps) to
         #: the motion they ask for (the robot's d_a, plus its motors' lag, or as measured
         #: while driving). Nothing else: HWcomm accounts for its own wait.

@@ -197,6 +197,13 @@ class HwcommCycle:
         self._turned_since_cmd = self._w * max(0.0, now - ref)
         return None
 
+    def plan_start_wait(self, now: float) -> float | None:
+        """Seconds from ``now`` until the plan in effect must be on the bus (its start
+        t0 - d_a): the instant of its first cycle; None without a plan."""
+        if self._plan is None:
+            return None
+        return self._plan.t0 - self.config.actuation_delay - now
+
     @property
     def source(self) -> str:
         """'plan', 'cmd_vel' or 'none': what the newest input is."""

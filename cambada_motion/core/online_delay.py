@@ -185,3 +185,29 @@ class OnlineDelayEstimator:
             self.applied += max(-step, min(step, self.estimate - self.applied))
         self.applied = max(lo, min(hi, self.applied))
         return self.applied
+
+
+@dataclass(frozen=True)
+class DelayRanges:
+    """The declared ranges (lo, hi) of the two delays, s: adaptation stays within them."""
+    actuation: tuple[float, float]
+    sensing: tuple[float, float]
+
+    @property
+    def whole(self) -> tuple[float, float]:
+        return (self.actuation[0] + self.sensing[0], self.actuation[1] + self.sensing[1])
+
+
+def split_applied(applied: float, use_odom_stamps: bool, sensing_estimate: float | None,
+                  sensing_delay: float, motion_delay: float,
+                  ranges: DelayRanges) -> tuple[str, float]:
+    """Where the whole delay in use D (``applied``) goes, as ('actuation', d_a) or
+    ('sensing', d_s): with trusted stamps the stamps carry the sensing part (the estimate's,
+    else the parameter's), so d_a = D - d_s; without them the pose is taken as true at
+    receipt - d_s, with d_s = D - the robot's motion delay. Each within its range."""
+    def clamp(v, r):
+        return min(max(v, r[0]), r[1])
+    if use_odom_stamps:
+        s = sensing_estimate if sensing_estimate is not None else sensing_delay
+        return 'actuation', clamp(applied - s, ranges.actuation)
+    return 'sensing', clamp(applied - motion_delay, ranges.sensing)

@@ -10,7 +10,6 @@ arrived for the robot's ``motor_timeout`` (hwcomm dead).
 """
 from __future__ import annotations
 
-import math
 import random
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -22,89 +21,24 @@ from msg_defs.conversions import odom_to_tf, to_stamp, yaw_to_quaternion
 
 from ..core.geometry import Pose2D, wrap_angle
 from ..core.cycle_monitor import LatencyWindow
-from ..core.dropouts import DropoutConfig, DropoutSchedule
-from ..core.plant import OmniPlant, PlantConfig
+from ..core.dropouts import DropoutSchedule
+from ..core.plant import OmniPlant
 from ..core.validation import Rejections, check_wheels
 from ..process import main_for
 from ..throttle import ThrottledLog
 from .diagnostics import diagnostic
-from .lockstep import LOCKSTEP, LockstepNode
-from .params import (FRAME_PREFIX, MIDDLEWARE_PRIORITY, ROBOT_PARAMS, Param, ParamSet,
-                     apply_middleware_priority, check_geometry, frames_of, robot_from,
-                     robot_params)
+from .fake_odometry_params import (PARAMS, SENSING_DELAY, TRUTH_BACKFILL, check_values,
+                                   dropout_config, plant_config)
+from .lockstep import LockstepNode
+from .params import ParamSet, apply_middleware_priority, frames_of, robot_from
 
-SENSING_DELAY = ROBOT_PARAMS['sensing_delay']
-#: s of ground_truth a late tick fills in at most (the topic's queue holds 2 s).
-TRUTH_BACKFILL = 1.5
-
-# The simulated robot is built once: the robot's quantities (the config's /** section:
-# geometry, the motors' C, the delays) are fixed for the node's life.
-PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
-                      'actuation_delay', 'motor_timeout', 'motor_time_constant',
-                      read_only=True) + \
-    robot_params('sensing_delay') + (
-    FRAME_PREFIX, MIDDLEWARE_PRIORITY, LOCKSTEP,
-    Param('publish_tf', True, 'Publish odom -> base_link on /tf with each odom message (the '
-          'simulated camera is the pose source)', read_only=True),
-    Param('camera_rate', 25.0, 'odom publishing rate, Hz (the paper\'s 25 fps)',
-          lo=1.0, hi=1000.0, read_only=True),
-    Param('ground_truth_rate', 100.0, 'ground_truth publishing rate, Hz',
-          lo=1.0, hi=1000.0, read_only=True),
-    Param('stamp_mode', 'capture', 'odom stamp: capture = when the pose was true; '
-          'receive = when it was published', choices=('capture', 'receive')),
-    Param('traction_limit', 0.0, 'Largest linear acceleration the floor transmits, m/s^2; '
-          'beyond it the wheels slip (0 = no slip)', lo=0.0, hi=1000.0, read_only=True),
-    Param('sim_step', 0.001, 'Integration sub-step with lag or slip, s', lo=1e-5, hi=0.05,
-          read_only=True),
-    Param('initial_x', 0.0, 'Start pose x in odom, m', lo=-1000.0, hi=1000.0, read_only=True),
-    Param('initial_y', 0.0, 'Start pose y in odom, m', lo=-1000.0, hi=1000.0, read_only=True),
-    Param('initial_yaw', 0.0, 'Start yaw in odom, rad', lo=-2 * math.pi, hi=2 * math.pi,
-          read_only=True),
-    Param('noise_xy_std', 0.0, 'Standard deviation of the odom position noise, m',
-          lo=0.0, hi=1.0),
-    Param('noise_yaw_std', 0.0, 'Standard deviation of the odom yaw noise, rad',
-          lo=0.0, hi=1.0),
-    Param('noise_seed', 0, 'Seed of the odom noise and of the dropouts', lo=0, hi=2**31 - 1,
-          read_only=True),
-    Param('dropout_rate', 0.0, 'Camera dropouts per second (at random moments, a Poisson '
-          'process; 0 = none): every odom frame (and its TF) inside one is lost',
-          lo=0.0, hi=100.0, read_only=True),
-    Param('dropout_min_duration', 0.1, 'Shortest camera dropout, s', lo=0.0, hi=10.0,
-          read_only=True),
-    Param('dropout_max_duration', 0.4, 'Longest camera dropout, s (each lasts a uniform '
-          'random time between the two)', lo=0.0, hi=10.0, read_only=True),
-)
-
-
-def _check(values: dict) -> str | None:
-    """The combination check: usable wheel geometry, dropout durations in order."""
-    if values['dropout_min_duration'] > values['dropout_max_duration']:
-        return (f"dropout_min_duration {values['dropout_min_duration']} is above "
-                f"dropout_max_duration {values['dropout_max_duration']}")
-    return check_geometry(values)
-
-
-def dropout_config(values: dict) -> DropoutConfig:
-    """The simulated camera's dropouts from the node's parameter values."""
-    return DropoutConfig(values['dropout_rate'], values['dropout_min_duration'],
-                         values['dropout_max_duration'], values['noise_seed'])
-
-
-def plant_config(values: dict) -> PlantConfig:
-    """The simulated robot's settings from the node's parameter values."""
-    robot = robot_from(values)
-    return PlantConfig(actuation_delay=robot.actuation_delay,
-                       motor_time_constant=robot.motor_time_constant,
-                       max_wheel_speed=robot.max_wheel_speed,
-                       traction_limit=values['traction_limit'], step=values['sim_step'],
-                       motor_timeout=robot.motor_timeout)
-
+__all__ = ['FakeOdometryNode', 'PARAMS', 'main']
 
 class FakeOdometryNode(LockstepNode):
     def __init__(self):
         super().__init__('fake_odometry')
         self.log = ThrottledLog(self.get_logger())
-        self.params = ParamSet(self, PARAMS, check=_check)
+        self.params = ParamSet(self, PARAMS, check=check_values)
         p = self.params
         self.setup_lockstep(p['lockstep'])
         self._scheduling = apply_middleware_priority(self, p['middleware_priority'])

@@ -1,115 +1,48 @@
 """hwcomm: the low-level communication handler (paper §2.1–§2.3).
 
-Takes ``cmd_vel`` (from the agent, Nav2 or teleop); every ``cycle_period``, and at once
-when a fresh command arrives (``cycle_on_cmd``: the period then restarts from that cycle,
-so every cycle's setpoints hold for the period their chord-arc compensation assumes; a
-second command within the period waits for the next cycle, so at most two CAN frames go
-out per period), runs one
+Takes ``cmd_vel`` (from the agent, Nav2 or teleop) or the agent's ``motion_plan``; every
+``cycle_period``, and at once when a fresh command arrives (``cycle_on_cmd``: the period
+then restarts from that cycle, so that at most two CAN frames go out per period), runs one
 :class:`~cambada_motion.core.hwcomm_cycle.HwcommCycle` (limiter, chord-arc compensation,
 kinematics, saturation), sends the wheel setpoints as a CAN frame (layout in
-``config/cambada_wheels.dbc``) and publishes them on ``wheel_setpoints``, and publishes the
-executed body twist on ``cmd_vel_executed`` for the agent's predictor.
-
-Safety (docs/safety.md): a non-finite or absurd ``cmd_vel`` is refused, counted and
-logged (throttled), and the last good command ages into the watchdog; when ``cmd_vel``
-goes stale (``cmd_timeout``) it decelerates to zero through the limiter; ``emergency_stop``
-true sends zero at once until false. CAN sends never block the cycle
-(:class:`~cambada_motion.can.WheelBus`); on exit it sends motors-off. Diagnostics on
-``/diagnostics`` once a second.
+``config/cambada_wheels.dbc``) and on ``wheel_setpoints``, and the executed body twist on
+``cmd_vel_executed`` for the agent's predictor. Beside this adapter: its parameters
+(:mod:`.hwcomm_params`), plan intake (:mod:`.hwcomm_inputs`) and diagnostics
+(:mod:`.hwcomm_diagnostics`). Safety (docs/safety.md): bad commands are refused, a stale
+one brakes to zero through the limiter, ``emergency_stop`` holds zero, CAN sends never
+block the cycle (:class:`~cambada_motion.can.WheelBus`), and motors-off goes out on exit.
 """
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from sensor_msgs.msg import JointState
 
 import msg_defs
-from msg_defs.conversions import to_sec, to_stamp, trajectory_to_plan
+from msg_defs.conversions import to_sec, to_stamp
 
 from ..can import WheelBus, WheelFrameCodec
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
-from ..core.hwcomm_cycle import LIMITER_FRAMES, HwcommConfig, HwcommCycle, config_error
-from ..core.limiters import LIMITERS
-from ..core.motion_plan import MotionPlan
+from ..core.hwcomm_cycle import HwcommCycle
 from ..core.validation import Rejections, check_twist
 from ..process import main_for, set_thread_priority
-from ..throttle import ThrottledLog
 from ..share import package_share_file
+from ..throttle import ThrottledLog
 from .background_publisher import BackgroundPublisher, PublishingThread
 from .diagnostics import diagnostic
-from .lockstep import LOCKSTEP, LockstepNode
-from .params import (FRAME_PREFIX, Param, ParamSet, apply_scheduling, check_geometry, frames_of,
-                     robot_from, robot_params)
+from .hwcomm_diagnostics import hwcomm_status
+from .hwcomm_inputs import read_plan
+from .hwcomm_params import PARAMS, check_values, hwcomm_config
+from .lockstep import LockstepNode
+from .params import ParamSet, apply_scheduling, frames_of, robot_from
 
-#: The robot's quantities (the config's /** section) first, then hwcomm's own.
-PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
-                      'max_linear_accel', 'max_angular_accel', 'actuation_delay',
-                      'motor_timeout', 'limiter_frame') + (
-    FRAME_PREFIX, LOCKSTEP,
-    Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
-          'of chord-arc compensation and of the acceleration limits', lo=0.001, hi=0.5),
-    Param('cycle_on_cmd', True, 'Also run a cycle as soon as a fresh cmd_vel arrives and '
-          'restart the period there (at most one such cycle per period), so a command '
-          'reaches the bus without waiting for the next tick; false = the fixed-rate loop'),
-    Param('limiter', 'direction_priority', 'Acceleration limiter: classic (paper §2.2, '
-          'Fig. 5) or direction_priority (paper §3.1, Fig. 7)', choices=tuple(LIMITERS)),
-    Param('chord_arc', True, 'Chord-arc compensation (paper §2.1)'),
-    Param('saturation_scaling', True, 'Scale all setpoints by C/|S| on saturation (paper '
-          '§2.3); false = each wheel clips on its own'),
-    Param('cmd_timeout', 0.5, 'cmd_vel older than this is stale: decelerate to zero '
-          'through the limiter (the dead-agent watchdog), s', lo=0.01, hi=10.0),
-    Param('max_cmd_linear_speed', 10.0, 'cmd_vel faster than this is absurd and refused '
-          '(merely fast ones are limited and saturated), m/s', lo=0.1, hi=1000.0),
-    Param('max_cmd_angular_speed', 50.0, 'cmd_vel turning faster than this is refused, rad/s',
-          lo=0.1, hi=10000.0),
-    Param('cmd_vel_stamped', False, 'Take cmd_vel as geometry_msgs/TwistStamped (Nav2 with '
-          'enable_stamped_cmd_vel, teleop stamped:=true) instead of Twist', read_only=True),
-    Param('thread_priority', 50, 'SCHED_FIFO priority (1-99) of this process\'s threads, '
-          'so that other work on the computer cannot delay the 100 Hz cycle, as '
-          'ros2_control\'s thread_priority; 0 = the normal scheduler. Needs root, '
-          'CAP_SYS_NICE or an rtprio limit; without them a WARN and the normal scheduler; '
-          'per computer (-p thread_priority:=0)', lo=0, hi=99, read_only=True, per_robot=True),
-    Param('can_interface', 'virtual', 'python-can interface (socketcan on a robot); per '
-          'robot: give it with -p or a robot params file (not in the package config)',
-          read_only=True, per_robot=True),
-    Param('can_channel', 'cambada_motion', 'python-can channel (can0 on a robot); per robot',
-          read_only=True, per_robot=True),
-    Param('can_bitrate', 500000, 'CAN bitrate, bit/s; per robot', lo=10000, hi=1000000,
-          read_only=True, per_robot=True),
-    Param('can_dbc', '', 'DBC file of the setpoint frame ("" = the installed '
-          'config/cambada_wheels.dbc)', read_only=True),
-    Param('can_log_file', '', 'Also write every frame sent to this file (.log candump, '
-          '.asc, .blf, .csv); "" = off; per run', read_only=True, per_robot=True),
-    Param('can_send_timeout', 0.005, 'Longest wait of one CAN send (in the writer thread, '
-          'never in the cycle), s', lo=0.0, hi=0.1, read_only=True),
-    Param('can_reopen_after', 10, 'Consecutive failed sends after which the bus is closed '
-          'and reopened (once a second until it works)', lo=1, hi=10000, read_only=True),
-)
-
-
-def _check(values: dict) -> str | None:
-    """The combination check: usable wheel geometry, and settings the cycle can run."""
-    return check_geometry(values) or config_error(hwcomm_config(values),
-                                                  robot_from(values).kinematics())
-
-
-def hwcomm_config(values: dict) -> HwcommConfig:
-    """One HWcomm cycle's settings from the node's parameter values."""
-    robot = robot_from(values)
-    return HwcommConfig(
-        cycle_period=values['cycle_period'], limiter=values['limiter'],
-        limiter_frame=robot.limiter_frame, max_linear_accel=robot.max_linear_accel,
-        max_angular_accel=robot.max_angular_accel, chord_arc=values['chord_arc'],
-        saturation_scaling=values['saturation_scaling'],
-        max_wheel_speed=robot.max_wheel_speed, cmd_timeout=values['cmd_timeout'],
-        actuation_delay=robot.actuation_delay, motor_timeout=robot.motor_timeout)
+__all__ = ['HwcommNode', 'PARAMS', 'main']
 
 
 class HwcommNode(LockstepNode):
     def __init__(self):
         super().__init__('hwcomm')
         self.log = ThrottledLog(self.get_logger())
-        self.params = ParamSet(self, PARAMS, check=_check, on_change=self._configure)
+        self.params = ParamSet(self, PARAMS, check=check_values, on_change=self._configure)
         self.setup_lockstep(self.params['lockstep'])
         self.frames = frames_of(self, self.params.values)
         self.cycle: HwcommCycle | None = None
@@ -117,10 +50,10 @@ class HwcommNode(LockstepNode):
         self.monitor = CycleMonitor(self.params['cycle_period'])
         self._configure(set())
         self.bus: WheelBus | None = None
-        self._bus_error = ''
+        self.bus_error = ''
         self._can_state = ''
         self._open_bus()
-        self._priority = apply_scheduling(self, 'thread_priority', self.params['thread_priority'],
+        self.scheduling = apply_scheduling(self, 'thread_priority', self.params['thread_priority'],
                                           set_thread_priority, 'threads')
         # Every topic of hwcomm is written by a thread of its own: a middleware write that
         # waits (333 ms, see background_publisher) must not hold up the CAN frames, not
@@ -135,28 +68,26 @@ class HwcommNode(LockstepNode):
                                              self._publishing, capacity=10, inline=inline)
         cmd = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
         self._cmd_sub = cmd.subscription(self, self._on_cmd_vel)
-        self._cmd_type = cmd.type_name
+        self.cmd_type = cmd.type_name
         self._mismatched: set[str] = set()
         msg_defs.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
         msg_defs.MOTION_PLAN.subscription(self, self._on_plan)
-        self._plans_received = 0
+        self.topic_writers = (self._wheel_pub, self._exec_pub, self._diag_pub)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
-        self._last = None
+        self.last_output = None
         self._extra_since_tick = False
         self._start_timer = None        # a plan's first cycle (_cycle_at)
         self.rejections = Rejections()
-        self._received = 0
+        self.counts_seen = dict(cmd_vel=0, plans=0, saturated=0, limited=0)
         self.cmd_latency = LatencyWindow()
-        self._saturated = 0
-        self._limited = 0
 
     def _open_bus(self) -> None:
         """Loads the DBC and starts the CAN writer; the bus itself is (re)opened by the
         writer (:class:`WheelBus`) until it works. A bad DBC is reported and retried."""
         p = self.params
         dbc = p['can_dbc'] or package_share_file('config', 'cambada_wheels.dbc')
-        if self._bus_error == '':   # the first attempt: say which bus, so a wrong one shows
+        if self.bus_error == '':   # the first attempt: say which bus, so a wrong one shows
             self.get_logger().info(
                 f"CAN bus: interface {p['can_interface']}, channel {p['can_channel']}, "
                 f"{p['can_bitrate']} bit/s, frames from {dbc}"
@@ -169,11 +100,11 @@ class HwcommNode(LockstepNode):
                                 reopen_after=p['can_reopen_after'])
         except Exception as exc:   # cantools / file errors
             err = f'CAN frame definition {dbc} unusable: {exc}'
-            if err != self._bus_error:
+            if err != self.bus_error:
                 self.get_logger().error(err + '; retrying every second')
-            self._bus_error = err
+            self.bus_error = err
             return
-        self._bus_error = ''
+        self.bus_error = ''
 
     def _configure(self, changed: set) -> None:
         p = self.params
@@ -215,7 +146,7 @@ class HwcommNode(LockstepNode):
         if err:
             self._reject(msg_defs.CMD_VEL.name, err)
             return
-        self._received += 1
+        self.counts_seen['cmd_vel'] += 1
         if self.cycle.set_command(*v, self._now(), stamp=stamp):
             self._extra_cycle()
 
@@ -232,33 +163,18 @@ class HwcommNode(LockstepNode):
         topic = msg_defs.MOTION_PLAN.name
         if self.cycle.emergency_stop:
             return            # as a cmd_vel then: not taken, and not an error
-        frame = msg.header.frame_id
-        if frame and frame != self.frames.odom:
-            self._reject(topic, f'{topic}: frame {frame!r} is not {self.frames.odom!r}')
-            return
-        try:
-            f = trajectory_to_plan(msg)
-        except ValueError as exc:
-            self._reject(topic, f'{topic}: {exc}')
-            return
         p = self.params
-        fast = max((abs(complex(a, b)) for a, b in zip(f['vx'], f['vy'])), default=0.0)
-        turn = max((abs(v) for v in f['w']), default=0.0)
-        if fast > p['max_cmd_linear_speed'] or turn > p['max_cmd_angular_speed']:
-            self._reject(topic, f'{topic}: a velocity beyond max_cmd_linear_speed / '
-                                f'max_cmd_angular_speed ({fast:.3g} m/s, {turn:.3g} rad/s)')
-            return
-        plan = MotionPlan(f['t0'], tuple(f['times']), tuple(f['vx']), tuple(f['vy']),
-                          tuple(f['w']), tuple(f['theta']), tuple(f['x']), tuple(f['y']))
-        err = self.cycle.set_plan(plan, self._now())
+        plan = read_plan(msg, self.frames.odom, p['max_cmd_linear_speed'],
+                         p['max_cmd_angular_speed'])
+        err = plan if isinstance(plan, str) else self.cycle.set_plan(plan, self._now())
         if err:
-            self._reject(topic, f'{topic}: {err}')
+            self._reject(topic, err if isinstance(plan, str) else f'{topic}: {err}')
             return
-        self._plans_received += 1
+        self.counts_seen['plans'] += 1
         if not self.cycle.plan_changed:
             return            # the plan in effect, sent again: the cycle goes on as it is
-        wait = plan.t0 - self.cycle.config.actuation_delay - self._now()
-        if self.params['cycle_on_cmd'] and 0.0 < wait < self.params['cycle_period']:
+        wait = self.cycle.plan_start_wait(self._now())
+        if p['cycle_on_cmd'] and 0.0 < wait < p['cycle_period']:
             self._cycle_at(wait)
         else:
             self._extra_cycle()
@@ -323,9 +239,9 @@ class HwcommNode(LockstepNode):
         ex.header.frame_id = self.frames.base
         ex.twist.linear.x, ex.twist.linear.y, ex.twist.angular.z = out.executed
         self._exec_pub.publish(ex)
-        self._last = out
-        self._saturated += out.saturation_factor < 1.0
-        self._limited += out.limited
+        self.last_output = out
+        self.counts_seen['saturated'] += out.saturation_factor < 1.0
+        self.counts_seen['limited'] += out.limited
         end = self.work_time()
         if self.monitor.record(start, end) and end - start > self.monitor.period:
             self.log.warning('overrun', lambda: (
@@ -345,98 +261,30 @@ class HwcommNode(LockstepNode):
             self._can_state = err
 
     def _publish_diagnostics(self) -> None:
-        out, bus = self._last, self.bus
-        if bus is not None:
-            self._log_can_state(bus)
-        timing = self.monitor.window()
-        values = {'cycle_rate_hz': f"{timing['rate_hz']:.1f}",
-                  'cycle_period_s': self.params['cycle_period'],
-                  'cycle_on_cmd': self.params['cycle_on_cmd'],
-                  'cycle_max_interval_ms': f"{timing['max_interval_ms']:.1f}",
-                  'cycle_max_work_ms': f"{timing['max_work_ms']:.2f}",
-                  'cycles': timing['cycles'], 'overruns': timing['overruns'],
-                  'scheduling': self._priority,
-                  **self._publishing_stats(),
-                  'cmd_vel_received': self._received,
-                  'motion_plans_received': self._plans_received,
-                  'rejected_motion_plan': self.rejections.counts[msg_defs.MOTION_PLAN.name],
-                  'command_source': self.cycle.source,
-                  'rejected_cmd_vel': self.rejections.counts[msg_defs.CMD_VEL.name],
-                  'last_rejection': self.rejections.last.get(msg_defs.CMD_VEL.name, ''),
-                  'watchdog': ('emergency_stop' if self.cycle.emergency_stop
-                               else 'can_fault_hold_zero' if out is not None and out.stopped
-                               else 'stale' if out is None or out.stale else 'fresh'),
-                  'limiter': self.params['limiter'], 'limited_cycles': self._limited,
-                  'saturated_cycles': self._saturated,
-                  'can_frames_sent': bus.frames_sent if bus else 0,
-                  'can_frames_dropped': bus.frames_dropped if bus else 0,
-                  'can_send_errors': bus.send_errors if bus else 0,
-                  'can_reopens': bus.reopens if bus else 0,
-                  'can_frames_clamped': bus.clamped if bus else 0,
-                  'can_interface': self.params['can_interface'],
-                  'can_channel': self.params['can_channel']}
-        lat = self.cmd_latency.window()
-        if lat['count']:     # stamped cmd_vel only
-            values.update(cmd_vel_latency_median_ms=f"{lat['median_ms']:.3f}",
-                          cmd_vel_latency_p99_ms=f"{lat['p99_ms']:.3f}")
-        if out is not None:
-            values['saturation_factor'] = f'{out.saturation_factor:.3f}'
-        if self._bus_error:
-            level, text = DiagnosticStatus.ERROR, f'CAN: {self._bus_error}'
-        elif bus is not None and not bus.healthy:
-            level, text = DiagnosticStatus.ERROR, f'CAN: {bus.last_error}'
-        elif self.cycle.emergency_stop:
-            level, text = DiagnosticStatus.WARN, 'emergency stop: holding zero'
-        elif (others := self._other_type_publishers()):
-            level, text = DiagnosticStatus.WARN, (
-                f'cmd_vel of the other type ignored: {", ".join(others)}; hwcomm takes '
-                f'{self._cmd_type}')
-        elif self.params['can_interface'] == 'virtual' and not self._simulated_robot():
-            level, text = DiagnosticStatus.WARN, (
-                'CAN interface virtual and no simulated robot (fake_odometry) listening: '
-                'nothing moves; set can_interface and can_channel for the robot')
-        elif out is None or out.stale:
-            level, text = DiagnosticStatus.WARN, 'no fresh cmd_vel: braking to / holding zero'
-        elif timing['late']:
-            level, text = DiagnosticStatus.WARN, f"{timing['late']} late control cycles"
-        elif out.saturation_factor < 1.0:
-            level, text = DiagnosticStatus.OK, 'saturated: scaled'
-        elif not any(out.executed):
-            level, text = DiagnosticStatus.OK, 'at rest: commanded zero'
-        else:
-            level, text = DiagnosticStatus.OK, 'driving'
-        self._diag_pub.publish(diagnostic(self, level, text, values))
+        if self.bus is not None:
+            self._log_can_state(self.bus)
+        self._diag_pub.publish(diagnostic(self, *hwcomm_status(self)))
 
-    def _other_type_publishers(self) -> list[str]:
+    def other_type_publishers(self) -> list[str]:
         """Publishers on cmd_vel of the other type (Twist vs TwistStamped): DDS never
         delivers their messages here. Each is logged once."""
         out = []
         for i in self.get_publishers_info_by_topic(self._cmd_sub.topic_name):
-            if i.topic_type != self._cmd_type:
+            if i.topic_type != self.cmd_type:
                 who = f'{i.node_namespace.rstrip("/")}/{i.node_name} ({i.topic_type})'
                 out.append(who)
                 if who not in self._mismatched:
                     self._mismatched.add(who)
                     self.get_logger().warning(
                         f'{who} publishes {self._cmd_sub.topic_name}, but hwcomm takes '
-                        f'{self._cmd_type} (cmd_vel_stamped: {self.params["cmd_vel_stamped"]}): '
+                        f'{self.cmd_type} (cmd_vel_stamped: {self.params["cmd_vel_stamped"]}): '
                         'its commands never arrive; set cmd_vel_stamped to match')
         return out
 
-    def _simulated_robot(self) -> bool:
+    def simulated_robot(self) -> bool:
         """A simulated robot (fake_odometry) subscribes to this hwcomm's wheel setpoints."""
         return any(i.node_name == 'fake_odometry' for i in
                    self.get_subscriptions_info_by_topic(self._wheel_pub.publisher.topic_name))
-
-    def _publishing_stats(self) -> dict:
-        """hwcomm's topics over the last window: the longest middleware write (ms; the
-        cycle did not wait for it), the most messages queued, and messages dropped."""
-        st = [p.stats() for p in (self._wheel_pub, self._exec_pub, self._diag_pub)]
-        return {'publish_in_background': self._wheel_pub.in_background,
-                'publish_max_write_ms': f"{max(s['max_write_ms'] for s in st):.1f}",
-                'publish_max_queued': max(s['max_queued'] for s in st),
-                'publish_dropped': sum(s['dropped'] for s in st),
-                'publish_failed': sum(s['failed'] for s in st)}
 
     def close(self) -> None:
         if self.bus is not None:

@@ -14,12 +14,10 @@ has taken that many on each topic it reads, then
 4. reports on ``/lockstep``: the round, how many messages it has published per topic,
    and when its next timer is due.
 
-Messages are taken at once but handled only in the node's next round, so the order in
-which the messages of one instant are handled is fixed, not the order in which the
-middleware delivered them: two runs handle the same messages in the same order. Timers
-are the node's own (:class:`VirtualTimer`), never rclpy's, so nothing in the control path
-reads the wall clock. Without ``lockstep`` the class is rclpy's Node, unchanged. Design:
-docs/simulated-time.md.
+Messages are taken at once but handled only in a round, in a fixed order, not in the
+order the middleware delivered them: two runs handle the same messages in the same order.
+Timers are the node's own (:class:`VirtualTimer`), so nothing in the control path reads
+the wall clock. Without ``lockstep`` the class is rclpy's Node. Design: docs/simulated-time.md.
 """
 from __future__ import annotations
 

@@ -236,9 +236,9 @@ class Chaos:
     def _default(self, node: str, name: str):
         if name in self.defaults[node]:
             return self.defaults[node][name]
-        from ..nodes import agent, fake_odometry, hwcomm
-        specs = {'agent': agent.PARAMS, 'hwcomm': hwcomm.PARAMS,
-                 'fake_odometry': fake_odometry.PARAMS}[node]
+        from ..nodes import agent_params, fake_odometry_params, hwcomm_params
+        specs = {'agent': agent_params.PARAMS, 'hwcomm': hwcomm_params.PARAMS,
+                 'fake_odometry': fake_odometry_params.PARAMS}[node]
         return next(p.default for p in specs if p.name == name)
 
     def _set(self, node: str, name: str, value) -> bool | None:

@@ -460,6 +460,9 @@ def drill_dead_hwcomm(base: str, domain_id: int) -> DrillResult:
             'agent', lambda st: 'hwcomm down' in st.message)
         r.checks['fake_robot_reports_no_setpoints'] = d.wait_diag(
             'fake_odometry', lambda st: 'no wheel setpoints' in st.message)
+        # the status that first says so may come before the next cycle has cleared it
+        d.wait_diag('agent', lambda st: any(kv.key == 'predictor_resets' and kv.value != '0'
+                                            for kv in st.values))
         resets = int(d.diag('agent', 'predictor_resets') or 0)
         d.graph.restart('hwcomm')
         r.checks['restarted_hwcomm_reaches_goal'] = d.reaches(timeout=STARTUP)

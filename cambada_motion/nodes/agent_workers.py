@@ -1,0 +1,167 @@
+"""The agent's two worker processes: the plan optimiser (time_optimal's plans refined by
+direct optimal control, :mod:`cambada_motion.core.optimal_plan`) and the delay estimator
+(:mod:`cambada_motion.core.online_delay`). A control cycle never waits for either, not
+even for the GIL. In lockstep their answers are taken at a fixed simulated time after the
+request (docs/simulated-time.md)."""
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+import signal
+
+from ..core.optimal_plan import (SIMULATED_SOLVE_TIME, OptimizerConfig, Pending, PlanRefiner,
+                                 solve_job, warm_up)
+from ..core.online_delay import estimate_window, quick_verdict
+from ..process import die_with_parent, run_in_background
+from .params import robot_from
+
+
+def _delay_worker_init(agent_pid: int) -> None:
+    """The delay estimation worker runs only on CPU time the nodes leave (SCHED_IDLE: at
+    nice 10, with several robots on one machine, it still delayed the agents), and dies
+    with the agent: an agent killed with SIGKILL (a crash) would otherwise leave it behind
+    for good. A terminal's Ctrl-C (SIGINT to the whole process group) is the agent's."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    run_in_background(10)
+    die_with_parent(signal.SIGKILL)
+    if os.getppid() != agent_pid:       # the agent died before the prctl took
+        os._exit(0)
+
+
+def _plan_worker_init(agent_pid: int, config) -> None:
+    """The optimiser's worker dies with the agent, gives way to the control processes a
+    little, and builds the program and solves one move before the first goal needs it.
+    A terminal's Ctrl-C is the agent's."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        os.nice(5)
+    except OSError:
+        pass
+    die_with_parent(signal.SIGKILL)
+    if os.getppid() != agent_pid:
+        os._exit(0)
+    warm_up(config)
+
+
+def _pool(initializer, *initargs) -> concurrent.futures.ProcessPoolExecutor:
+    # spawn, not fork: a forked copy of the agent would carry DDS's threads
+    return concurrent.futures.ProcessPoolExecutor(
+        1, mp_context=multiprocessing.get_context('spawn'), initializer=initializer,
+        initargs=(os.getpid(), *initargs))
+
+
+class PlanOptimizerWorker:
+    """The optimiser's process, started (and warmed up) when a configuration needs it, so
+    that the first goal does not wait; a new robot or limits start a new one."""
+
+    def __init__(self, lockstep: bool, log):
+        self.lockstep = lockstep
+        self._log = log          # a ThrottledLog
+        self._pool = None
+        self._config: OptimizerConfig | None = None
+        self.ready = None        # a future: done once the worker has warmed up
+
+    def busy(self) -> bool:
+        """Warming up (the lockstep clock waits for it)."""
+        return self.ready is not None and not self.ready.done()
+
+    def for_controller(self, controller, values: dict, logger) -> PlanRefiner | None:
+        """The refiner of ``controller``'s plans with the agent's parameter ``values``, or
+        None (not time_optimal, plan_optimizer off, a body-frame limiter, no casadi)."""
+        if not controller.plans or values['plan_optimizer'] == 'off':
+            return None
+        if values['limiter_frame'] != 'world':
+            logger.info('plan_optimizer: only with the world-frame limiter (the robot\'s '
+                        'limiter_frame world); the plans are not refined', once=True)
+            return None
+        import importlib.util
+        if importlib.util.find_spec('casadi') is None:
+            logger.error('plan_optimizer ipopt needs casadi (pip install casadi): not found, '
+                         'the plans are not refined')
+            return None
+        r = robot_from(values)
+        return self.refiner(OptimizerConfig(controller.plan_limits, tuple(r.wheel_angles),
+                                            r.robot_radius, r.wheel_radius),
+                            values['plan_optimizer_lead'])
+
+    def refiner(self, config: OptimizerConfig, lead: float) -> PlanRefiner:
+        if self._pool is None or self._config != config:
+            self.close()
+            self._pool = _pool(_plan_worker_init, config)
+            self.ready = self._pool.submit(int)     # start the worker now; done = ready
+            self._config = config
+        pool = self._pool
+
+        def submit(job, now):
+            fut = pool.submit(solve_job, config, job)
+
+            def result():
+                try:
+                    return fut.result()
+                except Exception as exc:           # the worker died, or IPOPT raised
+                    self._log.error('plan_optimizer', f'plan optimizer: {exc!r}', 5.0)
+                    return None
+            if self.lockstep:    # a fixed simulated time after the request; the clock waits
+                return Pending(lambda t: t >= now + SIMULATED_SOLVE_TIME, result)
+            return Pending(lambda t: fut.done(), result)
+        return PlanRefiner(submit, lead=lead)
+
+    def values(self, refiner: PlanRefiner | None) -> dict:
+        """Its diagnostics."""
+        if refiner is None:
+            return {'plan_optimizer': 'off'}
+        state = 'starting' if not self.ready.done() else \
+            'failed' if self.ready.exception() else 'ready'
+        return {'plan_optimizer': 'ipopt', 'plan_optimizer_state': state,
+                'optimizer_jobs': refiner.sent, 'optimizer_taken': refiner.taken,
+                'optimizer_late': refiner.late, 'optimizer_failed': refiner.failed}
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+
+class DelayWorker:
+    """The delay estimator's process: one window's estimate at a time, asked for and
+    collected by :meth:`tick` once a second."""
+
+    def __init__(self, lockstep: bool, log):
+        self.lockstep = lockstep
+        self._log = log
+        self._pool = None
+        self._job = None
+
+    def start(self) -> None:
+        """Starts the process now (the node's start, or the estimation turned on): its
+        start (its imports, at normal priority before it can go to SCHED_IDLE) must not
+        fall on a motion, where it took the CPU from the control processes."""
+        if self._pool is None:
+            self._pool = _pool(_delay_worker_init)
+            self._pool.submit(int)
+
+    def tick(self, estimator) -> None:
+        """Collects a finished estimate into ``estimator`` (an OnlineDelayEstimator; in
+        lockstep the one asked for a tick ago), then asks for the next window's."""
+        job = self._job
+        if job is not None and (job.done() or self.lockstep):   # lockstep: a second on
+            self._job = None
+            try:
+                estimator.update(job.result())
+            except Exception as exc:     # a broken worker: say so, try a new one later
+                self._log.error('delay_estimation', f'delay estimation failed: {exc}', 10.0)
+                self._pool = None
+        if self._job is None:
+            snap = estimator.snapshot()
+            verdict = None if snap is None else quick_verdict(snap)
+            if verdict is not None:          # at rest or cruising: nothing to estimate
+                estimator.update(verdict)
+            elif snap is not None:
+                self.start()
+                self._job = self._pool.submit(estimate_window, snap)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
