@@ -226,7 +226,7 @@ def test_a_long_cycle_with_a_large_angular_budget_stays_defined():
     node, _ = _hwcomm_specs()
     values = {p.name: p.default for p in node.PARAMS}
     values.update(cycle_period=0.1, max_angular_accel=1000.0)
-    assert node._check(values) is None
+    assert node.check_values(values) is None
     c = HwcommCycle(node.hwcomm_config(values), OmniKinematics())
     c.set_command(0.0, 0.0, 40.0, 0.0)
     out = c.step(0.0)
@@ -237,7 +237,7 @@ def test_a_long_cycle_with_a_large_angular_budget_stays_defined():
     assert max(abs(v) for v in out.setpoints) <= 44.0 + 1e-9
     # a period the compensation cannot take is refused by the core and by the node alike
     values['cycle_period'] = 0.3
-    assert 'chord-arc' in node._check(values)
+    assert 'chord-arc' in node.check_values(values)
     with pytest.raises(ValueError, match='chord-arc'):
         HwcommCycle(node.hwcomm_config(values), OmniKinematics())
 
