@@ -32,3 +32,19 @@ def test_the_table_counts_the_runs_in_both_folders(tmp_path, monkeypatch):
     assert '1 of 1 within 2 % in the time to come within 5 cm' in text
     assert '| fig8_pid | 2.54 / 2.62 | -3.1 % | 1.50 / 1.51 | -0.7 % |' in text
     assert 'only_sim' not in text
+
+
+def test_the_spread_of_two_wall_runs_and_the_simulated_run_within_it(tmp_path):
+    from cambada_motion.sim.compare import spread
+    runs = {'sim': [_rec('a', 2.10, 0.040, 0.0001), _rec('b', 3.0, 0.010, 0.0)],
+            'w1': [_rec('a', 2.00, 0.030, 0.0), _rec('b', 3.0, 0.010, 0.0)],
+            'w2': [_rec('a', 2.06, 0.036, 0.0), _rec('b', 3.0, 0.011, 0.0)]}
+    for name, recs in runs.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / 'metrics.json').write_text(json.dumps(recs))
+    text = spread(str(tmp_path / 'sim'), [str(tmp_path / 'w1'), str(tmp_path / 'w2')])
+    # a: the walls differ by 3 % (outside); b: they agree
+    assert '1 of 2 runs within every bound of the first' in text
+    # a: 2.10 <= 2.06 * 1.02, 4.0 cm <= 3.6 + 0.3 cm? no (4.0 > 3.9); b: inside
+    assert 'time to goal 2, line deviation 1, prediction error 2 of 2' in text
+    assert '1 of 2 in every figure' in text

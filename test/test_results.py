@@ -7,6 +7,12 @@ from cambada_motion.sim.faults import DrillResult, drill_table
 from cambada_motion.sim.results import demote, read_section, write_section
 
 ROOT = os.path.join(os.path.dirname(__file__), '..')
+#: A whole figure: digits with an optional decimal part, not inside a longer number.
+FIGURE = r'(?<![\d.])\d+(?:\.\d+)?(?![\d]|\.\d)'
+
+
+def test_a_figure_is_matched_whole():
+    assert re.findall(FIGURE, 'x 12.45, 2.41 s and 0.10 / 3.') == ['12.45', '2.41', '0.10', '3']
 
 
 def test_sections_are_replaced_and_the_rest_kept(tmp_path):
@@ -34,7 +40,8 @@ def test_drill_table():
 
 def test_readme_headlines_are_in_the_results_document():
     """Every row of the README's headline table names a RESULTS.md section and quotes
-    numbers that appear in that section."""
+    numbers that appear in that section, each as a whole figure (2.4 is not found in
+    12.45 or 2.41)."""
     readme = open(os.path.join(ROOT, 'README.md')).read()
     block = readme.split('<!-- headlines -->')[1]
     rows = [r for r in block.splitlines() if r.startswith('| ') and '`' in r.split('|')[3]]
@@ -44,5 +51,6 @@ def test_readme_headlines_are_in_the_results_document():
         _, what, value, section, _ = [c.strip() for c in row.split('|')]
         body = read_section(path, section.strip('`'))
         assert body, f'no section {section} in RESULTS.md'
-        for number in re.findall(r'\d+(?:\.\d+)?', value):
-            assert number in body, f'{what}: {number} is not in RESULTS.md section {section}'
+        figures = set(re.findall(FIGURE, body))
+        for number in re.findall(FIGURE, value):
+            assert number in figures, f'{what}: {number} is not in RESULTS.md section {section}'

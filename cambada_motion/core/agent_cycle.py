@@ -34,7 +34,7 @@ from typing import Callable
 
 from .controller import PoseController
 from .geometry import Pose2D, rotate, wrap_angle
-from .motion_plan import MotionPlan, body_command
+from .plan import MotionPlan, body_command
 from .optimal_plan import PlanRefiner
 from .pose_filter import PoseFilterConfig, fuse, steady_gain
 from .predictor import CommandHistory, ExecutedCommand, predict_pose

@@ -49,7 +49,7 @@ from .compensation import chord_arc_compensate, chord_velocity
 from .geometry import rotate
 from .kinematics import OmniKinematics
 from .limiters import LIMITERS, angular_limit
-from .motion_plan import MotionPlan
+from .plan import MotionPlan
 from .robot import DEFAULT_ROBOT as _R
 from .robot import LIMITER_FRAMES
 from .saturation import clip_setpoints, scale_setpoints

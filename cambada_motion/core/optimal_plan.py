@@ -35,7 +35,7 @@ from typing import Callable
 
 from .geometry import Pose2D, wrap_angle
 from .kinematics import OmniKinematics
-from .motion_plan import MotionPlan, PlanLimits
+from .plan import MotionPlan, PlanLimits
 
 #: The plans' sample spacing (s), as :func:`plan_motion`'s grid.
 STEP = 0.01

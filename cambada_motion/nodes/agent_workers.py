@@ -77,7 +77,7 @@ class PlanOptimizerWorker:
             return None
         import importlib.util
         if importlib.util.find_spec('casadi') is None:
-            logger.error('plan_optimizer ipopt needs casadi (pip install casadi): not found, '
+            logger.error('plan_optimizer ipopt needs casadi (pip install casadi), not installed: '
                          'the plans are not refined')
             return None
         r = robot_from(values)

@@ -55,7 +55,7 @@ def rcl_writer(publisher):
     """(prepare, write, free) for ``publisher``: ``prepare(msg)`` makes the message's C
     struct (needs the GIL), ``write(struct)`` publishes it with ``rcl_publish`` and frees
     it (the GIL released meanwhile; False on an error), ``free(struct)`` frees one not
-    written. None where librcl is not found."""
+    written. None where librcl cannot be located."""
     path = _loaded_library('librcl.so')
     if path is None:
         return None

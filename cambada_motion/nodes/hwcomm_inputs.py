@@ -5,7 +5,7 @@ from __future__ import annotations
 import msg_defs
 from msg_defs.conversions import trajectory_to_plan
 
-from ..core.motion_plan import MotionPlan
+from ..core.plan import MotionPlan
 
 
 def read_plan(msg, odom_frame: str, max_linear: float, max_angular: float):

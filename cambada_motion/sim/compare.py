@@ -1,11 +1,14 @@
 """The same experiment on the simulated and on the wall clock, run by run.
 
-    experiment --compare SIM_DIR WALL_DIR [--results RESULTS.md]
+    experiment --compare SIM_DIR WALL_DIR [WALL_DIR ...] [--results RESULTS.md]
 
-Both folders hold an ``experiment`` run (``metrics.json``) of the same settings, one with
-``--clock sim`` and one with ``--clock wall``. Each run present in both is compared on
-its time to goal, its largest distance from the line and its prediction error, against
-the bounds the simulated clock must keep to the wall clock's physics (:data:`BOUNDS`).
+The folders hold ``experiment`` runs (``metrics.json``) of the same settings, the first
+with ``--clock sim`` and the others with ``--clock wall``. Each run present in both is
+compared on its time to goal, its largest distance from the line and its prediction
+error, against the bounds the simulated clock must keep to the wall clock's physics
+(:data:`BOUNDS`). With two or more wall-clock folders, :func:`spread` also says how far the
+wall clock agrees with itself, and how often the simulated run lies within the wall
+clock's own range widened by the bounds.
 """
 from __future__ import annotations
 
@@ -60,6 +63,37 @@ def differences(sim: dict, wall: dict) -> dict[str, float | None]:
 def within(diff: dict) -> bool:
     return all(d is not None and abs(d) <= bound for (key, bound, _), d in
                zip(BOUNDS, (diff[k] for k, _, _ in BOUNDS)))
+
+
+def _in_range(v, values: list, bound: float, kind: str) -> bool:
+    """``v`` within [min - bound, max + bound] of ``values`` (relative bounds scale with
+    each end); a missing value only where one is missing."""
+    if v is None or any(x is None for x in values):
+        return (v is None) == any(x is None for x in values)
+    lo, hi = min(values), max(values)
+    if kind == 'relative':
+        return lo * (1 - bound) <= v <= hi * (1 + bound)
+    return lo - bound <= v <= hi + bound
+
+
+def spread(sim_dir: str, wall_dirs: list[str]) -> str:
+    """The wall clock against itself and the simulated runs against its range."""
+    sim, walls = load(sim_dir), [load(d) for d in wall_dirs]
+    runs = [r for r in sim if all(r in w for w in walls)
+            and sim[r]['experiment'] != 'identification']
+    pairs = sum(within(differences(walls[0][r], w[r])) for r in runs for w in walls[1:])
+    inside = {key: sum(_in_range(sim[r].get(key), [w[r].get(key) for w in walls], bound, kind)
+                       for r in runs) for key, bound, kind in BOUNDS}
+    every = sum(all(_in_range(sim[r].get(key), [w[r].get(key) for w in walls], bound, kind)
+                    for key, bound, kind in BOUNDS) for r in runs)
+    n, k = len(runs), len(walls)
+    return (f'The wall clock against itself ({k} runs of the experiment: '
+            f'{", ".join(f"`{os.path.relpath(d)}`" for d in wall_dirs)}): '
+            f'{pairs} of {n * (k - 1)} runs within every bound of the first. The simulated '
+            f'run within the wall clock\'s range widened by the bounds: {every} of {n} in '
+            f'every figure; time to goal {inside["time_to_goal_s"]}, line deviation '
+            f'{inside["max_line_deviation_m"]}, prediction error '
+            f'{inside["prediction_error_m"]} of {n}.')
 
 
 def _v(v, scale, digits):

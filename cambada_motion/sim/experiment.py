@@ -730,9 +730,10 @@ def run_match(out: str, cfg: dict, node_sets: dict, args, argv) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='experiment', description=__doc__.split('\n\n')[0])
     ap.add_argument('--out', help='results folder (bags, plots, report.md)')
-    ap.add_argument('--compare', nargs=2, metavar=('SIM_DIR', 'WALL_DIR'),
-                    help='run nothing: compare two finished --out folders of the same '
-                    'experiment, one on each clock, run by run (sim/compare.py)')
+    ap.add_argument('--compare', nargs='+', metavar='DIR',
+                    help='run nothing: compare finished --out folders of the same '
+                    'experiment run by run, SIM_DIR WALL_DIR [WALL_DIR ...]: the first on '
+                    'the simulated clock, the others on the wall clock (sim/compare.py)')
     ap.add_argument('--only', action='append',
                     choices=EXPERIMENTS + ON_REQUEST + EXTRA_EXPERIMENTS,
                     default=[], metavar='NAME', help='run only this experiment (repeatable): '
@@ -768,8 +769,12 @@ def main(argv=None) -> int:
                     'participants of the one before')
     args = ap.parse_args(argv)
     if args.compare:
-        from .compare import table
-        body = table(*args.compare)
+        from .compare import spread, table
+        if len(args.compare) < 2:
+            ap.error('--compare: SIM_DIR WALL_DIR [WALL_DIR ...]')
+        body = table(*args.compare[:2])
+        if len(args.compare) > 2:
+            body = spread(args.compare[0], args.compare[1:]) + '\n\n' + body
         print(body, flush=True)
         if args.results:
             from .results import write_section
