@@ -5,7 +5,7 @@
 Starts agent and hwcomm (and, with sim:=true, fake_odometry in place of the robot) with
 the package's config/cambada_motion.yaml, then each file of ``params_file`` (a comma-separated
 list; later files win). The same executables and parameters as the runner of this
-repository (cambada_motion.sim.launcher), for a full ROS 2 install.
+repository (cambada_motion.tools.harness.launcher), for a full ROS 2 install.
 
 The CAN bus: with sim:=true the simulated robot's ``virtual`` bus; with sim:=false
 ``socketcan`` on ``can0`` unless ``can_interface``/``can_channel`` say otherwise (they go

@@ -150,10 +150,10 @@ DIAGNOSTICS = TopicDef(
     'Node health, on the standard aggregate topic (absolute, as diagnostic_aggregator and '
     'rqt_robot_monitor expect; the status names carry each node\'s namespace).')
 #: Fault drills only: fake_odometry's odom remapped here, and relayed to ``odom`` by the
-#: drill, which can then silence it (``cambada_motion.sim.faults``).
+#: drill, which can then silence it (``cambada_motion.tools.drills.faults``).
 ODOM_UNRELAYED = replace(ODOM, name='odom_unrelayed',
                          description='Fault drills: the simulated camera before the relay.')
-#: Benchmark only: the raw rclpy two-process ping (``cambada_motion.sim.ping``), the same
+#: Benchmark only: the raw rclpy two-process ping (``cambada_motion.tools.benchmark.ping``), the same
 #: type and QoS as cmd_vel_executed.
 PING = TopicDef('benchmark_ping', TwistStamped, RELIABLE, BASE_FRAME, 's (stamp)',
                 'Benchmark only: a TwistStamped stamped when published, for the raw hop.')

@@ -4,7 +4,7 @@ import json
 import math
 
 from cambada_motion.core.cycle_monitor import LatencyWindow
-from cambada_motion.sim import benchmark
+from cambada_motion.tools.benchmark import cli as benchmark
 
 
 def test_latency_window_by_hand():

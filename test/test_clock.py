@@ -1,7 +1,7 @@
 """The lockstep clock: the driver's bookkeeping (pure) and a lockstep node's round order."""
 import pytest
 
-from cambada_motion.sim.clock import behind, needs_round, unmatched
+from cambada_motion.tools.harness.clock import behind, needs_round, unmatched
 
 
 def _report(node, sub=None, pub=None, next_due=None, matched=None):

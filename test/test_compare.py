@@ -1,7 +1,7 @@
 """experiment --compare: the same runs on the two clocks, against the bounds."""
 import json
 
-from cambada_motion.sim.compare import differences, table, within
+from cambada_motion.tools.experiment.compare import differences, table, within
 
 
 def _rec(run, t, dev, pred, experiment='moves'):
@@ -19,7 +19,7 @@ def test_the_bounds_are_two_percent_three_millimetres_and_a_tenth_of_one():
 
 
 def test_the_table_counts_the_runs_in_both_folders(tmp_path, monkeypatch):
-    import cambada_motion.sim.compare as compare
+    import cambada_motion.tools.experiment.compare as compare
     monkeypatch.setattr(compare, 'time_to_within',       # from the bags: 1.50 s and 1.51 s
                         lambda bag, d: 1.50 if '/sim/' in bag else 1.51)
     for name, recs in (('sim', [_rec('fig8_pid', 2.54, 0.039, 0.00005, 'fig8'),
@@ -35,7 +35,7 @@ def test_the_table_counts_the_runs_in_both_folders(tmp_path, monkeypatch):
 
 
 def test_the_spread_of_two_wall_runs_and_the_simulated_run_within_it(tmp_path):
-    from cambada_motion.sim.compare import spread
+    from cambada_motion.tools.experiment.compare import spread
     runs = {'sim': [_rec('a', 2.10, 0.040, 0.0001), _rec('b', 3.0, 0.010, 0.0)],
             'w1': [_rec('a', 2.00, 0.030, 0.0), _rec('b', 3.0, 0.010, 0.0)],
             'w2': [_rec('a', 2.06, 0.036, 0.0), _rec('b', 3.0, 0.011, 0.0)]}

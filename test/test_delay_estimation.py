@@ -172,7 +172,7 @@ def test_cli_on_a_users_bag(tmp_path, storage):
 
     from rosbags.rosbag2 import StoragePlugin
 
-    from cambada_motion.sim.launcher import executable
+    from cambada_motion.tools.harness.launcher import executable
     bag = tmp_path / f'user_{storage.lower()}'
     _user_bag(bag, getattr(StoragePlugin, storage))
     plot = tmp_path / 'cost.png'

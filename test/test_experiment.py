@@ -10,8 +10,8 @@ from rosbags.rosbag2 import Reader
 
 from cambada_motion.analysis.bagio import read_run
 from cambada_motion.analysis.metrics import run_metrics
-from cambada_motion.sim.experiment import WALL_KEYS, build_runs, limits_of, parse_settings
-from cambada_motion.sim.launcher import executable
+from cambada_motion.tools.experiment.cli import WALL_KEYS, build_runs, limits_of, parse_settings
+from cambada_motion.tools.harness.launcher import executable
 from conftest import EXPERIMENT_DOMAIN
 
 KEYS = ('experiment', 'strategy', 'seed', 'a_max', 'delay_s', 'time_to_goal_s',
@@ -227,7 +227,7 @@ def test_the_robustness_runs_and_the_condition_keys():
     """Each condition changes fake_odometry only (unknown to the agent), except where the
     agent is told (stamps on receipt; the declared lag); the slip is a fraction of a_max;
     a condition key given with --set reaches fake_odometry in every run."""
-    from cambada_motion.sim.experiment import EXPERIMENTS, ROBUSTNESS, TRACTION_FRACTION
+    from cambada_motion.tools.experiment.cli import EXPERIMENTS, ROBUSTNESS, TRACTION_FRACTION
     cfg, nodes = parse_settings(['robustness_repeats=2', 'moves=1:90,3:0:90'])
     runs = build_runs(cfg, ['robustness'])
     assert len(runs) == len(ROBUSTNESS) * 2 * 2 * 2      # moves, strategies, seeds

@@ -1,11 +1,11 @@
 """Fault injection into the running graph (the real executables, real topics), one test
 per fault of the README's "Safety" section. Each runs a drill of
-:mod:`cambada_motion.sim.faults` (``fault_drill`` prints the same measurements) and
+:mod:`cambada_motion.tools.drills.faults` (``fault_drill`` prints the same measurements) and
 asserts its checks: the robot stops within the stated bound, nothing non-finite reaches
 a wheel setpoint or a CAN frame, the nodes stay alive, recover, and exit 0."""
 import pytest
 
-from cambada_motion.sim import faults
+from cambada_motion.tools.drills import faults
 
 
 @pytest.mark.parametrize('name', list(faults.DRILLS))
@@ -22,7 +22,7 @@ def test_chaos_drill_for_half_a_minute(tmp_path, domain_id):
     """The short version of ``fault_drill --chaos 600``: 30 s of random goals with
     every fault of the table at random times (a new seed each run; the result names it),
     every invariant held throughout."""
-    from cambada_motion.sim.chaos import KINDS, chaos_table, run_chaos
+    from cambada_motion.tools.drills.chaos import KINDS, chaos_table, run_chaos
     result = run_chaos(30.0, str(tmp_path), domain_id)
     print('\n' + chaos_table(result))
     failed = [k for k, ok in result.checks.items() if not ok]

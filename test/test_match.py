@@ -5,7 +5,7 @@ import numpy as np
 
 from cambada_motion.analysis.bagio import RunData, Series
 from cambada_motion.analysis.metrics import Limits
-from cambada_motion.sim.match import (FIELD, GOAL_DISTANCE, goal_metrics, goal_sequence,
+from cambada_motion.tools.experiment.match import (FIELD, GOAL_DISTANCE, goal_metrics, goal_sequence,
                                       namespaces, robot_summary, start_pose)
 
 

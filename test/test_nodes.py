@@ -16,8 +16,8 @@ from rclpy.parameter_client import AsyncParameterClient
 import msg_defs
 from msg_defs.conversions import quaternion_to_yaw, to_sec, yaw_to_quaternion
 from cambada_motion.can import WheelFrameCodec
-from cambada_motion.sim.launcher import NODES, RobotGraph, executable, params_file
-from cambada_motion.sim.probe import Probe
+from cambada_motion.tools.harness.launcher import NODES, RobotGraph, executable, params_file
+from cambada_motion.tools.harness.probe import Probe
 
 STARTUP = 20.0     # s: generous, 2 cores may be busy
 
@@ -64,7 +64,7 @@ def sim_probe(*args, graphs=(), children=(), **kwargs):
     of ``graphs`` attached and started: from then on its waits run simulated time, and a
     timeout is a bound in simulated seconds, the same on every run. ``children``: the
     Probe keywords of further probes sharing its participant, returned after it."""
-    from cambada_motion.sim.clock import LockstepDriver
+    from cambada_motion.tools.harness.clock import LockstepDriver
     probe = Probe(*args, lockstep=True, autostart=False, **kwargs)
     kids = [Probe(parent=probe, lockstep=True, **kw) for kw in children]
     probe.start()
@@ -441,7 +441,7 @@ def test_a_killed_runner_leaves_no_nodes_behind(tmp_path, domain_id):
     import sys
     import time
     code = ('import sys, time\n'
-            'from cambada_motion.sim.launcher import RobotGraph\n'
+            'from cambada_motion.tools.harness.launcher import RobotGraph\n'
             f'g = RobotGraph({str(tmp_path)!r}, domain_id={domain_id}).start()\n'
             'print(" ".join(str(p.proc.pid) for p in g.processes), flush=True)\n'
             'time.sleep(60)\n')

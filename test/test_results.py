@@ -3,8 +3,8 @@ are the document's."""
 import os
 import re
 
-from cambada_motion.sim.faults import DrillResult, drill_table
-from cambada_motion.sim.results import demote, read_section, write_section
+from cambada_motion.tools.drills.faults import DrillResult, drill_table
+from cambada_motion.tools.results import demote, read_section, write_section
 
 ROOT = os.path.join(os.path.dirname(__file__), '..')
 #: A whole figure: digits with an optional decimal part, not inside a longer number.

@@ -1,7 +1,7 @@
 """Lockstep simulated time: a node that runs only when the clock driver says so.
 
 With ``lockstep: true`` (and ``use_sim_time: true``) a node's timers and message
-callbacks run in *rounds* that the clock driver (:mod:`cambada_motion.sim.clock`) starts
+callbacks run in *rounds* that the clock driver (:mod:`cambada_motion.tools.harness.clock`) starts
 on ``/lockstep_round``. A round names the time t, the nodes that run in it, and how many
 messages have been published on each topic so far. A node named in it waits until it
 has taken that many on each topic it reads, then

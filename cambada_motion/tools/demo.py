@@ -20,8 +20,8 @@ from .. import dds_env
 from ..analysis.metrics import in_tolerance, time_to_goal
 from ..core.geometry import wrap_angle
 
-from .launcher import RobotGraph, parse_literal
-from .probe import Probe
+from .harness.launcher import RobotGraph, parse_literal
+from .harness.probe import Probe
 
 
 def _truth(probe):

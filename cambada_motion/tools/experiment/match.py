@@ -4,7 +4,7 @@
 
 Every robot is a whole graph (agent, hwcomm, fake_odometry) in its own namespace
 (``/team_a/robot1`` ...) with its own TF tree, all in lockstep with one clock driver
-(:mod:`cambada_motion.sim.clock`), so a team larger than the cores can carry still runs,
+(:mod:`cambada_motion.tools.harness.clock`), so a team larger than the cores can carry still runs,
 only slower, and no cycle is ever late. Each robot gets random goals from its own seeded
 sequence: a new one when it has held the last for ``hold`` seconds, or after
 ``timeout``. Each robot's bag is measured goal by goal with the same metrics as the
@@ -24,11 +24,11 @@ import numpy as np
 import msg_defs
 from msg_defs.conversions import quaternion_to_yaw
 
-from ..analysis.bagio import RunData, Series, read_run
-from ..analysis.metrics import in_tolerance, run_metrics
-from .launcher import NODES, RobotGraph
-from .probe import Probe
-from .recorder import BagRecorder
+from ...analysis.bagio import RunData, Series, read_run
+from ...analysis.metrics import in_tolerance, run_metrics
+from ..harness.launcher import NODES, RobotGraph
+from ..harness.probe import Probe
+from ..harness.recorder import BagRecorder
 
 TEAMS = ('team_a', 'team_b')
 #: The field the goals are drawn in (half sizes, m), and the distance of each goal from the
@@ -86,8 +86,8 @@ def goal_metrics(run: RunData, lim, optimum) -> list[dict]:
 def team(out: str, domain: int, overrides_of, robots: int, params: str | None):
     """The robots' graphs, an observer probe per robot (one participant) with a recorder
     each, and the driver, started. Yields (driver, probes, bag paths)."""
-    from .clock import LockstepDriver
-    from .experiment import LOCKSTEP_OVERRIDES
+    from ..harness.clock import LockstepDriver
+    from .cli import LOCKSTEP_OVERRIDES
     spaces = namespaces(robots)
     remaps = {n: tuple(f'{a}:={b}' for a, b in msg_defs.NAMESPACED_TF_REMAPS) for n in NODES}
     graphs = []

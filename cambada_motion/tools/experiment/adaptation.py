@@ -34,9 +34,9 @@ from rclpy.parameter_client import AsyncParameterClient
 import msg_defs
 from msg_defs.conversions import to_sec
 
-from . import faults
-from .faults import Drill, DrillResult
-from .launcher import robot
+from ..drills import faults
+from ..drills.faults import Drill, DrillResult
+from ..harness.launcher import robot
 
 TOLERANCE = 0.003       # s: "within 3 ms"
 CAMERA = {'stamp_mode': 'receive'}

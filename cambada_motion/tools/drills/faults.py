@@ -2,7 +2,7 @@
 
     ros2 run cambada_motion fault_drill [--only NAME ...] [--json] [--out DIR]
 
-Every drill starts the real executables (:class:`~cambada_motion.sim.launcher.RobotGraph`),
+Every drill starts the real executables (:class:`~cambada_motion.tools.harness.launcher.RobotGraph`),
 drives the simulated robot toward a goal 6 m straight ahead, injects one fault once it is
 moving at 1.5 m/s, and measures on the robot's true pose (``ground_truth``), the wheel
 setpoints and the CAN frames (hwcomm's ``can_log_file``) how it stopped and whether it
@@ -27,11 +27,11 @@ from geometry_msgs.msg import Quaternion as Q
 import msg_defs
 from msg_defs.conversions import to_sec, to_stamp, yaw_to_quaternion
 
-from .. import dds_env
-from ..can import WheelFrameCodec
-from ..core.cycle_monitor import latency_summary
-from ..share import package_share_file
-from .launcher import NODES, RobotGraph, node_values, robot
+from ... import dds_env
+from ...can import WheelFrameCodec
+from ...core.cycle_monitor import latency_summary
+from ...share import package_share_file
+from ..harness.launcher import NODES, RobotGraph, node_values, robot
 
 
 def stop_bounds(path: str | None = None) -> dict:
@@ -55,7 +55,7 @@ def stop_bounds(path: str | None = None) -> dict:
         # zero once three sends in a row failed: three cycles + the actuation + margin
         'can_fault': 3 * hwcomm['cycle_period'] + r.actuation_delay + 0.25,
     }
-from .probe import Probe
+from ..harness.probe import Probe
 
 GOAL = (6.0, 0.0, 0.0)
 TRIGGER_SPEED = 1.5        # m/s: the fault comes once the robot is this fast
@@ -664,7 +664,7 @@ def main(argv=None) -> int:
                     'config); the stop bounds follow its robot description and timeouts')
     ap.add_argument('--chaos', type=float, metavar='SECONDS', help='instead of the drills: '
                     'random goals with every fault at random times for SECONDS, the safety '
-                    'invariants checked throughout (cambada_motion.sim.chaos)')
+                    'invariants checked throughout (cambada_motion.tools.drills.chaos)')
     ap.add_argument('--seed', type=int, help='--chaos: the random seed (default: a new one)')
     args = ap.parse_args(argv)
     global PARAMS_FILE
@@ -693,7 +693,7 @@ def main(argv=None) -> int:
             if res.exit_codes and any(res.exit_codes.values()):
                 print(f'    exit codes: {res.exit_codes}')
     if args.results:
-        from .results import write_section
+        from ..results import write_section
         write_section(args.results, 'fault_drill', 'Faults (`fault_drill`)',
                       drill_table(results), argv)
     if args.json:
@@ -707,7 +707,7 @@ def _chaos_main(args, base: str, domain_id: int, argv) -> int:
     from .chaos import chaos_table, run_chaos
     res = run_chaos(args.chaos, base, domain_id, args.seed)
     if args.results:
-        from .results import write_section
+        from ..results import write_section
         write_section(args.results, 'chaos', 'Chaos (`fault_drill --chaos`)',
                       chaos_table(res), argv)
     if args.json:

@@ -5,7 +5,7 @@ One graph (agent, hwcomm on the fault-injection CAN bus, fake_odometry with its 
 relayed by the drill) runs for the whole time. Each round sends a random goal 1-3 m away
 with a random heading, lets the robot get going, injects the next fault of a shuffled deck
 holding every kind (:data:`KINDS`), measures the stop where the fault has a stated bound
-(:func:`cambada_motion.sim.faults.stop_bounds`), clears the fault, and sends a new goal,
+(:func:`cambada_motion.tools.drills.faults.stop_bounds`), clears the fault, and sends a new goal,
 which must be reached. Throughout:
 
 - every CAN frame any hwcomm process sent is finite and within C (each process logs its
@@ -30,13 +30,13 @@ from rclpy.parameter_client import AsyncParameterClient
 import msg_defs
 from msg_defs.conversions import to_sec, to_stamp
 
-from ..can import WheelFrameCodec
-from ..core.agent_cycle import AgentCycle
-from ..share import package_share_file
+from ...can import WheelFrameCodec
+from ...core.agent_cycle import AgentCycle
+from ...share import package_share_file
 from . import faults
 from .faults import (INJECTED_STAMP, STOPPED, Drill, DrillResult, _executed, _goal_msg,
                      _odom_msg, _rss_kib, _twist, stop_bounds)
-from .launcher import node_values, robot
+from ..harness.launcher import node_values, robot
 
 KINDS = ('kill_agent', 'kill_hwcomm', 'kill_fake_odometry', 'garbage_burst', 'odom_silence',
          'can_errors', 'can_gone', 'emergency_stop', 'param_storm')
@@ -236,7 +236,7 @@ class Chaos:
     def _default(self, node: str, name: str):
         if name in self.defaults[node]:
             return self.defaults[node][name]
-        from ..nodes import agent_params, fake_odometry_params, hwcomm_params
+        from ...nodes import agent_params, fake_odometry_params, hwcomm_params
         specs = {'agent': agent_params.PARAMS, 'hwcomm': hwcomm_params.PARAMS,
                  'fake_odometry': fake_odometry_params.PARAMS}[node]
         return next(p.default for p in specs if p.name == name)

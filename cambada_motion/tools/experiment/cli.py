@@ -4,7 +4,7 @@
 
 Every run starts agent, hwcomm and fake_odometry as separate processes (the installed
 executables, the package's config YAML plus the run's overrides), records the suite's
-topics to a rosbag2 (MCAP) with :class:`~cambada_motion.sim.recorder.BagRecorder`, sends
+topics to a rosbag2 (MCAP) with :class:`~cambada_motion.tools.harness.recorder.BagRecorder`, sends
 one goal on ``goal_pose`` and stops once the robot has stayed at the goal for ``hold``
 seconds (or after ``timeout``). The metrics are computed from the bag read back
 (:mod:`cambada_motion.analysis`), the same way as for a bag recorded on a robot.
@@ -31,21 +31,21 @@ import numpy as np
 import msg_defs
 from msg_defs.conversions import quaternion_to_yaw
 
-from .. import dds_env
-from ..analysis.bagio import read_delay_series, read_run
-from ..analysis.metrics import Limits, in_tolerance, run_metrics
-from ..core.delay_estimation import estimate_delay, excitation
-from ..core.robot import FIELD_NAMES
-from .launcher import NODES, RobotGraph, node_values, parse_literal, robot
-from .probe import Probe
-from .recorder import BagRecorder
+from ... import dds_env
+from ...analysis.bagio import read_delay_series, read_run
+from ...analysis.metrics import Limits, in_tolerance, run_metrics
+from ...core.delay_estimation import estimate_delay, excitation
+from ...core.robot import FIELD_NAMES
+from ..harness.launcher import NODES, RobotGraph, node_values, parse_literal, robot
+from ..harness.probe import Probe
+from ..harness.recorder import BagRecorder
 
 EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation', 'moves',
                'identification')
 #: Run only when named (--only), through the node graph like the others: the standard
 #: moves under the conditions of a real robot (see ROBUSTNESS).
 ON_REQUEST = ('robustness',)
-#: Run only when named (--only): the online delay estimator (cambada_motion.sim.adaptation,
+#: Run only when named (--only): the online delay estimator (cambada_motion.tools.experiment.adaptation,
 #: about 6 minutes of driving).
 EXTRA_EXPERIMENTS = ('adaptation', 'match')
 
@@ -330,7 +330,7 @@ class MoveOptimum:
     floor: object | None = None
 
     def __call__(self, start, goal) -> dict:
-        from ..analysis.optimum import move_optimum
+        from ...analysis.optimum import move_optimum
         out = move_optimum(start, goal, self.robot, self.frame, self.cycle_period,
                            check_yaw=self.check_yaw)
         if self.floor is not None:
@@ -441,7 +441,7 @@ def lockstep_graph(spec: RunSpec, out: str, domain: int, nodes=NODES,
     feedback). The driver's figures (:meth:`LockstepDriver.stats`) and the wall time of
     the start (processes, discovery, the optimiser's warm-up) and of the stop are left in
     ``probe.sim_stats``."""
-    from .clock import LockstepDriver
+    from ..harness.clock import LockstepDriver
     t_spawn = time.monotonic()
     bag = os.path.join(out, 'bags', spec.label)
     overrides = {n: {**spec.overrides.get(n, {}), **LOCKSTEP_OVERRIDES} for n in nodes}
@@ -619,13 +619,13 @@ def saved_settings(out: str) -> dict | None:
 def report(out: str, records: list, cfg: dict, wall: float | None, args, argv) -> None:
     """report.md in ``out``, and with ``--results`` the results document's section."""
     from .report import write_report
-    from ..analysis.optimum import cached_minimum_time
+    from ...analysis.optimum import cached_minimum_time
     path = write_report(out, records, cfg, wall, argv if argv is not None else sys.argv[1:],
                         optimum_profile=lambda r: cached_minimum_time(
                             r['start'], r['goal'], robot_of(r['a_max'], cfg),
                             moves_frame(cfg)))
     if args.results:
-        from .results import demote, write_section
+        from ..results import demote, write_section
         with open(path) as f:
             body = f.read().split('\n', 1)[1]     # the report without its title
         title = 'Experiments (`experiment`)' if args.section == 'experiment' else \
@@ -692,7 +692,7 @@ def run_match(out: str, cfg: dict, node_sets: dict, args, argv) -> None:
     """``--only match``: the team on the simulated clock (:mod:`.match`), then its first
     robot alone on the same goals; match.json, match.md and the results section."""
     from . import match
-    from .launcher import NODES as _NODES
+    from ..harness.launcher import NODES as _NODES
 
     def overrides_of(k):
         x, y, yaw = match.start_pose(k)
@@ -721,7 +721,7 @@ def run_match(out: str, cfg: dict, node_sets: dict, args, argv) -> None:
         f.write('# A match on the simulated clock (`experiment --only match`)\n\n' + body + '\n')
     print(body, flush=True)
     if args.results:
-        from .results import write_section
+        from ..results import write_section
         write_section(args.results, 'match', 'A match on the simulated clock '
                       '(`experiment --only match`)',
                       f'match.json of this run: `{os.path.relpath(out)}`.\n\n' + body, argv)
@@ -733,7 +733,7 @@ def main(argv=None) -> int:
     ap.add_argument('--compare', nargs='+', metavar='DIR',
                     help='run nothing: compare finished --out folders of the same '
                     'experiment run by run, SIM_DIR WALL_DIR [WALL_DIR ...]: the first on '
-                    'the simulated clock, the others on the wall clock (sim/compare.py)')
+                    'the simulated clock, the others on the wall clock (tools/experiment/compare.py)')
     ap.add_argument('--only', action='append',
                     choices=EXPERIMENTS + ON_REQUEST + EXTRA_EXPERIMENTS,
                     default=[], metavar='NAME', help='run only this experiment (repeatable): '
@@ -777,7 +777,7 @@ def main(argv=None) -> int:
             body = spread(args.compare[0], args.compare[1:]) + '\n\n' + body
         print(body, flush=True)
         if args.results:
-            from .results import write_section
+            from ..results import write_section
             write_section(args.results, 'clocks', 'The simulated clock against the wall clock '
                           '(`experiment --compare`)', body, argv)
         return 0
@@ -821,7 +821,7 @@ def main(argv=None) -> int:
                     + body)
         print(adaptation.table(recs), flush=True)
         if args.results:
-            from .results import write_section
+            from ..results import write_section
             write_section(args.results, 'adaptation', 'Online delay estimation '
                           '(`experiment --only adaptation`)',
                           'The estimate against time (adaptation.png) and adaptation.json '

@@ -6,8 +6,8 @@ import math
 import os
 import statistics
 
-from ..analysis import plots
-from ..analysis.bagio import read_run
+from ...analysis import plots
+from ...analysis.bagio import read_run
 
 OPTIMUM_TEXT = (
     'The optimum of a move (`optimum_s`) is its true minimum time under the constraints the '
@@ -434,7 +434,7 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
         md += ['## Robustness — the standard moves under the conditions of a real robot', '',
                'Each standard move with each strategy and several noise seeds under one '
                'condition of the simulated robot\'s world at a time, unknown to the agent '
-               '(`cambada_motion.sim.experiment.ROBUSTNESS`; fake_odometry\'s parameters). '
+               '(`cambada_motion.tools.experiment.cli.ROBUSTNESS`; fake_odometry\'s parameters). '
                '*reference*: the rest optimum of the move, or on the slippery floor the rest '
                'optimum of a robot whose a_max is the floor\'s traction (the bound of that '
                'condition), whichever is larger. The goals (`report.ROBUSTNESS_GOALS`): '

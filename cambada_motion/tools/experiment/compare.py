@@ -26,7 +26,7 @@ def time_to_within(bag: str, distance: float) -> float | None:
     ``distance`` of it, or None."""
     import numpy as np
 
-    from ..analysis.bagio import read_run
+    from ...analysis.bagio import read_run
     run = read_run(bag)
     t0, gx, gy, _ = run.goals[-1]
     tr = run.truth

@@ -13,7 +13,7 @@ from rclpy.node import Node
 import msg_defs
 from msg_defs.conversions import header_stamp, to_stamp, yaw_to_quaternion
 
-from ..process import set_middleware_priority
+from ...process import set_middleware_priority
 
 
 class Probe:
@@ -39,7 +39,7 @@ class Probe:
         EventsExecutor: a measuring process that costs a fraction of a typed one. Its
         children must then be made before :meth:`start` (``autostart=False``).
         ``lockstep``: the node is a lockstep observer (its messages counted) for a
-        :class:`~cambada_motion.sim.clock.LockstepDriver`; once one is attached
+        :class:`~cambada_motion.tools.harness.clock.LockstepDriver`; once one is attached
         (:attr:`driver`), receive times, :meth:`wait_for` and :meth:`sleep` are in
         simulated time.
         ``publishes``: the topics advertised at once (:meth:`send_goal`, :meth:`send_twist`);
@@ -55,7 +55,7 @@ class Probe:
             self.context = parent.context
         self.driver = None
         if lockstep:
-            from ..nodes.lockstep import LockstepNode
+            from ...nodes.lockstep import LockstepNode
             self.node = LockstepNode(name, namespace=namespace or '', context=self.context)
             self.node.setup_lockstep(True, observer=True)
         else:

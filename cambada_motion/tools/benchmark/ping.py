@@ -1,7 +1,7 @@
 """The floor the middleware sets: a minimal rclpy two-process ping (benchmark only).
 
-    python -m cambada_motion.sim.ping pub --rate 100 --seconds 4
-    python -m cambada_motion.sim.ping sub --seconds 4 --out stats.json
+    python -m cambada_motion.tools.benchmark.ping pub --rate 100 --seconds 4
+    python -m cambada_motion.tools.benchmark.ping sub --seconds 4 --out stats.json
 
 The publisher sends the same message as hwcomm's ``cmd_vel_executed`` (a TwistStamped,
 reliable, keep last 10), stamped when published, from a timer; the subscriber records
@@ -23,8 +23,8 @@ from rclpy.signals import SignalHandlerOptions
 import msg_defs
 from msg_defs.conversions import to_sec, to_stamp
 
-from ..core.cycle_monitor import latency_summary
-from ..process import make_executor
+from ...core.cycle_monitor import latency_summary
+from ...process import make_executor
 
 
 def main(argv=None) -> int:

@@ -8,7 +8,7 @@ CPU and memory, and the highest control rates, with both rclpy executors.
   tiny numpy matrix for comparison.
 * **Hops**: for each executor (``single`` = SingleThreadedExecutor, ``events`` =
   rclpy.experimental.EventsExecutor, chosen by ``CAMBADA_MOTION_EXECUTOR``), a minimal
-  two-process rclpy ping of the message the graph passes (``cambada_motion.sim.ping``),
+  two-process rclpy ping of the message the graph passes (``cambada_motion.tools.benchmark.ping``),
   then the real graph driving to a goal: each node measures its stamped inputs' latency
   (publish stamp to callback: agent ``cmd_vel_executed``, hwcomm ``cmd_vel`` stamped,
   fake_odometry ``wheel_setpoints``). ``hop_ratio`` = the graph's median hop latency over
@@ -38,12 +38,12 @@ import timeit
 import msg_defs
 from msg_defs.conversions import to_sec, to_stamp, yaw_to_quaternion
 
-from ..core.cycle_monitor import latency_summary
-from .. import dds_env
-from ..process import EXECUTOR_ENV
-from ..core.hwcomm_cycle import HwcommConfig
-from .launcher import RobotGraph, node_values, robot as robot_description, ros_env
-from .probe import Probe
+from ...core.cycle_monitor import latency_summary
+from ... import dds_env
+from ...process import EXECUTOR_ENV
+from ...core.hwcomm_cycle import HwcommConfig
+from ..harness.launcher import RobotGraph, node_values, robot as robot_description, ros_env
+from ..harness.probe import Probe
 
 EXECUTORS = ('single', 'events')
 #: The robot's params file (``--params-file``; None = the installed config).
@@ -57,15 +57,15 @@ def core_costs(repeat: int = 5, calls: int = 2000) -> dict:
     of them for the plan builders and the optimiser)."""
     import numpy as np
 
-    from ..core.agent_cycle import AgentCycle
-    from ..core.compensation import chord_arc_compensate
-    from ..core.controller import ControllerConfig, PidGains, PoseController
-    from ..core.geometry import Pose2D
-    from ..core.hwcomm_cycle import HwcommConfig, HwcommCycle
-    from ..core.limiters import classic_limit, direction_priority_limit
-    from ..core.motion_plan import PlanLimits, fastest_speed, plan_motion
-    from ..core.predictor import CommandHistory, ExecutedCommand, predict_pose
-    from ..core.saturation import scale_setpoints
+    from ...core.agent_cycle import AgentCycle
+    from ...core.compensation import chord_arc_compensate
+    from ...core.controller import ControllerConfig, PidGains, PoseController
+    from ...core.geometry import Pose2D
+    from ...core.hwcomm_cycle import HwcommConfig, HwcommCycle
+    from ...core.limiters import classic_limit, direction_priority_limit
+    from ...core.motion_plan import PlanLimits, fastest_speed, plan_motion
+    from ...core.predictor import CommandHistory, ExecutedCommand, predict_pose
+    from ...core.saturation import scale_setpoints
 
     robot = robot_description(PARAMS_FILE)   # the config's robot
     kin = robot.kinematics()
@@ -94,7 +94,7 @@ def core_costs(repeat: int = 5, calls: int = 2000) -> dict:
     def hw_step():
         t_hw[0] += 0.01
         hw.step(t_hw[0])
-    from ..core.optimal_plan import Job, OptimizerConfig, TrajectoryOptimizer
+    from ...core.optimal_plan import Job, OptimizerConfig, TrajectoryOptimizer
     optimizer = TrajectoryOptimizer(OptimizerConfig(limits, tuple(robot.wheel_angles),
                                                     robot.robot_radius, robot.wheel_radius))
 
@@ -226,7 +226,7 @@ def _steal() -> float:
 
 def raw_ping(executor: str, domain: int, seconds: float) -> dict:
     env = dict(ros_env(domain), **{EXECUTOR_ENV: executor})
-    cmd = [sys.executable, '-m', 'cambada_motion.sim.ping']
+    cmd = [sys.executable, '-m', 'cambada_motion.tools.benchmark.ping']
     with tempfile.NamedTemporaryFile(suffix='.json') as out:
         sub = subprocess.Popen(cmd + ['sub', '--seconds', str(seconds), '--out', out.name],
                                env=env, stdout=subprocess.DEVNULL)
@@ -771,7 +771,7 @@ def main(argv=None) -> int:
         res = startup.measure(args.startup)
         print(json.dumps(res) if args.json else startup.report(res))
         if args.results:
-            from .results import demote, write_section
+            from ..results import demote, write_section
             write_section(args.results, 'startup', 'Start-up (`benchmark --startup`)',
                           demote(startup.report(res), 2), argv)
         return 0
@@ -787,7 +787,7 @@ def main(argv=None) -> int:
         res = run_team(sizes, 3.0 if args.quick else 8.0, args.repeat, args.tf)
         print(json.dumps(res) if args.json else report_team(res))
         if args.results:
-            from .results import demote, write_section
+            from ..results import demote, write_section
             # the shared-tree comparison keeps a section of its own
             name, title = (('team', 'A team on one machine (`benchmark --robots`)')
                            if args.tf == 'namespaced' else
@@ -798,7 +798,7 @@ def main(argv=None) -> int:
     res = run(args.quick)
     print(json.dumps(res) if args.json else report(res))
     if args.results:
-        from .results import demote, write_section
+        from ..results import demote, write_section
         write_section(args.results, 'benchmark', 'Performance (`benchmark`)',
                       demote(report(res), 1), argv)
     return 0

@@ -15,7 +15,7 @@ import statistics
 import tempfile
 import time
 
-from .. import dds_env
+from ... import dds_env
 
 #: A profile file that changes nothing (a participant profile that is not the default).
 EMPTY_PROFILE = ('<?xml version="1.0" encoding="UTF-8" ?>\n<profiles xmlns='
@@ -25,10 +25,10 @@ EMPTY_PROFILE = ('<?xml version="1.0" encoding="UTF-8" ?>\n<profiles xmlns='
 
 def _sample(domain: int, log_dir: str, queue) -> None:
     """One graph's start, in this (child) process; puts (seconds to ready, stop seconds)."""
-    from .clock import LockstepDriver
-    from .experiment import LOCKSTEP_OVERRIDES
-    from .launcher import NODES, RobotGraph
-    from .probe import Probe
+    from ..harness.clock import LockstepDriver
+    from ..experiment.cli import LOCKSTEP_OVERRIDES
+    from ..harness.launcher import NODES, RobotGraph
+    from ..harness.probe import Probe
     t0 = time.monotonic()
     graph = RobotGraph(log_dir, domain_id=domain,
                        overrides={n: dict(LOCKSTEP_OVERRIDES) for n in NODES}).start()

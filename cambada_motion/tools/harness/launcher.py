@@ -14,8 +14,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Mapping
 
-from .. import dds_env
-from ..process import die_with_parent
+from ... import dds_env
+from ...process import die_with_parent
 
 NODES = ('agent', 'hwcomm', 'fake_odometry')
 
@@ -31,7 +31,7 @@ def executable(name: str) -> str:
 
 def params_file() -> str:
     """The installed config (the robot description and the nodes' parameters)."""
-    from ..share import config_file
+    from ...share import config_file
     return config_file()
 
 
@@ -48,7 +48,7 @@ def node_values(node: str, path: str | None = None) -> dict:
 
 def robot(path: str | None = None):
     """The robot description of the params file ``path`` (default: the installed config)."""
-    from ..core.robot import RobotDescription
+    from ...core.robot import RobotDescription
     return RobotDescription.from_yaml(path or params_file())
 
 

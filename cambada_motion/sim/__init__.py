@@ -1,1 +1,0 @@
-"""Running the real node graph on this machine: process launcher, probes, recorder, experiments."""

@@ -1,0 +1,1 @@
+"""`benchmark`: the per-stage costs, the hops, the rates, a team, the start-up."""

@@ -1,0 +1,1 @@
+"""`experiment`: the paper's experiments through the real node graph."""
