@@ -32,7 +32,7 @@ setup(
             'experiment = cambada_motion.tools.experiment.cli:main',
             'analyze = cambada_motion.analysis.cli:main',
             'estimate_delay = cambada_motion.analysis.delay_cli:main',
-            'fault_drill = cambada_motion.tools.drills.faults:main',
+            'fault_drill = cambada_motion.tools.drills.cli:main',
             'benchmark = cambada_motion.tools.benchmark.cli:main',
         ],
     },

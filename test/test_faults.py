@@ -22,7 +22,8 @@ def test_chaos_drill_for_half_a_minute(tmp_path, domain_id):
     """The short version of ``fault_drill --chaos 600``: 30 s of random goals with
     every fault of the table at random times (a new seed each run; the result names it),
     every invariant held throughout."""
-    from cambada_motion.tools.drills.chaos import KINDS, chaos_table, run_chaos
+    from cambada_motion.tools.drills.chaos import KINDS, run_chaos
+    from cambada_motion.tools.drills.cli import chaos_table
     result = run_chaos(30.0, str(tmp_path), domain_id)
     print('\n' + chaos_table(result))
     failed = [k for k, ok in result.checks.items() if not ok]

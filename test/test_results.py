@@ -3,7 +3,7 @@ are the document's."""
 import os
 import re
 
-from cambada_motion.tools.drills.faults import DrillResult, drill_table
+from cambada_motion.tools.drills.harness import DrillResult, drill_table
 from cambada_motion.tools.results import demote, read_section, write_section
 
 ROOT = os.path.join(os.path.dirname(__file__), '..')

@@ -5,7 +5,7 @@ One graph (agent, hwcomm on the fault-injection CAN bus, fake_odometry with its 
 relayed by the drill) runs for the whole time. Each round sends a random goal 1-3 m away
 with a random heading, lets the robot get going, injects the next fault of a shuffled deck
 holding every kind (:data:`KINDS`), measures the stop where the fault has a stated bound
-(:func:`cambada_motion.tools.drills.faults.stop_bounds`), clears the fault, and sends a new goal,
+(:func:`cambada_motion.tools.drills.harness.stop_bounds`), clears the fault, and sends a new goal,
 which must be reached. Throughout:
 
 - every CAN frame any hwcomm process sent is finite and within C (each process logs its
@@ -23,24 +23,21 @@ import random
 import time
 from dataclasses import dataclass, field
 
-import can
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 import msg_defs
 from msg_defs.conversions import to_sec, to_stamp
 
-from ...can import WheelFrameCodec
 from ...core.agent_cycle import AgentCycle
-from ...share import package_share_file
-from . import faults
-from .faults import (INJECTED_STAMP, STOPPED, Drill, DrillResult, _executed, _goal_msg,
-                     _odom_msg, _rss_kib, _twist, stop_bounds)
 from ..harness.launcher import node_values, robot
+from .harness import (INJECTED_STAMP, STOPPED, Drill, DrillResult, can_frames_in, executed_msg,
+                      goal_msg, memory_summary, odom_msg, rss_kib, speed_of, stop_bounds,
+                      twist_msg)
 
 KINDS = ('kill_agent', 'kill_hwcomm', 'kill_fake_odometry', 'garbage_burst', 'odom_silence',
          'can_errors', 'can_gone', 'emergency_stop', 'param_storm')
-#: Which stop bound (faults.stop_bounds) each fault must keep; None = the robot drives on
+#: Which stop bound (harness.stop_bounds) each fault must keep; None = the robot drives on
 #: (garbage, parameters) or the simulated robot itself is gone (fake_odometry killed).
 BOUND_OF = {'kill_agent': 'dead_agent', 'kill_hwcomm': 'dead_hwcomm', 'odom_silence': 'stale_odom',
             'can_errors': 'can_fault', 'can_gone': 'can_fault', 'emergency_stop': 'emergency_stop'}
@@ -85,14 +82,14 @@ class Chaos:
     def __init__(self, d: Drill, rng: random.Random, control: str):
         self.d, self.rng, self.control = d, rng, control
         self.p = d.probe
-        self.bounds = stop_bounds(faults.PARAMS_FILE)
+        self.bounds = stop_bounds(d.params)
         self.faults: list[Fault] = []
         self.can_logs = [d.can_log]
         self.rss: dict[str, list[tuple[float, int, int]]] = {n: [] for n in d.nodes}
         self.max_buffer = 0
         self.deck: list[str] = []
         self.clients = {n: AsyncParameterClient(self.p.node, n) for n in d.nodes}
-        self.defaults = {n: node_values(n, faults.PARAMS_FILE) for n in d.nodes}
+        self.defaults = {n: node_values(n, d.params) for n in d.nodes}
         self.started = {n: time.monotonic() for n in d.nodes}
 
     # --- the robot ------------------------------------------------------------------------
@@ -189,13 +186,13 @@ class Chaos:
         wheels.name, wheels.velocity = list(msg_defs.WHEEL_JOINTS), [nan, 0.0, 0.0]
         plan = {
             ('agent', 'rejected_goal_pose'): (msg_defs.GOAL_POSE, [
-                _goal_msg(nan, 0.0), _goal_msg(1e5, 0.0), _goal_msg(0.0, 0.0, frame='nowhere')]),
+                goal_msg(nan, 0.0), goal_msg(1e5, 0.0), goal_msg(0.0, 0.0, frame='nowhere')]),
             ('agent', 'rejected_odom'): (msg_defs.ODOM, [
-                _odom_msg(nan, 0.0, stamp=self.d.now()), _odom_msg(1e9, 0.0, stamp=self.d.now())]),
+                odom_msg(nan, 0.0, stamp=self.d.now()), odom_msg(1e9, 0.0, stamp=self.d.now())]),
             ('agent', 'rejected_cmd_vel_executed'): (msg_defs.CMD_VEL_EXECUTED, [
-                _executed(nan, INJECTED_STAMP), _executed(1e9, INJECTED_STAMP)]),
+                executed_msg(nan, INJECTED_STAMP), executed_msg(1e9, INJECTED_STAMP)]),
             ('hwcomm', 'rejected_cmd_vel'): (msg_defs.CMD_VEL, [
-                _twist(nan), _twist(0.0, inf), _twist(1e9), _twist(0.0, 0.0, 1e6)]),
+                twist_msg(nan), twist_msg(0.0, inf), twist_msg(1e9), twist_msg(0.0, 0.0, 1e6)]),
             ('fake_odometry', 'setpoints_rejected'): (msg_defs.WHEEL_SETPOINTS, [wheels]),
         }
         before = self._fresh_counts(list(plan))
@@ -280,7 +277,7 @@ class Chaos:
             p.wait_for(lambda: d.now() > t_rel + 0.5, 1.0)
             moved = [m for m in p.get(msg_defs.GROUND_TRUTH)
                      if to_sec(m.header.stamp) >= t_rel + 0.1
-                     and faults.speed_of(m) >= STOPPED]
+                     and speed_of(m) >= STOPPED]
             f.notes['stays_at_rest_after_release_ok'] = not moved
         f.cleared = self.healthy()
         f.next_goal_reached, f.reach_s = self.drive_to_new_goal()
@@ -314,7 +311,7 @@ class Chaos:
         for n in self.d.nodes:
             proc = self.d.graph.process(n).proc
             if proc.poll() is None:
-                self.rss[n].append((now - self.started[n], proc.pid, _rss_kib(proc.pid)))
+                self.rss[n].append((now - self.started[n], proc.pid, rss_kib(proc.pid)))
         buf = self.d.diag('agent', 'executed_buffer')
         if buf is not None:
             self.max_buffer = max(self.max_buffer, int(buf))
@@ -332,34 +329,18 @@ class Chaos:
 
     # --- the verdict ----------------------------------------------------------------------
     def frames(self):
-        codec = WheelFrameCodec(package_share_file('config', 'cambada_wheels.dbc'))
-        out = []
-        for path in self.can_logs:
-            if os.path.exists(path):
-                out += [(f.timestamp, codec.wheels(f.data)) for f in can.LogReader(path)]
-        return out
+        return can_frames_in(self.can_logs)
 
     def memory(self) -> dict:
-        """Per node, the process that lived longest: its RSS after the warm-up and at the
-        end; and the largest RSS of any process."""
-        out = {}
-        for n, samples in self.rss.items():
-            by_pid: dict[int, list] = {}
-            for age, pid, kib in samples:
-                by_pid.setdefault(pid, []).append((age, kib))
-            longest = max(by_pid.values(), key=lambda s: s[-1][0] - s[0][0], default=[])
-            warm = [s for s in longest if s[0] >= RSS_WARMUP]
-            out[n] = {'max_kib': max((k for _, _, k in samples), default=0),
-                      'longest_life_s': longest[-1][0] if longest else 0.0,
-                      'growth_kib': warm[-1][1] - warm[0][1] if len(warm) >= 2 else None}
-        return out
+        return memory_summary(self.rss, RSS_WARMUP)
 
 
 def _s(v) -> str:
     return '  -  ' if v is None else f'{v:.3f}'
 
 
-def run_chaos(seconds: float, base: str, domain_id: int, seed: int | None = None) -> DrillResult:
+def run_chaos(seconds: float, base: str, domain_id: int, seed: int | None = None,
+              params: str | None = None) -> DrillResult:
     seed = random.randrange(1 << 30) if seed is None else seed
     rng = random.Random(seed)
     os.makedirs(base, exist_ok=True)
@@ -370,17 +351,18 @@ def run_chaos(seconds: float, base: str, domain_id: int, seed: int | None = None
                     f'times (seed {seed})')
     ov = {'hwcomm': {'can_interface': 'fault_injection', 'can_channel': control}}
     started = time.monotonic()
-    with Drill(r, base, domain_id, overrides=ov, relay_odom=True, keep=6000) as d:
+    with Drill(r, base, domain_id, overrides=ov, relay_odom=True, keep=6000,
+               params=params) as d:
         ch = Chaos(d, rng, control)
         ch.run(seconds)
         r.checks['no_node_left_dead'] = d.graph.alive()
     fs = ch.faults
     frames = ch.frames()
-    c = robot(faults.PARAMS_FILE).max_wheel_speed
+    c = robot(params).max_wheel_speed
     worst = max((abs(v) for _, w in frames for v in w), default=0.0)
     mem = ch.memory()
     buffer_bound = int(2 * AgentCycle.HISTORY_HORIZON / node_values(
-        'hwcomm', faults.PARAMS_FILE)['cycle_period']) + 10
+        'hwcomm', params)['cycle_period']) + 10
     stops = [f for f in fs if f.bound_s is not None]
     by_kind = {k: sum(f.kind == k for f in fs) for k in KINDS}
     r.measured.update(
@@ -410,15 +392,3 @@ def run_chaos(seconds: float, base: str, domain_id: int, seed: int | None = None
         executed_buffer_bounded=ch.max_buffer <= buffer_bound,
         all_exit_0=bool(r.exit_codes) and all(v == 0 for v in r.exit_codes.values()))
     return r
-
-
-def chaos_table(r: DrillResult) -> str:
-    """The chaos run as markdown: the invariants, then what was measured."""
-    m = r.measured
-    lines = [f"{r.fault}: {'every invariant held' if r.ok else 'an invariant FAILED'}.", '',
-             '| invariant | held |', '|---|---|']
-    lines += [f"| {k.replace('_', ' ')} | {'yes' if v else '**no**'} |"
-              for k, v in r.checks.items()]
-    lines += ['', '| measured | value |', '|---|---|']
-    lines += [f'| {k.replace("_", " ")} | {faults._fmt(v)} |' for k, v in m.items()]
-    return '\n'.join(lines)

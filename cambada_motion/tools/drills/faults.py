@@ -11,299 +11,44 @@ that the node tests (``test/test_faults.py``) assert and this command prints.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import os
 import signal
-import sys
-import tempfile
 import time
-from dataclasses import dataclass, field
 
-import can
 from geometry_msgs.msg import Quaternion as Q
 
 import msg_defs
-from msg_defs.conversions import to_sec, to_stamp, yaw_to_quaternion
+from msg_defs.conversions import to_sec, to_stamp
 
-from ... import dds_env
-from ...can import WheelFrameCodec
 from ...core.cycle_monitor import latency_summary
-from ...share import package_share_file
-from ..harness.launcher import NODES, RobotGraph, node_values, robot
-
-
-def stop_bounds(path: str | None = None) -> dict:
-    """The drills' stop bounds (s), from the params file ``path`` (default: the installed
-    config): the timeouts and periods of the nodes, the delay and the braking time from
-    the robot description, plus a margin of 0.25 s for a late cycle on a shared machine."""
-    r = robot(path)
-    agent, hwcomm = node_values('agent', path), node_values('hwcomm', path)
-    braking = r.rim_speed / r.max_linear_accel          # v_max / a_max
-    return {
-        # odom_timeout + the agent's period + the actuation + braking + margin
-        'stale_odom': agent['odom_timeout'] + agent['control_period'] + r.actuation_delay
-        + hwcomm['cycle_period'] + braking + 0.25,
-        # cmd_timeout + braking + the actuation and a cycle + margin
-        'dead_agent': hwcomm['cmd_timeout'] + braking + r.actuation_delay
-        + hwcomm['cycle_period'] + 0.25,
-        # the motor boards' watchdog + the actuation + the last cycle
-        'dead_hwcomm': r.motor_timeout + r.actuation_delay + 0.05,
-        # zero from the next cycle, without the limiter: a cycle + the actuation + margin
-        'emergency_stop': hwcomm['cycle_period'] + r.actuation_delay + 0.25,
-        # zero once three sends in a row failed: three cycles + the actuation + margin
-        'can_fault': 3 * hwcomm['cycle_period'] + r.actuation_delay + 0.25,
-    }
-from ..harness.probe import Probe
-
-GOAL = (6.0, 0.0, 0.0)
-TRIGGER_SPEED = 1.5        # m/s: the fault comes once the robot is this fast
-STOPPED = 0.01             # m/s: at rest below this
-STARTUP = 30.0             # s
-INJECTED_STAMP = 1.0       # s: the stamp of injected wheel setpoints and executed commands
-#: The robot's params file (``--params-file``; None = the installed config).
-PARAMS_FILE: str | None = None
-
-
-@dataclass
-class DrillResult:
-    name: str
-    fault: str
-    measured: dict = field(default_factory=dict)
-    checks: dict = field(default_factory=dict)
-    exit_codes: dict = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        return all(self.checks.values()) and all(c == 0 for c in self.exit_codes.values())
-
-    def as_dict(self) -> dict:
-        return {'name': self.name, 'fault': self.fault, 'ok': self.ok,
-                'measured': self.measured, 'checks': self.checks,
-                'exit_codes': self.exit_codes}
-
-
-def speed_of(odom) -> float:
-    t = odom.twist.twist
-    return math.hypot(t.linear.x, t.linear.y)
-
-
-class Drill:
-    """A graph, a probe and the measurements of one drill (a context manager)."""
-
-    def __init__(self, result: DrillResult, base: str, domain_id: int, overrides=None,
-                 nodes=NODES, remaps=None, relay_odom: bool = False, keep: int | None = None):
-        self.result = result
-        self.dir = os.path.join(base, result.name)
-        os.makedirs(self.dir, exist_ok=True)
-        self.can_log = os.path.join(self.dir, 'frames.log')
-        ov = {n: dict(v) for n, v in (overrides or {}).items()}
-        if 'hwcomm' in nodes:
-            ov.setdefault('hwcomm', {}).setdefault('can_log_file', self.can_log)
-        rm = dict(remaps or {})
-        if relay_odom:
-            rm['fake_odometry'] = (f'{msg_defs.ODOM.name}:={msg_defs.ODOM_UNRELAYED.name}',)
-        self.graph = RobotGraph(os.path.join(self.dir, 'logs'), domain_id=domain_id,
-                                params=PARAMS_FILE,
-                                overrides=ov, nodes=tuple(nodes), remaps=rm)
-        self.nodes = tuple(nodes)
-        self.relay_odom = relay_odom
-        self.domain_id = domain_id
-        self.stop_signal = signal.SIGINT
-        self.keep = keep
-
-    def __enter__(self) -> 'Drill':
-        self.graph.start()
-        try:
-            return self._connect()
-        except BaseException:
-            self.graph.stop()
-            raise
-
-    def _connect(self) -> 'Drill':
-        self.probe = Probe(f'drill_{self.result.name}', domain_id=self.domain_id,
-                           topics=(msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.CMD_VEL_EXECUTED,
-                                   msg_defs.WHEEL_SETPOINTS, msg_defs.DIAGNOSTICS, msg_defs.PREDICTED_POSE),
-                           keep=self.keep)
-        self.odom_relay = (self.probe.relay(msg_defs.ODOM_UNRELAYED, msg_defs.ODOM) if self.relay_odom
-                           else None)
-        p = self.probe
-        # The injection publishers, early, and matched by their readers before any fault.
-        readers = ((msg_defs.GOAL_POSE, 'agent'), (msg_defs.ODOM, 'agent'), (msg_defs.CMD_VEL_EXECUTED, 'agent'),
-                   (msg_defs.CMD_VEL, 'hwcomm'), (msg_defs.EMERGENCY_STOP, 'hwcomm'),
-                   (msg_defs.WHEEL_SETPOINTS, 'fake_odometry'))
-        wanted = [t for t, n in readers if n in self.nodes]
-        for topic, _ in readers:
-            p.advertise(topic)
-
-        def up():
-            ok = p.last(msg_defs.GROUND_TRUTH) is not None
-            if 'hwcomm' in self.nodes:
-                ok = ok and p.last(msg_defs.CMD_VEL_EXECUTED) is not None \
-                    and p.node.count_subscribers(msg_defs.CMD_VEL.name) > 0
-            if 'agent' in self.nodes:
-                ok = ok and p.goal_subscribed() and p.last(msg_defs.ODOM) is not None
-            return ok
-        if not p.wait_for(lambda: up() and all(p.subscribers(t) for t in wanted), STARTUP):
-            raise RuntimeError(f'{self.result.name}: the graph did not come up '
-                               f'(logs in {self.graph.log_dir})')
-        time.sleep(0.3)     # the readers' side of the match may trail the writers' count
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.probe.close()
-        self.result.exit_codes = self.graph.stop(self.stop_signal)
-
-    # --- helpers ------------------------------------------------------------------------
-    def now(self) -> float:
-        return self.probe.node.get_clock().now().nanoseconds * 1e-9
-
-    def speed(self) -> float:
-        m = self.probe.last(msg_defs.GROUND_TRUTH)
-        return speed_of(m) if m is not None else 0.0
-
-    def pose(self) -> tuple[float, float]:
-        p = self.probe.last(msg_defs.GROUND_TRUTH).pose.pose.position
-        return p.x, p.y
-
-    def go(self, goal=GOAL, timeout: float = 5.0) -> None:
-        if not self.probe.send_goal(*goal, timeout=timeout):
-            raise RuntimeError(f'{self.result.name}: the agent did not take the goal')
-
-    def wait_fast(self, speed: float = TRIGGER_SPEED, timeout: float = 10.0) -> float:
-        """Waits until the robot moves at ``speed``; returns the time (fault onset)."""
-        if not self.probe.wait_for(lambda: self.speed() >= speed, timeout, period=0.005):
-            raise RuntimeError(f'{self.result.name}: the robot never reached {speed} m/s')
-        return self.now()
-
-    def wait_at_rest(self, hold: float = 0.3, timeout: float = 5.0) -> bool:
-        def rest():
-            msgs = self.probe.get(msg_defs.GROUND_TRUTH)[-int(hold * 100):]
-            return len(msgs) >= int(hold * 100) and all(speed_of(m) < STOPPED for m in msgs)
-        return self.probe.wait_for(rest, timeout)
-
-    def fault_at_speed(self, inject, bound: float | None = None,
-                       check: str = 'stops_within_bound') -> float:
-        """Drives to the goal, calls ``inject()`` at 1.5 m/s, waits for the robot to rest,
-        and records the stop time and distance (and ``check``: stopped within ``bound`` s).
-        Returns the fault's onset time."""
-        self.go()
-        t0 = self.wait_fast()
-        inject()
-        rest = self.wait_at_rest()
-        stop, dist = self.stopping(t0)
-        self.result.measured.update(stop_time_s=stop, stop_distance_m=dist)
-        if bound is not None:
-            self.result.measured['stop_bound_s'] = bound
-            self.result.checks[check] = rest and stop is not None and stop <= bound
-        return t0
-
-    def stopping(self, t0: float) -> tuple[float | None, float]:
-        """(time from t0 until the robot was at rest for good, distance travelled)."""
-        msgs = [m for m in self.probe.get(msg_defs.GROUND_TRUTH) if to_sec(m.header.stamp) >= t0]
-        if not msgs:
-            return None, 0.0
-        moving = [i for i, m in enumerate(msgs) if speed_of(m) >= STOPPED]
-        if moving and moving[-1] == len(msgs) - 1:
-            return None, 0.0
-        k = moving[-1] + 1 if moving else 0
-        pts = [(m.pose.pose.position.x, m.pose.pose.position.y) for m in msgs[:k + 1]]
-        dist = sum(math.dist(a, b) for a, b in zip(pts, pts[1:]))
-        return to_sec(msgs[k].header.stamp) - t0, dist
-
-    def reaches(self, goal=GOAL, timeout: float = 15.0, tol: float = 0.02) -> bool:
-        return self.probe.wait_for(
-            lambda: math.dist(self.pose(), goal[:2]) < tol and self.speed() < STOPPED, timeout)
-
-    def setpoints_finite(self) -> bool:
-        """hwcomm's setpoints all finite (the drill's own injected ones, stamped
-        ``INJECTED_STAMP``, which this probe hears too, left out)."""
-        return all(math.isfinite(v) for m in self.probe.get(msg_defs.WHEEL_SETPOINTS)
-                   if to_sec(m.header.stamp) > INJECTED_STAMP for v in m.velocity)
-
-    def diag(self, node: str, key: str | None = None):
-        return self.probe.diagnostic(node, key)
-
-    def wait_diag(self, node: str, cond, timeout: float = 3.0) -> bool:
-        return self.probe.wait_for(lambda: (st := self.diag(node)) is not None and cond(st),
-                                   timeout)
-
-    def can_frames(self) -> list[tuple[float, tuple[float, float, float], int]]:
-        """(stamp, wheel speeds, Enable) of every frame hwcomm sent (after the stop)."""
-        codec = WheelFrameCodec(package_share_file('config', 'cambada_wheels.dbc'))
-        if not os.path.exists(self.can_log):
-            return []
-        out = []
-        for f in can.LogReader(self.can_log):
-            d = codec.decode(f.data)
-            out.append((f.timestamp, codec.wheels(f.data), int(d['Enable'])))
-        return out
-
-
-def _frames_checks(d: Drill, result: DrillResult, c: float | None = None) -> None:
-    """Every CAN frame finite and within C (the robot description's); the last one
-    motors-off."""
-    c = robot(PARAMS_FILE).max_wheel_speed if c is None else c
-    frames = d.can_frames()
-    result.measured['can_frames'] = len(frames)
-    result.checks['can_frames_finite_and_within_C'] = bool(frames) and all(
-        math.isfinite(v) and abs(v) <= c + 0.01 for _, w, _ in frames for v in w)
-    result.checks['last_can_frame_motors_off'] = bool(frames) and frames[-1][2] == 0 \
-        and all(v == 0.0 for v in frames[-1][1])
-
-
-def _odom_msg(x: float, y: float, q=None, stamp: float = 0.0, frame: str = msg_defs.ODOM_FRAME):
-    m = msg_defs.ODOM.type()
-    m.header.stamp = to_stamp(stamp)
-    m.header.frame_id = frame
-    m.pose.pose.position.x, m.pose.pose.position.y = x, y
-    m.pose.pose.orientation = q if q is not None else yaw_to_quaternion(0.0)
-    return m
-
-
-def _goal_msg(x, y, q=None, frame=msg_defs.ODOM_FRAME):
-    m = msg_defs.GOAL_POSE.type()
-    m.header.frame_id = frame
-    m.pose.position.x, m.pose.position.y = x, y
-    m.pose.orientation = q if q is not None else yaw_to_quaternion(0.0)
-    return m
-
-
-def _twist(vx, vy=0.0, w=0.0):
-    m = msg_defs.CMD_VEL.type()
-    m.linear.x, m.linear.y, m.angular.z = vx, vy, w
-    return m
-
-
-def _executed(vx, stamp):
-    m = msg_defs.CMD_VEL_EXECUTED.type()
-    m.header.stamp = to_stamp(stamp)
-    m.twist.linear.x = vx
-    return m
+from ..harness.launcher import node_values, robot
+from .harness import (GOAL, INJECTED_STAMP, STARTUP, STOPPED, Drill, DrillResult, executed_msg,
+                      frames_checks, goal_msg, odom_msg, rss_kib, speed_of, stop_bounds,
+                      twist_msg)
 
 
 # --- the drills ---------------------------------------------------------------------------
 
-def drill_bad_messages(base: str, domain_id: int) -> DrillResult:
+def drill_bad_messages(base: str, domain_id: int, params: str | None = None) -> DrillResult:
     """NaN, Inf, absurd values, unknown frames, bad quaternions and duplicated odom, on
     every input topic, while the robot drives to its goal."""
     r = DrillResult('bad_messages', 'bad messages on goal_pose, cmd_vel, odom, '
                     'cmd_vel_executed, wheel_setpoints while moving')
     nan, inf = float('nan'), float('inf')
-    with Drill(r, base, domain_id) as d:
+    with Drill(r, base, domain_id, params=params) as d:
         d.go()
         d.wait_fast()
         p = d.probe
-        bad_goals = [_goal_msg(nan, 0.0), _goal_msg(10_000.0, 0.0), _goal_msg(1.0, 1.0, frame='map'),
-                     _goal_msg(1.0, 1.0, Q(x=0.0, y=0.0, z=0.0, w=0.0)),
-                     _goal_msg(1.0, 1.0, Q(x=0.0, y=0.0, z=0.0, w=2.0)),
-                     _goal_msg(1.0, 1.0, Q(x=0.7071, y=0.0, z=0.0, w=0.7071))]
-        bad_cmd = [_twist(nan), _twist(inf), _twist(0.0, -inf), _twist(1e9), _twist(0.0, 0.0, 1e6)]
+        bad_goals = [goal_msg(nan, 0.0), goal_msg(10_000.0, 0.0), goal_msg(1.0, 1.0, frame='map'),
+                     goal_msg(1.0, 1.0, Q(x=0.0, y=0.0, z=0.0, w=0.0)),
+                     goal_msg(1.0, 1.0, Q(x=0.0, y=0.0, z=0.0, w=2.0)),
+                     goal_msg(1.0, 1.0, Q(x=0.7071, y=0.0, z=0.0, w=0.7071))]
+        bad_cmd = [twist_msg(nan), twist_msg(inf), twist_msg(0.0, -inf), twist_msg(1e9), twist_msg(0.0, 0.0, 1e6)]
         last = p.last(msg_defs.ODOM)
-        bad_odom = [_odom_msg(nan, 0.0, stamp=d.now()), _odom_msg(0.0, 0.0, Q(x=0.0, y=0.0, z=0.0, w=0.0), d.now()),
-                    _odom_msg(1e9, 0.0, stamp=d.now()), _odom_msg(0.0, 0.0, stamp=d.now(), frame='map')]
-        bad_exec = [_executed(nan, INJECTED_STAMP), _executed(1e9, INJECTED_STAMP)]
+        bad_odom = [odom_msg(nan, 0.0, stamp=d.now()), odom_msg(0.0, 0.0, Q(x=0.0, y=0.0, z=0.0, w=0.0), d.now()),
+                    odom_msg(1e9, 0.0, stamp=d.now()), odom_msg(0.0, 0.0, stamp=d.now(), frame='map')]
+        bad_exec = [executed_msg(nan, INJECTED_STAMP), executed_msg(1e9, INJECTED_STAMP)]
         bad_wheels = []
         for v in ([nan, 0.0, 0.0], [1e9, 0.0, 0.0], [1.0, 2.0]):
             js = msg_defs.WHEEL_SETPOINTS.type()
@@ -347,37 +92,37 @@ def drill_bad_messages(base: str, domain_id: int) -> DrillResult:
         r.measured['out_of_order'] = int(d.diag('agent', 'out_of_order') or 0)
         r.checks['duplicated_odom_refused'] = r.measured['out_of_order'] == 3
         r.checks['nodes_alive'] = d.graph.alive()
-    _frames_checks(d, r)
+    frames_checks(d, r)
     return r
 
 
-def drill_stale_odom(base: str, domain_id: int) -> DrillResult:
+def drill_stale_odom(base: str, domain_id: int, params: str | None = None) -> DrillResult:
     """The camera goes silent while moving; it comes back after the robot stopped."""
     r = DrillResult('stale_odom', 'odometry stops while moving at 1.5 m/s, returns 1 s later')
-    with Drill(r, base, domain_id, relay_odom=True) as d:
-        d.fault_at_speed(lambda: d.odom_relay(False), stop_bounds(PARAMS_FILE)['stale_odom'])
+    with Drill(r, base, domain_id, relay_odom=True, params=params) as d:
+        d.fault_at_speed(lambda: d.odom_relay(False), stop_bounds(params)['stale_odom'])
         r.checks['agent_reports_stale_odom'] = d.wait_diag(
             'agent', lambda st: st.level == b'\x02' and 'odom stale' in st.message)
         d.odom_relay(True)
         r.checks['resumes_and_reaches_goal'] = d.reaches()
         r.checks['agent_ok_again'] = d.wait_diag('agent', lambda st: st.level == b'\x00')
         r.checks['setpoints_finite'] = d.setpoints_finite()
-    _frames_checks(d, r)
+    frames_checks(d, r)
     return r
 
 
-def drill_dead_agent(base: str, domain_id: int) -> DrillResult:
+def drill_dead_agent(base: str, domain_id: int, params: str | None = None) -> DrillResult:
     """The agent is killed (SIGKILL) while moving; hwcomm brakes through the limiter."""
     r = DrillResult('dead_agent', 'agent killed (SIGKILL) at 1.5 m/s; restarted')
-    with Drill(r, base, domain_id) as d:
+    with Drill(r, base, domain_id, params=params) as d:
         # cmd_timeout 0.5 s + braking v_max/a_max + the actuation + margin
-        t0 = d.fault_at_speed(lambda: d.graph.kill('agent'), stop_bounds(PARAMS_FILE)['dead_agent'])
+        t0 = d.fault_at_speed(lambda: d.graph.kill('agent'), stop_bounds(params)['dead_agent'])
         ex = [m for m in d.probe.get(msg_defs.CMD_VEL_EXECUTED) if to_sec(m.header.stamp) >= t0]
         steps = [(a.twist.linear.x - b.twist.linear.x,
                   to_sec(b.header.stamp) - to_sec(a.header.stamp)) for a, b in zip(ex, ex[1:])]
         worst = max((dv / max(dt, 1e-3) for dv, dt in steps if dv > 0), default=0.0)
         r.measured['max_deceleration_m_s2'] = worst
-        a_max = robot(PARAMS_FILE).max_linear_accel   # at a_max: no step to zero, no crawl
+        a_max = robot(params).max_linear_accel   # at a_max: no step to zero, no crawl
         r.checks['brakes_through_the_limiter'] = 0.9 * a_max <= worst <= 1.01 * a_max
         r.checks['hwcomm_reports_stale_cmd_vel'] = d.wait_diag(
             'hwcomm', lambda st: 'no fresh cmd_vel' in st.message)
@@ -385,16 +130,16 @@ def drill_dead_agent(base: str, domain_id: int) -> DrillResult:
         d.go(timeout=STARTUP)         # re-sent until the new agent answers
         r.checks['restarted_agent_reaches_goal'] = d.reaches()
         r.checks['setpoints_finite'] = d.setpoints_finite()
-    _frames_checks(d, r)
+    frames_checks(d, r)
     return r
 
 
-def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
+def drill_emergency_stop(base: str, domain_id: int, params: str | None = None) -> DrillResult:
     """emergency_stop true while moving: zero setpoints at once, held; the agent drops its
     goal and refuses one sent during the stop; released, nothing moves until a new goal."""
     r = DrillResult('emergency_stop', 'emergency_stop true at 1.5 m/s, a goal sent during '
                     'the stop, released 1 s later, a new goal 1 s after the release')
-    with Drill(r, base, domain_id) as d:
+    with Drill(r, base, domain_id, params=params) as d:
         p = d.probe
         d.go()
         d.wait_fast()
@@ -411,7 +156,7 @@ def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
         stop, dist = d.stopping(t0)
         r.measured.update(stop_time_s=stop, stop_distance_m=dist)
         r.checks['zero_setpoints_within_50ms'] = bool(zero) and zero[0] - t0 <= 0.05
-        bound = stop_bounds(PARAMS_FILE)['emergency_stop']
+        bound = stop_bounds(params)['emergency_stop']
         r.measured['stop_bound_s'] = bound
         r.checks['robot_stopped'] = rest and stop is not None and stop <= bound
         r.checks['agent_drops_goal'] = d.wait_diag(
@@ -445,16 +190,16 @@ def drill_emergency_stop(base: str, domain_id: int) -> DrillResult:
             not (m.twist.linear.x or m.twist.linear.y or m.twist.angular.z) for m in cmds)
         d.go()
         r.checks['new_goal_after_release_reached'] = d.reaches()
-    _frames_checks(d, r)
+    frames_checks(d, r)
     return r
 
 
-def drill_dead_hwcomm(base: str, domain_id: int) -> DrillResult:
+def drill_dead_hwcomm(base: str, domain_id: int, params: str | None = None) -> DrillResult:
     """hwcomm is killed while moving: the motor boards stop; restarted, the agent's
     predictor starts from a clean buffer and the robot goes on."""
     r = DrillResult('dead_hwcomm', 'hwcomm killed (SIGKILL) at 1.5 m/s; restarted 1 s later')
-    with Drill(r, base, domain_id) as d:
-        d.fault_at_speed(lambda: d.graph.kill('hwcomm'), stop_bounds(PARAMS_FILE)['dead_hwcomm'],
+    with Drill(r, base, domain_id, params=params) as d:
+        d.fault_at_speed(lambda: d.graph.kill('hwcomm'), stop_bounds(params)['dead_hwcomm'],
                          'motor_boards_stop_within_bound')
         r.checks['agent_sees_no_feedback'] = d.wait_diag(
             'agent', lambda st: 'hwcomm down' in st.message)
@@ -469,11 +214,11 @@ def drill_dead_hwcomm(base: str, domain_id: int) -> DrillResult:
         r.measured['predictor_resets'] = resets
         r.checks['predictor_buffer_cleared'] = resets == 1   # one kill, one reset
         r.checks['setpoints_finite'] = d.setpoints_finite()
-    _frames_checks(d, r)
+    frames_checks(d, r)
     return r
 
 
-def drill_can_faults(base: str, domain_id: int) -> DrillResult:
+def drill_can_faults(base: str, domain_id: int, params: str | None = None) -> DrillResult:
     """A full transmit buffer (sends time out), then the interface vanishes, then returns."""
     r = DrillResult('can_faults', 'CAN sends time out (1 s), interface gone (1.5 s), back')
     control = os.path.join(base, 'can_faults_control')
@@ -485,9 +230,9 @@ def drill_can_faults(base: str, domain_id: int) -> DrillResult:
     def mode(word):
         with open(control, 'w') as f:
             f.write(word)
-    with Drill(r, base, domain_id, overrides=ov) as d:
+    with Drill(r, base, domain_id, overrides=ov, params=params) as d:
         p = d.probe
-        t0 = d.fault_at_speed(lambda: mode('full'), stop_bounds(PARAMS_FILE)['can_fault'],
+        t0 = d.fault_at_speed(lambda: mode('full'), stop_bounds(params)['can_fault'],
                               'robot_stops')
         r.checks['hwcomm_reports_can_error'] = d.wait_diag(
             'hwcomm', lambda st: st.level == b'\x02' and 'CAN' in st.message)
@@ -502,7 +247,7 @@ def drill_can_faults(base: str, domain_id: int) -> DrillResult:
         # A cycle that waited for its sends (5 ms timeout each) would run every 15 ms or
         # slower: the median says so. The p99 allows two or three stalls of this shared
         # machine (one CI run: a 77 ms stall, p99 20.1 ms, median 10.0 ms).
-        period_ms = 1e3 * node_values('hwcomm', PARAMS_FILE)['cycle_period']
+        period_ms = 1e3 * node_values('hwcomm', params)['cycle_period']
         r.checks['control_cycle_not_blocked'] = gaps['median_ms'] <= 1.1 * period_ms \
             and gaps['p99_ms'] < 2.5 * period_ms
         mode('ok')
@@ -515,18 +260,18 @@ def drill_can_faults(base: str, domain_id: int) -> DrillResult:
         r.measured['reopens'] = int(d.diag('hwcomm', 'can_reopens') or 0)
         # the bus is reopened after can_reopen_after failed sends in a row: so many at least
         r.checks['errors_counted_and_bus_reopened'] = r.measured['send_errors'] >= \
-            node_values('hwcomm', PARAMS_FILE)['can_reopen_after'] and r.measured['reopens'] >= 1
+            node_values('hwcomm', params)['can_reopen_after'] and r.measured['reopens'] >= 1
         r.checks['reaches_goal'] = d.reaches()
         r.checks['nodes_alive'] = d.graph.alive()
-    _frames_checks(d, r)
+    frames_checks(d, r)
     return r
 
 
-def drill_load(base: str, domain_id: int, seconds: float = 5.0) -> DrillResult:
+def drill_load(base: str, domain_id: int, seconds: float = 5.0, params: str | None = None) -> DrillResult:
     """cmd_vel at 1 kHz, every tenth message garbage: the cycle keeps its period, every bad
     message that reached hwcomm is refused, memory flat."""
     r = DrillResult('load', f'cmd_vel at 1 kHz, one in ten garbage, for {seconds:g} s')
-    with Drill(r, base, domain_id, nodes=('hwcomm', 'fake_odometry')) as d:
+    with Drill(r, base, domain_id, nodes=('hwcomm', 'fake_odometry'), params=params) as d:
         p = d.probe
         pid = d.graph.process('hwcomm').proc.pid
         for _ in range(100):                 # warm up: 1 s of normal teleop
@@ -539,14 +284,14 @@ def drill_load(base: str, domain_id: int, seconds: float = 5.0) -> DrillResult:
         # the warm-up fully counted before the baseline (diagnostics come once a second)
         p.wait_for(lambda: counts()[0] >= 100, 3.0)
         good0, bad0 = counts()
-        rss0 = _rss_kib(pid)
+        rss0 = rss_kib(pid)
         cycles0 = int(d.diag('hwcomm', 'cycles') or 0)
         over0 = int(d.diag('hwcomm', 'overruns') or 0)
         t0 = d.now()
         good = garbage = 0
         nan = float('nan')
-        junk = [_twist(nan), _twist(1e300), _twist(0.0, float('inf')), _twist(1e9),
-                _twist(0.0, 0.0, 1e6)]
+        junk = [twist_msg(nan), twist_msg(1e300), twist_msg(0.0, float('inf')), twist_msg(1e9),
+                twist_msg(0.0, 0.0, 1e6)]
         start = time.monotonic()
         while (elapsed := time.monotonic() - start) < seconds:
             due = int(elapsed * 1000.0) + 1          # messages due at 1 kHz
@@ -563,7 +308,7 @@ def drill_load(base: str, domain_id: int, seconds: float = 5.0) -> DrillResult:
         # every message hwcomm took is counted, as accepted or refused: wait for the count
         p.wait_for(lambda: sum(counts()) - good0 - bad0 >= sent, 2.5)
         p.wait_for(lambda: False, 1.2)       # one more diagnostics period (nothing more)
-        rss1 = _rss_kib(pid)
+        rss1 = rss_kib(pid)
         accepted, refused = counts()[0] - good0, counts()[1] - bad0
         lost = sent - accepted - refused     # overwritten in the KEEP_LAST reader queue
         ex = [to_sec(m.header.stamp) for m in p.get(msg_defs.CMD_VEL_EXECUTED)
@@ -591,26 +336,18 @@ def drill_load(base: str, domain_id: int, seconds: float = 5.0) -> DrillResult:
             for m in p.get(msg_defs.CMD_VEL_EXECUTED) if t0 <= to_sec(m.header.stamp))
         r.checks['memory_flat'] = rss1 - rss0 < 2048
         r.checks['nodes_alive'] = d.graph.alive()
-    _frames_checks(d, r)
+    frames_checks(d, r)
     return r
 
 
-def _rss_kib(pid: int) -> int:
-    with open(f'/proc/{pid}/status') as f:
-        for line in f:
-            if line.startswith('VmRSS:'):
-                return int(line.split()[1])
-    return 0
-
-
-def drill_shutdown(base: str, domain_id: int) -> DrillResult:
+def drill_shutdown(base: str, domain_id: int, params: str | None = None) -> DrillResult:
     """SIGTERM while moving: hwcomm sends zero setpoints (motors off) and all exit 0."""
     r = DrillResult('shutdown', 'SIGTERM to every node while moving at 1.5 m/s')
-    with Drill(r, base, domain_id) as d:
+    with Drill(r, base, domain_id, params=params) as d:
         d.go()
         d.wait_fast()
         d.stop_signal = signal.SIGTERM
-    _frames_checks(d, r)
+    frames_checks(d, r)
     frames = d.can_frames()
     r.measured['last_frame'] = {'wheels': frames[-1][1], 'enable': frames[-1][2]} if frames \
         else None
@@ -628,95 +365,3 @@ DRILLS = {
     'load': drill_load,
     'shutdown': drill_shutdown,
 }
-
-
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f'{v:.3g}'
-    if isinstance(v, dict):
-        return '{' + ', '.join(f'{k}: {_fmt(x)}' for k, x in v.items()) + '}'
-    return str(v)
-
-
-def drill_table(results) -> str:
-    """The drills as a markdown table: what was injected, every measurement, the checks."""
-    lines = [f'{sum(r.ok for r in results)}/{len(results)} drills passed '
-             '(stop = from the fault until the true speed stays below 1 cm/s).', '',
-             '| drill | fault | result | measured | checks that failed |', '|---|---|---|---|---|']
-    for r in results:
-        measured = '; '.join(f'{k} {_fmt(v)}' for k, v in r.measured.items())
-        failed = ', '.join(k for k, ok in r.checks.items() if not ok) or '–'
-        lines.append(f"| {r.name} | {r.fault} | {'pass' if r.ok else 'FAIL'} | {measured} | "
-                     f'{failed} |')
-    return '\n'.join(lines)
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='fault_drill', description=__doc__.split('\n\n')[0])
-    ap.add_argument('--only', action='append', choices=tuple(DRILLS), default=[],
-                    metavar='NAME', help='run only this drill (repeatable): '
-                    + ', '.join(DRILLS))
-    ap.add_argument('--out', default=None, help='folder for logs and CAN frames')
-    ap.add_argument('--json', action='store_true', help='print one JSON object')
-    ap.add_argument('--results', metavar='FILE', help='also write a table of the drills into '
-                    'the fault_drill section of this results document (RESULTS.md)')
-    ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
-                    'config); the stop bounds follow its robot description and timeouts')
-    ap.add_argument('--chaos', type=float, metavar='SECONDS', help='instead of the drills: '
-                    'random goals with every fault at random times for SECONDS, the safety '
-                    'invariants checked throughout (cambada_motion.tools.drills.chaos)')
-    ap.add_argument('--seed', type=int, help='--chaos: the random seed (default: a new one)')
-    args = ap.parse_args(argv)
-    global PARAMS_FILE
-    PARAMS_FILE = os.path.abspath(args.params_file) if args.params_file else None
-    dds_env.apply()   # the network rule
-    base = os.path.abspath(args.out or tempfile.mkdtemp(prefix='fault_drill_'))
-    domain0 = int(os.environ.get('ROS_DOMAIN_ID') or 40)
-    if args.chaos is not None:
-        return _chaos_main(args, base, domain0 % 100 + 1, argv)
-    results = []
-    for i, name in enumerate(args.only or DRILLS):
-        t = time.monotonic()
-        try:
-            res = DRILLS[name](base, (domain0 + 1 + i) % 100 + 1)
-        except Exception as exc:           # one broken drill must not lose the others
-            res = DrillResult(name, 'did not run', checks={'ran': False},
-                              measured={'error': str(exc)})
-        results.append(res)
-        if not args.json:
-            status = 'PASS' if res.ok else 'FAIL'
-            print(f'[{status}] {name} ({time.monotonic() - t:.0f} s): {res.fault}', flush=True)
-            for k, v in res.measured.items():
-                print(f'    {k}: {_fmt(v)}')
-            for k, v in res.checks.items():
-                print(f'    {"ok " if v else "NOT"} {k}')
-            if res.exit_codes and any(res.exit_codes.values()):
-                print(f'    exit codes: {res.exit_codes}')
-    if args.results:
-        from ..results import write_section
-        write_section(args.results, 'fault_drill', 'Faults (`fault_drill`)',
-                      drill_table(results), argv)
-    if args.json:
-        print(json.dumps({'logs': base, 'drills': [r.as_dict() for r in results]}))
-    else:
-        print(f'{sum(r.ok for r in results)}/{len(results)} drills passed; logs in {base}')
-    return 0 if all(r.ok for r in results) else 1
-
-
-def _chaos_main(args, base: str, domain_id: int, argv) -> int:
-    from .chaos import chaos_table, run_chaos
-    res = run_chaos(args.chaos, base, domain_id, args.seed)
-    if args.results:
-        from ..results import write_section
-        write_section(args.results, 'chaos', 'Chaos (`fault_drill --chaos`)',
-                      chaos_table(res), argv)
-    if args.json:
-        print(json.dumps({'logs': base, 'chaos': res.as_dict()}))
-    else:
-        print(chaos_table(res))
-        print(f'logs in {base}')
-    return 0 if res.ok else 1
-
-
-if __name__ == '__main__':
-    sys.exit(main())

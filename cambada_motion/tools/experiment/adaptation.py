@@ -34,8 +34,7 @@ from rclpy.parameter_client import AsyncParameterClient
 import msg_defs
 from msg_defs.conversions import to_sec
 
-from ..drills import faults
-from ..drills.faults import Drill, DrillResult
+from ..drills.harness import Drill, DrillResult
 from ..harness.launcher import robot
 
 TOLERANCE = 0.003       # s: "within 3 ms"
@@ -133,14 +132,15 @@ def _settle_time(series, truth: float) -> float | None:
     return ok_from
 
 
-def run_one(name, mode, sensing, change_to, base, domain, seconds, standstill, seed):
-    r = robot(faults.PARAMS_FILE)
+def run_one(name, mode, sensing, change_to, base, domain, seconds, standstill, seed,
+            params: str | None = None):
+    r = robot(params)
     ov = {'fake_odometry': dict(CAMERA, sensing_delay=sensing),
           'agent': {'delay_estimation': mode, 'use_odom_stamps': False}}
     res = DrillResult(name, f'{mode}, robot delay {r.actuation_delay + sensing:.3f} s')
     rec = {'run': name, 'mode': mode, 'configured_s': r.delay,
            'true_s': r.actuation_delay + sensing}
-    with Drill(res, base, domain, overrides=ov) as d:
+    with Drill(res, base, domain, overrides=ov, params=params) as d:
         run = Run(d, seed)
         if change_to is None:
             run.drive(seconds)
@@ -173,15 +173,16 @@ def run_one(name, mode, sensing, change_to, base, domain, seconds, standstill, s
 
 
 def run(out: str, domain0: int, seconds: float = 40.0, standstill: float = 60.0,
-        seed: int = 7) -> list[dict]:
-    r = robot(faults.PARAMS_FILE)
+        seed: int = 7, params: str | None = None) -> list[dict]:
+    """``params``: the robot's params file (None: the installed config)."""
+    r = robot(params)
     os.makedirs(out, exist_ok=True)
     records = []
     for k, (name, mode, sensing, change_to) in enumerate(
             _runs(0.120, 0.200, r.delay, r.actuation_delay)):
         t = time.monotonic()
         rec = run_one(name, mode, sensing, change_to, out, (domain0 + k) % 100 + 1, seconds,
-                      standstill, seed)
+                      standstill, seed, params)
         records.append(rec)
         print(f"[adaptation] {name}: settle {_f(rec.get('settle_s'))} s, prediction error "
               f"{_f(rec.get('prediction_error_mean_m'), 1e3)} mm, line deviation "

@@ -814,7 +814,8 @@ def main(argv=None) -> int:
         from . import adaptation
         base_domain = args.domain if args.domain is not None else \
             int(os.environ.get('ROS_DOMAIN_ID') or random.randrange(1, 60))
-        recs = adaptation.run(os.path.join(out, 'adaptation'), base_domain)
+        recs = adaptation.run(os.path.join(out, 'adaptation'), base_domain,
+                              params=cfg.get('params_file') or None)
         body = adaptation.table(recs) + '\n\n![adaptation](adaptation/adaptation.png)\n'
         with open(os.path.join(out, 'adaptation.md'), 'w') as f:
             f.write('# The delay measured while driving (`experiment --only adaptation`)\n\n'
