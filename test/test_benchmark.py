@@ -4,7 +4,7 @@ import json
 import math
 
 from cambada_motion.core.cycle_monitor import LatencyWindow
-from cambada_motion.tools.benchmark import cli as benchmark
+from cambada_motion.tools.benchmark import hops, report, stages, team
 
 
 def test_latency_window_by_hand():
@@ -17,7 +17,7 @@ def test_latency_window_by_hand():
 
 
 def test_core_costs_cover_every_stage():
-    costs = benchmark.core_costs(repeat=1, calls=100)
+    costs = stages.core_costs(repeat=1, calls=100)
     for stage in ('chord-arc compensation', 'classic limiter', 'direction-priority limiter',
                   'saturation scaling', 'inverse kinematics', 'forward kinematics',
                   'predictor (0.165 s of 100 Hz commands)', 'PID controller',
@@ -31,7 +31,7 @@ def test_core_costs_cover_every_stage():
 
 
 def test_raw_ping_between_two_processes(domain_id):
-    stats = benchmark.raw_ping('single', domain_id, 1.0)
+    stats = hops.raw_ping('single', domain_id, 1.0)
     assert stats['count'] > 50 and 0.0 < stats['median_ms'] <= stats['p99_ms']
 
 
@@ -51,7 +51,7 @@ def test_report_renders_every_figure():
            'best_executor': 'single', 'hop_ratio': 1.2,
            'rates': {'hwcomm': {'sweep': [{'period_s': 0.01, 'rate_hz': 100.0, 'overruns': 0,
                                            'sustained': True}], 'highest_sustained_hz': 100.0}}}
-    text = benchmark.report(res)
+    text = report.report(res)
     assert '**1.20**' in text and 'highest sustained 100 Hz' in text
     json.dumps(res)
 
@@ -59,12 +59,12 @@ def test_report_renders_every_figure():
 def test_team_of_two_namespaced_robots(tmp_path, domain_id):
     """benchmark --robots: two robots drive side by side; the figures are there (no
     timing asserted: that is the benchmark's job)."""
-    r = benchmark.team('events', domain_id, str(tmp_path), 2, 2.0)
+    r = team.team('events', domain_id, str(tmp_path), 2, 2.0)
     assert r['robots'] == 2 and r['nodes'] == 6 and r['all_alive']
     assert r['odom_to_can']['count'] > 20 and r['odom_to_can']['median_ms'] > 0.0
     assert r['hwcomm_overruns'] is not None and r['agent_overruns'] is not None
     assert r['probe_missed_frames'] >= 0 and r['probe_cpu_percent'] > 0.0
-    text = benchmark.report_team({'executor': 'events', 'seconds': 2.0, 'team': [r],
+    text = team.report_team({'executor': 'events', 'seconds': 2.0, 'team': [r],
                                   'tf': 'namespaced'})
     assert 'namespaced TF' in text
     assert '| 2 | 1 | 6 |' in text and '- 2 robots: no hwcomm overrun' in text
@@ -79,7 +79,7 @@ def test_team_report_counts_the_runs_that_meet_the_goal():
                 'odom_to_can': {'count': 9, 'median_ms': 1.0, 'p99_ms': p99, 'max_ms': p99},
                 'machine_stalls': {'stalls': stalls, 'longest_ms': 5.0 * stalls}}
     rows = [row(1, 0, 8.0, 0), row(2, 2, 8.0, 1), row(3, 0, 15.0, 0), row(4, 0, 15.1, 0)]
-    text = benchmark.report_team({'executor': 'events', 'seconds': 8.0, 'repeat': 4,
+    text = team.report_team({'executor': 'events', 'seconds': 8.0, 'repeat': 4,
                                   'team': rows, 'idle_stalls': [
                                       {'stalls': 2, 'longest_ms': 6.5},
                                       {'stalls': 0, 'longest_ms': 0.0}]})
