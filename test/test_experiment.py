@@ -10,7 +10,8 @@ from rosbags.rosbag2 import Reader
 
 from cambada_motion.analysis.bagio import read_run
 from cambada_motion.analysis.metrics import run_metrics
-from cambada_motion.tools.experiment.cli import WALL_KEYS, build_runs, limits_of, parse_settings
+from cambada_motion.tools.experiment.run import WALL_KEYS
+from cambada_motion.tools.experiment.spec import build_runs, limits_of, parse_settings
 from cambada_motion.tools.harness.launcher import executable
 from conftest import EXPERIMENT_DOMAIN
 
@@ -227,7 +228,7 @@ def test_the_robustness_runs_and_the_condition_keys():
     """Each condition changes fake_odometry only (unknown to the agent), except where the
     agent is told (stamps on receipt; the declared lag); the slip is a fraction of a_max;
     a condition key given with --set reaches fake_odometry in every run."""
-    from cambada_motion.tools.experiment.cli import EXPERIMENTS, ROBUSTNESS, TRACTION_FRACTION
+    from cambada_motion.tools.experiment.spec import EXPERIMENTS, ROBUSTNESS, TRACTION_FRACTION
     cfg, nodes = parse_settings(['robustness_repeats=2', 'moves=1:90,3:0:90'])
     runs = build_runs(cfg, ['robustness'])
     assert len(runs) == len(ROBUSTNESS) * 2 * 2 * 2      # moves, strategies, seeds

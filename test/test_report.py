@@ -1,9 +1,9 @@
 """The experiment report's moves figures, on records with hand-computed answers
-(cambada_motion/tools/experiment/report.py)."""
+(cambada_motion/tools/experiment/tables.py)."""
 import math
 
-from cambada_motion.tools.experiment.report import (moves_repeats_table, moves_summary, robustness_misses,
-                                       robustness_table)
+from cambada_motion.tools.experiment.tables import (moves_repeats_table, moves_summary,
+                                                   robustness_misses, robustness_table)
 
 
 def _run(strategy, t, line=2.0, rest=2.1):
@@ -66,7 +66,7 @@ def test_a_robustness_run_is_held_to_its_strategys_goals():
 def test_a_run_saves_its_settings_and_report_only_reads_them_back(tmp_path):
     """experiment --report-only regenerates a section with the run's own settings (a
     repeats run's table is the repeats table), not with today's command line."""
-    from cambada_motion.tools.experiment.cli import parse_settings, save_settings, saved_settings
+    from cambada_motion.tools.experiment.spec import parse_settings, save_settings, saved_settings
     assert saved_settings(str(tmp_path)) is None        # a run from before: none saved
     cfg, _ = parse_settings(['moves_repeats=10', 'moves_strategies=pid,time_optimal'], None)
     cfg['params_file'] = ''

@@ -17,7 +17,7 @@ from cambada_motion.nodes import fake_odometry_params as fake_odometry
 from cambada_motion.nodes import hwcomm_params as hwcomm
 from cambada_motion.nodes.params import ROBOT_PARAMS
 from cambada_motion.tools.drills import harness as faults
-from cambada_motion.tools.experiment import cli as experiment
+from cambada_motion.tools.experiment import spec as experiment
 from cambada_motion.tools.harness.launcher import node_values
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'cambada_motion.yaml')

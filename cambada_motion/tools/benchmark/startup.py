@@ -26,7 +26,7 @@ EMPTY_PROFILE = ('<?xml version="1.0" encoding="UTF-8" ?>\n<profiles xmlns='
 def _sample(domain: int, log_dir: str, queue) -> None:
     """One graph's start, in this (child) process; puts (seconds to ready, stop seconds)."""
     from ..harness.clock import LockstepDriver
-    from ..experiment.cli import LOCKSTEP_OVERRIDES
+    from ..experiment.run import LOCKSTEP_OVERRIDES
     from ..harness.launcher import NODES, RobotGraph
     from ..harness.probe import Probe
     t0 = time.monotonic()

@@ -87,7 +87,7 @@ def team(out: str, domain: int, overrides_of, robots: int, params: str | None):
     """The robots' graphs, an observer probe per robot (one participant) with a recorder
     each, and the driver, started. Yields (driver, probes, bag paths)."""
     from ..harness.clock import LockstepDriver
-    from .cli import LOCKSTEP_OVERRIDES
+    from .run import LOCKSTEP_OVERRIDES
     spaces = namespaces(robots)
     remaps = {n: tuple(f'{a}:={b}' for a, b in msg_defs.NAMESPACED_TF_REMAPS) for n in NODES}
     graphs = []
