@@ -1,5 +1,7 @@
 """Shared fixtures. Every ROS process of the tests keeps DDS on this machine and in a
-ROS_DOMAIN_ID of the test session's own."""
+ROS_DOMAIN_ID of the test session's own. The tests in ``unit/`` start no ROS graph and are
+marked ``unit``; those in ``integration/`` start the real executables as processes and are
+marked ``integration`` (``scripts/test.sh --unit`` runs the first folder alone)."""
 import os
 import random
 
@@ -22,3 +24,25 @@ _counter = iter(range(1000))
 def domain_id():
     """A fresh domain per node test (within 0..101, the range valid on Linux)."""
     return _BASE_DOMAIN + next(_counter) % 20
+
+
+def pytest_configure(config):
+    config.addinivalue_line('markers', 'unit: no ROS graph (test/unit)')
+    config.addinivalue_line('markers', 'integration: the real executables as processes '
+                            '(test/integration)')
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        folder = os.path.basename(os.path.dirname(str(item.fspath)))
+        if folder in ('unit', 'integration'):
+            item.add_marker(folder)
+
+
+@pytest.fixture
+def graphs():
+    started = []
+    yield started
+    for g in started:
+        codes = g.stop()
+        assert all(c == 0 for c in codes.values()), codes

@@ -20,7 +20,7 @@ from cambada_motion.tools.drills import harness as faults
 from cambada_motion.tools.experiment import spec as experiment
 from cambada_motion.tools.harness.launcher import node_values
 
-CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'cambada_motion.yaml')
+CONFIG = os.path.join(os.path.dirname(__file__), '..', '..', 'config', 'cambada_motion.yaml')
 NODES = {'agent': agent, 'hwcomm': hwcomm, 'fake_odometry': fake_odometry}
 
 

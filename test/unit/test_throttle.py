@@ -54,7 +54,7 @@ def test_a_held_back_line_is_not_even_formatted():
 def test_the_nodes_do_not_use_rclpy_throttling():
     """rclpy's throttle_duration_sec costs about 0.5 ms a call even when it holds the
     line back (cambada_motion.throttle); the nodes and main_for use ThrottledLog."""
-    root = os.path.join(os.path.dirname(__file__), '..', 'cambada_motion')
+    root = os.path.join(os.path.dirname(__file__), '..', '..', 'cambada_motion')
     hits = []
     for sub in ('nodes', ''):
         d = os.path.join(root, sub)

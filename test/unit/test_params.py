@@ -8,7 +8,7 @@ from cambada_motion.nodes import fake_odometry_params as fake_odometry
 from cambada_motion.nodes import hwcomm_params as hwcomm
 from cambada_motion.nodes.params import Param, check_value
 
-CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'cambada_motion.yaml')
+CONFIG = os.path.join(os.path.dirname(__file__), '..', '..', 'config', 'cambada_motion.yaml')
 
 
 def test_check_value():
@@ -46,7 +46,7 @@ def test_every_parameter_has_a_description_and_the_config_matches():
 def test_the_reference_documents_every_parameter_and_topic():
     """docs/reference.md (the README links it) has a row for every parameter and topic."""
     import msg_defs
-    with open(os.path.join(os.path.dirname(__file__), '..', 'docs', 'reference.md')) as f:
+    with open(os.path.join(os.path.dirname(__file__), '..', '..', 'docs', 'reference.md')) as f:
         readme = f.read()
     for mod in (agent, hwcomm, fake_odometry):
         for p in mod.PARAMS:

@@ -6,7 +6,7 @@ import re
 from cambada_motion.tools.drills.harness import DrillResult, drill_table
 from cambada_motion.tools.results import demote, read_section, write_section
 
-ROOT = os.path.join(os.path.dirname(__file__), '..')
+ROOT = os.path.join(os.path.dirname(__file__), '..', '..')
 #: A whole figure: digits with an optional decimal part, not inside a longer number.
 FIGURE = r'(?<![\d.])\d+(?:\.\d+)?(?![\d]|\.\d)'
 

@@ -8,7 +8,7 @@ import pytest
 
 from cambada_motion.can import WheelBus, WheelFrameCodec
 
-DBC = os.path.join(os.path.dirname(__file__), '..', 'config', 'cambada_wheels.dbc')
+DBC = os.path.join(os.path.dirname(__file__), '..', '..', 'config', 'cambada_wheels.dbc')
 
 
 def test_round_trip_with_the_dbc_resolution():

@@ -58,7 +58,7 @@ def test_the_launch_files_tf_remaps_are_msg_defs():
     import re
 
     import msg_defs
-    src = (pathlib.Path(__file__).parents[1] / 'launch' / 'cambada_motion.launch.py').read_text()
+    src = (pathlib.Path(__file__).parents[2] / 'launch' / 'cambada_motion.launch.py').read_text()
     m = re.search(r"remaps = (\[[^\]]*\])", src)
     assert m, 'no remaps list in the launch file'
     assert ast.literal_eval(m.group(1)) == list(msg_defs.NAMESPACED_TF_REMAPS)

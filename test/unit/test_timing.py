@@ -22,7 +22,7 @@ from cambada_motion.nodes import fake_odometry_params as fake_odometry
 from cambada_motion.nodes import hwcomm_params as hwcomm
 from cambada_motion.nodes.params import robot_from
 
-CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config', 'cambada_motion.yaml')
+CONFIG = os.path.join(os.path.dirname(__file__), '..', '..', 'config', 'cambada_motion.yaml')
 
 
 def node_values(node: str) -> dict:

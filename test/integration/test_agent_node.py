@@ -1,0 +1,174 @@
+"""The agent: TF and a goal in map, the delay measured while driving, its worker processes.
+Node-level tests: the real executables of the colcon install, as processes, with the
+config YAML, over real topics (scripts/test.sh builds and sources them)."""
+import math
+import os
+import time
+
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+import msg_defs
+from msg_defs.conversions import to_sec, yaw_to_quaternion
+from cambada_motion.tools.harness.probe import Probe
+from graph_support import (STARTUP, pose_of, yaw_error, start, start_sim, sim_probe, ready,
+                           _call, _services_ready, _children, _idle_worker)
+
+
+def test_tf_in_a_namespace_and_a_goal_in_map(graphs, tmp_path, domain_id):
+    """/tf carries robot2/odom -> robot2/base_link at the camera rate (25 Hz) or faster,
+    stamped as odom; a goal given in ``map``, with map -> robot2/odom on /tf_static, is
+    taken into odom and reached; a goal in a frame /tf does not know is refused."""
+    from geometry_msgs.msg import TransformStamped
+    g = start_sim(graphs, tmp_path, domain_id, namespace='/robot2')
+    probe = sim_probe('probe2', '/robot2', domain_id, graphs=[g],
+                      topics=(msg_defs.GROUND_TRUTH, msg_defs.ODOM, msg_defs.TF,
+                              msg_defs.DIAGNOSTICS, msg_defs.CMD_VEL_EXECUTED,
+                              msg_defs.PREDICTED_POSE),
+                      publishes=(msg_defs.GOAL_POSE, msg_defs.TF_STATIC))
+    try:
+        ready(probe)
+        static = TransformStamped()          # map -> robot2/odom: 2 m ahead, turned 90 deg
+        static.header.frame_id, static.child_frame_id = 'map', 'robot2/odom'
+        static.transform.translation.x = 2.0
+        static.transform.rotation = yaw_to_quaternion(math.pi / 2)
+        probe.publish(msg_defs.TF_STATIC, msg_defs.TF_STATIC.type(transforms=[static]))
+        def ours():
+            return [(to_sec(t.header.stamp), t) for m in probe.get(msg_defs.TF)
+                    for t in m.transforms if t.header.frame_id == 'robot2/odom'
+                    and t.child_frame_id == 'robot2/base_link']
+        t0 = probe.now()
+        # stamped at the camera's exposure: up to the sensing delay (0.12 s) behind
+        assert probe.wait_for(lambda: any(s >= t0 + 2.0 for s, _ in ours()), 2.2)
+        recent = [s for s, _ in ours() if s >= t0]
+        assert len(recent) / (max(recent) - min(recent)) >= 24.0       # >= the camera rate
+        odom_stamps = {to_sec(m.header.stamp) for m in probe.get(msg_defs.ODOM)}
+        assert all(s in odom_stamps for s, _ in ours()[-20:])      # stamped as the odom
+        assert probe.last(msg_defs.ODOM).header.frame_id == 'robot2/odom'
+        # map (0, 1) with yaw 0 is robot2/odom (1, 2) with yaw -90 deg
+        assert probe.send_goal(0.0, 1.0, 0.0, frame='map', timeout=10.0)
+        assert probe.wait_for(lambda: math.dist(pose_of(probe.last(msg_defs.GROUND_TRUTH))[:2],
+                                                (1.0, 2.0)) < 0.02, 10.0)
+        assert yaw_error(pose_of(probe.last(msg_defs.GROUND_TRUTH))[2], -math.pi / 2) < 0.05
+        probe.send_goal(0.0, 0.0, 0.0, frame='nowhere', confirm=False)
+        assert probe.wait_for(lambda: 'nowhere' in (probe.diagnostic('agent', 'last_rejection')
+                                                    or ''), 3.0)
+    finally:
+        probe.close()
+
+
+def test_the_agent_measures_its_delay_while_driving(graphs, tmp_path, domain_id):
+    """A robot of 0.200 s whole delay, an agent configured for 0.165 s, a camera stamping
+    on receipt: driving random goals, the agent's diagnostics report the measured delay
+    within 3 ms (on the simulated clock no hop adds to it), with its interval and
+    state; with adapt, the delay in use follows."""
+    import random
+    g = start_sim(graphs, tmp_path, domain_id,
+                  fake_odometry={'sensing_delay': 0.155, 'stamp_mode': 'receive'},
+                  agent={'delay_estimation': 'adapt', 'use_odom_stamps': False})
+    probe = sim_probe(domain_id=domain_id, graphs=[g])
+    rng = random.Random(3)
+    try:
+        ready(probe)
+
+        def state():
+            return {k: probe.diagnostic('agent', k) for k in (
+                'estimated_delay_s', 'estimated_delay_ci_s', 'delay_estimate_state',
+                'delay_in_use_s')}
+        deadline = probe.now() + 40.0
+        while probe.now() < deadline:
+            x, y, _ = pose_of(probe.last(msg_defs.GROUND_TRUTH))
+            a = rng.uniform(-math.pi, math.pi)
+            goal = (max(-3, min(3, x + 2 * math.cos(a))), max(-3, min(3, y + 2 * math.sin(a))),
+                    rng.uniform(-math.pi, math.pi))
+            probe.send_goal(*goal)
+            probe.wait_for(lambda: math.dist(pose_of(probe.last(msg_defs.GROUND_TRUTH))[:2],
+                                             goal[:2]) < 0.03, 6.0)
+            s = state()
+            if s['delay_estimate_state'] == 'locked' and s['delay_in_use_s'] and \
+                    abs(float(s['delay_in_use_s']) - 0.2) < 0.004:
+                break
+        s = state()
+        assert s['delay_estimate_state'] in ('converging', 'locked'), s
+        assert abs(float(s['estimated_delay_s']) - 0.2) <= 0.003 + 0.002, s
+        assert 0.0 <= float(s['estimated_delay_ci_s']) <= 0.003, s
+        assert abs(float(s['delay_in_use_s']) - 0.2) < 0.004, s     # adapted from 0.165
+    finally:
+        probe.close()
+
+
+def test_a_killed_agent_leaves_no_worker_behind(graphs, tmp_path, domain_id):
+    """The agent's delay estimation and time_optimal's plan optimiser run in worker
+    processes. An agent killed with SIGKILL (a crash) takes them along instead of leaving
+    orphans (66 MB each for the estimation's). The optimiser reports itself ready in the
+    agent's diagnostics, and its plans drive the robot (optimizer_taken)."""
+    g = start(graphs, tmp_path, domain_id,
+              agent={'delay_window': 2.0, 'strategy': 'time_optimal'},
+              hwcomm={}, fake_odometry={})
+    probe = Probe(domain_id=domain_id)
+    try:
+        ready(probe)
+        assert probe.wait_for(lambda: probe.diagnostic('agent', 'plan_optimizer_state')
+                              == 'ready', 20.0), probe.diagnostic('agent')
+        agent = g.process('agent').proc.pid
+        workers: list[int] = []
+        goals = [0]
+
+        def workers_up():
+            if len(workers) < 2:
+                goals[0] += 1
+                probe.send_goal(3.0 if goals[0] % 2 else 0.0, 0.0, 0.0, confirm=False)
+            workers[:] = _children(agent)
+            return len(workers) >= 2
+        deadline = time.monotonic() + 30.0
+        while not workers_up() and time.monotonic() < deadline:
+            probe.wait_for(lambda: False, 2.0)    # drive back and forth meanwhile
+        assert len(workers) >= 2, f'the agent started workers {workers}, not both'
+        assert probe.wait_for(lambda: int(probe.diagnostic('agent', 'optimizer_taken') or 0)
+                              >= 1, 10.0), probe.diagnostic('agent')
+        g.kill('agent')
+        assert probe.wait_for(lambda: not any(os.path.exists(f'/proc/{w}') for w in workers),
+                              5.0), f'orphaned worker(s) {workers}'
+        restarted = time.monotonic()
+        g.restart('agent')
+        # up again (its diagnostics) before the fixture stops it: a SIGINT during its
+        # imports would end it with KeyboardInterrupt, not a clean exit
+        assert probe.wait_for(lambda: probe.diagnostics('agent', restarted), 30.0)
+    finally:
+        probe.close()
+
+
+def test_the_delay_worker_starts_with_the_agent_and_runs_on_idle_time(graphs, tmp_path,
+                                                                      domain_id):
+    """The delay estimation's worker is started with the agent, before any goal: its own
+    start (its imports, before it can lower its priority) must not fall on the first
+    motion. Then every thread of it runs SCHED_IDLE: in the team benchmark the lazily
+    started worker took the CPU from the agents. (Its one BLAS thread: test_process.py.)"""
+    g = start(graphs, tmp_path, domain_id, agent={'delay_estimation': 'monitor'}, only=True)
+    agent = g.process('agent').proc.pid
+    probe = Probe(domain_id=domain_id)
+    try:
+        assert probe.wait_for(lambda: _idle_worker(agent), STARTUP), \
+            f'no SCHED_IDLE worker among {_children(agent)}'
+    finally:
+        probe.close()
+
+
+def test_turning_the_delay_estimation_on_starts_its_worker_at_once(graphs, tmp_path,
+                                                                   domain_id):
+    """Off at start: no worker. Turned on by the parameter: the worker starts then, not at
+    the first estimate of a motion, and runs SCHED_IDLE."""
+    g = start(graphs, tmp_path, domain_id, agent={'delay_estimation': 'off'}, only=True)
+    agent = g.process('agent').proc.pid
+    probe = Probe(domain_id=domain_id)
+    try:
+        client = AsyncParameterClient(probe.node, 'agent')
+        assert _services_ready(probe, client)
+        assert _idle_worker(agent) is None, 'a worker with the estimation off'
+        res = _call(probe, client.set_parameters([Parameter('delay_estimation',
+                                                            value='monitor')]))
+        assert res.results[0].successful, res.results[0].reason
+        assert probe.wait_for(lambda: _idle_worker(agent), STARTUP), \
+            f'no SCHED_IDLE worker among {_children(agent)}'
+    finally:
+        probe.close()
