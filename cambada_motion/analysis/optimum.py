@@ -20,7 +20,7 @@ linear within an interval); the wheel and limit constraints hold at every node. 
 is minimised by IPOPT from a straight-line bang-bang guess. ``line_tolerance`` also keeps
 the path within that distance of the straight start-goal line (``line_optimum_s``).
 
-Validated in ``test/test_optimum.py`` against the closed-form bang-bang times (pure
+Validated in ``test/unit/test_optimum.py`` against the closed-form bang-bang times (pure
 rotation; pure translation along a direction in which one wheel is idle).
 
 **The discrete cycle.** HWcomm changes the velocity in steps of at most a_max·dt at the

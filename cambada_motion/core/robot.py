@@ -6,7 +6,7 @@ section (``config/cambada_motion.yaml``), and everything else derives from them:
 nodes' parameters (each node declares the fields it uses, with the description and range
 given here), the planner's limits, the simulated robot, and the tools (``experiment``,
 ``analyze``, ``fault_drill``, ``benchmark``) and the drills' stop bounds. No second copy of a value is typed anywhere;
-``test/test_robot.py`` changes a_max and C in a params file and checks that every
+``test/unit/test_robot.py`` changes a_max and C in a params file and checks that every
 consumer follows.
 
 The limiter frame (where a_max holds: over the floor or in base_link) is a fact about

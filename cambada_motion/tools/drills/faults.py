@@ -7,7 +7,7 @@ drives the simulated robot toward a goal 6 m straight ahead, injects one fault o
 moving at 1.5 m/s, and measures on the robot's true pose (``ground_truth``), the wheel
 setpoints and the CAN frames (hwcomm's ``can_log_file``) how it stopped and whether it
 recovered. Each drill returns a :class:`DrillResult`: its measurements, and named checks
-that the node tests (``test/test_faults.py``) assert and this command prints.
+that the node tests (``test/integration/test_faults.py``) assert and this command prints.
 """
 from __future__ import annotations
 
