@@ -24,6 +24,10 @@ setup(
     description='Predictive control for omni-directional robots (CAMBADA) on ROS 2',
     license='Apache-2.0',
     entry_points={
+        # the fault-injection test double, as a python-can interface (can.Bus(interface=...))
+        'can.interface': [
+            'fault_injection = cambada_motion.can.faultbus:FaultInjectionBus',
+        ],
         'console_scripts': [
             'agent = cambada_motion.nodes.agent:main',
             'hwcomm = cambada_motion.nodes.hwcomm:main',

@@ -44,6 +44,23 @@ def die_with_parent(sig: int = signal.SIGTERM) -> None:
         pass
 
 
+#: Set by a tool that starts a node (the launcher): the pid of the process the node must
+#: not outlive. The node itself asks for the signal at its start (:func:`main_for`), so
+#: nothing runs between fork and exec in a process with DDS threads (no ``preexec_fn``).
+PARENT_ENV = 'CAMBADA_MOTION_DIE_WITH'
+
+
+def die_with_parent_from_env(sig: int = signal.SIGTERM) -> None:
+    """With :data:`PARENT_ENV` set: ``sig`` when that process dies, and an exit at once if
+    it has died already (before the prctl took)."""
+    parent = os.environ.get(PARENT_ENV)
+    if not parent:
+        return
+    die_with_parent(sig)
+    if str(os.getppid()) != parent:
+        os._exit(0)
+
+
 def _threads() -> list[int]:
     """The thread ids of this process (0, this thread, where /proc is missing)."""
     try:
@@ -163,6 +180,7 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
     and the node goes on. SIGUSR1 dumps every thread's stack to stderr
     (the launcher sends it to a node that does not exit in time, before killing it).
     """
+    die_with_parent_from_env()   # before any thread starts: a killed runner leaves no node
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

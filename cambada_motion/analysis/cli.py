@@ -37,12 +37,11 @@ def limits(args) -> Limits:
 def optimum_for(args):
     """(start, goal) -> the move's true optimum under the params file's robot (its
     limiter frame) and hwcomm's cycle."""
-    import yaml
+    from ..params_file import node_values
     from .optimum import move_optimum
     path = args.params_file or config_file()
     robot = RobotDescription.from_yaml(path)
-    with open(path) as f:
-        hw = (yaml.safe_load(f).get('/**/hwcomm') or {}).get('ros__parameters') or {}
+    hw = node_values('hwcomm', path)
     frame = args.frame or robot.limiter_frame
     return lambda start, goal: move_optimum(start, goal, robot, frame,
                                             hw.get('cycle_period', 0.01),

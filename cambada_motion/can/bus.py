@@ -30,9 +30,8 @@ from .codec import WheelFrameCodec
 
 
 def open_bus(interface: str, channel: str, bitrate: int) -> can.BusABC:
-    if interface == 'fault_injection':
-        from .faultbus import FaultInjectionBus
-        return FaultInjectionBus(channel=channel)
+    """python-can's bus of ``interface`` (``fault_injection`` is registered with python-can
+    through this package's ``can.interface`` entry point, setup.py)."""
     return can.Bus(interface=interface, channel=channel, bitrate=bitrate)
 
 

@@ -139,11 +139,8 @@ class RobotDescription:
     @classmethod
     def from_yaml(cls, path: str) -> 'RobotDescription':
         """From the ``/**`` section of a ROS 2 params file."""
-        import yaml
-        with open(path) as f:
-            doc = yaml.safe_load(f) or {}
-        section = (doc.get('/**') or {}).get('ros__parameters') or {}
-        return cls.from_values(section)
+        from ..params_file import shared_values
+        return cls.from_values(shared_values(path))
 
     def replace(self, **changes) -> 'RobotDescription':
         values = {f.name: getattr(self, f.name) for f in fields(self)}

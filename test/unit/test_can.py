@@ -114,3 +114,20 @@ def test_a_full_buffer_costs_the_writer_its_timeout_not_the_caller(tmp_path):
     assert not bus.flush(0.05)                   # the writer is still in its 0.2 s send
     assert bus.flush(2.0) and bus.send_errors == 2
     bus.close(2.0, timeout=1.0)
+
+
+def test_the_fault_injection_bus_is_a_python_can_interface(tmp_path):
+    """Registered through the package's ``can.interface`` entry point: python-can opens it
+    by name, as any other interface, and hwcomm's open_bus has no case of its own."""
+    from cambada_motion.can.faultbus import FaultInjectionBus
+    control = tmp_path / 'control'
+    control.write_text('ok')
+    bus = can.Bus(interface='fault_injection', channel=str(control), bitrate=500000)
+    try:
+        assert isinstance(bus, FaultInjectionBus)
+        bus.send(can.Message(arbitration_id=1, data=b'\x00'))
+        control.write_text('error')
+        with pytest.raises(can.CanOperationError):
+            bus.send(can.Message(arbitration_id=1, data=b'\x00'))
+    finally:
+        bus.shutdown()

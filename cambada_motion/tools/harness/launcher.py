@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 from ... import dds_env
-from ...process import die_with_parent
+from ...process import PARENT_ENV
 
 NODES = ('agent', 'hwcomm', 'fake_odometry')
 
@@ -38,12 +38,8 @@ def params_file() -> str:
 def node_values(node: str, path: str | None = None) -> dict:
     """The parameters ``node`` gets from the params file ``path`` (default: the installed
     config): its ``/**`` section (the robot description), then its ``/**/node`` section."""
-    import yaml
-    with open(path or params_file()) as f:
-        doc = yaml.safe_load(f) or {}
-    values = dict((doc.get('/**') or {}).get('ros__parameters') or {})
-    values.update((doc.get(f'/**/{node}') or {}).get('ros__parameters') or {})
-    return values
+    from ...params_file import node_values as read_node_values
+    return read_node_values(node, path or params_file())
 
 
 def robot(path: str | None = None):
@@ -144,9 +140,9 @@ class RobotGraph:
         n = sum(1 for p in self.processes if p.name == node)
         path = os.path.join(self.log_dir, f'{self._tag}_{node}{f"_{n}" if n else ""}.log')
         with open(path, 'w') as out:
-            proc = subprocess.Popen(self.command(node), env=ros_env(self.domain_id), stdout=out,
-                                    stderr=subprocess.STDOUT, start_new_session=True,
-                                    preexec_fn=die_with_parent)  # a killed runner leaves no nodes
+            env = dict(ros_env(self.domain_id), **{PARENT_ENV: str(os.getpid())})
+            proc = subprocess.Popen(self.command(node), env=env, stdout=out,   # the node dies
+                                    stderr=subprocess.STDOUT, start_new_session=True)  # with us
         return NodeProcess(node, proc, path)
 
     def process(self, node: str) -> NodeProcess:
