@@ -186,6 +186,8 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    from . import fastpaths
+    fastpaths.apply()
     node = None
     executor = make_executor()
     try:

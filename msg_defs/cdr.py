@@ -70,8 +70,18 @@ class _Reader:
         return v
 
 
+#: The raw readers in use; False: every message through rclpy's deserialization
+#: (``cambada_motion.fastpaths`` switches them off at a node's start).
+RAW = True
+
+
+def set_raw(enabled: bool) -> None:
+    global RAW
+    RAW = bool(enabled)
+
+
 def _reader(data: bytes) -> _Reader | None:
-    if len(data) < 4 or data[0] != 0 or data[1] not in _ENDIAN:
+    if not RAW or len(data) < 4 or data[0] != 0 or data[1] not in _ENDIAN:
         return None
     return _Reader(data, _ENDIAN[data[1]])
 

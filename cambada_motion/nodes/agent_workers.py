@@ -22,8 +22,12 @@ def _delay_worker_init(agent_pid: int) -> None:
     nice 10, with several robots on one machine, it still delayed the agents), and dies
     with the agent: an agent killed with SIGKILL (a crash) would otherwise leave it behind
     for good. A terminal's Ctrl-C (SIGINT to the whole process group) is the agent's."""
+    from .. import fastpaths
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    run_in_background(10)
+    if fastpaths.enabled('scheduling'):
+        run_in_background(10)
+    else:
+        os.nice(10)
     die_with_parent(signal.SIGKILL)
     if os.getppid() != agent_pid:       # the agent died before the prctl took
         os._exit(0)

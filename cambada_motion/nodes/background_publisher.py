@@ -17,8 +17,9 @@ A write that waits then delays only the later messages of these topics, never th
 caller's cycle (for hwcomm: the CAN frames). The bytes on the wire are those of a plain
 ``publish`` (``serialize_message`` + ``rcl_publish_serialized_message`` would not do: its
 buffer carries the estimated size, trailing zeros that rosbags refuses). Messages go out
-in order, none is dropped unless ``capacity`` are queued. Where librcl cannot be found,
-it publishes in the caller, as a plain publisher.
+in order, none is dropped unless ``capacity`` are queued. Where the fast path is off or
+its internals are missing (:mod:`cambada_motion.fastpaths`), it publishes in the caller,
+as a plain publisher.
 """
 from __future__ import annotations
 
@@ -55,22 +56,34 @@ def rcl_writer(publisher):
     """(prepare, write, free) for ``publisher``: ``prepare(msg)`` makes the message's C
     struct (needs the GIL), ``write(struct)`` publishes it with ``rcl_publish`` and frees
     it (the GIL released meanwhile; False on an error), ``free(struct)`` frees one not
-    written. None where librcl cannot be located."""
+    written. None (and one WARN, :mod:`cambada_motion.fastpaths`) where the fast path is
+    switched off or what it relies on is missing: the caller then publishes as usual."""
+    from .. import fastpaths
+    if not fastpaths.enabled('rcl_publish'):
+        fastpaths.fall_back('rcl_publish', f'{fastpaths.ENV}')
+        return None
     path = _loaded_library('librcl.so')
     if path is None:
+        fastpaths.fall_back('rcl_publish', 'librcl.so is not in /proc/self/maps')
         return None
     msg_type = publisher.msg_type
-    type(msg_type).__import_type_support__()
-    create = ctypes.CFUNCTYPE(ctypes.c_void_p)(_capsule_pointer(msg_type._CREATE_ROS_MESSAGE))
-    convert = ctypes.PYFUNCTYPE(ctypes.c_bool, ctypes.py_object, ctypes.c_void_p)(
-        _capsule_pointer(msg_type._CONVERT_FROM_PY))
-    destroy = ctypes.CFUNCTYPE(None, ctypes.c_void_p)(
-        _capsule_pointer(msg_type._DESTROY_ROS_MESSAGE))
-    publish = ctypes.CDLL(path).rcl_publish
-    publish.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-    publish.restype = ctypes.c_int
-    reset = ctypes.CDLL(_loaded_library('librcutils.so') or 'librcutils.so').rcutils_reset_error
-    pointer = publisher.handle.pointer
+    try:
+        type(msg_type).__import_type_support__()
+        create = ctypes.CFUNCTYPE(ctypes.c_void_p)(
+            _capsule_pointer(msg_type._CREATE_ROS_MESSAGE))
+        convert = ctypes.PYFUNCTYPE(ctypes.c_bool, ctypes.py_object, ctypes.c_void_p)(
+            _capsule_pointer(msg_type._CONVERT_FROM_PY))
+        destroy = ctypes.CFUNCTYPE(None, ctypes.c_void_p)(
+            _capsule_pointer(msg_type._DESTROY_ROS_MESSAGE))
+        publish = ctypes.CDLL(path).rcl_publish
+        publish.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        publish.restype = ctypes.c_int
+        reset = ctypes.CDLL(_loaded_library('librcutils.so')
+                            or 'librcutils.so').rcutils_reset_error
+        pointer = publisher.handle.pointer
+    except (AttributeError, OSError, TypeError, ValueError) as exc:   # a renamed internal
+        fastpaths.fall_back('rcl_publish', f'{type(exc).__name__}: {exc}')
+        return None
 
     def prepare(msg):
         struct = create()

@@ -218,6 +218,10 @@ def apply_scheduling(node: Node, param: str, priority: int, setter: Callable[[in
     scheduling got, for the node's diagnostics."""
     if priority <= 0:
         return 'normal'
+    from .. import fastpaths
+    if not fastpaths.enabled('scheduling'):
+        fastpaths.fall_back('scheduling', fastpaths.ENV)
+        return 'normal (fast path scheduling off)'
     err = setter(priority)
     if err:
         node.get_logger().warning(

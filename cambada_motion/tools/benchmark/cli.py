@@ -49,6 +49,9 @@ def main(argv=None) -> int:
                     help='with --robots: a TF tree per robot (/tf remapped into each '
                     'namespace, the launch file\'s namespaced_tf:=true; default) or one '
                     'shared /tf that every agent reads')
+    ap.add_argument('--stages', action='store_true',
+                    help='only the core stages (µs per call), with each fast path against '
+                    'plain rclpy')
     ap.add_argument('--startup', type=int, metavar='K',
                     help='only the start-up benchmark: K starts of the graph on the '
                     'simulated clock with the package\'s Fast DDS discovery profile and K '
@@ -57,6 +60,17 @@ def main(argv=None) -> int:
                     help='with --robots: run the whole list K times (default 1)')
     args = ap.parse_args(argv)
     params = os.path.abspath(args.params_file) if args.params_file else None
+    if args.stages:
+        from .report import stages_report
+        from .stages import core_costs
+        dds_env.apply()   # the network rule
+        res = core_costs(params=params)
+        print(json.dumps(res) if args.json else stages_report(res))
+        if args.results:
+            from ..results import write_section
+            write_section(args.results, 'stages', 'Core stages and fast paths '
+                          '(`benchmark --stages`)', stages_report(res), argv)
+        return 0
     if args.startup is not None:
         if not 1 <= args.startup <= 50:
             ap.error('--startup: K in 1..50')

@@ -46,3 +46,16 @@ def report(res: dict) -> str:
     lines += ['', '; '.join(f"{n}: highest sustained {_f(r['highest_sustained_hz'], 0)} Hz"
                             for n, r in res['rates'].items())]
     return '\n'.join(lines)
+
+
+def stages_report(core_us: dict) -> str:
+    """The core stages alone, and what each fast path saves (its two rows side by side)."""
+    lines = ['| stage | µs per call (best of 5) |', '|---|---|']
+    lines += [f'| {k} | {v:.2f} |' for k, v in core_us.items()]
+    pairs = [(k[:-len(', fast path')], v, core_us.get(k[:-len(', fast path')] + ', plain rclpy'))
+             for k, v in core_us.items() if k.endswith(', fast path')]
+    lines += ['', 'What each fast path saves per call (`cambada_motion/fastpaths.py`; '
+              'plain rclpy − fast path, in this run):', '']
+    lines += [f'- {name}: {plain - fast:.2f} µs ({plain:.2f} against {fast:.2f})'
+              for name, fast, plain in pairs if plain is not None]
+    return '\n'.join(lines)

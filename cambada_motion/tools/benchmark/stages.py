@@ -103,9 +103,60 @@ def core_costs(repeat: int = 5, calls: int = 2000, params: str | None = None) ->
         'whole hwcomm cycle': hw_step,
         'whole agent cycle': lambda: agent.step(2.0, 0.04),
     }
+    stages.update(fast_path_stages())
     out = {}
     for name, fn in stages.items():
         n = calls if 'plan,' not in name and 'optimiser' not in name else max(1, calls // 100)
         best = min(timeit.repeat(fn, number=n, repeat=repeat)) / n
         out[name] = best * 1e6
+    _close_fast_path_node()
     return out
+
+
+_FAST_PATH_NODE: list = []
+
+
+def fast_path_stages() -> dict:
+    """Each fast path (:mod:`cambada_motion.fastpaths`) and what it replaces, on the same
+    message: a row "..., fast path" and a row "..., plain rclpy" each. hwcomm's publish:
+    what the cycle itself pays (the fast path's hand-over: the message's C struct, which
+    the writer thread then publishes; plain: the whole publish, middleware write included)."""
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from msg_defs import cdr
+    from ...nodes.background_publisher import rcl_writer
+    tw = TwistStamped()
+    tw.twist.linear.x, tw.twist.angular.z = 1.5, 0.3
+    js = JointState(name=['w1', 'w2', 'w3'], velocity=[10.0, -5.0, 3.0])
+    tw_data, js_data = serialize_message(tw), serialize_message(js)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('benchmark_fast_paths', context=ctx)
+    pub = node.create_publisher(JointState, 'benchmark_fast_paths', 10)
+    _FAST_PATH_NODE[:] = [ctx, node]
+    rows = {'cmd_vel_executed read (raw_cdr), fast path': lambda: cdr.twist_stamped(tw_data),
+            'cmd_vel_executed read (raw_cdr), plain rclpy':
+                lambda: cdr._twist_stamped_via_rclpy(tw_data),
+            'wheel_setpoints read (raw_cdr), fast path': lambda: cdr.joint_state(js_data),
+            'wheel_setpoints read (raw_cdr), plain rclpy':
+                lambda: cdr._joint_state_via_rclpy(js_data),
+            'wheel_setpoints publish in the cycle (rcl_publish), plain rclpy':
+                lambda: pub.publish(js)}
+    writer = rcl_writer(pub)
+    if writer is not None:
+        prepare, _, free = writer
+        rows['wheel_setpoints publish in the cycle (rcl_publish), fast path'] = \
+            lambda: free(prepare(js))
+    return rows
+
+
+def _close_fast_path_node() -> None:
+    if _FAST_PATH_NODE:
+        import rclpy
+        ctx, node = _FAST_PATH_NODE
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        _FAST_PATH_NODE.clear()
