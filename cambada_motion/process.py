@@ -4,6 +4,7 @@ from __future__ import annotations
 import faulthandler
 import gc
 import os
+import sys
 import signal
 import threading
 import traceback
@@ -166,7 +167,26 @@ def set_middleware_priority(priority: int) -> str | None:
 
 class StartupError(Exception):
     """Raised by a node's constructor when it must not run (a parameter given at
-    start-up that it cannot accept): :func:`main_for` logs it and exits with status 2."""
+    start-up that it cannot accept): :func:`main_for` logs it (as ``node``'s, when given)
+    and exits with status 2."""
+
+    def __init__(self, message: str, node: str | None = None):
+        super().__init__(message)
+        self.node = node
+
+
+def _bad_command_line(argv, exc: Exception) -> int:
+    """rclpy refused the command line: ``--ros-args --help`` prints the ROS arguments'
+    usage (exit 0); anything else one FATAL line with rcl's reason (exit 2), no traceback."""
+    name = os.path.basename(argv[0]) if argv else 'node'
+    if '--help' in argv or '-h' in argv:
+        print(f'usage: {name} [--ros-args [--params-file FILE] [-p NAME:=VALUE] '
+              f'[-r FROM:=TO] [-r __ns:=/NAMESPACE] [--log-level LEVEL]]\n'
+              f'The parameters, topics and their meaning: the package\'s docs/reference.md.')
+        return 0
+    reason = str(exc).split(', at ')[0]
+    print(f'[FATAL] [{name}]: not started: {reason}', file=sys.stderr)
+    return 2
 
 
 def main_for(node_factory: Callable[[], Node], args=None) -> int:
@@ -185,7 +205,11 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    argv = sys.argv if args is None else args
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:   # the command line: a mistyped params file, --help, ...
+        return _bad_command_line(argv, exc)
     from . import fastpaths
     fastpaths.apply()
     node = None
@@ -195,7 +219,7 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
             node = node_factory()
         except StartupError as exc:
             # A value nobody chose must not drive the robot: say why and exit non-zero.
-            rclpy.logging.get_logger('cambada_motion').fatal(f'not started: {exc}')
+            rclpy.logging.get_logger(exc.node or 'cambada_motion').fatal(f'not started: {exc}')
             return 2
         executor.add_node(node)
         # Everything built at start-up (modules, messages' classes, the node) never dies:

@@ -15,7 +15,7 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -46,13 +46,16 @@ def _nodes(context):
     # multi-robot bringup; msg_defs.NAMESPACED_TF_REMAPS says the same for the runner
     remaps = [('/tf', 'tf'), ('/tf_static', 'tf_static')] if flag('namespaced_tf') else []
 
-    def node(name, extra=None):
+    def node(name, extra=None, required=True):
+        # agent and hwcomm are required: one that exits (a bad params file: status 2 and
+        # a FATAL line) ends the launch, rather than leaving the rest running
         return Node(package=PACKAGE, executable=name, name=name, namespace=namespace,
                     output='screen', emulate_tty=True, remappings=remaps,
-                    parameters=[*params, common, *([extra] if extra else [])])
+                    parameters=[*params, common, *([extra] if extra else [])],
+                    on_exit=Shutdown(reason=f'{name} exited') if required else None)
     nodes = [node('agent'), node('hwcomm', bus)]
     if sim:
-        nodes.append(node('fake_odometry'))
+        nodes.append(node('fake_odometry', required=False))
     if flag('rviz'):
         nodes.append(Node(package='rviz2', executable='rviz2', name='rviz2', output='screen',
                           arguments=['-d', os.path.join(share, 'rviz', 'cambada_motion.rviz')],

@@ -169,6 +169,10 @@ class AgentNode(LockstepNode):
             f' (given in {msg.header.frame_id})'
         self.get_logger().info(f'new goal x={goal.x:.3f} y={goal.y:.3f} yaw={goal.theta:.3f}'
                                f' in {self.frames.odom}{where}')
+        if self._odom_received_at is None:
+            self.get_logger().warning(
+                f'a goal, but no {msg_defs.ODOM.name} has come yet: the robot does not move '
+                'until it comes (is the pose source running, in this namespace?)', once=True)
         if self.params['control_trigger'] == 'odom' and self.odom_fresh(self._now()):
             self._cycle()   # act now, not at the next camera frame (up to a period later)
 

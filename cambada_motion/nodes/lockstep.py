@@ -114,7 +114,7 @@ class LockstepNode(Node):
             return
         if not observer and not self.get_parameter('use_sim_time').value:
             from ..process import StartupError
-            raise StartupError('lockstep needs use_sim_time: true')
+            raise StartupError('lockstep needs use_sim_time: true', self.get_name())
         self._lockstep, self._observer = True, observer
         self._lock = threading.Lock()
         self._virtual_timers: dict[int, VirtualTimer] = {}

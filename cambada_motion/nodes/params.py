@@ -120,11 +120,11 @@ class ParamSet:
             except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
                 given = _override(node, p.name)
                 reason = (check_value(p, given) if given is not None else None) or str(exc)
-                raise ParameterError(f'{node.get_name()}: parameter {p.name} = {given!r} '
-                                     f'refused: {reason}') from None
+                raise ParameterError(f'parameter {p.name} = {given!r} refused: {reason}',
+                                     node.get_name()) from None
         err = check(self.values) if check else None
         if err:
-            raise ParameterError(f'{node.get_name()}: parameters refused together: {err}')
+            raise ParameterError(f'parameters refused together: {err}', node.get_name())
         self._ready = True
 
     def __getitem__(self, name: str) -> Any:

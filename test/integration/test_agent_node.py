@@ -172,3 +172,22 @@ def test_turning_the_delay_estimation_on_starts_its_worker_at_once(graphs, tmp_p
             f'no SCHED_IDLE worker among {_children(agent)}'
     finally:
         probe.close()
+
+
+def test_a_goal_without_odometry_is_said_on_the_console_once(graphs, tmp_path, domain_id):
+    g = start(graphs, tmp_path, domain_id, agent={}, only=True)
+    probe = Probe(domain_id=domain_id)
+    try:
+        assert probe.wait_for(probe.goal_subscribed, STARTUP)
+        said = 'no odom has come yet'
+
+        def log():
+            return g.process('agent').log()
+        for _ in range(3):          # until the reader has matched; then twice more
+            probe.send_goal(1.0, 0.0, 0.0, confirm=False)
+            probe.wait_for(lambda: said in log(), 1.0)
+        probe.send_goal(2.0, 0.0, 0.0, confirm=False)
+        assert probe.wait_for(lambda: log().count('new goal') >= 2, 5.0), log()
+        assert log().count(said) == 1, log()
+    finally:
+        probe.close()

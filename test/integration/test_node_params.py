@@ -82,7 +82,26 @@ def test_a_bad_value_at_start_up_stops_the_node_with_the_reason(tmp_path, domain
         log = p.log()
         assert code == 2, (node, values, log)
         assert 'not started' in log and reason in log, (node, values, log)
+        assert '[FATAL]' in log and f'[{node}]: not started' in log, log   # its own logger
         assert 'Traceback' not in log, log
+
+
+@pytest.mark.parametrize('node', ['agent', 'hwcomm'])
+def test_a_bad_command_line_is_one_line_not_a_traceback(node, tmp_path):
+    """A mistyped --params-file: one FATAL line and exit 2; --ros-args --help: the usage,
+    exit 0."""
+    import subprocess
+    from cambada_motion.tools.harness.launcher import executable, ros_env
+    bad = subprocess.run([executable(node), '--ros-args', '--params-file',
+                          str(tmp_path / 'no_such.yaml')], env=ros_env(), capture_output=True,
+                         text=True, timeout=STARTUP)
+    out = bad.stdout + bad.stderr
+    assert bad.returncode == 2 and 'not started' in out and 'YAML' in out, out
+    assert 'Traceback' not in out, out
+    helped = subprocess.run([executable(node), '--ros-args', '--help'], env=ros_env(),
+                            capture_output=True, text=True, timeout=STARTUP)
+    out = helped.stdout + helped.stderr
+    assert helped.returncode == 0 and 'usage:' in out and 'Traceback' not in out, out
 
 
 def test_bad_parameters_of_each_kind_are_refused_live(graphs, tmp_path, domain_id):
