@@ -132,3 +132,23 @@ def test_a_message_beyond_the_rounds_count_waits_for_the_next_round(lockstep_nod
     assert log == ['frame 1']
     node._round(2, 10_000_000, {'/odom': 2})
     assert log == ['frame 1', 'frame 2']
+
+
+def test_the_clock_topic_goes_out_only_when_another_program_reads_it():
+    """The lockstep nodes take the time from the rounds: /clock is published for other
+    readers (RViz, a bag recorder) only, looked up once a wall second."""
+    from types import SimpleNamespace as NS
+
+    from cambada_motion.tools.harness.clock import LockstepDriver
+    readers = [NS(node_namespace='/', node_name='agent'),
+               NS(node_namespace='/robot1', node_name='hwcomm')]
+    d = LockstepDriver.__new__(LockstepDriver)
+    d.expected = ['/agent', '/robot1/hwcomm']
+    d.node = NS(get_subscriptions_info_by_topic=lambda topic: list(readers))
+    d._clock_pub = NS(topic_name='/clock')
+    d._clock_checked, d._clock_readers = -float('inf'), True
+    assert not d._others_on_clock()
+    readers.append(NS(node_namespace='/', node_name='rviz2'))
+    assert not d._others_on_clock()          # within the second: the last look stands
+    d._clock_checked = -float('inf')
+    assert d._others_on_clock()

@@ -80,6 +80,8 @@ class LockstepDriver:
         self._cond = threading.Condition()
         self._round_pub = msg_defs.LOCKSTEP_ROUND.publisher(observer)
         self._clock_pub = msg_defs.CLOCK.publisher(observer)
+        self._clock_checked = -float('inf')
+        self._clock_readers = True
         msg_defs.LOCKSTEP.subscription(observer, self._on_report)
         for o in self.observers:
             o._on_change = self._notify
@@ -188,9 +190,10 @@ class LockstepDriver:
     def advance(self, until_ns: int) -> None:
         """Every round due at the current instant, then the clock to the earliest timer
         due (at most ``until_ns``)."""
-        c = Clock()
-        c.clock.sec, c.clock.nanosec = divmod(self.t_ns, 1_000_000_000)
-        self._clock_pub.publish(c)          # for other programs (RViz, a bag)
+        if self._others_on_clock():         # for other programs (RViz, a bag)
+            c = Clock()
+            c.clock.sec, c.clock.nanosec = divmod(self.t_ns, 1_000_000_000)
+            self._clock_pub.publish(c)
         while True:
             totals = self.published()
             run = [n for n in self.expected
@@ -203,6 +206,18 @@ class LockstepDriver:
                if self.reports[n]['next'] is not None]
         nxt = min(due) if due else until_ns
         self.t_ns = max(min(nxt, until_ns), self.t_ns + 1)
+
+    def _others_on_clock(self) -> bool:
+        """Whether a reader of /clock other than the lockstep nodes (which take the time
+        from the rounds) is there: checked once a wall second."""
+        now = time.monotonic()
+        if now - self._clock_checked >= 1.0:
+            self._clock_checked = now
+            ours = set(self.expected)
+            self._clock_readers = any(
+                f"{i.node_namespace.rstrip('/')}/{i.node_name}" not in ours
+                for i in self.node.get_subscriptions_info_by_topic(self._clock_pub.topic_name))
+        return self._clock_readers
 
     def run_until(self, condition: Callable[[], bool], timeout: float) -> bool:
         """Advances simulated time until ``condition()`` (checked between instants) or
