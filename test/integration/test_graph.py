@@ -189,10 +189,8 @@ def test_two_namespaced_robots_without_cross_talk(graphs, tmp_path, domain_id):
     finally:
         p2.close()
         p1.close()
-    g1.signal_all(signal.SIGINT)      # both clocks have stopped: all at once
-    g2.signal_all(signal.SIGTERM)
-    assert g1.wait() == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
-    assert g2.wait() == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
+    assert g1.stop(signal.SIGINT) == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
+    assert g2.stop(signal.SIGTERM) == {'agent': 0, 'hwcomm': 0, 'fake_odometry': 0}
 
 
 def test_a_killed_runner_leaves_no_nodes_behind(tmp_path, domain_id):
