@@ -73,3 +73,17 @@ def test_a_run_saves_its_settings_and_report_only_reads_them_back(tmp_path):
     save_settings(str(tmp_path), cfg)
     back = saved_settings(str(tmp_path))
     assert back == cfg and back['moves_repeats'] == 10
+
+
+def test_the_speed_section_says_where_a_runs_wall_time_goes():
+    """Medians over the runs: 10 s of wall time with 2 s start and 1 s stop and 1000
+    rounds over 500 instants is 7 ms per round and 2 rounds per instant."""
+    from cambada_motion.tools.experiment.tables import speed_section
+    recs = [{'run': f'r{k}', 'sim_speed': 1.0, 'sim_seconds': 5.0, 'sim_instants': 500,
+             'sim_rounds': 1000, 'wall_s': 10.0, 'wall_startup_s': 2.0, 'wall_stop_s': 1.0}
+            for k in range(3)]
+    text = '\n'.join(speed_section(recs))
+    assert ('a run 10.0 s of wall time, of which 2.0 s its start (processes, discovery, the '
+            "optimiser's warm-up) and 1.0 s its stop; 2.0 rounds per instant, 7.0 ms of wall "
+            'time per round.') in text, text
+    assert speed_section([{'run': 'wall', 'sim_speed': None}]) == []

@@ -223,6 +223,11 @@ def identification_table(records) -> list[str]:
     return lines
 
 
+def _ms_per_round(r: dict) -> float:
+    """A run's wall time between its start and its stop, per round (ms)."""
+    return (r['wall_s'] - r['wall_startup_s'] - r['wall_stop_s']) / r['sim_rounds'] * 1e3
+
+
 def speed_section(records: list[dict]) -> list[str]:
     """The simulated clock's speed per run (simulated s per wall s), with its instants and
     rounds (docs/simulated-time.md); nothing for wall-clock runs."""
@@ -233,8 +238,17 @@ def speed_section(records: list[dict]) -> list[str]:
     md = ['## Simulated time — the speed of each run', '',
           f'Simulated seconds per wall second, from the clock driver\'s start to the end of '
           f'the run (the processes\' start and stop not included): median '
-          f'{statistics.median(speeds):.2f}, range {min(speeds):.2f}–{max(speeds):.2f}.', '',
-          '| run | simulated s | speed | instants | rounds | rounds per instant |',
+          f'{statistics.median(speeds):.2f}, range {min(speeds):.2f}–{max(speeds):.2f}.', '']
+    timed = [r for r in rs if r.get('wall_s') and r.get('sim_rounds')]
+    if timed:     # where a run's wall time goes: its start, its rounds, its stop
+        def med(f):
+            return statistics.median(f(r) for r in timed)
+        md += [f"Medians: a run {med(lambda r: r['wall_s']):.1f} s of wall time, of which "
+               f"{med(lambda r: r['wall_startup_s']):.1f} s its start (processes, discovery, "
+               f"the optimiser's warm-up) and {med(lambda r: r['wall_stop_s']):.1f} s its "
+               f"stop; {med(lambda r: r['sim_rounds'] / max(1, r['sim_instants'])):.1f} "
+               f"rounds per instant, {med(_ms_per_round):.1f} ms of wall time per round.", '']
+    md += ['| run | simulated s | speed | instants | rounds | rounds per instant |',
           '|---|---|---|---|---|---|']
     for r in rs:
         md.append(f"| {r['run']} | {r['sim_seconds']:.2f} | {r['sim_speed']:.2f} | "
