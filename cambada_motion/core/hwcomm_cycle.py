@@ -27,6 +27,13 @@ The order, and why:
    as bare motors would, and the direction is lost.
 5. **Executed twist** = forward kinematics of the final setpoints: the motion the wheels
    really make (post-compensation), fed back to the agent's predictor.
+6. **Motor lag lead.** Wheels that follow their setpoints through a first-order lag of
+   ``motor_time_constant`` (tau) are sent u = y + (r - y) / (1 - exp(-dt/tau)), where r
+   is the setpoint of step 4 carried on by its trend for half a cycle and y the wheel
+   speed a model of the lag says the wheels have now: they reach r at the middle of the
+   cycle, so that in the mean over it they make r, as wheels without lag would, and the
+   executed twist stays what they make. u is clipped to C; near C the wheels approach r
+   more slowly.
 
 **A motion plan** (:class:`~cambada_motion.core.motion_plan.MotionPlan`, the agent's
 ``time_optimal`` output) replaces step 1 while it is the newest input: each cycle puts on
@@ -74,6 +81,7 @@ class HwcommConfig:
     cmd_timeout: float = 0.5            # s without cmd_vel -> decelerate to zero
     actuation_delay: float = _R.actuation_delay   # s, bus to wheel (d_a): to sample plans
     motor_timeout: float = _R.motor_timeout       # s: the motor boards' setpoint watchdog
+    motor_time_constant: float = _R.motor_time_constant   # s: the wheels' lag, led (step 6)
 
 
 @dataclass(frozen=True)
@@ -128,6 +136,9 @@ class HwcommCycle:
         self.emergency_stop = False
         self.pauses = 0     # cycles after a pause of motor_timeout or more (from rest)
         self.plan_changed = False
+        self._wheel_model = (0.0, 0.0, 0.0)  # the lagging wheels' speeds, as modelled
+        self._sent = (0.0, 0.0, 0.0)         # the setpoints last put on the bus
+        self._target = (0.0, 0.0, 0.0)       # ... and the speeds they were led towards
 
     def reconfigure(self, config: HwcommConfig, kinematics: OmniKinematics) -> None:
         """New settings; the motion state (current velocity, held command) is kept.
@@ -242,6 +253,26 @@ class HwcommCycle:
         """The wheels stand (stopped, or the motor boards stopped them): the limiter
         starts again from rest."""
         self._line, self._w = (0.0, 0.0), 0.0
+        self._wheel_model = self._sent = self._target = (0.0, 0.0, 0.0)
+
+    def _lead(self, wheels, held: float) -> tuple[float, float, float]:
+        """Step 6: the setpoints that make lagging wheels turn at ``wheels`` in the mean
+        over the coming cycle; ``held``: how long the previous setpoints were in effect."""
+        tau = self.config.motor_time_constant
+        if tau <= 0.0:
+            return tuple(wheels)
+        dt = self.config.cycle_period
+        decay = math.exp(-held / tau)                 # the model's wheels, now
+        y = tuple(u + (v - u) * decay for v, u in zip(self._wheel_model, self._sent))
+        # the end of the cycle: the setpoints' trend carried on for half a cycle, so
+        # that the wheels pass through them at its middle
+        ahead = 0.5 * dt / max(held, 0.1 * dt)
+        end = tuple(r + (r - p) * ahead for r, p in zip(wheels, self._target))
+        reach = 1.0 - math.exp(-dt / tau)             # the part of a step made in dt
+        c = self.config.max_wheel_speed
+        sent = tuple(max(-c, min(c, v + (e - v) / reach)) for v, e in zip(y, end))
+        self._wheel_model, self._sent, self._target = y, sent, tuple(wheels)
+        return sent
 
     def step(self, now: float, hold_zero: bool = False) -> CycleOutput:
         """One cycle at ``now`` (s). ``hold_zero``: the setpoints cannot reach the motors
@@ -310,6 +341,7 @@ class HwcommCycle:
             wheels = clip_setpoints(wheels, c)
 
         executed = self.kinematics.forward(wheels)
+        sent = self._lead(wheels, gap)
         self._w = executed[2]
         # The limiter's memory: the velocity it produced, as executed (after saturation),
         # i.e. the executed twist with the compensation undone.
@@ -318,4 +350,4 @@ class HwcommCycle:
         else:
             self._line = (executed[0], executed[1])
         limited = (abs(vx - des[0]) + abs(vy - des[1]) + abs(w - des[2])) > 1e-9
-        return CycleOutput(tuple(wheels), executed, k, stale, limited)
+        return CycleOutput(sent, executed, k, stale, limited)

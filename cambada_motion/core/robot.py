@@ -69,10 +69,9 @@ FIELDS = (
                'taken effect for this long, s (0 = never); after a pause of its cycle this '
                'long, hwcomm starts again from rest', 0.0, 10.0),
     RobotField('motor_time_constant', 0.0, 'First-order lag of the wheel speeds behind their '
-               'setpoints, s (0 = none): the agent predicts and plans as if setpoints took '
-               'effect actuation_delay + this after they were put on the bus (a first-order '
-               'lag delays a smooth motion by about its time constant); the simulated robot\'s '
-               'motors lag this much', 0.0, 5.0),
+               'setpoints, s (0 = none): hwcomm leads the setpoints by it, so that the wheels '
+               'make the motion asked for as if they had no lag (the agent predicts and plans '
+               'without it); the simulated robot\'s motors lag this much', 0.0, 5.0),
     RobotField('limiter_frame', 'world', 'The frame in which a_max holds: world = the '
                'acceleration over the floor (hwcomm turns the previous velocity by the '
                'executed rotation; the straightest paths); body = the change of the '
@@ -105,13 +104,6 @@ class RobotDescription:
     def rim_speed(self) -> float:
         """C·r, m/s: the wheels' largest surface speed."""
         return self.max_wheel_speed * self.wheel_radius
-
-    @property
-    def motion_delay(self) -> float:
-        """d_a + the motors' lag, s: from setpoints put on the bus to the motion they ask
-        for, as the agent predicts it (exact for d_a, a first-order approximation of the
-        lag)."""
-        return self.actuation_delay + self.motor_time_constant
 
     @property
     def delay(self) -> float:

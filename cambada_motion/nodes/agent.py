@@ -58,7 +58,7 @@ class AgentNode(LockstepNode):
         self.sensing_in_use = self.params['sensing_delay']
         r = robot_from(self.params.values)
         self.delay = OnlineDelayEstimator(OnlineDelayConfig(window=self.params['delay_window']),
-                                          r.motion_delay + r.sensing_delay)
+                                          r.delay)
         self._configure(set())
         self._cmd_topic = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] \
             else msg_defs.CMD_VEL
@@ -222,7 +222,7 @@ class AgentNode(LockstepNode):
             return
         applied = self.delay.step_applied(dt, *DELAY_RANGES.whole)
         which, value = split_applied(applied, p['use_odom_stamps'], self.delay.sensing,
-                                     p['sensing_delay'], robot_from(p.values).motion_delay,
+                                     p['sensing_delay'], robot_from(p.values).actuation_delay,
                                      DELAY_RANGES)
         if which == 'sensing':
             self.sensing_in_use = value

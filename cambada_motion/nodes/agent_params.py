@@ -20,7 +20,7 @@ CONTROL_TRIGGERS = ('odom', 'timer')
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
                       'max_linear_accel',
                       'max_angular_speed', 'max_angular_accel', 'actuation_delay',
-                      'sensing_delay', 'motor_time_constant', 'limiter_frame') + (
+                      'sensing_delay', 'limiter_frame') + (
     FRAME_PREFIX, MIDDLEWARE_PRIORITY, LOCKSTEP,
     Param('control_priority', 40, 'SCHED_FIFO priority (1-99) of the agent\'s executor thread '
           '(each camera frame to its command), below hwcomm\'s thread_priority, so that '
@@ -179,7 +179,7 @@ def cycle_settings(values: dict, controller) -> dict:
     refiner) from the node's parameter values and the controller made from them."""
     robot = robot_from(values)
     return dict(controller=controller,
-                actuation_delay=robot.motion_delay, bus_delay=robot.actuation_delay,
+                actuation_delay=robot.actuation_delay, bus_delay=robot.actuation_delay,
                 use_predictor=values['use_predictor'],
                 feedback_timeout=values['feedback_timeout'],
                 pose_filter=PoseFilterConfig(values['pose_filter_model_error'],

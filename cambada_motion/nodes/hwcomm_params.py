@@ -11,7 +11,7 @@ from .params import FRAME_PREFIX, Param, check_geometry, robot_from, robot_param
 #: The robot's quantities (the config's /** section) first, then hwcomm's own.
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
                       'max_linear_accel', 'max_angular_accel', 'actuation_delay',
-                      'motor_timeout', 'limiter_frame') + (
+                      'motor_timeout', 'motor_time_constant', 'limiter_frame') + (
     FRAME_PREFIX, LOCKSTEP,
     Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
           'of chord-arc compensation and of the acceleration limits', lo=0.001, hi=0.5),
@@ -69,4 +69,5 @@ def hwcomm_config(values: dict) -> HwcommConfig:
         max_angular_accel=robot.max_angular_accel, chord_arc=values['chord_arc'],
         saturation_scaling=values['saturation_scaling'],
         max_wheel_speed=robot.max_wheel_speed, cmd_timeout=values['cmd_timeout'],
-        actuation_delay=robot.actuation_delay, motor_timeout=robot.motor_timeout)
+        actuation_delay=robot.actuation_delay, motor_timeout=robot.motor_timeout,
+        motor_time_constant=robot.motor_time_constant)

@@ -241,8 +241,8 @@ def test_the_robustness_runs_and_the_condition_keys():
     assert slip['fake_odometry']['traction_limit'] == pytest.approx(TRACTION_FRACTION * 3.0)
     lag = by['lag_80ms'][0].overrides
     assert lag['fake_odometry']['motor_time_constant'] == 0.08
-    assert lag['agent']['motor_time_constant'] == 0.0          # unknown to the agent
-    assert by['lag_80ms_known'][0].overrides['agent']['motor_time_constant'] == 0.08
+    assert lag['hwcomm']['motor_time_constant'] == 0.0         # unknown to the robot's nodes
+    assert by['lag_80ms_known'][0].overrides['hwcomm']['motor_time_constant'] == 0.08
     assert by['receive_stamps'][0].overrides['agent']['use_odom_stamps'] is False
     seeds = {r.overrides['fake_odometry']['noise_seed'] for r in by['noise']}
     assert seeds == {0, 1}

@@ -171,3 +171,39 @@ def test_a_pause_of_the_cycle_longer_than_the_motor_watchdog_starts_again_from_r
     hw.set_command(1.5, 0.0, 0.0, t + 2.0)
     out = hw.step(t + 2.0)
     assert hw.pauses == 2 and out.executed[0] == pytest.approx(3.0 * 0.01)
+
+
+def test_a_known_motor_lag_is_led_so_the_wheels_make_the_limited_ramp():
+    """Step 6 by hand: from rest, the first cycle asks r = a_max dt forwards. Led towards
+    its trend half a cycle on (1.5 r) and divided by the part of a step a first-order lag
+    makes in dt (1 - exp(-dt/tau)), the setpoints are 1.5 r / (1 - exp(-0.125)) = 12.77 r.
+    Lagging wheels given them make, in the mean over each cycle, the ramp that wheels
+    without lag make (0.3 mm/s short), and the executed twist stays that ramp."""
+    tau, dt = 0.08, 0.01
+    cfg = HwcommConfig(cycle_period=dt, chord_arc=False, motor_time_constant=tau)
+    hw = HwcommCycle(cfg, KIN)
+    plain = HwcommCycle(HwcommConfig(cycle_period=dt, chord_arc=False), KIN)
+    lagging = OmniPlant(PlantConfig(actuation_delay=0.0, motor_time_constant=tau,
+                                    max_wheel_speed=1e9, motor_timeout=0.0), KIN)
+    for h in (hw, plain):
+        h.set_command(1.0, 0.0, 0.0, 0.0)
+    r = KIN.inverse(3.0 * dt, 0.0, 0.0)
+    out = hw.step(0.0)
+    plain.step(0.0)
+    assert out.setpoints == pytest.approx([1.5 * v / (1.0 - math.exp(-dt / tau)) for v in r])
+    assert out.executed == pytest.approx((3.0 * dt, 0.0, 0.0))
+    lagging.command(0.0, out.setpoints)
+    errors, x_prev = [], 0.0
+    for k in range(1, 45):                  # up to 1 m/s in 0.33 s, then held
+        t = k * dt
+        x = lagging.advance_to(t).x         # the mean over the cycle just held ...
+        errors.append((x - x_prev) / dt - out.executed[0])   # ... against what it reported
+        x_prev = x
+        out = hw.step(t)
+        assert out.executed == pytest.approx(plain.step(t).executed)
+        lagging.command(t, out.setpoints)
+    assert out.executed[0] == pytest.approx(1.0)
+    # the first cycle starts from rest (7 mm/s short); on the ramp 0.3 mm/s; where the
+    # ramp ends the trend led past it (5 mm/s for a cycle); held speed exactly
+    assert max(map(abs, errors[1:32])) < 5e-4 and max(map(abs, errors)) < 0.01
+    assert max(map(abs, errors[-6:])) < 1e-9

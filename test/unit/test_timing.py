@@ -168,28 +168,31 @@ def test_single_delay_mode_without_stamps():
 
 
 @pytest.mark.parametrize('strategy', ['pid', 'time_optimal'])
-def test_a_known_motor_lag_is_predicted_as_delay(strategy):
-    """3 m with a 170 deg turn on motors that lag 30 ms (first order): taken for an
-    instant response the path leaves the line by 4-12 cm; with the robot description's
-    motor_time_constant the agent predicts and plans 30 ms later (time_optimal's plan goes
-    to hwcomm shifted, so hwcomm needs nothing) and the path stays within 1.5 cm."""
-    from cambada_motion.core.agent_cycle import AgentCycle
+def test_a_known_motor_lag_is_led_by_hwcomm(strategy):
+    """3 m with a 170 deg turn on motors that lag 80 ms (first order): taken for an
+    instant response the path leaves the line by over 10 cm and overshoots; with the robot
+    description's motor_time_constant hwcomm leads the setpoints (the agent is unchanged)
+    and the path stays within 1 cm of the line, without overshoot, as fast as without lag."""
     start, goal = Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(170.0))
-    tau, d_a = 0.03, AGENT['actuation_delay']
-    devs = {}
-    for known in (False, True):
-        lagging = OmniPlant(replace(fake_odometry.plant_config(ROBOT), motor_time_constant=tau),
+    tau = 0.08
+    result = {}
+    for lag, led in ((0.0, 0.0), (tau, 0.0), (tau, tau)):
+        lagging = OmniPlant(replace(fake_odometry.plant_config(ROBOT), motor_time_constant=lag),
                             kinematics(), start)
-        core = AgentCycle(controller(strategy=strategy), d_a + (tau if known else 0.0),
-                          bus_delay=d_a)
-        tr = simulate(core, hwcomm_cycle(limiter_frame='world'), lagging,
+        tr = simulate(agent_cycle(strategy=strategy),
+                      hwcomm_cycle(limiter_frame='world', motor_time_constant=led), lagging,
                       agent_period=AGENT['control_period'],
                       camera_period=1.0 / ROBOT['camera_rate'],
                       sensing_delay=ROBOT['sensing_delay'], duration=4.0, goal=goal,
                       hop=0.0005, hwcomm_offset=0.005, agent_trigger='odom', hwcomm_on_cmd=True)
         assert tr.true_pose[-1].distance_to(goal) < 0.02
-        devs[known] = _line_deviation(tr, start, goal)
-    assert devs[False] > 0.03 and devs[True] < 0.015, devs
+        arrival = next(t for t, p in zip(tr.t, tr.true_pose) if p.distance_to(goal) < 0.02)
+        result[lag, led] = (_line_deviation(tr, start, goal),
+                            max(0.0, -min(p.x for p in tr.true_pose)), arrival)
+    free, unknown, known = result[0, 0], result[tau, 0], result[tau, tau]
+    assert unknown[0] > 0.1 and unknown[1] > 0.1, unknown
+    assert known[0] < 0.01 and known[1] < 0.002, known
+    assert known[2] < free[2] + 0.05, (known, free)
 
 
 def test_through_a_camera_dropout_the_agent_steers_on_its_prediction():

@@ -83,7 +83,7 @@ CONDITION_KEYS = ('noise_xy_std', 'noise_yaw_std', 'motor_time_constant', 'tract
                   'stamp_mode', 'dropout_rate', 'dropout_min_duration', 'dropout_max_duration')
 
 #: The robustness experiment's conditions: name -> (fake_odometry's parameters, the
-#: agent's). Unknown to the agent unless its parameters say so; the traction limit is the
+#: other nodes' {node: parameters}). Unknown to the robot's nodes unless those say so; the traction limit is the
 #: floor's, as a fraction of the robot's a_max (TRACTION_FRACTION).
 TRACTION_FRACTION = 0.8
 ROBUSTNESS = {
@@ -91,10 +91,10 @@ ROBUSTNESS = {
     'lag_30ms': ({'motor_time_constant': 0.03}, {}),
     'lag_80ms': ({'motor_time_constant': 0.08}, {}),
     # the same lag, declared in the robot description (the agent predicts and plans with it)
-    'lag_80ms_known': ({'motor_time_constant': 0.08}, {'motor_time_constant': 0.08}),
+    'lag_80ms_known': ({'motor_time_constant': 0.08}, {'hwcomm': {'motor_time_constant': 0.08}}),
     'slip': ({'traction_limit': TRACTION_FRACTION}, {}),
     # a camera without trustworthy stamps; the agent is told so (the paper's single delay)
-    'receive_stamps': ({'stamp_mode': 'receive'}, {'use_odom_stamps': False}),
+    'receive_stamps': ({'stamp_mode': 'receive'}, {'agent': {'use_odom_stamps': False}}),
     'dropouts': ({'dropout_rate': 1.0, 'dropout_min_duration': 0.1,
                   'dropout_max_duration': 0.4}, {}),
     'all': ({'noise_xy_std': 0.01, 'noise_yaw_std': math.radians(1.0),
@@ -223,7 +223,7 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
         for variant, kw, settings in ABLATION:
             add('ablation', 'pid', f'ablation_{variant}', ccw, variant,
                 settings=settings, fixed_rate=True, **kw)
-    def move_runs(exp, strategies, repeats, fake=None, agent=None, condition=''):
+    def move_runs(exp, strategies, repeats, fake=None, nodes=None, condition=''):
         for move in str(cfg['moves']).split(','):
             dist, turn, heading = parse_move(move)
             h0 = yaw0 if heading is None else heading
@@ -240,7 +240,8 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
                                       strategy=strategy, frame=moves_frame(cfg),
                                       start_yaw=h0, seed=rep)
                 over['fake_odometry'].update(fake or {})
-                over['agent'].update(agent or {})
+                for node, values in (nodes or {}).items():
+                    over[node].update(values)
                 prefix = f'{exp}_{condition}_' if condition else f'{exp}_'
                 runs.append(RunSpec(exp, strategy, f'{prefix}{tag}_{strategy}{suffix}',
                                     f'{condition}: {name}' if condition else name, rep,
@@ -256,11 +257,11 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
             if name not in ROBUSTNESS:
                 raise SystemExit(f'--set robustness_conditions: {name!r} is not one of '
                                  f'{", ".join(ROBUSTNESS)}')
-            fake, agent = ROBUSTNESS[name]
+            fake, nodes = ROBUSTNESS[name]
             if 'traction_limit' in fake:     # a fraction of a_max: the floor's, in m/s^2
                 fake = dict(fake, traction_limit=fake['traction_limit'] * float(cfg['a_max']))
             move_runs('robustness', str(cfg['robustness_strategies']),
-                      int(cfg['robustness_repeats']), fake, agent, name)
+                      int(cfg['robustness_repeats']), fake, nodes, name)
     if 'identification' in want:
         for k, delay in enumerate(float(v) for v in str(cfg['ident_delays']).split(',')):
             splits = {round(min(cfg['actuation_delay'], delay), 6),
