@@ -28,6 +28,10 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 #: REP 105 frames (unprefixed: a robot's frames are ``frame_prefix + name``, see
 #: :func:`frame_prefix`).
+#: hwcomm's node name: the agent gives it the motor lag it learns through
+#: ``hwcomm/set_parameters`` (its motor_time_constant)
+HWCOMM_NODE = 'hwcomm'
+
 ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
 

@@ -166,6 +166,48 @@ class _Problem:
     def cost(self, d: float) -> float:
         return float(np.mean(self.pair_cost(d)))
 
+    def costs(self, delays) -> np.ndarray:
+        """J at each of ``delays`` at once: the pairs' errors as one (D, N) array."""
+        d = np.asarray(delays, dtype=float)[:, None]
+        return self.pair_cost(d).mean(axis=1)
+
+
+@dataclass
+class Pairs:
+    """The pose pairs of a fit: pose i and the pose about ``horizon`` later, both within
+    the commands' span shifted by every candidate delay in [d_min, d_max]."""
+
+    t_pose: np.ndarray   # all poses' times, ascending
+    i: np.ndarray        # indices of the first poses of the pairs
+    ti: np.ndarray
+    tj: np.ndarray
+    pi: np.ndarray
+    pj: np.ndarray
+    yaw_weight: float
+
+    @property
+    def n(self) -> int:
+        return len(self.i)
+
+    @classmethod
+    def build(cls, traj: CommandTrajectory, t_pose, x, y, yaw, d_min: float, d_max: float,
+              horizon: float, yaw_weight: float) -> 'Pairs':
+        t_pose = np.asarray(t_pose, dtype=float)
+        order = np.argsort(t_pose, kind='stable')
+        t_pose = t_pose[order]
+        pose = np.column_stack([np.asarray(v, dtype=float) for v in (x, y, yaw)])[order]
+        j = np.searchsorted(t_pose, t_pose + horizon - 1e-9)
+        i = np.arange(len(t_pose))
+        keep = (j < len(t_pose)) & (t_pose - d_max >= traj.t[0]) \
+            & (t_pose[np.minimum(j, len(t_pose) - 1)] - d_min <= traj.t[-1])
+        i, j = i[keep], j[keep]
+        if len(i) < 3:
+            raise ValueError('the poses and the commands do not overlap for long enough')
+        return cls(t_pose, i, t_pose[i], t_pose[j], pose[i], pose[j], yaw_weight)
+
+    def with_trajectory(self, traj: CommandTrajectory) -> '_Problem':
+        return _Problem(traj, self.ti, self.tj, self.pi, self.pj, self.yaw_weight)
+
 
 def _golden(f, lo: float, hi: float, tol: float) -> float:
     """The minimum of a unimodal f on [lo, hi] by golden-section search."""
@@ -228,19 +270,8 @@ def estimate_delay(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float = 0.0,
     if not 0.0 <= d_min < d_max or horizon <= 0.0 or yaw_weight < 0.0:
         raise ValueError('need 0 <= d_min < d_max, horizon > 0 and yaw_weight >= 0')
     traj = command_trajectory(t_cmd, vx, vy, w)
-    order = np.argsort(t_pose, kind='stable')
-    t_pose, pose = t_pose[order], np.column_stack([x, y, yaw])[order]
-
-    # Pairs: pose i and the pose about `horizon` later, both within the commands' span
-    # shifted by every candidate delay (before the first command nothing is known).
-    j = np.searchsorted(t_pose, t_pose + horizon - 1e-9)
-    i = np.arange(len(t_pose))
-    keep = (j < len(t_pose)) & (t_pose - d_max >= traj.t[0]) \
-        & (t_pose[np.minimum(j, len(t_pose) - 1)] - d_min <= traj.t[-1])
-    i, j = i[keep], j[keep]
-    if len(i) < 3:
-        raise ValueError('the poses and the commands do not overlap for long enough')
-    prob = _Problem(traj, t_pose[i], t_pose[j], pose[i], pose[j], yaw_weight)
+    pairs = Pairs.build(traj, t_pose, x, y, yaw, d_min, d_max, horizon, yaw_weight)
+    prob, i, t_pose = pairs.with_trajectory(traj), pairs.i, pairs.t_pose
 
     grid = np.arange(d_min, d_max + 0.5e-3, 1e-3)
     cost = np.array([prob.cost(d) for d in grid])

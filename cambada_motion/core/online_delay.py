@@ -21,6 +21,12 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   moves toward the estimate by at most ``adapt_rate`` seconds per second, only from
   excited windows, and stays within the parameter's range, so one bad window cannot throw
   the predictor off.
+- **The motors' lag** (:mod:`.lag_estimation`), from the same window: the lag and the
+  delay fitted together (hwcomm leading each command by the lag it was given), then the
+  delay's interval from the commands as the lagging wheels make them. A window counts for the lag if the error
+  rises by at least ``lag_contrast`` of the residual 20 ms of lag away. The lag in use
+  (:meth:`OnlineDelayEstimator.step_lag`, which the agent gives hwcomm) moves toward the
+  estimate by at most ``lag_rate`` seconds per second.
 """
 from __future__ import annotations
 
@@ -31,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .delay_estimation import estimate_delay
+from .lag_estimation import estimate_lag, lag_response
 
 MODES = ('off', 'monitor', 'adapt')
 STATES = ('no_excitation', 'converging', 'locked')
@@ -53,6 +60,9 @@ class OnlineDelayConfig:
     #: commands varying less than this over the window (each of vx, vy in m/s, w in rad/s)
     #: cannot excite the delay: the window is judged without running the estimate
     min_variation: float = 0.05
+    lag: bool = True            # estimate the motors' lag too
+    lag_contrast: float = 0.1   # share of the residual the error must rise 20 ms away
+    lag_rate: float = 0.02      # s of change of the lag in use per second, at most
 
 
 @dataclass(frozen=True)
@@ -66,6 +76,7 @@ class WindowResult:
     reason: str                 # why not excited ('' if it is)
     pairs: int
     edge: bool = False          # the minimum lay on the edge of the search range
+    lag_s: float = math.nan     # the motors' lag, s; nan if the window did not show it
 
 
 def quick_verdict(snap: dict) -> WindowResult | None:
@@ -88,8 +99,21 @@ def estimate_window(snap: dict) -> WindowResult:
     cfg: OnlineDelayConfig = snap['config']
     sensing = float(np.median(snap['t_recv'] - snap['t_stamp'])) if len(snap['t_recv']) else \
         math.nan
+    vx, vy, w = snap['vx'], snap['vy'], snap['w']
+    lag = math.nan
+    if cfg.lag:
+        try:
+            le = estimate_lag(snap['t_cmd'], vx, vy, w, snap['t_recv'], snap['x'], snap['y'],
+                              snap['yaw'], d_min=snap['d_min'], d_max=snap['d_max'],
+                              led=snap['led'], horizon=cfg.horizon)
+        except ValueError:
+            le = None
+        if le is not None and not le.edge and le.contrast >= cfg.lag_contrast * le.residual:
+            lag = le.tau_s
+            made = lag_response(snap['t_cmd'], np.column_stack([vx, vy, w]), lag, snap['led'])
+            vx, vy, w = made[:, 0], made[:, 1], made[:, 2]
     try:
-        est = estimate_delay(snap['t_cmd'], snap['vx'], snap['vy'], snap['w'], snap['t_recv'],
+        est = estimate_delay(snap['t_cmd'], vx, vy, w, snap['t_recv'],
                              snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],
                              d_max=snap['d_max'], horizon=cfg.horizon,
                              bootstrap=cfg.bootstrap, fine_span=cfg.fine_span,
@@ -107,22 +131,25 @@ def estimate_window(snap: dict) -> WindowResult:
         reason = 'the minimum lies on the edge of the search range'
     elif half > cfg.max_ci:
         reason = f'interval +-{1e3 * half:.1f} ms wider than +-{1e3 * cfg.max_ci:.0f} ms'
-    return WindowResult(est.delay_s, half, sensing, not reason, reason, est.pairs, edge)
+    return WindowResult(est.delay_s, half, sensing, not reason, reason, est.pairs, edge, lag)
 
 
 class OnlineDelayEstimator:
     """The window, the state and the delay in use (see the module's description)."""
 
-    def __init__(self, config: OnlineDelayConfig, initial_delay: float):
+    def __init__(self, config: OnlineDelayConfig, initial_delay: float,
+                 initial_lag: float = 0.0):
         self.config = config
         self._poses: collections.deque = collections.deque()    # (t_recv, t_stamp, x, y, yaw)
-        self._cmds: collections.deque = collections.deque()     # (stamp, vx, vy, w)
+        self._cmds: collections.deque = collections.deque()     # (stamp, vx, vy, w, led)
         self.estimate: float | None = None
         self.ci_half: float | None = None
         self.sensing: float | None = None
         self.state = 'no_excitation'
         self.reason = 'no window estimated yet'
         self.applied = initial_delay
+        self.lag: float | None = None       # the motors' lag, as last estimated
+        self.lag_applied = initial_lag      # ... and in use (hwcomm leads by it)
         self.windows = 0            # windows estimated
         self.used = 0               # of them, excited ones
         self._recent: collections.deque = collections.deque(maxlen=2)
@@ -133,8 +160,11 @@ class OnlineDelayEstimator:
         self._poses.append((t_recv, t_stamp, x, y, yaw))
         self._trim(self._poses, t_recv)
 
-    def add_command(self, stamp: float, vx: float, vy: float, w: float) -> None:
-        self._cmds.append((stamp, vx, vy, w))
+    def add_command(self, stamp: float, vx: float, vy: float, w: float,
+                    led: float | None = None) -> None:
+        """An executed command; ``led``: the lag hwcomm led it by (default: the lag in
+        use)."""
+        self._cmds.append((stamp, vx, vy, w, self.lag_applied if led is None else led))
         self._trim(self._cmds, stamp)
 
     def _trim(self, q: collections.deque, newest: float) -> None:
@@ -157,6 +187,7 @@ class OnlineDelayEstimator:
         if self.estimate is not None and not self._widen:
             lo, hi = max(lo, self.estimate - cfg.narrow), min(hi, self.estimate + cfg.narrow)
         return {'config': cfg, 'd_min': lo, 'd_max': hi,
+                'led': cmds[:, 4],
                 't_recv': poses[:, 0], 't_stamp': poses[:, 1], 'x': poses[:, 2],
                 'y': poses[:, 3], 'yaw': poses[:, 4], 't_cmd': cmds[:, 0], 'vx': cmds[:, 1],
                 'vy': cmds[:, 2], 'w': cmds[:, 3]}
@@ -171,11 +202,22 @@ class OnlineDelayEstimator:
             return
         self.used += 1
         self.reason = ''
+        if math.isfinite(r.lag_s):
+            self.lag = r.lag_s
         self.estimate, self.ci_half, self.sensing = r.delay_s, r.ci_half_s, r.sensing_s
         self._recent.append(r.delay_s)
         agree = len(self._recent) == 2 and \
             abs(self._recent[0] - self._recent[1]) <= self.config.lock_ci
         self.state = 'locked' if agree and r.ci_half_s <= self.config.lock_ci else 'converging'
+
+    def step_lag(self, dt: float, lo: float, hi: float) -> float:
+        """The lag in use after ``dt`` more seconds: toward the estimate at most
+        ``lag_rate`` s per s, within [lo, hi]; unchanged without an estimate."""
+        if self.lag is not None and self.state != 'no_excitation':
+            step = self.config.lag_rate * max(0.0, dt)
+            self.lag_applied += max(-step, min(step, self.lag - self.lag_applied))
+        self.lag_applied = max(lo, min(hi, self.lag_applied))
+        return self.lag_applied
 
     def step_applied(self, dt: float, lo: float, hi: float) -> float:
         """The delay in use after ``dt`` more seconds: toward the estimate at most

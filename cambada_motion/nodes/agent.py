@@ -26,9 +26,10 @@ from ..process import main_for, set_executor_priority
 from ..throttle import ThrottledLog
 from .agent_diagnostics import agent_status
 from .agent_inputs import read_executed, read_goal, read_odom
-from .agent_params import DELAY_RANGES, PARAMS, controller_config, cycle_settings
+from .agent_params import DELAY_RANGES, LAG_RANGE, PARAMS, controller_config, cycle_settings
 from .agent_workers import DelayWorker, PlanOptimizerWorker
 from .diagnostics import diagnostic
+from .hwcomm_lag import HwcommLag
 from .lockstep import LockstepNode
 from .params import ParamSet, apply_middleware_priority, apply_scheduling, frames_of, robot_from
 from .tf_intake import TfIntake
@@ -58,7 +59,8 @@ class AgentNode(LockstepNode):
         self.sensing_in_use = self.params['sensing_delay']
         r = robot_from(self.params.values)
         self.delay = OnlineDelayEstimator(OnlineDelayConfig(window=self.params['delay_window']),
-                                          r.delay)
+                                          r.delay, r.motor_time_constant)
+        self.hwcomm_lag = HwcommLag(self, r.motor_time_constant)
         self._configure(set())
         self._cmd_topic = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] \
             else msg_defs.CMD_VEL
@@ -203,7 +205,7 @@ class AgentNode(LockstepNode):
             if self.core.resets != resets:     # hwcomm restarted: a gap in the commands
                 self.delay.clear_commands()
             if self.params['delay_estimation'] != 'off':
-                self.delay.add_command(cmd.stamp, cmd.vx, cmd.vy, cmd.w)
+                self.delay.add_command(cmd.stamp, cmd.vx, cmd.vy, cmd.w, self.hwcomm_lag.sent)
         else:
             self.counts_seen['out_of_order'] += 1
 
@@ -220,6 +222,7 @@ class AgentNode(LockstepNode):
         self.delay_worker.tick(self.delay)
         if p['delay_estimation'] != 'adapt':
             return
+        self.hwcomm_lag.update(self.delay.step_lag(dt, *LAG_RANGE))
         applied = self.delay.step_applied(dt, *DELAY_RANGES.whole)
         which, value = split_applied(applied, p['use_odom_stamps'], self.delay.sensing,
                                      p['sensing_delay'], robot_from(p.values).actuation_delay,

@@ -22,6 +22,8 @@ def delay_values(agent) -> dict:
             'estimated_delay_s': '' if d.estimate is None else f'{d.estimate:.4f}',
             'estimated_delay_ci_s': '' if d.ci_half is None else f'{d.ci_half:.4f}',
             'delay_in_use_s': f'{agent.core.actuation_delay + sensing:.4f}',
+            'estimated_motor_lag_s': '' if d.lag is None else f'{d.lag:.4f}',
+            'motor_lag_in_use_s': f'{agent.hwcomm_lag.sent:.4f}',
             'delay_windows': d.windows, 'delay_windows_used': d.used,
             'delay_estimate_note': d.reason}
 

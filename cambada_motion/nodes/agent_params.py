@@ -7,6 +7,7 @@ import math
 
 from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, PLAN_OUTPUTS,
                                STRATEGIES, ControllerConfig, PidGains)
+from ..core.lag_estimation import TAUS
 from ..core.online_delay import MODES as ONLINE_MODES
 from ..core.online_delay import DelayRanges
 from ..core.pose_filter import PoseFilterConfig
@@ -20,7 +21,7 @@ CONTROL_TRIGGERS = ('odom', 'timer')
 PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel_speed',
                       'max_linear_accel',
                       'max_angular_speed', 'max_angular_accel', 'actuation_delay',
-                      'sensing_delay', 'limiter_frame') + (
+                      'sensing_delay', 'motor_time_constant', 'limiter_frame') + (
     FRAME_PREFIX, MIDDLEWARE_PRIORITY, LOCKSTEP,
     Param('control_priority', 40, 'SCHED_FIFO priority (1-99) of the agent\'s executor thread '
           '(each camera frame to its command), below hwcomm\'s thread_priority, so that '
@@ -144,6 +145,8 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
 PARAM_RANGES = {p.name: (p.lo, p.hi) for p in PARAMS if p.lo is not None}
 #: The delays' ranges: adaptation stays within them.
 DELAY_RANGES = DelayRanges(PARAM_RANGES['actuation_delay'], PARAM_RANGES['sensing_delay'])
+#: s: the motor lag adapt may give hwcomm (the lags the estimator searches)
+LAG_RANGE = (0.0, float(TAUS[-1]))
 
 
 def controller_config(values: dict) -> ControllerConfig:

@@ -40,7 +40,7 @@ __all__ = ['HwcommNode', 'PARAMS', 'main']
 
 class HwcommNode(LockstepNode):
     def __init__(self):
-        super().__init__('hwcomm')
+        super().__init__(msg_defs.HWCOMM_NODE)
         self.log = ThrottledLog(self.get_logger())
         self.params = ParamSet(self, PARAMS, check=check_values, on_change=self._configure)
         self.setup_lockstep(self.params['lockstep'])

@@ -86,3 +86,34 @@ def test_a_window_of_constant_commands_is_judged_without_the_estimate():
     t, vel = feed(est2, 0.0, 12.0, 0.2, excitation)
     poses_for(est2, t, vel, 0.5, 12.0, 0.2)
     assert quick_verdict(est2.snapshot()) is None       # varying: the estimate runs
+
+
+@pytest.mark.parametrize('led', [0.0, 0.05])
+def test_learns_the_motors_lag_and_the_delay_beside_it(led):
+    """Motors lagging 80 ms behind the setpoints (a plant, not the estimator's own model),
+    the delay 0.165 s: the window gives both, whether hwcomm leads the setpoints by
+    nothing or by a wrong 50 ms (its setpoints then are the executed commands led, which
+    the lagging plant follows); the lag in use moves toward the estimate at lag_rate."""
+    from cambada_motion.core.geometry import Pose2D
+    from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
+    from cambada_motion.core.kinematics import OmniKinematics
+    from cambada_motion.core.plant import OmniPlant, PlantConfig
+    kin = OmniKinematics()
+    hw = HwcommCycle(HwcommConfig(chord_arc=False, motor_time_constant=led,
+                                  max_linear_accel=50.0, max_angular_accel=100.0,
+                                  max_wheel_speed=1e3), kin)
+    plant = OmniPlant(PlantConfig(actuation_delay=0.045, motor_time_constant=0.08,
+                                  max_wheel_speed=1e3, motor_timeout=0.0), kin, Pose2D())
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165, initial_lag=led)
+    for t in np.arange(0.0, 10.0, 0.01):
+        hw.set_command(*(float(v) for v in excitation(float(t))), float(t))
+        out = hw.step(float(t))
+        plant.command(float(t), out.setpoints)
+        est.add_command(float(t), *out.executed)
+    for t in np.arange(0.5, 10.0, 0.04):
+        p = plant.advance_to(t - 0.12)
+        est.add_pose(float(t), float(t) - 0.12, p.x, p.y, p.theta)
+    est.update(estimate_window(est.snapshot()))
+    assert est.lag == pytest.approx(0.08, abs=2e-3)
+    assert est.estimate == pytest.approx(0.165, abs=2e-3)
+    assert est.step_lag(1.0, 0.0, 0.25) == pytest.approx(led + CFG.lag_rate)

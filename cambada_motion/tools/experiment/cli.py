@@ -172,25 +172,9 @@ def main(argv=None) -> int:
         raise SystemExit(f'{out} already holds results; choose a new --out')
     os.makedirs(out, exist_ok=True)
     save_settings(out, cfg)
-    if 'adaptation' in args.only:
-        from . import adaptation
-        base_domain = args.domain if args.domain is not None else \
-            int(os.environ.get('ROS_DOMAIN_ID') or random.randrange(1, 60))
-        recs = adaptation.run(os.path.join(out, 'adaptation'), base_domain,
-                              params=cfg.get('params_file') or None)
-        body = adaptation.table(recs) + '\n\n![adaptation](adaptation/adaptation.png)\n'
-        with open(os.path.join(out, 'adaptation.md'), 'w') as f:
-            f.write('# The delay measured while driving (`experiment --only adaptation`)\n\n'
-                    + body)
-        print(adaptation.table(recs), flush=True)
-        if args.results:
-            from ..results import write_section
-            write_section(args.results, 'adaptation', 'Online delay estimation '
-                          '(`experiment --only adaptation`)',
-                          'The estimate against time (adaptation.png) and adaptation.json '
-                          f'of this run: `{os.path.relpath(out)}/adaptation`.\n\n'
-                          + adaptation.table(recs), argv)
-        args.only = [n for n in args.only if n != 'adaptation']
+    for name in [n for n in ('adaptation', 'lag') if n in args.only]:
+        _drill_experiment(name, out, cfg, args, argv)
+        args.only = [n for n in args.only if n != name]
         if not args.only:
             return 0
     if 'match' in args.only:
@@ -217,3 +201,36 @@ def main(argv=None) -> int:
 
 if __name__ == '__main__':
     sys.exit(main())
+
+
+#: The experiments that drive one graph each through the drills' harness (wall clock):
+#: name -> (module, its section's title, the first line of its report)
+DRILL_EXPERIMENTS = {
+    'adaptation': ('adaptation', 'Online delay estimation (`experiment --only adaptation`)',
+                   'The estimate against time (adaptation.png) and adaptation.json of this '
+                   'run: `{dir}`.'),
+    'lag': ('lag_learning', 'The motor lag learned while driving (`experiment --only lag`)',
+            'lag.json of this run: `{dir}`.'),
+}
+
+
+def _drill_experiment(name: str, out: str, cfg: dict, args, argv) -> None:
+    import importlib
+    module, title, note = DRILL_EXPERIMENTS[name]
+    mod = importlib.import_module(f'.{module}', __package__)
+    base_domain = args.domain if args.domain is not None else \
+        int(os.environ.get('ROS_DOMAIN_ID') or random.randrange(1, 60))
+    where = os.path.join(out, name)
+    params = cfg.get('params_file') or None
+    recs = mod.run(where, base_domain, params=params) if name == 'adaptation' else \
+        mod.run(where, base_domain, cfg, params=params)
+    body = mod.table(recs)
+    if name == 'adaptation':
+        body += '\n\n![adaptation](adaptation/adaptation.png)\n'
+    with open(os.path.join(out, f'{name}.md'), 'w') as f:
+        f.write(f'# {title}\n\n{body}')
+    print(mod.table(recs), flush=True)
+    if args.results:
+        from ..results import write_section
+        write_section(args.results, name, title.split(' (`')[0] + f" (`experiment --only {name}`)",
+                      note.format(dir=os.path.relpath(where)) + '\n\n' + mod.table(recs), argv)

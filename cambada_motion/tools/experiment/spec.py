@@ -18,9 +18,10 @@ EXPERIMENTS = ('fig3', 'fig6', 'fig8', 'timing', 'fig9', 'ablation', 'moves',
 #: Run only when named (--only), through the node graph like the others: the standard
 #: moves under the conditions of a real robot (see ROBUSTNESS).
 ON_REQUEST = ('robustness',)
-#: Run only when named (--only): the online delay estimator (cambada_motion.tools.experiment.adaptation,
-#: about 6 minutes of driving).
-EXTRA_EXPERIMENTS = ('adaptation', 'match')
+#: Run only when named (--only): the online delay estimator (tools/experiment/adaptation.py,
+#: about 6 minutes of driving), the motor lag learned while driving (lag_learning.py, about
+#: a minute) and a match (match.py).
+EXTRA_EXPERIMENTS = ('adaptation', 'lag', 'match')
 
 #: The settings that describe the robot and its loop: read from the params file (the
 #: robot description in its /** section, the nodes' periods), never typed here.
@@ -71,6 +72,9 @@ DEFAULTS = {
     'robustness_repeats': 3,   # each move, strategy and condition with this many noise seeds
     'robustness_strategies': 'pid,time_optimal',
     'robustness_conditions': '',   # '' = all of ROBUSTNESS, else names separated by commas
+    'lag_tau': 0.08,           # s, the unknown motor lag of the lag experiment
+    'lag_warmup': 10.0,        # s of driving before its Fig. 8 move
+    'lag_seed': 3,             # seeds its random goals
     'match_duration': 60.0,    # s of simulated time the match lasts
     'match_seed': 0,           # seeds each robot's random goals
     'match_strategy': 'pid',
