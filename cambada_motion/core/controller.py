@@ -115,7 +115,7 @@ class ControllerConfig:
     plan_frame: str = _R.limiter_frame  # the robot's limiter_frame (where a_max holds)
     wheel_angles: tuple[float, float, float] = _R.wheel_angles   # rad
     wheel_radius: float = _R.wheel_radius   # m
-    max_wheel_speed: float = _R.max_wheel_speed  # C, rad/s
+    max_wheel_speed: float = _R.max_wheel_speed  # rad/s: C, or less (RobotDescription.plan_wheel_speed)
 
 
 def _turn_begins(plan: MotionPlan, toward: float) -> bool:

@@ -106,6 +106,13 @@ class RobotDescription:
         return self.max_wheel_speed * self.wheel_radius
 
     @property
+    def plan_wheel_speed(self) -> float:
+        """rad/s: the wheel speed up to which plans may go: C less the lead hwcomm needs
+        to bring lagging wheels up at a_max (a_max tau / wheel radius; none without lag)."""
+        lead = self.max_linear_accel * self.motor_time_constant / self.wheel_radius
+        return max(0.5 * self.max_wheel_speed, self.max_wheel_speed - lead)
+
+    @property
     def delay(self) -> float:
         """The whole sensor-to-actuator delay d_a + d_s, s (the paper's D)."""
         return self.actuation_delay + self.sensing_delay

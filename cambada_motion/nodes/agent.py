@@ -20,16 +20,16 @@ from msg_defs.conversions import body_twist, odom_to_tf, plan_to_trajectory, pos
 from ..core.agent_cycle import FALLBACK_DELAY, AgentCycle
 from ..core.controller import DEPRECATED_STRATEGIES, PoseController
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
-from ..core.online_delay import OnlineDelayConfig, OnlineDelayEstimator, split_applied
+from ..core.online_delay import OnlineDelayConfig, OnlineDelayEstimator
 from ..core.validation import Rejections, check_goal_distance
 from ..process import main_for, set_executor_priority
 from ..throttle import ThrottledLog
+from .agent_adapt import HwcommLag, adapt
 from .agent_diagnostics import agent_status
 from .agent_inputs import read_executed, read_goal, read_odom
-from .agent_params import DELAY_RANGES, LAG_RANGE, PARAMS, controller_config, cycle_settings
+from .agent_params import PARAMS, controller_config, cycle_settings
 from .agent_workers import DelayWorker, PlanOptimizerWorker
 from .diagnostics import diagnostic
-from .hwcomm_lag import HwcommLag
 from .lockstep import LockstepNode
 from .params import ParamSet, apply_middleware_priority, apply_scheduling, frames_of, robot_from
 from .tf_intake import TfIntake
@@ -96,7 +96,10 @@ class AgentNode(LockstepNode):
             self.get_logger().warning(
                 f"strategy {p['strategy']!r} is deprecated (it is the same as "
                 f"{DEPRECATED_STRATEGIES[p['strategy']]!r}, which replaces it in the next release)")
-        controller = PoseController(controller_config(p.values))
+        # plans leave hwcomm the headroom to lead the lag in use (learned, or declared)
+        self.plan_lag = self.hwcomm_lag.sent
+        controller = PoseController(controller_config(dict(p.values,
+                                                           motor_time_constant=self.plan_lag)))
         settings = dict(cycle_settings(p.values, controller), refiner=self.optimizer.
                         for_controller(controller, p.values, self.get_logger()))
         if self.core is None:
@@ -212,7 +215,7 @@ class AgentNode(LockstepNode):
     # --- the delay measured while driving (core/online_delay.py) ---------------------------
     def _on_delay_timer(self) -> None:
         """Once a second: the worker's estimate collected and the next asked for; with
-        adapt, the delay in use moved toward it (core/online_delay.py: split_applied)."""
+        adapt, the delay and the motor lag in use moved toward it (agent_adapt.py)."""
         p = self.params
         now = self._now()
         dt = 0.0 if self._delay_tick is None else now - self._delay_tick
@@ -220,17 +223,8 @@ class AgentNode(LockstepNode):
         if p['delay_estimation'] == 'off':
             return
         self.delay_worker.tick(self.delay)
-        if p['delay_estimation'] != 'adapt':
-            return
-        self.hwcomm_lag.update(self.delay.step_lag(dt, *LAG_RANGE))
-        applied = self.delay.step_applied(dt, *DELAY_RANGES.whole)
-        which, value = split_applied(applied, p['use_odom_stamps'], self.delay.sensing,
-                                     p['sensing_delay'], robot_from(p.values).actuation_delay,
-                                     DELAY_RANGES)
-        if which == 'sensing':
-            self.sensing_in_use = value
-        elif abs(value - self.core.actuation_delay) > 1e-6:
-            self.core.set_actuation_delay(value)
+        if p['delay_estimation'] == 'adapt':
+            adapt(self, dt)
 
     def close(self) -> None:
         self.delay_worker.close()

@@ -56,9 +56,10 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'covariance takes the camera\'s pose as it is; 0 = never filter', lo=0.0, hi=1.0),
     Param('pose_filter_model_error_yaw', 0.002, 'The same for the heading, rad',
           lo=0.0, hi=1.0),
-    Param('delay_estimation', 'monitor', 'The delay measured while driving (core/'
-          'online_delay.py, in a worker process): off; monitor = report it in diagnostics; '
-          'adapt = also drive the predictor with it (gradually, within the delays\' ranges)',
+    Param('delay_estimation', 'adapt', 'The delay and the motors\' lag measured while '
+          'driving (core/online_delay.py, in a worker process): off; monitor = report them '
+          'in diagnostics; adapt = also drive the predictor with the delay and give hwcomm '
+          'the lag to lead by (gradually, within their ranges)',
           choices=ONLINE_MODES),
     Param('delay_window', 10.0, 'Seconds of odom and executed commands per estimate',
           lo=2.0, hi=120.0, read_only=True),
@@ -174,7 +175,7 @@ def controller_config(values: dict) -> ControllerConfig:
         rim_speed=robot.rim_speed, robot_radius=robot.robot_radius,
         plan_output=values['plan_output'], wheel_angles=robot.wheel_angles,
         wheel_radius=robot.wheel_radius, plan_frame=robot.limiter_frame,
-        max_wheel_speed=robot.max_wheel_speed, plan_max_speed=values['max_speed'])
+        max_wheel_speed=robot.plan_wheel_speed, plan_max_speed=values['max_speed'])
 
 
 def cycle_settings(values: dict, controller) -> dict:

@@ -5,6 +5,7 @@ import math
 import os
 import time
 
+import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
@@ -62,12 +63,10 @@ def test_the_agent_measures_its_delay_while_driving(graphs, tmp_path, domain_id)
     on receipt: driving random goals, the agent's diagnostics report the measured delay
     within 3 ms (on the simulated clock no hop adds to it), with its interval and
     state; with adapt, the delay in use follows."""
-    import random
     g = start_sim(graphs, tmp_path, domain_id,
                   fake_odometry={'sensing_delay': 0.155, 'stamp_mode': 'receive'},
                   agent={'delay_estimation': 'adapt', 'use_odom_stamps': False})
     probe = sim_probe(domain_id=domain_id, graphs=[g])
-    rng = random.Random(3)
     try:
         ready(probe)
 
@@ -75,24 +74,57 @@ def test_the_agent_measures_its_delay_while_driving(graphs, tmp_path, domain_id)
             return {k: probe.diagnostic('agent', k) for k in (
                 'estimated_delay_s', 'estimated_delay_ci_s', 'delay_estimate_state',
                 'delay_in_use_s')}
-        deadline = probe.now() + 40.0
-        while probe.now() < deadline:
-            x, y, _ = pose_of(probe.last(msg_defs.GROUND_TRUTH))
-            a = rng.uniform(-math.pi, math.pi)
-            goal = (max(-3, min(3, x + 2 * math.cos(a))), max(-3, min(3, y + 2 * math.sin(a))),
-                    rng.uniform(-math.pi, math.pi))
-            probe.send_goal(*goal)
-            probe.wait_for(lambda: math.dist(pose_of(probe.last(msg_defs.GROUND_TRUTH))[:2],
-                                             goal[:2]) < 0.03, 6.0)
+
+        def adapted():
             s = state()
-            if s['delay_estimate_state'] == 'locked' and s['delay_in_use_s'] and \
-                    abs(float(s['delay_in_use_s']) - 0.2) < 0.004:
-                break
+            return s['delay_estimate_state'] == 'locked' and s['delay_in_use_s'] and \
+                abs(float(s['delay_in_use_s']) - 0.2) < 0.004
+        drive_random_goals(probe, 40.0, adapted)
         s = state()
         assert s['delay_estimate_state'] in ('converging', 'locked'), s
         assert abs(float(s['estimated_delay_s']) - 0.2) <= 0.003 + 0.002, s
         assert 0.0 <= float(s['estimated_delay_ci_s']) <= 0.003, s
         assert abs(float(s['delay_in_use_s']) - 0.2) < 0.004, s     # adapted from 0.165
+    finally:
+        probe.close()
+
+
+def drive_random_goals(probe, seconds: float, done, seed: int = 3) -> None:
+    """Random goals 2 m away (simulated time) until ``done()`` or ``seconds`` have passed."""
+    import random
+    rng = random.Random(seed)
+    deadline = probe.now() + seconds
+    while probe.now() < deadline and not done():
+        x, y, _ = pose_of(probe.last(msg_defs.GROUND_TRUTH))
+        a = rng.uniform(-math.pi, math.pi)
+        goal = (max(-3, min(3, x + 2 * math.cos(a))), max(-3, min(3, y + 2 * math.sin(a))),
+                rng.uniform(-math.pi, math.pi))
+        probe.send_goal(*goal)
+        probe.wait_for(lambda: math.dist(pose_of(probe.last(msg_defs.GROUND_TRUTH))[:2],
+                                         goal[:2]) < 0.03, 6.0)
+
+
+def test_the_agent_learns_the_motors_lag_and_hwcomm_leads_by_it(graphs, tmp_path, domain_id):
+    """Motors that lag 80 ms behind their setpoints, unknown to the robot's nodes: with
+    adapt, within 15 s of driving the agent's estimate and the lag in use come within
+    8 ms of the truth, and so does hwcomm's motor_time_constant parameter (it leads by it)."""
+    g = start_sim(graphs, tmp_path, domain_id, fake_odometry={'motor_time_constant': 0.08},
+                  agent={'delay_estimation': 'adapt'})
+    probe = sim_probe(domain_id=domain_id, graphs=[g])
+    try:
+        ready(probe)
+
+        def in_use():
+            v = probe.diagnostic('agent', 'motor_lag_in_use_s')
+            return float(v) if v else 0.0
+        drive_random_goals(probe, 15.0, lambda: abs(in_use() - 0.08) < 0.008)
+        est = probe.diagnostic('agent', 'estimated_motor_lag_s')
+        assert est and abs(float(est) - 0.08) < 0.008, est
+        assert abs(in_use() - 0.08) < 0.008
+        client = AsyncParameterClient(probe.node, 'hwcomm')
+        assert client.wait_for_services(timeout_sec=5.0)
+        got = _call(probe, client.get_parameters(['motor_time_constant']))
+        assert got.values[0].double_value == pytest.approx(0.08, abs=0.008)   # hwcomm leads
     finally:
         probe.close()
 

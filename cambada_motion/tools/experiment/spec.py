@@ -95,7 +95,8 @@ ROBUSTNESS = {
     'lag_30ms': ({'motor_time_constant': 0.03}, {}),
     'lag_80ms': ({'motor_time_constant': 0.08}, {}),
     # the same lag, declared in the robot description (the agent predicts and plans with it)
-    'lag_80ms_known': ({'motor_time_constant': 0.08}, {'hwcomm': {'motor_time_constant': 0.08}}),
+    'lag_80ms_known': ({'motor_time_constant': 0.08},
+                       {n: {'motor_time_constant': 0.08} for n in ('agent', 'hwcomm')}),
     'slip': ({'traction_limit': TRACTION_FRACTION}, {}),
     # a camera without trustworthy stamps; the agent is told so (the paper's single delay)
     'receive_stamps': ({'stamp_mode': 'receive'}, {'agent': {'use_odom_stamps': False}}),

@@ -1,12 +1,17 @@
-"""The motors' lag the agent learned while driving, given to hwcomm: its
+"""The agent's ``delay_estimation: adapt``: the delay and the motors' lag it learned while
+driving (core/online_delay.py) put in use. The lag goes to hwcomm as its
 ``motor_time_constant`` parameter, set through its parameter service (relative, so a
-namespace keeps it per robot). hwcomm leads its setpoints by it (core/hwcomm_cycle.py)."""
+namespace keeps it per robot); hwcomm leads its setpoints by it (core/hwcomm_cycle.py)."""
 from __future__ import annotations
 
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 import msg_defs
+
+from ..core.online_delay import split_applied
+from .agent_params import DELAY_RANGES, LAG_RANGE
+from .params import robot_from
 
 #: s: a change of the lag in use smaller than this is not sent
 RESOLUTION = 5e-4
@@ -42,3 +47,25 @@ class HwcommLag:
         else:
             reason = results[0].reason if results else 'no result'
             self._node.log.warning('hwcomm_lag', f'hwcomm refused the motor lag: {reason}', 10.0)
+
+
+#: s: the plans' limits follow the lag in use in steps of this (each a new optimiser)
+PLAN_LAG_STEP = 0.01
+
+
+def adapt(agent, dt: float) -> None:
+    """``delay_estimation: adapt``, once a second: the motor lag in use (given to hwcomm)
+    and the delay in use (to the predictor) moved toward their estimates
+    (core/online_delay.py); the plans' limits follow the lag."""
+    p = agent.params
+    agent.hwcomm_lag.update(agent.delay.step_lag(dt, *LAG_RANGE))
+    if abs(agent.hwcomm_lag.sent - agent.plan_lag) > PLAN_LAG_STEP:
+        agent._configure(set())        # the controller made again with it
+    applied = agent.delay.step_applied(dt, *DELAY_RANGES.whole)
+    which, value = split_applied(applied, p['use_odom_stamps'], agent.delay.sensing,
+                                 p['sensing_delay'], robot_from(p.values).actuation_delay,
+                                 DELAY_RANGES)
+    if which == 'sensing':
+        agent.sensing_in_use = value
+    elif abs(value - agent.core.actuation_delay) > 1e-6:
+        agent.core.set_actuation_delay(value)
