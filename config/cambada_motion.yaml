@@ -67,6 +67,7 @@
     max_cmd_angular_speed: 50.0   # rad/s
     goal_tolerance_xy: 0.02
     goal_tolerance_yaw: 0.035
+    hold_goal: false              # after arrival: false = go quiet on cmd_vel (teleop may drive)
 
 /**/hwcomm:
   ros__parameters:
@@ -76,6 +77,7 @@
     chord_arc: true
     saturation_scaling: true
     cmd_timeout: 0.5              # s without cmd_vel -> brake to zero through the limiter
+    teleop_timeout: 0.5           # s a cmd_vel_teleop twist drives before cmd_vel / motion_plan
     max_cmd_linear_speed: 10.0    # m/s; faster cmd_vel is absurd and refused
     max_cmd_angular_speed: 50.0   # rad/s
     cmd_vel_stamped: false        # true: take TwistStamped (Nav2 enable_stamped_cmd_vel)

@@ -26,6 +26,11 @@ from std_msgs.msg import Bool, String
 from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+try:       # Nav2's interfaces (scripts/bootstrap.sh builds NavigateToPose on a PyPI install)
+    from nav2_msgs.action import NavigateToPose
+except ImportError:         # the agent then says so and takes goals on goal_pose only
+    NavigateToPose = None
+
 #: REP 105 frames (unprefixed: a robot's frames are ``frame_prefix + name``, see
 #: :func:`frame_prefix`).
 #: hwcomm's node name: the agent gives it the motor lag it learns through
@@ -112,6 +117,12 @@ CMD_VEL = TopicDef(
 #: agent and hwcomm take it with their parameter ``cmd_vel_stamped``.
 CMD_VEL_STAMPED = replace(CMD_VEL, type=TwistStamped,
                           description=CMD_VEL.description + ' Stamped variant.')
+CMD_VEL_TELEOP = TopicDef(
+    'cmd_vel_teleop', Twist, RELIABLE, BASE_FRAME, 'm/s (linear.x, linear.y), rad/s (angular.z)',
+    'A teleop body twist in base_link (teleop_twist_keyboard, a joystick: remap its cmd_vel '
+    'here): hwcomm executes it before cmd_vel and motion_plan while the newest is at most '
+    'teleop_timeout old, as twist_mux would; the agent keeps its goal meanwhile.')
+CMD_VEL_TELEOP_STAMPED = replace(CMD_VEL_TELEOP, type=TwistStamped)
 MOTION_PLAN = TopicDef(
     'motion_plan', MultiDOFJointTrajectory, RELIABLE, ODOM_FRAME,
     'm, rad (transforms); m/s, rad/s over the floor in odom (velocities); s',
@@ -206,9 +217,36 @@ TF_STATIC = TopicDef(
 #: ``namespaced_tf:=true``.
 NAMESPACED_TF_REMAPS = tuple((t.name, t.name.lstrip('/')) for t in (TF, TF_STATIC))
 
-ALL_TOPICS = (GOAL_POSE, CMD_VEL, MOTION_PLAN, CMD_VEL_EXECUTED, WHEEL_SETPOINTS, ODOM, GROUND_TRUTH,
+@dataclass(frozen=True)
+class ActionDef:
+    name: str           # relative name
+    type: type | None   # action class (None: its package is not installed)
+    type_name: str      # 'pkg/action/Name'
+    description: str
+
+
+NAVIGATE_TO_POSE = ActionDef(
+    'navigate_to_pose', NavigateToPose, 'nav2_msgs/action/NavigateToPose',
+    'A goal pose, as Nav2\'s bt_navigator takes it (nav2_simple_commander goToPose, RViz\'s '
+    'Nav2 Goal): pose in any TF-connected frame; behavior_tree ignored. Feedback on each '
+    'camera frame; the result says how it ended (NAVIGATE_ERRORS).')
+#: error_code of an aborted navigate_to_pose goal: Nav2's codes where it has one (its
+#: later releases name 9002 and 9003 so), cambada_motion's above them
+NAVIGATE_ERRORS = {
+    'none': 0,              # succeeded, or cancelled
+    'unknown': 9000,
+    'tf_error': 9002,       # the goal's frame is not connected to odom
+    'timeout': 9003,        # not arrived within the move's timeout (core/navigation.py)
+    'refused': 9100,        # too far away, not finite
+    'emergency_stop': 9101,  # engaged before or during the goal
+    'odom_stale': 9102,     # no odometry for odom_timeout
+    'preempted': 9103,      # a newer goal (action or goal_pose) took over
+}
+
+ALL_TOPICS = (GOAL_POSE, CMD_VEL, CMD_VEL_TELEOP, MOTION_PLAN, CMD_VEL_EXECUTED, WHEEL_SETPOINTS, ODOM, GROUND_TRUTH,
               PREDICTED_POSE, EMERGENCY_STOP, DIAGNOSTICS, TF, TF_STATIC)
 
 
 #: Other types a topic may carry, by name (the recorder records what is offered).
-VARIANTS = {CMD_VEL.name: (CMD_VEL, CMD_VEL_STAMPED)}
+VARIANTS = {CMD_VEL.name: (CMD_VEL, CMD_VEL_STAMPED),
+            CMD_VEL_TELEOP.name: (CMD_VEL_TELEOP, CMD_VEL_TELEOP_STAMPED)}

@@ -20,18 +20,21 @@ fi
 set +u
 . scripts/env.sh
 set -u
-if ! python -c 'import tf2_msgs.msg' 2>/dev/null; then
-  # PyPI has no tf2_msgs: build it from its one-line definition (interfaces/tf2_msgs, which
-  # a COLCON_IGNORE keeps out of every other build: on a full ROS install the system's is
-  # used). A copy under build/ so that colcon finds it only here.
-  echo "== building tf2_msgs from interfaces/tf2_msgs (not on PyPI)"
-  rm -rf build/interfaces_src build/tf2_msgs
-  mkdir -p build/interfaces_src && cp -r interfaces/tf2_msgs build/interfaces_src/
-  colcon build --base-paths build/interfaces_src \
-    --event-handlers console_cohesion- summary- status- 2>&1 | tail -n 3
-  set +u; . install/setup.bash; set -u
-  python -c 'import tf2_msgs.msg' || { echo "tf2_msgs did not build" >&2; exit 1; }
-fi
+# PyPI has no tf2_msgs and no nav2_msgs: build the two types the package uses from their
+# definitions (interfaces/, which a COLCON_IGNORE keeps out of every other build: on a full
+# ROS install the system's are used). A copy under build/ so that colcon finds it only here.
+for pkg in tf2_msgs nav2_msgs; do
+  case $pkg in tf2_msgs) probe=tf2_msgs.msg ;; nav2_msgs) probe=nav2_msgs.action ;; esac
+  if ! python -c "import $probe" 2>/dev/null; then
+    echo "== building $pkg from interfaces/$pkg (not on PyPI)"
+    rm -rf "build/interfaces_src/$pkg" "build/$pkg"
+    mkdir -p build/interfaces_src && cp -r "interfaces/$pkg" build/interfaces_src/
+    colcon build --base-paths "build/interfaces_src/$pkg" \
+      --event-handlers console_cohesion- summary- status- 2>&1 | tail -n 3
+    set +u; . install/setup.bash; set -u
+    python -c "import $probe" || { echo "$pkg did not build" >&2; exit 1; }
+  fi
+done
 echo "== colcon build"
 colcon build --event-handlers console_cohesion- summary- status- 2>&1 | tail -n 5
 colcon list | grep -q '(ros.ament_python)' || { echo "colcon does not see an ament_python package" >&2; exit 1; }

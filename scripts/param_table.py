@@ -7,6 +7,9 @@ from cambada_motion.nodes import hwcomm_params as hwcomm
 print('| topic | type | frame | unit | what |\n|---|---|---|---|---|')
 for t in msg_defs.ALL_TOPICS:
     print(f'| `{t.name}` | {t.type_name} | {t.frame or "-"} | {t.unit} | {t.description} |')
+print('\n| action | type | what |\n|---|---|---|')
+a = msg_defs.NAVIGATE_TO_POSE
+print(f'| `{a.name}` | {a.type_name} | {a.description} |')
 for name, mod in (('agent', agent), ('hwcomm', hwcomm), ('fake_odometry', fake_odometry)):
     print(f'\n#### {name}\n\n| parameter | default | range | what |\n|---|---|---|---|')
     for p in mod.PARAMS:

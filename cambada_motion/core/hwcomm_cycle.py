@@ -35,6 +35,11 @@ The order, and why:
    executed twist stays what they make. u is clipped to C; near C the wheels approach r
    more slowly.
 
+**A teleop twist** (:meth:`HwcommCycle.set_teleop`) has priority over both, as twist_mux's
+priorities would give it: while the newest is at most ``teleop_timeout`` old it is the
+desired body twist (through the limiter as any other); after that the agent's input, if
+fresh, drives again, else the robot brakes to rest.
+
 **A motion plan** (:class:`~cambada_motion.core.motion_plan.MotionPlan`, the agent's
 ``time_optimal`` output) replaces step 1 while it is the newest input: each cycle puts on
 the bus the plan's velocity over the floor at the middle of the hold these setpoints will
@@ -79,6 +84,7 @@ class HwcommConfig:
     saturation_scaling: bool = True
     max_wheel_speed: float = _R.max_wheel_speed      # rad/s (C)
     cmd_timeout: float = 0.5            # s without cmd_vel -> decelerate to zero
+    teleop_timeout: float = 0.5         # s a teleop twist keeps priority over the agent's input
     actuation_delay: float = _R.actuation_delay   # s, bus to wheel (d_a): to sample plans
     motor_timeout: float = _R.motor_timeout       # s: the motor boards' setpoint watchdog
     motor_time_constant: float = _R.motor_time_constant   # s: the wheels' lag, led (step 6)
@@ -129,6 +135,8 @@ class HwcommCycle:
         self._cmd: tuple[float, float, float] | None = None
         self._plan: MotionPlan | None = None   # the newest input, when it is a plan
         self._cmd_time = -math.inf      # arrival (staleness)
+        self._teleop: tuple[float, float, float] | None = None
+        self._teleop_time = -math.inf
         self._turned_since_cmd = 0.0    # rotation executed since the command's reference
         self._line = (0.0, 0.0)     # limited linear velocity of the last cycle, uncompensated
         self._w = 0.0               # executed angular velocity of the last cycle
@@ -175,6 +183,19 @@ class HwcommCycle:
         self._turned_since_cmd = self._w * (now - ref)
         return True
 
+    def set_teleop(self, vx: float, vy: float, w: float, now: float) -> bool:
+        """A teleop body twist, arrived at ``now``: it drives for ``teleop_timeout``,
+        before the agent's input. Refused (False) as :meth:`set_command` refuses."""
+        if self.emergency_stop or not all(math.isfinite(v) for v in (vx, vy, w, now)):
+            return False
+        if math.hypot(vx, vy) > ABSURD or abs(w) > ABSURD:
+            return False
+        self._teleop, self._teleop_time = (vx, vy, w), now
+        return True
+
+    def teleop_active(self, now: float) -> bool:
+        return self._teleop is not None and now - self._teleop_time <= self.config.teleop_timeout
+
     def set_plan(self, plan: MotionPlan, now: float) -> str | None:
         """A new motion plan, arrived at ``now``; None if taken, else why it is refused
         (the last good input then stays and ages as usual): during an emergency stop, a
@@ -217,7 +238,8 @@ class HwcommCycle:
 
     @property
     def source(self) -> str:
-        """'plan', 'cmd_vel' or 'none': what the newest input is."""
+        """'plan', 'cmd_vel' or 'none': what the agent's newest input is (a teleop twist
+        takes priority while :meth:`teleop_active`)."""
         return 'plan' if self._plan is not None else 'cmd_vel' if self._cmd is not None \
             else 'none'
 
@@ -226,10 +248,13 @@ class HwcommCycle:
         released, the robot starts from rest and waits for a fresh cmd_vel."""
         if active:
             self._cmd, self._plan, self._cmd_time = None, None, -math.inf
+            self._teleop, self._teleop_time = None, -math.inf
             self._from_rest()
         self.emergency_stop = active
 
     def is_stale(self, now: float) -> bool:
+        if self.teleop_active(now):
+            return False
         return (self._cmd is None and self._plan is None) or \
             now - self._cmd_time > self.config.cmd_timeout
 
@@ -305,10 +330,13 @@ class HwcommCycle:
             return CycleOutput((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0, self.is_stale(now),
                                False, True)
         stale = self.is_stale(now)
+        if self._cmd is not None or self._plan is not None:
+            self._turned_since_cmd += self._w * min(elapsed, max(0.0, now - self._cmd_time))
         if stale:
             des = (0.0, 0.0, 0.0)
+        elif self.teleop_active(now):
+            des = self._teleop
         else:
-            self._turned_since_cmd += self._w * min(elapsed, max(0.0, now - self._cmd_time))
             if self._plan is not None:
                 des = self._plan_command(now)
             else:

@@ -12,8 +12,6 @@ once, in :mod:`cambada_motion.core.agent_cycle`. Beside this adapter: its parame
 """
 from __future__ import annotations
 
-from geometry_msgs.msg import PoseStamped
-
 import msg_defs
 from msg_defs.conversions import body_twist, odom_to_tf, plan_to_trajectory, pose_stamped
 
@@ -21,12 +19,13 @@ from ..core.agent_cycle import FALLBACK_DELAY, AgentCycle
 from ..core.controller import DEPRECATED_STRATEGIES, PoseController
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
 from ..core.online_delay import OnlineDelayConfig, OnlineDelayEstimator
-from ..core.validation import Rejections, check_goal_distance
+from ..core.validation import Rejections
 from ..process import main_for, set_executor_priority
 from ..throttle import ThrottledLog
 from .agent_adapt import HwcommLag, adapt
 from .agent_diagnostics import agent_status
-from .agent_inputs import read_executed, read_goal, read_odom
+from .agent_goals import GoalIntake
+from .agent_inputs import read_executed, read_odom
 from .agent_params import PARAMS, controller_config, cycle_settings
 from .agent_workers import DelayWorker, PlanOptimizerWorker
 from .diagnostics import diagnostic
@@ -69,7 +68,7 @@ class AgentNode(LockstepNode):
         self._pred_pub = msg_defs.PREDICTED_POSE.publisher(self)
         self._diag_pub = msg_defs.DIAGNOSTICS.publisher(self)
         msg_defs.ODOM.subscription(self, self._on_odom)
-        msg_defs.GOAL_POSE.subscription(self, self._on_goal)
+        self.goals = GoalIntake(self)      # goal_pose and navigate_to_pose
         # raw: read from the bytes, not built as message objects (agent_inputs)
         msg_defs.CMD_VEL_EXECUTED.subscription(self, self._on_executed, raw=True)
         msg_defs.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
@@ -150,37 +149,6 @@ class AgentNode(LockstepNode):
         if self.params['control_trigger'] == 'odom':
             self._cycle()
 
-    def _on_goal(self, msg: PoseStamped) -> None:
-        name = msg_defs.GOAL_POSE.name
-        goal, err = read_goal(msg, self.params['max_coordinate']), None
-        if isinstance(goal, str):
-            goal, err = None, goal
-        else:
-            goal, err = self.tf.in_odom(goal, msg.header.frame_id, self._now(),
-                                        self.params['tf_max_age'])
-        sensed = self.core.sensed
-        err = err or check_goal_distance(f'{name}.pose.position', goal.x, goal.y,
-                                         (sensed.x, sensed.y) if sensed else None,
-                                         self.params['max_goal_distance'])
-        if err:
-            self._reject(name, err + ' (the current goal is kept)')
-            return
-        if not self.core.set_goal(goal):
-            self._reject(name, 'emergency stop engaged: goal refused '
-                         '(send it again after the release)')
-            return
-        self.counts_seen['goal'] += 1
-        where = '' if msg.header.frame_id in ('', self.frames.odom) else \
-            f' (given in {msg.header.frame_id})'
-        self.get_logger().info(f'new goal x={goal.x:.3f} y={goal.y:.3f} yaw={goal.theta:.3f}'
-                               f' in {self.frames.odom}{where}')
-        if self._odom_received_at is None:
-            self.get_logger().warning(
-                f'a goal, but no {msg_defs.ODOM.name} has come yet: the robot does not move '
-                'until it comes (is the pose source running, in this namespace?)', once=True)
-        if self.params['control_trigger'] == 'odom' and self.odom_fresh(self._now()):
-            self._cycle()   # act now, not at the next camera frame (up to a period later)
-
     def _on_emergency_stop(self, msg) -> None:
         active = bool(msg.data)
         if active == self.core.emergency_stop:
@@ -189,6 +157,7 @@ class AgentNode(LockstepNode):
         log = self.get_logger()
         if active:
             self._last_cycle = None
+            self.goals.on_emergency_stop()
             what = (f'goal x={dropped.x:.3f} y={dropped.y:.3f} yaw={dropped.theta:.3f} dropped'
                     if dropped is not None else 'no goal to drop')
             log.error(f'emergency stop: {what}; goals are refused until the release')
@@ -227,6 +196,7 @@ class AgentNode(LockstepNode):
             adapt(self, dt)
 
     def close(self) -> None:
+        self.goals.close()
         self.delay_worker.close()
         self.optimizer.close()
 
@@ -266,6 +236,8 @@ class AgentNode(LockstepNode):
         if self.core.goal is None:
             return
         if not self.odom_fresh(now):
+            if self.goals.on_odom_stale():
+                self.core.set_goal(None)
             self._publish_cmd(now, (0.0, 0.0, 0.0))
             return
         period = self.params['control_period']
@@ -274,6 +246,12 @@ class AgentNode(LockstepNode):
                                                          3.0 * period)
         self._last_cycle = now
         out = self.core.step(now, dt)
+        if self.goals.on_cycle(now, out):          # over: zero once, then quiet
+            self.core.set_goal(None)
+            self._publish_cmd(now, (0.0, 0.0, 0.0))
+            return
+        if out is None:
+            return
         if out.plan is not None:
             p = out.plan.decimated(self.PLAN_DECIMATION, self.params['plan_horizon'])
             self._plan_pub.publish(plan_to_trajectory(p.t0, p.times, p.x, p.y, p.theta, p.vx,

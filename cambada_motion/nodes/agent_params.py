@@ -135,10 +135,14 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           lo=0.1, hi=1000.0),
     Param('max_cmd_angular_speed', 50.0, 'cmd_vel_executed turning faster than this is '
           'refused, rad/s', lo=0.1, hi=10000.0),
-    Param('goal_tolerance_xy', 0.02, 'Goal reached within this distance (diagnostics), m',
+    Param('goal_tolerance_xy', 0.02, 'Goal reached within this distance (diagnostics; a '
+          'navigate_to_pose goal succeeds when the robot stands within it), m',
           lo=0.0, hi=10.0),
     Param('goal_tolerance_yaw', 0.035, 'Goal reached within this heading error, rad',
           lo=0.0, hi=math.pi),
+    Param('hold_goal', False, 'After arrival keep commanding the goal pose (holding it '
+          'against pushes); false = command zero once and go quiet on cmd_vel, so that '
+          'teleop or another controller can drive (core/navigation.py: arrived)'),
 )
 
 

@@ -1,16 +1,16 @@
 """hwcomm: the low-level communication handler (paper §2.1–§2.3).
 
-Takes ``cmd_vel`` (from the agent, Nav2 or teleop) or the agent's ``motion_plan``; every
-``cycle_period``, and at once when a fresh command arrives (``cycle_on_cmd``: the period
-then restarts from that cycle, so that at most two CAN frames go out per period), runs one
+Takes ``cmd_vel`` (the agent, Nav2, teleop) or the agent's ``motion_plan``, and
+``cmd_vel_teleop`` before both (twist_mux's priorities: core/hwcomm_cycle.py); every
+``cycle_period``, and at once on a fresh command (``cycle_on_cmd``: the period restarts
+there, so at most two CAN frames go out per period), runs one
 :class:`~cambada_motion.core.hwcomm_cycle.HwcommCycle` (limiter, chord-arc compensation,
-kinematics, saturation), sends the wheel setpoints as a CAN frame (layout in
-``config/cambada_wheels.dbc``) and on ``wheel_setpoints``, and the executed body twist on
-``cmd_vel_executed`` for the agent's predictor. Beside this adapter: its parameters
-(:mod:`.hwcomm_params`), plan intake (:mod:`.hwcomm_inputs`) and diagnostics
-(:mod:`.hwcomm_diagnostics`). Safety (docs/safety.md): bad commands are refused, a stale
-one brakes to zero through the limiter, ``emergency_stop`` holds zero, CAN sends never
-block the cycle (:class:`~cambada_motion.can.WheelBus`), and motors-off goes out on exit.
+kinematics, saturation, motor lag lead), sends the wheel setpoints as a CAN frame
+(``config/cambada_wheels.dbc``) and on ``wheel_setpoints``, and the executed body twist
+on ``cmd_vel_executed`` for the agent's predictor. Beside it: :mod:`.hwcomm_params`,
+:mod:`.hwcomm_inputs`, :mod:`.hwcomm_diagnostics`. Safety (docs/safety.md): bad commands
+are refused, a stale one brakes to zero through the limiter, ``emergency_stop`` holds
+zero, CAN sends never block the cycle, and motors-off goes out on exit.
 """
 from __future__ import annotations
 
@@ -68,6 +68,9 @@ class HwcommNode(LockstepNode):
                                              self._publishing, capacity=10, inline=inline)
         cmd = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] else msg_defs.CMD_VEL
         self._cmd_sub = cmd.subscription(self, self._on_cmd_vel)
+        teleop = msg_defs.CMD_VEL_TELEOP_STAMPED if self.params['cmd_vel_stamped'] \
+            else msg_defs.CMD_VEL_TELEOP
+        teleop.subscription(self, lambda m: self._on_cmd_vel(m, teleop=True))
         self.cmd_type = cmd.type_name
         self._mismatched: set[str] = set()
         msg_defs.EMERGENCY_STOP.subscription(self, self._on_emergency_stop)
@@ -79,7 +82,7 @@ class HwcommNode(LockstepNode):
         self._extra_since_tick = False
         self._start_timer = None        # a plan's first cycle (_cycle_at)
         self.rejections = Rejections()
-        self.counts_seen = dict(cmd_vel=0, plans=0, saturated=0, limited=0)
+        self.counts_seen = dict(cmd_vel=0, cmd_vel_teleop=0, plans=0, saturated=0, limited=0)
         self.cmd_latency = LatencyWindow()
 
     def _open_bus(self) -> None:
@@ -133,21 +136,23 @@ class HwcommNode(LockstepNode):
         self.rejections.add(topic, reason)
         self.log.warning(f'reject {topic}', f'{reason}: message ignored')
 
-    def _on_cmd_vel(self, msg) -> None:
-        stamp = None
+    def _on_cmd_vel(self, msg, teleop: bool = False) -> None:
+        """cmd_vel (the agent, Nav2), or with ``teleop`` cmd_vel_teleop (its priority:
+        core/hwcomm_cycle.py)."""
+        stamp, topic = None, (msg_defs.CMD_VEL_TELEOP if teleop else msg_defs.CMD_VEL).name
         if isinstance(msg, TwistStamped):
             stamp = to_sec(msg.header.stamp)
             self.cmd_latency.add(self._now() - stamp)
             msg = msg.twist
         v = (msg.linear.x, msg.linear.y, msg.angular.z)
         p = self.params
-        err = check_twist(msg_defs.CMD_VEL.name, *v, p['max_cmd_linear_speed'],
-                          p['max_cmd_angular_speed'])
+        err = check_twist(topic, *v, p['max_cmd_linear_speed'], p['max_cmd_angular_speed'])
         if err:
-            self._reject(msg_defs.CMD_VEL.name, err)
+            self._reject(topic, err)
             return
-        self.counts_seen['cmd_vel'] += 1
-        if self.cycle.set_command(*v, self._now(), stamp=stamp):
+        self.counts_seen[topic] += 1
+        if self.cycle.set_teleop(*v, self._now()) if teleop else \
+                self.cycle.set_command(*v, self._now(), stamp=stamp):
             self._extra_cycle()
 
     def _extra_cycle(self) -> None:
@@ -228,15 +233,12 @@ class HwcommNode(LockstepNode):
             if self.lockstep:    # sent before the round ends: no frame is ever superseded
                 self.bus.flush()
         t_bus = self.work_time()
-        js = JointState()
-        js.header.stamp = stamp
-        js.header.frame_id = self.frames.base
-        js.name = list(msg_defs.WHEEL_JOINTS)
+        js = JointState(name=list(msg_defs.WHEEL_JOINTS))
+        js.header.stamp, js.header.frame_id = stamp, self.frames.base
         js.velocity = [float(v) for v in out.setpoints]
         self._wheel_pub.publish(js)
         ex = TwistStamped()
-        ex.header.stamp = stamp
-        ex.header.frame_id = self.frames.base
+        ex.header.stamp, ex.header.frame_id = stamp, self.frames.base
         ex.twist.linear.x, ex.twist.linear.y, ex.twist.angular.z = out.executed
         self._exec_pub.publish(ex)
         self.last_output = out
@@ -280,11 +282,6 @@ class HwcommNode(LockstepNode):
                         f'{self.cmd_type} (cmd_vel_stamped: {self.params["cmd_vel_stamped"]}): '
                         'its commands never arrive; set cmd_vel_stamped to match')
         return out
-
-    def simulated_robot(self) -> bool:
-        """A simulated robot (fake_odometry) subscribes to this hwcomm's wheel setpoints."""
-        return any(i.node_name == 'fake_odometry' for i in
-                   self.get_subscriptions_info_by_topic(self._wheel_pub.publisher.topic_name))
 
     def close(self) -> None:
         if self.bus is not None:

@@ -30,6 +30,8 @@ def hwcomm_status(hw) -> tuple[bytes, str, dict]:
               'cycles': timing['cycles'], 'overruns': timing['overruns'],
               'scheduling': hw.scheduling, **publishing_stats(hw.topic_writers),
               'cmd_vel_received': hw.counts_seen['cmd_vel'],
+              'cmd_vel_teleop_received': hw.counts_seen['cmd_vel_teleop'],
+              'teleop_active': hw.cycle.teleop_active(hw._now()),
               'motion_plans_received': hw.counts_seen['plans'],
               'rejected_motion_plan': rej.counts[msg_defs.MOTION_PLAN.name],
               'command_source': cycle.source,
@@ -62,7 +64,7 @@ def hwcomm_status(hw) -> tuple[bytes, str, dict]:
         level, text = DiagnosticStatus.WARN, (
             f'cmd_vel of the other type ignored: {", ".join(others)}; hwcomm takes '
             f'{hw.cmd_type}')
-    elif p['can_interface'] == 'virtual' and not hw.simulated_robot():
+    elif p['can_interface'] == 'virtual' and not simulated_robot(hw):
         level, text = DiagnosticStatus.WARN, (
             'CAN interface virtual and no simulated robot (fake_odometry) listening: '
             'nothing moves; set can_interface and can_channel for the robot')
@@ -77,3 +79,9 @@ def hwcomm_status(hw) -> tuple[bytes, str, dict]:
     else:
         level, text = DiagnosticStatus.OK, 'driving'
     return level, text, values
+
+
+def simulated_robot(hw) -> bool:
+    """A simulated robot (fake_odometry) subscribes to this hwcomm's wheel setpoints."""
+    return any(i.node_name == 'fake_odometry' for i in
+               hw.get_subscriptions_info_by_topic(hw._wheel_pub.publisher.topic_name))

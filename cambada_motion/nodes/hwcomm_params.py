@@ -25,6 +25,9 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           '§2.3); false = each wheel clips on its own'),
     Param('cmd_timeout', 0.5, 'cmd_vel older than this is stale: decelerate to zero '
           'through the limiter (the dead-agent watchdog), s', lo=0.01, hi=10.0),
+    Param('teleop_timeout', 0.5, 'A cmd_vel_teleop twist drives before cmd_vel and '
+          'motion_plan for this long after it arrived (twist_mux\'s timeout), s',
+          lo=0.01, hi=10.0),
     Param('max_cmd_linear_speed', 10.0, 'cmd_vel faster than this is absurd and refused '
           '(merely fast ones are limited and saturated), m/s', lo=0.1, hi=1000.0),
     Param('max_cmd_angular_speed', 50.0, 'cmd_vel turning faster than this is refused, rad/s',
@@ -69,5 +72,6 @@ def hwcomm_config(values: dict) -> HwcommConfig:
         max_angular_accel=robot.max_angular_accel, chord_arc=values['chord_arc'],
         saturation_scaling=values['saturation_scaling'],
         max_wheel_speed=robot.max_wheel_speed, cmd_timeout=values['cmd_timeout'],
+        teleop_timeout=values['teleop_timeout'],
         actuation_delay=robot.actuation_delay, motor_timeout=robot.motor_timeout,
         motor_time_constant=robot.motor_time_constant)

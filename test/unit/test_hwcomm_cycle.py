@@ -207,3 +207,32 @@ def test_a_known_motor_lag_is_led_so_the_wheels_make_the_limited_ramp():
     # ramp ends the trend led past it (5 mm/s for a cycle); held speed exactly
     assert max(map(abs, errors[1:32])) < 5e-4 and max(map(abs, errors)) < 0.01
     assert max(map(abs, errors[-6:])) < 1e-9
+
+
+def test_a_teleop_twist_has_priority_over_the_agent_for_teleop_timeout():
+    """The agent holds 1 m/s forward; teleop asks 0.5 m/s sideways: teleop drives (through
+    the limiter, which takes 0.5 s to turn the velocity) while its newest twist is at most
+    teleop_timeout old, then the agent's fresh command again. An emergency stop forgets the teleop twist."""
+    cfg = HwcommConfig(cycle_period=0.01, chord_arc=False, teleop_timeout=0.3)
+    hw = HwcommCycle(cfg, KIN)
+    out = None
+    for k in range(100):                    # 1 s: the agent up to speed
+        hw.set_command(1.0, 0.0, 0.0, k * 0.01)
+        out = hw.step(k * 0.01)
+    assert out.executed[:2] == pytest.approx((1.0, 0.0))
+    t = 1.0
+    hw.set_teleop(0.0, 0.5, 0.0, t)
+    for k in range(150):                    # 1.5 s, the agent still publishing
+        t = 1.0 + k * 0.01
+        hw.set_command(1.0, 0.0, 0.0, t)
+        if k < 60:
+            hw.set_teleop(0.0, 0.5, 0.0, t)     # teleop for 0.6 s, then silent
+        out = hw.step(t)
+        if k == 59:                             # the limiter has turned the robot to it
+            assert hw.teleop_active(t) and out.executed[:2] == pytest.approx((0.0, 0.5))
+    assert not hw.teleop_active(t)          # 0.3 s after its last twist: the agent again
+    assert out.executed[0] > 0.5 and not out.stale
+    hw.set_teleop(0.0, 0.5, 0.0, t)
+    hw.set_emergency_stop(True)
+    hw.set_emergency_stop(False)
+    assert not hw.teleop_active(t) and not hw.set_teleop(math.nan, 0.0, 0.0, t)
