@@ -71,6 +71,7 @@
 
 /**/hwcomm:
   ros__parameters:
+    autostart: true               # lifecycle: configure + activate at start (false: wait)
     cycle_period: 0.01
     cycle_on_cmd: true            # also a cycle at once on a fresh cmd_vel (<= 2 frames/period)
     limiter: direction_priority   # or classic

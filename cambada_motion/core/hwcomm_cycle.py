@@ -252,6 +252,12 @@ class HwcommCycle:
             self._from_rest()
         self.emergency_stop = active
 
+    def drop_inputs(self) -> None:
+        """Forgets every command (cmd_vel, plan, teleop): the cycle brakes to rest through
+        the limiter and then holds zero until a fresh one (hwcomm deactivated)."""
+        self._cmd, self._plan, self._cmd_time = None, None, -math.inf
+        self._teleop, self._teleop_time = None, -math.inf
+
     def is_stale(self, now: float) -> bool:
         if self.teleop_active(now):
             return False

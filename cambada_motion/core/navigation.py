@@ -19,8 +19,8 @@ import math
 
 from .geometry import Pose2D, wrap_angle
 
-REST_SPEED = 0.02        # m/s
-REST_TURN = 0.05         # rad/s
+REST_SPEED = 0.005       # m/s: pid (linear_kp 4) commands this 1.25 mm from the goal
+REST_TURN = 0.02         # rad/s: (angular_kp 6) 3.3 mrad
 TIMEOUT_FACTOR = 3.0
 TIMEOUT_MARGIN = 3.0     # s
 

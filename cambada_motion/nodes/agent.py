@@ -235,6 +235,9 @@ class AgentNode(LockstepNode):
     def _control(self, now: float) -> None:
         if self.core.goal is None:
             return
+        if self.core.feedback_stale(now):   # no hwcomm executing (inactive, gone):
+            self.core.reset_history()       # its commands say nothing now; send nothing
+            return
         if not self.odom_fresh(now):
             if self.goals.on_odom_stale():
                 self.core.set_goal(None)
@@ -246,6 +249,10 @@ class AgentNode(LockstepNode):
                                                          3.0 * period)
         self._last_cycle = now
         out = self.core.step(now, dt)
+        if out is not None:
+            self._pred_pub.publish(pose_stamped(out.t_target, out.predicted.x,
+                                                out.predicted.y, out.predicted.theta,
+                                                self.frames.odom))
         if self.goals.on_cycle(now, out):          # over: zero once, then quiet
             self.core.set_goal(None)
             self._publish_cmd(now, (0.0, 0.0, 0.0))
@@ -260,8 +267,6 @@ class AgentNode(LockstepNode):
             self.counts_seen['plans_sent'] += 1
         else:
             self._publish_cmd(now, out.command)
-        self._pred_pub.publish(pose_stamped(out.t_target, out.predicted.x, out.predicted.y,
-                                            out.predicted.theta, self.frames.odom))
 
     def _publish_cmd(self, now: float, twist) -> None:
         self._cmd_pub.publish(body_twist(self._cmd_topic.type, twist, now, self.frames.base))

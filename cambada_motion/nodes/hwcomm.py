@@ -15,6 +15,7 @@ zero, CAN sends never block the cycle, and motors-off goes out on exit.
 from __future__ import annotations
 
 from geometry_msgs.msg import TwistStamped
+from rclpy.lifecycle import LifecycleNodeMixin
 from sensor_msgs.msg import JointState
 
 import msg_defs
@@ -31,6 +32,7 @@ from .background_publisher import BackgroundPublisher, PublishingThread
 from .diagnostics import diagnostic
 from .hwcomm_diagnostics import hwcomm_status
 from .hwcomm_inputs import read_plan
+from .hwcomm_lifecycle import HwcommLifecycle
 from .hwcomm_params import PARAMS, check_values, hwcomm_config
 from .lockstep import LockstepNode
 from .params import ParamSet, apply_scheduling, frames_of, robot_from
@@ -38,9 +40,11 @@ from .params import ParamSet, apply_scheduling, frames_of, robot_from
 __all__ = ['HwcommNode', 'PARAMS', 'main']
 
 
-class HwcommNode(LockstepNode):
+class HwcommNode(HwcommLifecycle, LifecycleNodeMixin, LockstepNode):
+    """A managed node (:mod:`.hwcomm_lifecycle`)."""
+
     def __init__(self):
-        super().__init__(msg_defs.HWCOMM_NODE)
+        LockstepNode.__init__(self, msg_defs.HWCOMM_NODE)
         self.log = ThrottledLog(self.get_logger())
         self.params = ParamSet(self, PARAMS, check=check_values, on_change=self._configure)
         self.setup_lockstep(self.params['lockstep'])
@@ -52,7 +56,6 @@ class HwcommNode(LockstepNode):
         self.bus: WheelBus | None = None
         self.bus_error = ''
         self._can_state = ''
-        self._open_bus()
         self.scheduling = apply_scheduling(self, 'thread_priority', self.params['thread_priority'],
                                           set_thread_priority, 'threads')
         # Every topic of hwcomm is written by a thread of its own: a middleware write that
@@ -77,13 +80,16 @@ class HwcommNode(LockstepNode):
         msg_defs.MOTION_PLAN.subscription(self, self._on_plan)
         self.topic_writers = (self._wheel_pub, self._exec_pub, self._diag_pub)
         self.create_timer(1.0, self._publish_diagnostics)
-        self.create_timer(1.0, lambda: self.bus is None and self._open_bus())
+        self.create_timer(1.0, lambda: self.bus is None and self.lifecycle in (
+            'inactive', 'active') and self._open_bus())
         self.last_output = None
         self._extra_since_tick = False
         self._start_timer = None        # a plan's first cycle (_cycle_at)
         self.rejections = Rejections()
         self.counts_seen = dict(cmd_vel=0, cmd_vel_teleop=0, plans=0, saturated=0, limited=0)
         self.cmd_latency = LatencyWindow()
+        LifecycleNodeMixin.__init__(self)
+        self.start_life(self.params['autostart'])
 
     def _open_bus(self) -> None:
         """Loads the DBC and starts the CAN writer; the bus itself is (re)opened by the
@@ -116,9 +122,9 @@ class HwcommNode(LockstepNode):
             self.cycle = HwcommCycle(cfg, kin)
         else:   # keep the motion state: the limiter must not see a jump
             self.cycle.reconfigure(cfg, kin)
-        if self._timer is None or 'cycle_period' in changed:
+        if self._timer is not None and 'cycle_period' in changed:   # running (activated)
             self._restart_timer()
-            self.monitor.period = p['cycle_period']
+        self.monitor.period = p['cycle_period']
 
     def _restart_timer(self) -> None:
         """A new regular timer, one period from now. (Timer.reset() would do, but under the
@@ -140,6 +146,8 @@ class HwcommNode(LockstepNode):
         """cmd_vel (the agent, Nav2), or with ``teleop`` cmd_vel_teleop (its priority:
         core/hwcomm_cycle.py)."""
         stamp, topic = None, (msg_defs.CMD_VEL_TELEOP if teleop else msg_defs.CMD_VEL).name
+        if not self.taking_commands:
+            return                    # not active (lifecycle): refused, as in diagnostics
         if isinstance(msg, TwistStamped):
             stamp = to_sec(msg.header.stamp)
             self.cmd_latency.add(self._now() - stamp)
@@ -166,7 +174,7 @@ class HwcommNode(LockstepNode):
         """A motion plan (the agent's time_optimal): checked, then the newest input; a
         cycle at once, as for a fresh cmd_vel."""
         topic = msg_defs.MOTION_PLAN.name
-        if self.cycle.emergency_stop:
+        if self.cycle.emergency_stop or not self.taking_commands:
             return            # as a cmd_vel then: not taken, and not an error
         p = self.params
         plan = read_plan(msg, self.frames.odom, p['max_cmd_linear_speed'],
@@ -207,7 +215,7 @@ class HwcommNode(LockstepNode):
         elif not active and self.cycle.emergency_stop:
             self.get_logger().info('emergency stop released: waiting for a fresh cmd_vel')
         self.cycle.set_emergency_stop(active)
-        if engaged:           # zero on the bus now, not at the next cycle (up to a period)
+        if engaged and self._timer is not None:   # zero on the bus now, not in a period
             self._step()
             self._restart_timer()
 
@@ -240,7 +248,8 @@ class HwcommNode(LockstepNode):
         ex = TwistStamped()
         ex.header.stamp, ex.header.frame_id = stamp, self.frames.base
         ex.twist.linear.x, ex.twist.linear.y, ex.twist.angular.z = out.executed
-        self._exec_pub.publish(ex)
+        if self.publishing_executed:      # not while inactive and at rest (lifecycle)
+            self._exec_pub.publish(ex)
         self.last_output = out
         self.counts_seen['saturated'] += out.saturation_factor < 1.0
         self.counts_seen['limited'] += out.limited

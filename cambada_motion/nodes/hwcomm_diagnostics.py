@@ -23,7 +23,7 @@ def hwcomm_status(hw) -> tuple[bytes, str, dict]:
     out, bus, p, cycle = hw.last_output, hw.bus, hw.params, hw.cycle
     timing = hw.monitor.window()
     rej = hw.rejections
-    values = {'cycle_rate_hz': f"{timing['rate_hz']:.1f}",
+    values = {'lifecycle_state': hw.lifecycle, 'cycle_rate_hz': f"{timing['rate_hz']:.1f}",
               'cycle_period_s': p['cycle_period'], 'cycle_on_cmd': p['cycle_on_cmd'],
               'cycle_max_interval_ms': f"{timing['max_interval_ms']:.1f}",
               'cycle_max_work_ms': f"{timing['max_work_ms']:.2f}",
@@ -60,6 +60,10 @@ def hwcomm_status(hw) -> tuple[bytes, str, dict]:
         level, text = DiagnosticStatus.ERROR, f'CAN: {bus.last_error}'
     elif cycle.emergency_stop:
         level, text = DiagnosticStatus.WARN, 'emergency stop: holding zero'
+    elif hw.lifecycle != 'active':
+        level, text = DiagnosticStatus.WARN, (
+            f'{hw.lifecycle} (lifecycle): commands refused'
+            + (', holding zero' if hw.lifecycle == 'inactive' else ', no setpoints sent'))
     elif (others := hw.other_type_publishers()):
         level, text = DiagnosticStatus.WARN, (
             f'cmd_vel of the other type ignored: {", ".join(others)}; hwcomm takes '

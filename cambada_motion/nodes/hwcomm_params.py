@@ -13,6 +13,9 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
                       'max_linear_accel', 'max_angular_accel', 'actuation_delay',
                       'motor_timeout', 'motor_time_constant', 'limiter_frame') + (
     FRAME_PREFIX, LOCKSTEP,
+    Param('autostart', True, 'Configure and activate at start-up (lifecycle: '
+          'hwcomm_lifecycle.py); false = wait in unconfigured for `ros2 lifecycle set`',
+          read_only=True),
     Param('cycle_period', 0.01, 'HWcomm cycle, s; one CAN frame per cycle; also the dt '
           'of chord-arc compensation and of the acceleration limits', lo=0.001, hi=0.5),
     Param('cycle_on_cmd', True, 'Also run a cycle as soon as a fresh cmd_vel arrives and '

@@ -2,8 +2,10 @@
 the other type. Node-level tests: the real executables of the colcon install, as
 processes, with the config YAML, over real topics (scripts/test.sh builds and sources
 them)."""
+import math
 import os
 import signal
+import time
 
 import pytest
 
@@ -121,3 +123,78 @@ def test_a_twist_publisher_to_a_stamped_hwcomm_is_reported(graphs, tmp_path, dom
         probe.close()
     assert 'publishes /cmd_vel, but hwcomm takes geometry_msgs/msg/TwistStamped' in \
         g.process('hwcomm').log()
+
+
+def _lifecycle(probe, node='hwcomm'):
+    from lifecycle_msgs.srv import ChangeState, GetState
+    get = probe.node.create_client(GetState, f'{node}/get_state')
+    change = probe.node.create_client(ChangeState, f'{node}/change_state')
+    assert get.wait_for_service(timeout_sec=STARTUP) and change.wait_for_service(timeout_sec=5.0)
+
+    def state() -> str:
+        fut = get.call_async(GetState.Request())
+        assert probe.wait_for(fut.done, 5.0)
+        return fut.result().current_state.label
+
+    def transition(label: str) -> bool:
+        from lifecycle_msgs.msg import Transition
+        req = ChangeState.Request()
+        req.transition.id = getattr(Transition, f'TRANSITION_{label.upper()}')
+        fut = change.call_async(req)
+        assert probe.wait_for(fut.done, 5.0)
+        return fut.result().success
+    return state, transition
+
+
+def test_hwcomm_is_a_managed_node_that_stops_and_restarts_the_robot_safely(
+        graphs, tmp_path, domain_id):
+    """autostart: false: unconfigured, nothing moves although the agent has a goal (and it
+    sends nothing); configure, activate: the robot drives; deactivate at speed: it brakes
+    to rest through the limiter (within v / a_max and the delay) and hwcomm holds zero,
+    the agent silent; activate: it drives on to its goal; cleanup: a motors-off frame last,
+    the bus closed. Through the lifecycle services, as `ros2 lifecycle set` calls them."""
+    import can
+    from cambada_motion.can import WheelFrameCodec
+    from cambada_motion.share import package_share_file
+    log = str(tmp_path / 'can.log')
+    start(graphs, tmp_path, domain_id, hwcomm={'autostart': False, 'can_log_file': log},
+          agent={}, fake_odometry={})
+    probe = Probe(domain_id=domain_id)
+    try:
+        state, transition = _lifecycle(probe)
+        assert state() == 'unconfigured'
+        assert probe.wait_for(lambda: probe.last(msg_defs.ODOM) is not None, STARTUP)
+        probe.sleep(1.0)                       # the goal's reader matched meanwhile
+        probe.send_goal(3.0, 0.0, 0.0, confirm=False)
+        probe.sleep(1.0)
+        assert not probe.get(msg_defs.CMD_VEL) and not probe.get(msg_defs.CMD_VEL_EXECUTED)
+        assert transition('configure') and state() == 'inactive'
+        assert transition('activate') and state() == 'active'
+
+        def speed():
+            m = probe.last(msg_defs.GROUND_TRUTH)
+            return math.hypot(m.twist.twist.linear.x, m.twist.twist.linear.y) if m else 0.0
+        assert probe.wait_for(lambda: speed() > 1.0, 5.0)
+        v, t0 = speed(), time.monotonic()
+        assert transition('deactivate') and state() == 'inactive'
+        assert probe.wait_for(lambda: speed() < 0.005, 3.0)
+        assert time.monotonic() - t0 < v / 3.0 + 0.165 + 0.3       # + the wall clock's hops
+        probe.sleep(1.0)
+        n_cmd, n_exec = len(probe.get(msg_defs.CMD_VEL)), len(probe.get(msg_defs.CMD_VEL_EXECUTED))
+        probe.sleep(1.0)
+        assert len(probe.get(msg_defs.CMD_VEL)) == n_cmd          # the agent sends nothing
+        assert len(probe.get(msg_defs.CMD_VEL_EXECUTED)) == n_exec
+        assert speed() < 0.005
+        assert transition('activate')
+        assert probe.wait_for(lambda: math.dist(pose_xy(probe), (3.0, 0.0)) < 0.02, 10.0)
+        assert transition('deactivate') and transition('cleanup') and state() == 'unconfigured'
+        codec = WheelFrameCodec(package_share_file('config', 'cambada_wheels.dbc'))
+        frames = list(can.LogReader(log))
+        assert frames and int(codec.decode(frames[-1].data)['Enable']) == 0
+    finally:
+        probe.close()
+
+
+def pose_xy(probe):
+    p = probe.last(msg_defs.GROUND_TRUTH).pose.pose.position
+    return p.x, p.y
