@@ -78,6 +78,7 @@ class AgentCycle:
         self.goal: Pose2D | None = None
         self.sensed: Pose2D | None = None
         self.t_sensed = -math.inf
+        self.pose_noise = (0.0, 0.0)    # m, rad: the sensed pose's, after the filter
         self.resets = 0
         #: time_optimal: plans made (a kept plan is not counted)
         self.replans = 0
@@ -169,6 +170,8 @@ class AgentCycle:
             pose = fuse(prior, pose, k_xy, k_yaw, f)
         self.sensed = pose
         self.t_sensed = t_sensed
+        # the filtered pose's noise (steady state: sqrt(K) of the camera's)
+        self.pose_noise = (math.sqrt(k_xy) * std_xy, math.sqrt(k_yaw) * std_yaw)
         return True
 
     def on_executed(self, cmd: ExecutedCommand) -> bool:
@@ -209,6 +212,9 @@ class AgentCycle:
     PLAN_KEPT = (0.003, 0.005)
     #: With the optimiser: up to this far off (m, rad), the plan is kept and corrected.
     PLAN_CORRECTED = (0.015, 0.03)
+    #: A deviation below this many standard deviations of the sensed pose's noise (the
+    #: camera's, after the pose filter) keeps the plan: noise is not a deviation.
+    PLAN_NOISE = 2.0
 
     def _deviation(self, plan: MotionPlan, pose: Pose2D,
                    t: float) -> tuple[float, float, float] | None:
@@ -250,7 +256,9 @@ class AgentCycle:
         if dev is None:
             return None
         off_xy, off_th = math.hypot(dev[0], dev[1]), abs(dev[2])
-        tol_xy, tol_th = self.PLAN_KEPT
+        # a deviation the pose's own noise explains is none (PLAN_NOISE of its std)
+        tol_xy, tol_th = (max(t, self.PLAN_NOISE * n) for t, n in zip(self.PLAN_KEPT,
+                                                                     self.pose_noise))
         if off_xy <= tol_xy and off_th <= tol_th:
             return plan.since(t)
         big_xy, big_th = self.PLAN_CORRECTED

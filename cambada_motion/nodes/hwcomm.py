@@ -30,7 +30,7 @@ from ..share import package_share_file
 from ..throttle import ThrottledLog
 from .background_publisher import BackgroundPublisher, PublishingThread
 from .diagnostics import diagnostic
-from .hwcomm_diagnostics import hwcomm_status
+from .hwcomm_diagnostics import hwcomm_status, log_can_state
 from .hwcomm_inputs import read_plan
 from .hwcomm_lifecycle import HwcommLifecycle
 from .hwcomm_params import PARAMS, check_values, hwcomm_config
@@ -260,20 +260,9 @@ class HwcommNode(HwcommLifecycle, LifecycleNodeMixin, LockstepNode):
                 f'{1e3 * (t_cycle - start):.1f}, CAN submit {1e3 * (t_bus - t_cycle):.1f}, '
                 f'publishing {1e3 * (end - t_bus):.1f})'))
 
-    def _log_can_state(self, bus: WheelBus) -> None:
-        """Logs each change of the CAN state (checked once a second)."""
-        err = '' if bus.healthy else bus.last_error or 'bus not open'
-        if err != self._can_state:
-            if err:
-                self.get_logger().error(f'{err} (send errors so far: {bus.send_errors}; '
-                                        'retrying, the cycle goes on)')
-            else:
-                self.get_logger().info(f'CAN bus {bus.describe} working')
-            self._can_state = err
-
     def _publish_diagnostics(self) -> None:
         if self.bus is not None:
-            self._log_can_state(self.bus)
+            log_can_state(self, self.bus)
         self._diag_pub.publish(diagnostic(self, *hwcomm_status(self)))
 
     def other_type_publishers(self) -> list[str]:

@@ -89,3 +89,15 @@ def simulated_robot(hw) -> bool:
     """A simulated robot (fake_odometry) subscribes to this hwcomm's wheel setpoints."""
     return any(i.node_name == 'fake_odometry' for i in
                hw.get_subscriptions_info_by_topic(hw._wheel_pub.publisher.topic_name))
+
+
+def log_can_state(hw, bus) -> None:
+    """Logs each change of hwcomm's CAN state (checked once a second)."""
+    err = '' if bus.healthy else bus.last_error or 'bus not open'
+    if err != hw._can_state:
+        if err:
+            hw.get_logger().error(f'{err} (send errors so far: {bus.send_errors}; '
+                                  'retrying, the cycle goes on)')
+        else:
+            hw.get_logger().info(f'CAN bus {bus.describe} working')
+        hw._can_state = err

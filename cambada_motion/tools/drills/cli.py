@@ -2,9 +2,10 @@
 
     ros2 run cambada_motion fault_drill [--only NAME ...] [--json] [--out DIR]
     ros2 run cambada_motion fault_drill --chaos SECONDS [--seed N]
+    ros2 run cambada_motion fault_drill --soak SECONDS [--seed N]
 
-The drills are in :mod:`.faults`, the chaos drill in :mod:`.chaos`, what they share in
-:mod:`.harness`.
+The drills are in :mod:`.faults`, the chaos drill in :mod:`.chaos`, the soak in
+:mod:`.soak`, what they share in :mod:`.harness`.
 """
 from __future__ import annotations
 
@@ -47,13 +48,18 @@ def main(argv=None) -> int:
     ap.add_argument('--chaos', type=float, metavar='SECONDS', help='instead of the drills: '
                     'random goals with every fault at random times for SECONDS, the safety '
                     'invariants checked throughout (cambada_motion.tools.drills.chaos)')
-    ap.add_argument('--seed', type=int, help='--chaos: the random seed (default: a new one)')
+    ap.add_argument('--soak', type=float, metavar='SECONDS', help='instead of the drills: '
+                    'SECONDS of random goals (action and topic), teleop bursts and emergency '
+                    'stops, with memory, CPU, latency drift and the bag measured '
+                    '(cambada_motion.tools.drills.soak)')
+    ap.add_argument('--seed', type=int, help='--chaos, --soak: the random seed (default: a '
+                    'new one)')
     args = ap.parse_args(argv)
     params = os.path.abspath(args.params_file) if args.params_file else None
     dds_env.apply()   # the network rule
     base = os.path.abspath(args.out or tempfile.mkdtemp(prefix='fault_drill_'))
     domain0 = int(os.environ.get('ROS_DOMAIN_ID') or 40)
-    if args.chaos is not None:
+    if args.chaos is not None or args.soak is not None:
         return _chaos_main(args, base, domain0 % 100 + 1, argv, params)
     results = []
     for i, name in enumerate(args.only or DRILLS):
@@ -85,13 +91,19 @@ def main(argv=None) -> int:
 
 
 def _chaos_main(args, base: str, domain_id: int, argv, params: str | None) -> int:
-    res = run_chaos(args.chaos, base, domain_id, args.seed, params=params)
+    """--chaos or --soak: one long run, its table."""
+    if args.soak is not None:
+        from .soak import run_soak
+        res, name, title = run_soak(args.soak, base, domain_id, args.seed, params=params), \
+            'soak', 'A match-length soak (`fault_drill --soak`)'
+    else:
+        res, name, title = run_chaos(args.chaos, base, domain_id, args.seed, params=params), \
+            'chaos', 'Chaos (`fault_drill --chaos`)'
     if args.results:
         from ..results import write_section
-        write_section(args.results, 'chaos', 'Chaos (`fault_drill --chaos`)',
-                      chaos_table(res), argv)
+        write_section(args.results, name, title, chaos_table(res), argv)
     if args.json:
-        print(json.dumps({'logs': base, 'chaos': res.as_dict()}))
+        print(json.dumps({'logs': base, name: res.as_dict()}))
     else:
         print(chaos_table(res))
         print(f'logs in {base}')
