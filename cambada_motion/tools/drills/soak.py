@@ -11,10 +11,9 @@ other: a random goal 1-3 m away, through the ``navigate_to_pose`` action (even r
   at or after it, as ``benchmark --robots`` measures it) in the first and the last
   :data:`EDGE` seconds, and its spread over the run's minutes;
 - hwcomm's and the agent's overruns; the goals reached;
-- a bag of the run (``soak.mcap``): its message count per topic against what the
-  measuring probe received, and the gaps in its header stamps of the periodic topics
-  (``odom`` at the camera rate, ``wheel_setpoints`` and ``cmd_vel_executed`` at hwcomm's):
-  a lost message leaves a gap of two periods.
+- a bag of the run (``soak_bag/``): per topic, its messages with header stamps inside the
+  span both saw against those the measuring probe (a second, independent reliable
+  reader) received: a message lost on the way to the bag is one fewer there.
 """
 from __future__ import annotations
 
@@ -26,7 +25,6 @@ import time
 
 import msg_defs
 
-from ..harness.launcher import node_values
 from ..harness.probe import Probe
 from ..harness.recorder import BagRecorder
 from .harness import Drill, DrillResult, rss_kib, twist_msg
@@ -55,19 +53,19 @@ def _slope(samples) -> float | None:
     return None if den == 0 else 3600.0 * sum((x - mt) * (y - mm) for x, y in zip(t, m)) / den
 
 
-def odom_to_can(odom, cmds, frames, sensing: float) -> list[float]:
-    """s from each odom frame's publication (stamp + sensing) to the first setpoints of
-    the first agent cycle at or after it (``cmds``: the cycles' times, ``frames``: the
-    setpoints' stamps, both sorted)."""
+def odom_to_can(odom, cycles, frames, active: float = 0.1) -> list[tuple[float, float]]:
+    """(t, s) for each odom frame received at t: to the first setpoints received after the
+    first agent cycle's prediction received at or after it (all receive times of one
+    probe, sorted); frames with no agent cycle within ``active`` s (the robot at rest, the
+    agent quiet) are left out."""
     import bisect
     out = []
-    for st in odom:
-        pub = st + sensing
-        i = bisect.bisect_left(cmds, pub)
-        if i < len(cmds):
-            j = bisect.bisect_left(frames, cmds[i])
+    for t in odom:
+        i = bisect.bisect_left(cycles, t)
+        if i < len(cycles) and cycles[i] - t <= active:
+            j = bisect.bisect_left(frames, cycles[i])
             if j < len(frames):
-                out.append(frames[j] - pub)
+                out.append((t, frames[j] - t))
     return out
 
 
@@ -79,9 +77,8 @@ def _summary(lat) -> dict:
             'p99_ms': round(1e3 * s[min(len(s) - 1, int(0.99 * len(s)))], 3)}
 
 
-def _gaps(stamps, period: float) -> int:
-    s = sorted(stamps)
-    return sum(1 for a, b in zip(s, s[1:]) if b - a > 1.9 * period)
+def _in(stamps, lo: float, hi: float) -> int:
+    return sum(1 for v in stamps if lo <= v <= hi)
 
 
 class Soak:
@@ -95,6 +92,7 @@ class Soak:
         self.cpu0 = {n: _cpu_s(d.graph.process(n).proc.pid) for n in d.nodes}
         self.goals = {'sent': 0, 'reached': 0, 'action': 0, 'topic': 0}
         self.bursts = self.stops = 0
+        self.misses: list[dict] = []
         for t in (msg_defs.CMD_VEL_TELEOP, msg_defs.EMERGENCY_STOP):
             self.p.advertise(t)          # matched long before the first message
 
@@ -146,14 +144,21 @@ class Soak:
             g.pose.pose.orientation = yaw_to_quaternion(goal[2])
             fut = self.client.send_goal_async(g)
             ok = self.p.wait_for(fut.done, 5.0) and fut.result().accepted
+            why = 'not accepted'
             if ok:
                 res = fut.result().get_result_async()
                 ok = self.p.wait_for(res.done, 15.0) and res.result().status == 4   # SUCCEEDED
+                why = 'no result' if not res.done() else \
+                    f'status {res.result().status}: {res.result().result.error_msg}'
         else:
             self.goals['topic'] += 1
             ok = self.p.send_goal(*goal, timeout=5.0) and self.d.reaches(goal, timeout=15.0,
                                                                           tol=0.03)
+            why = 'not reached within 15 s'
         self.goals['reached'] += bool(ok)
+        if not ok:
+            self.misses.append({'round': k, 'at_s': round(time.monotonic() - self.t0, 1),
+                                'how': 'action' if k % 2 == 0 else 'topic', 'why': why})
 
     def run(self, seconds: float) -> None:
         end, k, next_sample = self.t0 + seconds, 0, 0.0
@@ -176,12 +181,8 @@ def run_soak(seconds: float, base: str, domain_id: int, seed: int | None = None,
     seed = random.randrange(1 << 30) if seed is None else seed
     r = DrillResult('soak', f'{seconds:g} s of random goals (action and topic), teleop bursts '
                     f'and emergency stops (seed {seed})')
-    sensing = float(node_values('fake_odometry', params)['sensing_delay'])
-    d_a = float(node_values('agent', params)['actuation_delay'])
-    cam = 1.0 / float(node_values('fake_odometry', params)['camera_rate'])
-    hw = float(node_values('hwcomm', params)['cycle_period'])
     os.makedirs(base, exist_ok=True)
-    bag = os.path.join(base, 'soak')
+    bag = os.path.join(base, 'soak_bag')
     stamps = Probe('soak_stamps', domain_id=domain_id, stamps_only=True,
                    topics=(msg_defs.ODOM, msg_defs.PREDICTED_POSE, msg_defs.WHEEL_SETPOINTS),
                    publishes=())
@@ -207,13 +208,12 @@ def run_soak(seconds: float, base: str, domain_id: int, seed: int | None = None,
                                                          msg_defs.WHEEL_SETPOINTS)}
         stamps.close()
         recorder_probe.close()
-    # odometry to CAN per minute (ROS time is the system clock here; receive: monotonic)
-    odom = sorted(st for _, st in stamps_rx[msg_defs.ODOM.name])
-    cmds = sorted(st - d_a for _, st in stamps_rx[msg_defs.PREDICTED_POSE.name])
-    frames = sorted(st for _, st in stamps_rx[msg_defs.WHEEL_SETPOINTS.name])
-    lat_all = list(zip(odom, odom_to_can(odom, cmds, frames, sensing)))
-    t_first = odom[0] if odom else 0.0
-    span = (odom[-1] - t_first) if odom else 0.0
+    # odometry to CAN, per minute of the run (the probe's receive times)
+    rx = {k: sorted(t for t, _ in v) for k, v in stamps_rx.items()}
+    lat_all = odom_to_can(rx[msg_defs.ODOM.name], rx[msg_defs.PREDICTED_POSE.name],
+                          rx[msg_defs.WHEEL_SETPOINTS.name])
+    t_first = lat_all[0][0] if lat_all else 0.0
+    span = (lat_all[-1][0] - t_first) if lat_all else 0.0
     first = [v for t, v in lat_all if t - t_first <= EDGE]
     last = [v for t, v in lat_all if t - t_first >= span - EDGE]
     minutes = {}
@@ -228,30 +228,32 @@ def run_soak(seconds: float, base: str, domain_id: int, seed: int | None = None,
                   'slope_mib_per_h': (lambda v: None if v is None else round(v, 2))(
                       _slope([(t, k) for t, k in samples if t >= WARMUP]))}
     counts = dict(recorder.counts) if recorder else {}
-    from rosbags.highlevel import AnyReader
     from pathlib import Path
-    bag_stamps = {}
+
+    from rosbags.highlevel import AnyReader
+    kept = (msg_defs.ODOM.name, msg_defs.WHEEL_SETPOINTS.name, msg_defs.PREDICTED_POSE.name)
+    bag_stamps = {k: [] for k in kept}
     with AnyReader([Path(bag)]) as reader:
-        for conn, _, raw in reader.messages():
-            if conn.topic.lstrip('/') in (msg_defs.ODOM.name, msg_defs.WHEEL_SETPOINTS.name,
-                                          msg_defs.CMD_VEL_EXECUTED.name):
-                m = reader.deserialize(raw, conn.msgtype)
-                bag_stamps.setdefault(conn.topic.lstrip('/'), []).append(
-                    m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
-    gaps = {msg_defs.ODOM.name: _gaps(bag_stamps.get(msg_defs.ODOM.name, []), cam),
-            msg_defs.WHEEL_SETPOINTS.name: _gaps(bag_stamps.get(msg_defs.WHEEL_SETPOINTS.name, []), hw),
-            msg_defs.CMD_VEL_EXECUTED.name: _gaps(bag_stamps.get(msg_defs.CMD_VEL_EXECUTED.name, []), hw)}
+        conns = [c for c in reader.connections if c.topic.lstrip('/') in kept]
+        for conn, _, raw in reader.messages(connections=conns):
+            m = reader.deserialize(raw, conn.msgtype)
+            bag_stamps[conn.topic.lstrip('/')].append(
+                m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+    lost = {}
+    for k in kept:
+        probe_st = [st for _, st in stamps_rx[k]]
+        if bag_stamps[k] and probe_st:
+            lo = max(min(bag_stamps[k]), min(probe_st)) + 1.0
+            hi = min(max(bag_stamps[k]), max(probe_st)) - 1.0
+            lost[k] = {'probe': _in(probe_st, lo, hi), 'bag': _in(bag_stamps[k], lo, hi)}
     in_bag = {k.lstrip('/'): v for k, v in counts.items()}
-    probe_counts = {msg_defs.ODOM.name: len(stamps_rx[msg_defs.ODOM.name]),
-                    msg_defs.WHEEL_SETPOINTS.name: len(stamps_rx[msg_defs.WHEEL_SETPOINTS.name]),
-                    msg_defs.PREDICTED_POSE.name: len(stamps_rx[msg_defs.PREDICTED_POSE.name])}
     r.measured.update(
         seconds=round(time.monotonic() - started, 1), seed=seed, goals=s.goals,
         teleop_bursts=s.bursts, emergency_stops=s.stops, cpu_percent=cpu, rss=rss,
         odom_to_can_first=_summary(first), odom_to_can_last=_summary(last),
         odom_to_can_minute_medians_ms=None if not medians else {
             'min': round(1e3 * min(medians), 3), 'max': round(1e3 * max(medians), 3)},
-        overruns=overruns, bag_counts=in_bag, probe_counts=probe_counts, bag_gaps=gaps,
+        missed_goals=s.misses, overruns=overruns, bag_counts=in_bag, bag_against_probe=lost,
         wall_s=round(wall1 - wall0, 1))
     spread = (max(medians) - min(medians)) if medians else math.inf
     drift = abs(_summary(last).get('median_ms', 0) - _summary(first).get('median_ms', 0)) / 1e3
@@ -259,7 +261,7 @@ def run_soak(seconds: float, base: str, domain_id: int, seed: int | None = None,
         every_goal_reached=s.goals['sent'] > 0 and s.goals['reached'] == s.goals['sent'],
         rss_growth_within_5_mib=all(v['growth_mib'] <= RSS_GROWTH_MIB for v in rss.values()),
         latency_drift_within_spread=drift <= spread,
-        nothing_lost_in_the_bag=all(v == 0 for v in gaps.values()) and all(
-            in_bag.get(k, 0) >= v for k, v in probe_counts.items()),
+        nothing_lost_in_the_bag=len(lost) == len(kept) and all(
+            v['bag'] >= v['probe'] for v in lost.values()),
         all_exit_0=bool(r.exit_codes) and all(v == 0 for v in r.exit_codes.values()))
     return r
