@@ -22,7 +22,7 @@ import math
 
 from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.task import Future
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 import msg_defs
 from msg_defs.conversions import pose_stamped
@@ -42,7 +42,7 @@ class _ActionGoal:
         self.goal = goal
         self.start = now
         self.deadline = now + navigation.timeout(bound)
-        self.done = Future()      # (outcome, error_code, message), set once
+        self.result = None        # set once, when it ends
 
 
 class GoalIntake:
@@ -58,8 +58,9 @@ class GoalIntake:
                 f'{msg_defs.GOAL_POSE.name} only')
         else:
             self.server = ActionServer(agent, NavigateToPose, msg_defs.NAVIGATE_TO_POSE.name,
-                                       execute_callback=self._execute,
+                                       execute_callback=lambda _h: NavigateToPose.Result(),
                                        goal_callback=lambda _req: GoalResponse.ACCEPT,
+                                       handle_accepted_callback=self._accepted,
                                        cancel_callback=lambda _h: CancelResponse.ACCEPT)
         msg_defs.GOAL_POSE.subscription(agent, lambda msg: self.take(msg, None))
 
@@ -107,30 +108,34 @@ class GoalIntake:
         return None
 
     # --- the action -----------------------------------------------------------------------
-    async def _execute(self, handle):
+    def _accepted(self, handle) -> None:
+        """A goal accepted: executing at once, and driven by the control cycles. (rclpy's
+        way, an execute coroutine awaiting the goal's end, is re-run by its executor on
+        every spin: 85 % of a core measured. So the goal enters EXECUTING here, and the
+        server's execute path runs only at the end, to deliver the result.)"""
+        handle._update_state(_rclpy.GoalEvent.EXECUTE)
         a = self.agent
         start = a.core.sensed
         action = _ActionGoal(handle, None, a._now(), 0.0)
         refused = self.take(handle.request.pose, action)
         if refused is not None:
-            handle.abort()
-            return NavigateToPose.Result(error_code=refused[0], error_msg=refused[1])
-        if start is not None:       # without a pose yet the odometry's timeout applies
+            self._finish(action, 'aborted', *refused)
+        elif start is not None:     # without a pose yet the odometry's timeout applies
             action.deadline = action.start + navigation.timeout(self._bound(start, action.goal))
-        outcome, code, message = await action.done
-        if outcome == 'succeeded':
-            handle.succeed()
-        elif outcome == 'canceled':
-            handle.canceled()
-        else:
-            handle.abort()
-        return NavigateToPose.Result(error_code=code, error_msg=message)
+
+    def _finish(self, act: _ActionGoal, outcome: str, code: int, message: str) -> None:
+        handle = act.handle
+        if handle.is_active:
+            {'succeeded': handle.succeed, 'canceled': handle.canceled}.get(
+                outcome, handle.abort)()
+        act.result = NavigateToPose.Result(error_code=code, error_msg=message)
+        self.server.notify_execute(handle, lambda _h: act.result)
 
     def end(self, code: int, message: str, outcome: str = 'aborted') -> None:
         """Ends the running action goal (if any) so."""
         act, self.active = self.active, None
-        if act is not None and not act.done.done():
-            act.done.set_result((outcome, code, message))
+        if act is not None and act.result is None:
+            self._finish(act, outcome, code, message)
             log = self.agent.get_logger()
             (log.info if outcome == 'succeeded' else log.warning)(
                 f'{msg_defs.NAVIGATE_TO_POSE.name}: {outcome}'
