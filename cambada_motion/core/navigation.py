@@ -3,10 +3,11 @@ robot has arrived, how long the rest of the move takes at least, and when to giv
 
 - **Arrival.** The pose the camera saw and the pose predicted for the coming command
   are both within the goal's tolerance (the agent's ``goal_tolerance_xy`` and
-  ``goal_tolerance_yaw``, the experiments' 2 cm and 2 deg), and the wheels barely turn
-  (below :data:`REST_SPEED` and :data:`REST_TURN`): the robot has stopped on the goal,
-  not crossed it; and so for :data:`SETTLE` s on end, in which a noisy camera's pose,
-  filtered, comes closer to the truth and the controller corrects what is left.
+  ``goal_tolerance_yaw``, the experiments' 2 cm and 2 deg), and the robot is slow (below
+  :data:`REST_SPEED` and :data:`REST_TURN`), for :data:`SETTLE` s on end: it has stopped
+  on the goal, not crossed it, and meanwhile the controller has corrected what was left
+  (pid, 1/4 s time constant) and a noisy camera's pose, filtered, settled; the speeds
+  a noisy pose makes the controller command at rest stay far below those bounds.
 - **Time remaining.** The rest-to-rest time of the remaining translation at a_max and the
   speed limit, and of the remaining turn at the angular limits, whichever is longer: a
   lower bound of the robot's (the rest optimum of a robot that could translate and turn
@@ -20,8 +21,8 @@ import math
 
 from .geometry import Pose2D, wrap_angle
 
-REST_SPEED = 0.005       # m/s: pid (linear_kp 4) commands this 1.25 mm from the goal
-REST_TURN = 0.02         # rad/s: (angular_kp 6) 3.3 mrad
+REST_SPEED = 0.05        # m/s: slower than this, it is not driving through
+REST_TURN = 0.2          # rad/s
 SETTLE = 1.0             # s
 TIMEOUT_FACTOR = 3.0
 TIMEOUT_MARGIN = 3.0     # s

@@ -31,8 +31,9 @@ def test_arrived_needs_both_poses_within_the_tolerance_and_the_robot_at_rest():
     assert navigation.arrived(near, near, goal, (0.0, 0.0, 0.0), 0.02, 0.035)
     assert not navigation.arrived(near, far, goal, (0.0, 0.0, 0.0), 0.02, 0.035)
     assert not navigation.arrived(far, near, goal, (0.0, 0.0, 0.0), 0.02, 0.035)
-    assert not navigation.arrived(near, near, goal, (0.01, 0.0, 0.0), 0.02, 0.035)  # crossing
-    assert not navigation.arrived(near, near, goal, (0.0, 0.0, 0.03), 0.02, 0.035)
+    assert not navigation.arrived(near, near, goal, (0.06, 0.0, 0.0), 0.02, 0.035)  # crossing
+    assert not navigation.arrived(near, near, goal, (0.0, 0.0, 0.3), 0.02, 0.035)
+    assert navigation.arrived(near, near, goal, (0.01, 0.0, 0.05), 0.02, 0.035)  # noise
     assert not navigation.arrived(Pose2D(1.0, 2.0, 0.6), near, goal, (0.0,) * 3, 0.02, 0.035)
 
 
