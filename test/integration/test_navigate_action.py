@@ -64,8 +64,11 @@ def _goal(x, y, yaw, frame='odom'):
 
 
 def _send(probe, client, goal, feedback=None):
-    fut = client.send_goal_async(goal, feedback_callback=feedback)
-    assert probe.wait_for(fut.done, 5.0)
+    for _ in range(3):    # rclpy's client drops a response that beats its own bookkeeping
+        fut = client.send_goal_async(goal, feedback_callback=feedback)   # of the request
+        if probe.wait_for(fut.done, 2.0):
+            break
+    assert fut.done()
     handle = fut.result()
     assert handle.accepted
     return handle
