@@ -23,8 +23,10 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   the predictor off.
 - **The motors' lag** (:mod:`.lag_estimation`), from the same window: the lag and the
   delay fitted together (hwcomm leading each command by the lag it was given), then the
-  delay's interval from the commands as the lagging wheels make them. A window counts for the lag if the error
-  rises by at least ``lag_contrast`` of the residual 20 ms of lag away. The lag in use
+  delay's interval from the commands as the lagging wheels make them. A window counts for
+  the lag if the error rises by at least ``lag_contrast`` of the residual 20 ms of lag
+  away and the delay fitted with it is the delay in use within ``lag_delay_agreement``
+  (wheel slip fits a lag too, but with a delay well short of the real one). The lag in use
   (:meth:`OnlineDelayEstimator.step_lag`, which the agent gives hwcomm) moves toward the
   estimate by at most ``lag_rate`` seconds per second.
 """
@@ -63,6 +65,9 @@ class OnlineDelayConfig:
     lag: bool = True            # estimate the motors' lag too
     lag_contrast: float = 0.1   # share of the residual the error must rise 20 ms away
     lag_rate: float = 0.02      # s of change of the lag in use per second, at most
+    #: s: the delay fitted with the lag must be the delay in use within this: slip fits a
+    #: "lag" too, with a delay 30-90 ms short of the real one, and leading it slips more
+    lag_delay_agreement: float = 0.015
 
 
 @dataclass(frozen=True)
@@ -108,7 +113,8 @@ def estimate_window(snap: dict) -> WindowResult:
                               led=snap['led'], horizon=cfg.horizon)
         except ValueError:
             le = None
-        if le is not None and not le.edge and le.contrast >= cfg.lag_contrast * le.residual:
+        if le is not None and not le.edge and le.contrast >= cfg.lag_contrast * le.residual \
+                and abs(le.delay_s - snap['delay']) <= cfg.lag_delay_agreement:
             lag = le.tau_s
             made = lag_response(snap['t_cmd'], np.column_stack([vx, vy, w]), lag, snap['led'])
             vx, vy, w = made[:, 0], made[:, 1], made[:, 2]
@@ -186,7 +192,7 @@ class OnlineDelayEstimator:
         lo, hi = cfg.d_min, cfg.d_max
         if self.estimate is not None and not self._widen:
             lo, hi = max(lo, self.estimate - cfg.narrow), min(hi, self.estimate + cfg.narrow)
-        return {'config': cfg, 'd_min': lo, 'd_max': hi,
+        return {'config': cfg, 'd_min': lo, 'd_max': hi, 'delay': self.applied,
                 'led': cmds[:, 4],
                 't_recv': poses[:, 0], 't_stamp': poses[:, 1], 'x': poses[:, 2],
                 'y': poses[:, 3], 'yaw': poses[:, 4], 't_cmd': cmds[:, 0], 'vx': cmds[:, 1],
