@@ -37,11 +37,11 @@ NavigateToPose = msg_defs.NAVIGATE_TO_POSE.type
 
 
 class _ActionGoal:
-    def __init__(self, handle, goal, now: float, bound: float):
+    def __init__(self, handle, now: float):
         self.handle = handle
-        self.goal = goal
+        self.goal = None          # in odom, once taken
         self.start = now
-        self.deadline = now + navigation.timeout(bound)
+        self.deadline = now + navigation.timeout(0.0)   # until the move's bound is known
         self.result = None        # set once, when it ends
 
 
@@ -81,7 +81,6 @@ class GoalIntake:
             err = check_goal_distance(f'{source}.pose.position', goal.x, goal.y,
                                       (sensed.x, sensed.y) if sensed else None,
                                       p['max_goal_distance'])
-            code = ERR['refused']
         if not err and a.core.emergency_stop:
             err, code = ('emergency stop engaged: goal refused (send it again after the '
                          'release)'), ERR['emergency_stop']
@@ -116,7 +115,7 @@ class GoalIntake:
         handle._update_state(_rclpy.GoalEvent.EXECUTE)
         a = self.agent
         start = a.core.sensed
-        action = _ActionGoal(handle, None, a._now(), 0.0)
+        action = _ActionGoal(handle, a._now())
         refused = self.take(handle.request.pose, action)
         if refused is not None:
             self._finish(action, 'aborted', *refused)
