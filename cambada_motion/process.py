@@ -18,15 +18,16 @@ from rclpy.signals import SignalHandlerOptions
 from .throttle import ThrottledLog
 
 
-#: Environment variable choosing the nodes' executor: ``events``
-#: (rclpy.experimental.EventsExecutor, the default) or ``single`` (SingleThreadedExecutor).
-#: ``benchmark`` compares the two: EventsExecutor took about half the CPU, with smaller
-#: hop latencies and timer jitter, in two of three runs here (docs/tools.md, "benchmark").
+#: Environment variable choosing every node's executor: ``events``
+#: (rclpy.experimental.EventsExecutor) or ``single`` (SingleThreadedExecutor); unset, each
+#: node's own (:func:`main_for`'s ``executor``). ``benchmark`` compares the two:
+#: EventsExecutor took about half the CPU, with smaller hop latencies and timer jitter, in
+#: two of three runs here (docs/tools.md, "benchmark").
 EXECUTOR_ENV = 'CAMBADA_MOTION_EXECUTOR'
 
 
-def make_executor():
-    kind = os.environ.get(EXECUTOR_ENV, 'events')
+def make_executor(default: str = 'events'):
+    kind = os.environ.get(EXECUTOR_ENV, default)
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
         return EventsExecutor()
@@ -189,8 +190,9 @@ def _bad_command_line(argv, exc: Exception) -> int:
     return 2
 
 
-def main_for(node_factory: Callable[[], Node], args=None) -> int:
-    """Runs a node until Ctrl-C / SIGTERM, then closes it and exits 0.
+def main_for(node_factory: Callable[[], Node], args=None, executor_kind: str = 'events') -> int:
+    """Runs a node until Ctrl-C / SIGTERM, then closes it and exits 0. ``executor_kind``:
+    the node's executor (:func:`make_executor`) unless :data:`EXECUTOR_ENV` chooses one.
 
     The signals only set a flag, checked between callbacks (within 0.1 s): a shutdown
     never interrupts a callback or rclpy's C++ code half-way (rclpy's own handlers can, and
@@ -213,7 +215,7 @@ def main_for(node_factory: Callable[[], Node], args=None) -> int:
     from . import fastpaths
     fastpaths.apply()
     node = None
-    executor = make_executor()
+    executor = make_executor(executor_kind)
     try:
         try:
             node = node_factory()

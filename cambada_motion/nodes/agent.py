@@ -272,8 +272,13 @@ class AgentNode(LockstepNode):
         self._cmd_pub.publish(body_twist(self._cmd_topic.type, twist, now, self.frames.base))
 
 
+#: The agent serves an action: rclpy's EventsExecutor (experimental) crashed it there
+#: (a segfault in spin_once, right after an action goal was accepted; docs/limits.md)
+EXECUTOR = 'single'
+
+
 def main(args=None):
-    return main_for(AgentNode, args)
+    return main_for(AgentNode, args, EXECUTOR)
 
 
 if __name__ == '__main__':

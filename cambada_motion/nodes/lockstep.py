@@ -26,6 +26,7 @@ import json
 import threading
 import time
 import traceback
+import weakref
 from typing import Callable
 
 from rclpy.clock import Clock, ClockType
@@ -186,6 +187,9 @@ class LockstepNode(Node):
         if isinstance(timer, VirtualTimer):
             timer.destroy()
             return True
+        # rclpy's callback group keeps a weak reference to every timer it was given, dead
+        # or alive: about 140 B for ever per timer made (hwcomm makes one per cmd_vel)
+        timer.callback_group.entities.discard(weakref.ref(timer))
         return super().destroy_timer(timer)
 
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):

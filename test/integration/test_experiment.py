@@ -227,6 +227,7 @@ def test_the_simulated_clock_repeats_a_run_exactly(sim_twice):
 def test_the_robustness_runs_and_the_condition_keys():
     """Each condition changes fake_odometry only (unknown to the agent), except where the
     agent is told (stamps on receipt; the declared lag); the slip is a fraction of a_max;
+    the conditions with an unknown lag drive a warm-up first;
     a condition key given with --set reaches fake_odometry in every run."""
     from cambada_motion.tools.experiment.spec import EXPERIMENTS, ROBUSTNESS, TRACTION_FRACTION
     cfg, nodes = parse_settings(['robustness_repeats=2', 'moves=1:90,3:0:90'])
@@ -244,6 +245,9 @@ def test_the_robustness_runs_and_the_condition_keys():
     assert lag['hwcomm']['motor_time_constant'] == 0.0         # unknown to the robot's nodes
     assert by['lag_80ms_known'][0].overrides['hwcomm']['motor_time_constant'] == 0.08
     assert by['receive_stamps'][0].overrides['agent']['use_odom_stamps'] is False
+    # an unknown lag is learned while driving: those moves follow the warm-up, no other
+    assert {r.variant.split(':')[0] for r in runs if r.warmup} == {'lag_30ms', 'lag_80ms', 'all'}
+    assert {r.warmup for r in runs if r.warmup} == {cfg['robustness_warmup']}
     seeds = {r.overrides['fake_odometry']['noise_seed'] for r in by['noise']}
     assert seeds == {0, 1}
     assert 'robustness' not in EXPERIMENTS                  # the default runs none of it

@@ -152,3 +152,23 @@ def test_the_clock_topic_goes_out_only_when_another_program_reads_it():
     assert not d._others_on_clock()          # within the second: the last look stands
     d._clock_checked = -float('inf')
     assert d._others_on_clock()
+
+
+def test_a_timer_made_again_and_again_leaves_nothing_behind():
+    """hwcomm makes a new timer on each fresh cmd_vel: rclpy's callback group would keep
+    a dead weak reference to each (about 140 B, an hour of 25 Hz commands 10 MiB)."""
+    import rclpy
+
+    from cambada_motion.nodes.lockstep import LockstepNode
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = LockstepNode('timer_churn', context=ctx)
+    try:
+        group = node.default_callback_group
+        before = len(group.entities)
+        for _ in range(200):
+            node.destroy_timer(node.create_timer(0.01, lambda: None))
+        assert len(group.entities) == before
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
+import random
 import time
 
 import numpy as np
@@ -152,6 +154,9 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
         # source (RViz, Nav2) is connected long before its goals.
         here = probe.last(msg_defs.GROUND_TRUTH).pose.pose
         sx, sy, syaw = here.position.x, here.position.y, quaternion_to_yaw(here.orientation)
+        if spec.warmup > 0.0 and not warm_up(probe, spec.warmup, spec.seed, (sx, sy, syaw)):
+            raise RuntimeError(f'{spec.label}: the robot did not come back to the start '
+                               'after its warm-up')
         if not probe.send_goal(sx, sy, syaw):
             raise RuntimeError(f'{spec.label}: the agent did not take the start as a goal')
         probe.sleep(0.2)   # a few frames at the start pose, then the move (unconfirmed:
@@ -178,6 +183,33 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
     rec.update(run_metrics(data, limits_of(cfg, spec.a_max), spec.check_yaw,
                            optimum=optimum_of(spec, cfg)))
     return rec
+
+
+def _near(probe, goal, tol: float, speed: float = 1e30) -> bool:
+    """The true pose within ``tol`` (m) and 2 deg of ``goal``, slower than ``speed`` (m/s)."""
+    m = probe.last(msg_defs.GROUND_TRUTH)
+    p, v = m.pose.pose, m.twist.twist.linear
+    return (math.hypot(p.position.x - goal[0], p.position.y - goal[1]) <= tol
+            and abs(math.remainder(quaternion_to_yaw(p.orientation) - goal[2], math.tau))
+            <= math.radians(2.0) and math.hypot(v.x, v.y) < speed)
+
+
+def warm_up(probe, seconds: float, seed: int, start: tuple) -> bool:
+    """Random goals 1-3 m away (within 3 m of ``start``) for ``seconds`` of the probe's
+    time, then back to ``start`` and at rest there; True once it is."""
+    rng = random.Random(seed)
+    end = probe.now() + seconds
+    while probe.now() < end:
+        p = probe.last(msg_defs.GROUND_TRUTH).pose.pose.position
+        for _ in range(50):
+            r, a = rng.uniform(1.0, 3.0), rng.uniform(-math.pi, math.pi)
+            g = (p.x + r * math.cos(a), p.y + r * math.sin(a), rng.uniform(-math.pi, math.pi))
+            if abs(g[0] - start[0]) <= 3.0 and abs(g[1] - start[1]) <= 3.0:
+                break
+        probe.send_goal(*g)
+        probe.wait_for(lambda: _near(probe, g, 0.03), 8.0)
+    probe.send_goal(*start)
+    return probe.wait_for(lambda: _near(probe, start, 0.005, 0.01), 10.0)
 
 
 def execute_identification(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:

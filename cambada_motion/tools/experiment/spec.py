@@ -72,6 +72,7 @@ DEFAULTS = {
     'robustness_repeats': 3,   # each move, strategy and condition with this many noise seeds
     'robustness_strategies': 'pid,time_optimal',
     'robustness_conditions': '',   # '' = all of ROBUSTNESS, else names separated by commas
+    'robustness_warmup': 10.0,  # s of driving before each move of a condition that learns
     'lag_tau': 0.08,           # s, the unknown motor lag of the lag experiment
     'lag_warmup': 10.0,        # s of driving before its Fig. 8 move
     'lag_seed': 3,             # seeds its random goals
@@ -109,6 +110,12 @@ ROBUSTNESS = {
 }
 
 
+#: The conditions whose robot learns before its move: an unknown motor lag is learned
+#: while driving (``delay_estimation: adapt``), so each of their moves follows
+#: ``robustness_warmup`` seconds of random goals, as on a robot that has been driving.
+LEARNING = ('lag_30ms', 'lag_80ms', 'all')
+
+
 @dataclass
 class RunSpec:
     experiment: str
@@ -122,6 +129,7 @@ class RunSpec:
     overrides: dict = field(default_factory=dict)
     delay: float | None = None       # the true delay, when it is not the settings' one
     actuation: float | None = None   # its actuation part
+    warmup: float = 0.0              # s of random goals driven before the move
 
 
 def node_overrides(cfg: dict, *, predictor=True, limiter='direction_priority', chord_arc=True,
@@ -228,7 +236,7 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
         for variant, kw, settings in ABLATION:
             add('ablation', 'pid', f'ablation_{variant}', ccw, variant,
                 settings=settings, fixed_rate=True, **kw)
-    def move_runs(exp, strategies, repeats, fake=None, nodes=None, condition=''):
+    def move_runs(exp, strategies, repeats, fake=None, nodes=None, condition='', warmup=0.0):
         for move in str(cfg['moves']).split(','):
             dist, turn, heading = parse_move(move)
             h0 = yaw0 if heading is None else heading
@@ -251,7 +259,8 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
                 runs.append(RunSpec(exp, strategy, f'{prefix}{tag}_{strategy}{suffix}',
                                     f'{condition}: {name}' if condition else name, rep,
                                     float(cfg['a_max']), True,
-                                    (cfg['goal_x'], cfg['goal_y'], h0 + turn), over))
+                                    (cfg['goal_x'], cfg['goal_y'], h0 + turn), over,
+                                    warmup=warmup))
 
     if 'moves' in want:
         move_runs('moves', str(cfg['moves_strategies']), int(cfg['moves_repeats']))
@@ -266,7 +275,8 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
             if 'traction_limit' in fake:     # a fraction of a_max: the floor's, in m/s^2
                 fake = dict(fake, traction_limit=fake['traction_limit'] * float(cfg['a_max']))
             move_runs('robustness', str(cfg['robustness_strategies']),
-                      int(cfg['robustness_repeats']), fake, nodes, name)
+                      int(cfg['robustness_repeats']), fake, nodes, name,
+                      float(cfg['robustness_warmup']) if name in LEARNING else 0.0)
     if 'identification' in want:
         for k, delay in enumerate(float(v) for v in str(cfg['ident_delays']).split(',')):
             splits = {round(min(cfg['actuation_delay'], delay), 6),
