@@ -33,9 +33,6 @@ def test_chaos_drill_for_half_a_minute(tmp_path, domain_id):
     assert result.measured['faults'] >= min(3, len(KINDS))
 
 
-@pytest.mark.xfail(strict=False, reason='the agent once died of a segmentation fault inside '
-                   "rclpy's executor (spin_once) right after an action goal that followed an "
-                   'emergency stop (docs/limits.md); the hour-long soak had none')
 def test_a_one_minute_soak(tmp_path, domain_id):
     """The short version of ``fault_drill --soak 3600``: a minute of random goals through
     the action and the topic, teleop bursts and an emergency stop or two: every goal

@@ -175,8 +175,6 @@ def _twist(topic, vx, vy, w=0.0):
     return msg
 
 
-@pytest.mark.xfail(strict=False, reason='failed once in the whole suite (passes alone); not '
-                   'yet explained')
 def test_teleop_takes_over_and_the_agent_goes_on_to_its_goal(graphs, tmp_path, domain_id):
     """During a goal, cmd_vel_teleop drives (the agent's commands wait, its goal kept);
     0.5 s after teleop's last twist the agent drives to its goal from where teleop left
