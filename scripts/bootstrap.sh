@@ -28,7 +28,7 @@ for pkg in tf2_msgs nav2_msgs; do
   if ! python -c "import $probe" 2>/dev/null; then
     echo "== building $pkg from interfaces/$pkg (not on PyPI)"
     rm -rf "build/interfaces_src/$pkg" "build/$pkg"
-    mkdir -p build/interfaces_src && cp -r "interfaces/$pkg" build/interfaces_src/
+    mkdir -p build/interfaces_src && cp -r "interfaces/$pkg" interfaces/*.cmake build/interfaces_src/
     colcon build --base-paths "build/interfaces_src/$pkg" \
       --event-handlers console_cohesion- summary- status- 2>&1 | tail -n 3
     set +u; . install/setup.bash; set -u

@@ -8,29 +8,9 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(Python3 REQUIRED COMPONENTS Interpreter Development NumPy)
 
-# The wheels' exported CMake targets list include folders of the machine the wheels were
-# built on (its Python and numpy headers), which do not exist here, and CMake stops at
-# "includes non-existent path". Keep the folders that exist and add this machine's Python
-# and numpy headers instead. Only the imported targets in this build change; nothing
-# outside the build is written.
-foreach(pkg geometry_msgs std_msgs builtin_interfaces service_msgs)
-  foreach(suffix rosidl_generator_py rosidl_typesupport_c rosidl_generator_c)
-    set(target "${pkg}::${pkg}__${suffix}")
-    if(TARGET ${target})
-      get_target_property(dirs ${target} INTERFACE_INCLUDE_DIRECTORIES)
-      set(kept "")
-      if(dirs)
-        foreach(dir ${dirs})
-          if(EXISTS "${dir}")
-            list(APPEND kept "${dir}")
-          endif()
-        endforeach()
-      endif()
-      list(APPEND kept ${Python3_INCLUDE_DIRS} ${Python3_NumPy_INCLUDE_DIRS})
-      set_target_properties(${target} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${kept}")
-    endif()
-  endforeach()
-endforeach()
+# The wheels' targets name include folders of another machine (../wheel_includes.cmake)
+include("${CMAKE_CURRENT_SOURCE_DIR}/../wheel_includes.cmake")
+keep_existing_includes(geometry_msgs std_msgs builtin_interfaces service_msgs)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TFMessage.msg"
