@@ -59,3 +59,22 @@ def arrived(sensed: Pose2D, predicted: Pose2D, goal: Pose2D, velocity, tolerance
     vx, vy, w = velocity
     return within(sensed) and within(predicted) and math.hypot(vx, vy) < REST_SPEED and \
         abs(w) < REST_TURN
+
+
+class Settle:
+    """:func:`arrived` held for ``hold`` s on end (:data:`SETTLE`): the goal reached."""
+
+    def __init__(self, hold: float = SETTLE):
+        self.hold = hold
+        self.since: float | None = None    # arrived on end since then
+
+    def reset(self) -> None:
+        self.since = None
+
+    def update(self, now: float, arrived_now: bool) -> bool:
+        """True once the robot has been on the goal for ``hold`` s up to ``now``."""
+        if not arrived_now:
+            self.since = None
+        elif self.since is None:
+            self.since = now
+        return self.since is not None and now - self.since >= self.hold

@@ -50,7 +50,7 @@ class GoalIntake:
         self.agent = agent
         self.active: _ActionGoal | None = None
         self.server = None
-        self._at_goal_since: float | None = None    # arrival's conditions held since
+        self._settle = navigation.Settle()
         if NavigateToPose is None:
             agent.get_logger().error(
                 f'{msg_defs.NAVIGATE_TO_POSE.type_name} is not installed: no '
@@ -89,7 +89,7 @@ class GoalIntake:
             return code, err
         self.end(ERR['preempted'], f'preempted by a newer goal on {source}')
         a.core.set_goal(goal)
-        self._at_goal_since = None
+        self._settle.reset()
         a.counts_seen['goal'] += 1
         if action is not None:
             action.goal = goal
@@ -153,13 +153,9 @@ class GoalIntake:
             return False
         newest = a.core.history.newest
         velocity = (newest.vx, newest.vy, newest.w) if newest is not None else (0.0,) * 3
-        if not navigation.arrived(a.core.sensed, out.predicted, goal, velocity,
-                                  p['goal_tolerance_xy'], p['goal_tolerance_yaw']):
-            self._at_goal_since = None
-        elif self._at_goal_since is None:
-            self._at_goal_since = now
-        at_goal = self._at_goal_since is not None and \
-            now - self._at_goal_since >= navigation.SETTLE
+        at_goal = self._settle.update(now, navigation.arrived(
+            a.core.sensed, out.predicted, goal, velocity, p['goal_tolerance_xy'],
+            p['goal_tolerance_yaw']))
         if act is not None:
             if at_goal:
                 self.end(ERR['none'], 'arrived', 'succeeded')

@@ -37,5 +37,15 @@ def test_arrived_needs_both_poses_within_the_tolerance_and_the_robot_at_rest():
     assert not navigation.arrived(Pose2D(1.0, 2.0, 0.6), near, goal, (0.0,) * 3, 0.02, 0.035)
 
 
-def test_arrival_settles_for_a_second():
-    assert navigation.SETTLE == 1.0
+def test_arrival_holds_for_a_second_on_end():
+    s = navigation.Settle()
+    assert s.hold == 1.0
+    assert not s.update(10.0, True)
+    assert not s.update(10.99, True)
+    assert s.update(11.0, True)
+    assert not s.update(11.5, False)      # off the goal: it starts again
+    assert not s.update(12.0, True)
+    assert not s.update(12.9, True)
+    s.reset()                             # a new goal
+    assert not s.update(13.1, True)
+    assert s.update(14.1, True)
