@@ -20,7 +20,7 @@ from .throttle import ThrottledLog
 
 #: Environment variable choosing every node's executor: ``events``
 #: (rclpy.experimental.EventsExecutor) or ``single`` (SingleThreadedExecutor); unset, each
-#: node's own (:func:`main_for`'s ``executor``). ``benchmark`` compares the two:
+#: node's own (:func:`main_for`'s ``executor_kind``). ``benchmark`` compares the two:
 #: EventsExecutor took about half the CPU, with smaller hop latencies and timer jitter, in
 #: two of three runs here (docs/tools.md, "benchmark").
 EXECUTOR_ENV = 'CAMBADA_MOTION_EXECUTOR'

@@ -41,8 +41,16 @@ def pytest_collection_modifyitems(items):
 
 @pytest.fixture
 def graphs():
+    """The graphs a test starts; stopped after it. Every node must exit 0 and none may
+    have logged an exception in a callback (process.main_for's 'callback failed')."""
     started = []
     yield started
     for g in started:
         codes = g.stop()
         assert all(c == 0 for c in codes.values()), codes
+    for g in started:
+        for name in sorted(os.listdir(g.log_dir)):
+            if name.endswith('.log'):
+                with open(os.path.join(g.log_dir, name), errors='replace') as f:
+                    text = f.read()
+                assert 'callback failed' not in text, f'{name}:\n{text[-3000:]}'

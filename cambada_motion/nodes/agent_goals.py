@@ -135,10 +135,14 @@ class GoalIntake:
         act, self.active = self.active, None
         if act is not None and act.result is None:
             self._finish(act, outcome, code, message)
-            log = self.agent.get_logger()
-            (log.info if outcome == 'succeeded' else log.warning)(
-                f'{msg_defs.NAVIGATE_TO_POSE.name}: {outcome}'
-                + (f' ({code}): {message}' if code else f': {message}'))
+            text = f'{msg_defs.NAVIGATE_TO_POSE.name}: {outcome}' + (
+                f' ({code}): {message}' if code else f': {message}')
+            # one call site per severity: rclpy's logger raises ValueError when a line
+            # that logged at one severity logs at another
+            if outcome == 'succeeded':
+                self.agent.get_logger().info(text)
+            else:
+                self.agent.get_logger().warning(text)
 
     def on_cycle(self, now: float, out) -> bool:
         """After a control cycle with output ``out`` (None: no pose or goal yet): feedback,

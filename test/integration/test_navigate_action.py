@@ -145,6 +145,17 @@ def test_a_newer_goal_preempts_the_running_one(graphs, tmp_path, domain_id):
         second = _send(probe, client, _goal(0.5, 0.5, 1.0))
         res2 = _result(probe, second, 8.0)
         assert res2.status == GoalStatus.STATUS_SUCCEEDED, res2.result.error_msg
+        # a goal preempted by an action goal after one succeeded (the agent's log line
+        # then changes severity: rclpy's logger refused that, and the newer goal was lost)
+        third = _send(probe, client, _goal(2.5, 0.5, 0.0))
+        assert probe.wait_for(lambda: _speed(probe) > 0.5, 5.0)
+        fourth = _send(probe, client, _goal(0.0, 0.0, 0.0))
+        res3 = _result(probe, third, 2.0)
+        assert res3.status == GoalStatus.STATUS_ABORTED
+        assert res3.result.error_code == ERR['preempted']
+        assert 'navigate_to_pose' in res3.result.error_msg
+        res4 = _result(probe, fourth, 8.0)
+        assert res4.status == GoalStatus.STATUS_SUCCEEDED, res4.result.error_msg
     finally:
         probe.close()
 

@@ -5,6 +5,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 
 BLAS_VARS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
 
@@ -76,3 +78,26 @@ def test_set_middleware_priority_raises_the_dds_threads_and_nothing_else():
         assert err is None and raised == [(os.SCHED_FIFO, 1)], out
     else:
         assert err and raised == [(os.SCHED_OTHER, 0)], out
+
+
+def test_each_node_has_its_executor_unless_the_environment_names_one(monkeypatch):
+    """The agent (an action server) spins on the SingleThreadedExecutor, the others on the
+    EventsExecutor; CAMBADA_MOTION_EXECUTOR chooses one for every node."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from cambada_motion.nodes import agent
+    from cambada_motion.process import EXECUTOR_ENV, make_executor
+    assert agent.EXECUTOR == 'single'
+    rclpy.init()
+    try:
+        monkeypatch.delenv(EXECUTOR_ENV, raising=False)
+        assert isinstance(make_executor('single'), SingleThreadedExecutor)
+        assert not isinstance(make_executor('events'), SingleThreadedExecutor)
+        monkeypatch.setenv(EXECUTOR_ENV, 'events')
+        assert not isinstance(make_executor('single'), SingleThreadedExecutor)
+        monkeypatch.setenv(EXECUTOR_ENV, 'typo')
+        with pytest.raises(SystemExit):
+            make_executor('single')
+    finally:
+        rclpy.shutdown()

@@ -54,6 +54,8 @@ def main(argv=None) -> int:
                     '(cambada_motion.tools.drills.soak)')
     ap.add_argument('--seed', type=int, help='--chaos, --soak: the random seed (default: a '
                     'new one)')
+    ap.add_argument('--section', help='--chaos, --soak with --results: the section to write '
+                    '(default: chaos, soak), so that a second run keeps the first')
     args = ap.parse_args(argv)
     params = os.path.abspath(args.params_file) if args.params_file else None
     dds_env.apply()   # the network rule
@@ -101,7 +103,7 @@ def _chaos_main(args, base: str, domain_id: int, argv, params: str | None) -> in
             'chaos', 'Chaos (`fault_drill --chaos`)'
     if args.results:
         from ..results import write_section
-        write_section(args.results, name, title, chaos_table(res), argv)
+        write_section(args.results, args.section or name, title, chaos_table(res), argv)
     if args.json:
         print(json.dumps({'logs': base, name: res.as_dict()}))
     else:
