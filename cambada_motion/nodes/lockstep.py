@@ -188,7 +188,7 @@ class LockstepNode(Node):
             timer.destroy()
             return True
         # rclpy's callback group keeps a weak reference to every timer it was given, dead
-        # or alive: about 140 B for ever per timer made (hwcomm makes one per cmd_vel)
+        # or alive, for ever (hwcomm makes a timer per cmd_vel)
         timer.callback_group.entities.discard(weakref.ref(timer))
         return super().destroy_timer(timer)
 

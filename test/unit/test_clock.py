@@ -156,7 +156,7 @@ def test_the_clock_topic_goes_out_only_when_another_program_reads_it():
 
 def test_a_timer_made_again_and_again_leaves_nothing_behind():
     """hwcomm makes a new timer on each fresh cmd_vel: rclpy's callback group would keep
-    a dead weak reference to each (about 140 B, an hour of 25 Hz commands 10 MiB)."""
+    a dead weak reference to each, for ever."""
     import rclpy
 
     from cambada_motion.nodes.lockstep import LockstepNode
@@ -172,3 +172,4 @@ def test_a_timer_made_again_and_again_leaves_nothing_behind():
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+

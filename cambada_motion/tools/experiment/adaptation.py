@@ -35,6 +35,7 @@ import msg_defs
 from msg_defs.conversions import to_sec
 
 from ..drills.harness import Drill, DrillResult
+from ..harness.goals import random_goal
 from ..harness.launcher import robot
 
 TOLERANCE = 0.003       # s: "within 3 ms"
@@ -64,11 +65,7 @@ class Run:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             x, y = self.d.pose()
-            for _ in range(50):
-                r, a = self.rng.uniform(1.0, 3.0), self.rng.uniform(-math.pi, math.pi)
-                g = (x + r * math.cos(a), y + r * math.sin(a), self.rng.uniform(-math.pi, math.pi))
-                if abs(g[0]) <= 3.0 and abs(g[1]) <= 3.0:
-                    break
+            g = random_goal(self.rng, x, y)
             t = self.d.now()
             self.p.send_goal(*g, timeout=5.0)
             self.goals.append((t, (x, y), g))

@@ -18,6 +18,7 @@ from msg_defs.conversions import quaternion_to_yaw
 from ...analysis.bagio import read_delay_series, read_run
 from ...analysis.metrics import in_tolerance, run_metrics
 from ...core.delay_estimation import estimate_delay, excitation
+from ..harness.goals import random_goal
 from ..harness.launcher import NODES, RobotGraph
 from ..harness.probe import Probe
 from ..harness.recorder import BagRecorder
@@ -201,11 +202,7 @@ def warm_up(probe, seconds: float, seed: int, start: tuple) -> bool:
     end = probe.now() + seconds
     while probe.now() < end:
         p = probe.last(msg_defs.GROUND_TRUTH).pose.pose.position
-        for _ in range(50):
-            r, a = rng.uniform(1.0, 3.0), rng.uniform(-math.pi, math.pi)
-            g = (p.x + r * math.cos(a), p.y + r * math.sin(a), rng.uniform(-math.pi, math.pi))
-            if abs(g[0] - start[0]) <= 3.0 and abs(g[1] - start[1]) <= 3.0:
-                break
+        g = random_goal(rng, p.x, p.y, start[:2])
         probe.send_goal(*g)
         probe.wait_for(lambda: _near(probe, g, 0.03), 8.0)
     probe.send_goal(*start)
