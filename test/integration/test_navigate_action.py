@@ -10,6 +10,7 @@ from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 
 import msg_defs
+from cambada_motion.core.navigation import SETTLE
 from msg_defs.conversions import yaw_to_quaternion
 from graph_support import pose_of, ready, sim_probe, start_sim
 
@@ -64,11 +65,15 @@ def _goal(x, y, yaw, frame='odom'):
 
 
 def _send(probe, client, goal, feedback=None):
+    fut = None
     for _ in range(3):    # rclpy's client drops a response that beats its own bookkeeping
-        fut = client.send_goal_async(goal, feedback_callback=feedback)   # of the request
+        try:              # of the request, or fails on it (ValueError): send again
+            fut = client.send_goal_async(goal, feedback_callback=feedback)
+        except ValueError:
+            continue
         if probe.wait_for(fut.done, 2.0):
             break
-    assert fut.done()
+    assert fut is not None and fut.done()
     handle = fut.result()
     assert handle.accepted
     return handle
@@ -101,8 +106,11 @@ def test_a_goal_succeeds_with_feedback_and_the_agent_then_goes_quiet(graphs, tmp
         assert dist[0] > 1.5 and dist[-1] < 0.05
         left = [f.feedback.estimated_time_remaining for f in fb]
         assert left[0].sec + left[0].nanosec * 1e-9 > 1.0
-        assert fb[-1].feedback.navigation_time.sec + fb[-1].feedback.navigation_time.nanosec \
-            * 1e-9 > 1.0
+        # the time counts up; the goal ends after a second on the goal (a frame less:
+        # a goal sent again when the first response was dropped starts on the goal)
+        ours = [f.feedback.navigation_time for f in fb if f.goal_id == handle.goal_id]
+        times = [t.sec + t.nanosec * 1e-9 for t in ours]
+        assert times == sorted(times) and times[-1] >= SETTLE - 0.05
         # arrived: one zero twist, then nothing on cmd_vel (teleop may drive)
         n = len(probe.get(msg_defs.CMD_VEL))
         probe.sleep(1.0)

@@ -142,11 +142,15 @@ class Soak:
             g.pose.header.frame_id = msg_defs.ODOM_FRAME
             g.pose.pose.position.x, g.pose.pose.position.y = goal[0], goal[1]
             g.pose.pose.orientation = yaw_to_quaternion(goal[2])
+            fut = None
             for _ in range(3):    # rclpy's client drops a response that beats its own
-                fut = self.client.send_goal_async(g)     # bookkeeping of the request:
-                if self.p.wait_for(fut.done, 2.0):      # send again (the agent then
-                    break                                # preempts the first)
-            ok = fut.done() and fut.result().accepted
+                try:                                     # bookkeeping of the request, or
+                    fut = self.client.send_goal_async(g)  # fails on it (ValueError):
+                except ValueError:                       # send again (the agent then
+                    continue                             # preempts the first)
+                if self.p.wait_for(fut.done, 2.0):
+                    break
+            ok = fut is not None and fut.done() and fut.result().accepted
             why = 'not accepted'
             if ok:
                 res = fut.result().get_result_async()
