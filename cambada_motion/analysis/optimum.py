@@ -166,10 +166,10 @@ def cached_minimum_time(start, goal, robot: RobotDescription, frame: str = 'worl
 
 
 def rest_arrival(start, goal, robot: RobotDescription, line_tolerance: float = 0.02,
-                 n: int = 80) -> float | None:
+                 n: int = 80, frame: str = 'world') -> float | None:
     """What a robot that *stops on the goal* can do at best: d_a + the time at which the
     least-time motion from rest to rest exactly at ``goal`` (within ``line_tolerance`` of
-    the straight line, over-the-floor acceleration disc; the agent's optimiser,
+    the straight line, the acceleration disc of ``frame``; the agent's optimiser,
     :class:`~cambada_motion.core.optimal_plan.TrajectoryOptimizer`, with N = ``n`` and no
     wheel margin) is within the tolerance (2 cm, 2 deg) for good. ``optimum_s`` lets the
     robot arrive still moving, as fast as it could stop inside the tolerance (it would stop
@@ -186,14 +186,15 @@ def rest_arrival(start, goal, robot: RobotDescription, line_tolerance: float = 0
     limits = PlanLimits(robot.max_linear_accel, robot.max_angular_accel,
                         fastest_speed(kin, c), robot.max_angular_speed, c)
     s, g = Pose2D(*(float(v) for v in start)), Pose2D(*(float(v) for v in goal))
-    guess = plan_motion(s, (0.0, 0.0, 0.0), g, t0=0.0, limits=limits, kinematics=kin)
+    guess = plan_motion(s, (0.0, 0.0, 0.0), g, t0=0.0, limits=limits, kinematics=kin,
+                        frame=frame)
     d = math.hypot(g.x - s.x, g.y - s.y)
     line = (g.x, g.y, (g.x - s.x) / d, (g.y - s.y) / d) if d > 1e-9 else (g.x, g.y, 1.0, 0.0)
     gth = guess.theta[-1] + wrap_angle(g.theta - guess.theta[-1])
     opt = TrajectoryOptimizer(OptimizerConfig(limits, tuple(robot.wheel_angles),
                                               robot.robot_radius, robot.wheel_radius,
                                               intervals=n, wheel_margin=1.0,
-                                              max_iterations=3000))
+                                              max_iterations=3000, frame=frame))
     plan = opt.solve(Job(0.0, (s.x, s.y, s.theta, 0.0, 0.0, 0.0), (g.x, g.y, gth), line,
                          line_tolerance, guess), step=0.001)
     if plan is None:
@@ -207,11 +208,15 @@ def rest_arrival(start, goal, robot: RobotDescription, line_tolerance: float = 0
 
 
 def cached_rest_arrival(start, goal, robot: RobotDescription,
-                        line_tolerance: float = 0.02) -> float | None:
-    """:func:`rest_arrival`, solved once per move and robot (as :func:`cached_minimum_time`)."""
-    key = json.dumps({'start': [round(float(v), 6) for v in start],
-                      'goal': [round(float(v), 6) for v in goal], 'robot': asdict(robot),
-                      'line': line_tolerance, 'kind': 'rest', 'v': 1}, sort_keys=True)
+                        line_tolerance: float = 0.02, frame: str = 'world') -> float | None:
+    """:func:`rest_arrival`, solved once per move, robot and frame (as
+    :func:`cached_minimum_time`)."""
+    key = {'start': [round(float(v), 6) for v in start],
+           'goal': [round(float(v), 6) for v in goal], 'robot': asdict(robot),
+           'line': line_tolerance, 'kind': 'rest', 'v': 1}
+    if frame != 'world':
+        key['frame'] = frame
+    key = json.dumps(key, sort_keys=True)
     path = os.path.join(_cache_dir(), 'rest-' + hashlib.sha256(key.encode()).hexdigest()[:20]
                         + '.json')
     try:
@@ -219,7 +224,7 @@ def cached_rest_arrival(start, goal, robot: RobotDescription,
             return json.load(f)['time_s']
     except (OSError, ValueError, TypeError, KeyError):
         pass
-    t = rest_arrival(start, goal, robot, line_tolerance)
+    t = rest_arrival(start, goal, robot, line_tolerance, frame=frame)
     try:
         os.makedirs(os.path.dirname(path), exist_ok=True)
         with open(path, 'w') as f:
@@ -234,15 +239,15 @@ def move_optimum(start, goal, robot: RobotDescription, frame: str, cycle_period:
     """``optimum_s`` (free path) and ``line_optimum_s`` (within ``line_tolerance`` of the
     straight line) of a move: d_a + the continuous optimum − one HWcomm cycle (see the
     module doc), cached. ``check_yaw`` False: any final heading (Fig. 9).
-    With the world frame and the heading checked also ``rest_optimum_s``: the same for a
-    robot that stops on the goal (:func:`rest_arrival`), the floor of such a strategy."""
+    With the heading checked also ``rest_optimum_s``: the same for a robot that stops on
+    the goal (:func:`rest_arrival`, in ``frame``), the floor of such a strategy."""
     yaw = TOL_YAW if check_yaw else math.pi
     free = cached_minimum_time(start, goal, robot, frame, tol_yaw=yaw)
     line = cached_minimum_time(start, goal, robot, frame, line_tolerance, tol_yaw=yaw)
     out = {'optimum_s': free.time_s - cycle_period,
            'line_optimum_s': max(line.time_s, free.time_s) - cycle_period}
-    if frame == 'world' and check_yaw:
-        rest = cached_rest_arrival(start, goal, robot, line_tolerance)
+    if check_yaw:
+        rest = cached_rest_arrival(start, goal, robot, line_tolerance, frame)
         if rest is not None:
             out['rest_optimum_s'] = rest - cycle_period
     return out

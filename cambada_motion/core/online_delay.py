@@ -29,6 +29,16 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   (wheel slip fits a lag too, but with a delay well short of the real one). The lag in use
   (:meth:`OnlineDelayEstimator.step_lag`, which the agent gives hwcomm) moves toward the
   estimate by at most ``lag_rate`` seconds per second.
+- **The floor's traction** (:mod:`.traction_estimation`), from the same window and the
+  commands as the lag makes them; once known, the lag and the delay are fitted on the
+  motion the floor makes of the commands (slip is no lag). A window counts for it if slip
+  fits better than none by
+  at least ``traction_contrast`` of the residual, its delay is the delay in use within
+  ``lag_delay_agreement`` and it lies below the limit in use (slip shows only above it). The traction in use (:meth:`OnlineDelayEstimator.step_traction`,
+  the acceleration the agent gives hwcomm's limiter and its own plans) moves toward
+  ``traction_margin`` of the estimate, never above the robot's a_max, by at most
+  ``traction_rate`` per second. A limit at or below the floor's traction makes no slip, so
+  no later window raises it again.
 """
 from __future__ import annotations
 
@@ -40,6 +50,7 @@ import numpy as np
 
 from .delay_estimation import estimate_delay
 from .lag_estimation import estimate_lag, lag_response
+from .traction_estimation import estimate_traction, slip_response
 
 MODES = ('off', 'monitor', 'adapt')
 STATES = ('no_excitation', 'converging', 'locked')
@@ -68,6 +79,10 @@ class OnlineDelayConfig:
     #: s: the delay fitted with the lag must be the delay in use within this: slip fits a
     #: "lag" too, with a delay 30-90 ms short of the real one, and leading it slips more
     lag_delay_agreement: float = 0.015
+    traction: bool = True       # estimate the floor's traction too
+    traction_contrast: float = 1.0   # slip must fit better than none by this share of the residual
+    traction_margin: float = 0.9     # the share of the estimate put in use
+    traction_rate: float = 1.0       # m/s^2 of change of the traction in use per second, at most
 
 
 @dataclass(frozen=True)
@@ -82,6 +97,7 @@ class WindowResult:
     pairs: int
     edge: bool = False          # the minimum lay on the edge of the search range
     lag_s: float = math.nan     # the motors' lag, s; nan if the window did not show it
+    traction: float = math.nan  # the floor's traction, m/s^2; nan if the window showed no slip
 
 
 def quick_verdict(snap: dict) -> WindowResult | None:
@@ -105,10 +121,15 @@ def estimate_window(snap: dict) -> WindowResult:
     sensing = float(np.median(snap['t_recv'] - snap['t_stamp'])) if len(snap['t_recv']) else \
         math.nan
     vx, vy, w = snap['vx'], snap['vy'], snap['w']
+    known = snap.get('traction')           # the floor's traction as last estimated
     lag = math.nan
     if cfg.lag:
+        lx, ly, lw = vx, vy, w
+        if known is not None:              # slip is no lag: the lag fitted on the motion
+            made = slip_response(snap['t_cmd'], np.column_stack([vx, vy, w]), known)
+            lx, ly, lw = made[:, 0], made[:, 1], made[:, 2]   # the floor makes of them
         try:
-            le = estimate_lag(snap['t_cmd'], vx, vy, w, snap['t_recv'], snap['x'], snap['y'],
+            le = estimate_lag(snap['t_cmd'], lx, ly, lw, snap['t_recv'], snap['x'], snap['y'],
                               snap['yaw'], d_min=snap['d_min'], d_max=snap['d_max'],
                               led=snap['led'], horizon=cfg.horizon)
         except ValueError:
@@ -117,6 +138,22 @@ def estimate_window(snap: dict) -> WindowResult:
                 and abs(le.delay_s - snap['delay']) <= cfg.lag_delay_agreement:
             lag = le.tau_s
             made = lag_response(snap['t_cmd'], np.column_stack([vx, vy, w]), lag, snap['led'])
+            vx, vy, w = made[:, 0], made[:, 1], made[:, 2]
+    traction = math.nan
+    if cfg.traction and snap.get('a_max'):
+        try:
+            te = estimate_traction(snap['t_cmd'], vx, vy, w, snap['t_recv'], snap['x'],
+                                   snap['y'], snap['yaw'], delay=snap['delay'],
+                                   a_max=snap['a_max'], horizon=cfg.horizon)
+        except ValueError:
+            te = None
+        if te is not None and math.isfinite(te.traction) and not te.edge \
+                and te.contrast >= cfg.traction_contrast * te.residual \
+                and abs(te.delay_s - snap['delay']) <= cfg.lag_delay_agreement:
+            traction = te.traction
+        slip = traction if math.isfinite(traction) else known
+        if slip is not None:               # the delay fitted on what the floor makes
+            made = slip_response(snap['t_cmd'], np.column_stack([vx, vy, w]), slip)
             vx, vy, w = made[:, 0], made[:, 1], made[:, 2]
     try:
         est = estimate_delay(snap['t_cmd'], vx, vy, w, snap['t_recv'],
@@ -137,14 +174,15 @@ def estimate_window(snap: dict) -> WindowResult:
         reason = 'the minimum lies on the edge of the search range'
     elif half > cfg.max_ci:
         reason = f'interval +-{1e3 * half:.1f} ms wider than +-{1e3 * cfg.max_ci:.0f} ms'
-    return WindowResult(est.delay_s, half, sensing, not reason, reason, est.pairs, edge, lag)
+    return WindowResult(est.delay_s, half, sensing, not reason, reason, est.pairs, edge, lag,
+                        traction)
 
 
 class OnlineDelayEstimator:
     """The window, the state and the delay in use (see the module's description)."""
 
     def __init__(self, config: OnlineDelayConfig, initial_delay: float,
-                 initial_lag: float = 0.0):
+                 initial_lag: float = 0.0, a_max: float | None = None):
         self.config = config
         self._poses: collections.deque = collections.deque()    # (t_recv, t_stamp, x, y, yaw)
         self._cmds: collections.deque = collections.deque()     # (stamp, vx, vy, w, led)
@@ -156,6 +194,9 @@ class OnlineDelayEstimator:
         self.applied = initial_delay
         self.lag: float | None = None       # the motors' lag, as last estimated
         self.lag_applied = initial_lag      # ... and in use (hwcomm leads by it)
+        self.a_max = a_max                  # the robot's (None: traction not estimated)
+        self.traction: float | None = None  # the floor's, as last estimated
+        self.traction_applied = a_max       # ... and the acceleration limit in use
         self.windows = 0            # windows estimated
         self.used = 0               # of them, excited ones
         self._recent: collections.deque = collections.deque(maxlen=2)
@@ -193,7 +234,7 @@ class OnlineDelayEstimator:
         if self.estimate is not None and not self._widen:
             lo, hi = max(lo, self.estimate - cfg.narrow), min(hi, self.estimate + cfg.narrow)
         return {'config': cfg, 'd_min': lo, 'd_max': hi, 'delay': self.applied,
-                'led': cmds[:, 4],
+                'led': cmds[:, 4], 'a_max': self.a_max, 'traction': self.traction,
                 't_recv': poses[:, 0], 't_stamp': poses[:, 1], 'x': poses[:, 2],
                 'y': poses[:, 3], 'yaw': poses[:, 4], 't_cmd': cmds[:, 0], 'vx': cmds[:, 1],
                 'vy': cmds[:, 2], 'w': cmds[:, 3]}
@@ -210,6 +251,11 @@ class OnlineDelayEstimator:
         self.reason = ''
         if math.isfinite(r.lag_s):
             self.lag = r.lag_s
+        # slip shows only above the limit in use: an estimate not below it is the
+        # staircase's catch-up, not the floor's limit
+        if math.isfinite(r.traction) and (self.traction_applied is None or
+                                          r.traction < 0.97 * self.traction_applied):
+            self.traction = r.traction
         self.estimate, self.ci_half, self.sensing = r.delay_s, r.ci_half_s, r.sensing_s
         self._recent.append(r.delay_s)
         agree = len(self._recent) == 2 and \
@@ -224,6 +270,18 @@ class OnlineDelayEstimator:
             self.lag_applied += max(-step, min(step, self.lag - self.lag_applied))
         self.lag_applied = max(lo, min(hi, self.lag_applied))
         return self.lag_applied
+
+    def step_traction(self, dt: float) -> float | None:
+        """The acceleration limit in use after ``dt`` more seconds: toward
+        ``traction_margin`` of the estimate (at most a_max) by at most ``traction_rate``
+        per s; a_max until a window shows slip; None without an a_max."""
+        if self.a_max is None:
+            return None
+        if self.traction is not None:
+            target = min(self.a_max, self.config.traction_margin * self.traction)
+            step = self.config.traction_rate * max(0.0, dt)
+            self.traction_applied += max(-step, min(step, target - self.traction_applied))
+        return self.traction_applied
 
     def step_applied(self, dt: float, lo: float, hi: float) -> float:
         """The delay in use after ``dt`` more seconds: toward the estimate at most

@@ -14,10 +14,9 @@ the goal* (a plan a robot can drive), held within ``line_tolerance`` of the stra
   goal and the line are its inputs): N intervals of length T/N with piecewise-constant
   accelerations (positions quadratic, velocities linear: exact for the limiter), every
   wheel ``|w_i| <= margin * C`` with the real wheel geometry at every node, the
-  acceleration disc over the floor (HWcomm's ``world`` limiter frame: with the ``body``
-  frame the limiter's discrete turn of the velocity departs from any such plan enough to
-  force replans, so the agent does not refine there), ``|w| <= max_angular_speed``,
-  ``|alpha| <= max_angular_accel``; minimise T. A guess (the heuristic plan) selects the
+  acceleration disc of HWcomm's limiter frame (:func:`accel_disc`: ``world`` over the
+  floor; ``body`` of the base_link velocity, at both ends of each interval),
+  ``|w| <= max_angular_speed``, ``|alpha| <= max_angular_accel``; minimise T. A guess (the heuristic plan) selects the
   local optimum; the result is sampled at 10 ms as a :class:`MotionPlan`.
 * :class:`PlanRefiner` — when to ask for it and what to do with the answer. A solve takes
   10-200 ms, longer than a camera frame, so it runs elsewhere (the agent: a worker
@@ -58,6 +57,7 @@ class OptimizerConfig:
     accel_margin: float = 1.0
     line_tolerance: float = 0.005  # m, from the straight line of the goal
     max_iterations: int = 300
+    frame: str = 'world'          # the robot's limiter_frame: where the disc a_max holds
 
     def kinematics(self) -> OmniKinematics:
         return OmniKinematics(self.wheel_angles, self.robot_radius, self.wheel_radius)
@@ -90,6 +90,17 @@ def interval_end(x, u, h):
                       x[3] + h * u[0], x[4] + h * u[1], x[5] + h * u[2])
 
 
+def accel_disc(x, u, frame: str) -> tuple:
+    """The squared acceleration the limiter of ``frame`` bounds by a_max², in state ``x``
+    under ``u``: ``world`` |a|², ``body`` |a - w x v|² (the change of the base_link
+    velocity; w x v = (-w vy, w vx))."""
+    if frame == 'world':
+        return (u[0] ** 2 + u[1] ** 2,)
+    if frame == 'body':
+        return ((u[0] + x[5] * x[4]) ** 2 + (u[1] - x[5] * x[3]) ** 2,)
+    raise ValueError("frame must be 'world' or 'body'")
+
+
 class TrajectoryOptimizer:
     """The program of the module doc, built on first use (CasADi's symbolic graph and the
     IPOPT instance, about 60 ms at N = 40)."""
@@ -118,9 +129,11 @@ class TrajectoryOptimizer:
             g.append(X[:, k + 1] - interval_end(xk, uk, h))
             lo += [0.0] * 6
             hi += [0.0] * 6
-            g.append(uk[0] ** 2 + uk[1] ** 2)
-            lo.append(-math.inf)
-            hi.append(a2)
+            for a in accel_disc(xk, uk, cfg.frame) + (
+                    accel_disc(X[:, k + 1], uk, cfg.frame) if cfg.frame == 'body' else ()):
+                g.append(a)
+                lo.append(-math.inf)
+                hi.append(a2)
         line_rows = []
         for k in range(1, n + 1):     # node 0 is the given start (it may be at C itself)
             xk = X[:, k]
@@ -231,7 +244,7 @@ def warm_up(config: OptimizerConfig) -> None:
     kin = config.kinematics()
     start, goal = Pose2D(1.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.5)
     plan = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=config.limits,
-                       kinematics=kin, frame='world')
+                       kinematics=kin, frame=config.frame)
     solve_job(config, Job(0.0, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, plan.theta[-1]),
                           (1.0, 0.0, -1.0, 0.0), config.line_tolerance, plan))
 

@@ -22,7 +22,7 @@ from ..core.online_delay import OnlineDelayConfig, OnlineDelayEstimator
 from ..core.validation import Rejections
 from ..process import main_for, set_executor_priority
 from ..throttle import ThrottledLog
-from .agent_adapt import HwcommLag, adapt
+from .agent_adapt import adapt, hwcomm_accel, hwcomm_lag
 from .agent_diagnostics import agent_status
 from .agent_goals import GoalIntake
 from .agent_inputs import read_executed, read_odom
@@ -58,8 +58,9 @@ class AgentNode(LockstepNode):
         self.sensing_in_use = self.params['sensing_delay']
         r = robot_from(self.params.values)
         self.delay = OnlineDelayEstimator(OnlineDelayConfig(window=self.params['delay_window']),
-                                          r.delay, r.motor_time_constant)
-        self.hwcomm_lag = HwcommLag(self, r.motor_time_constant)
+                                          r.delay, r.motor_time_constant, r.max_linear_accel)
+        self.hwcomm_lag = hwcomm_lag(self, r.motor_time_constant)
+        self.hwcomm_accel = hwcomm_accel(self, r.max_linear_accel)
         self._configure(set())
         self._cmd_topic = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] \
             else msg_defs.CMD_VEL
@@ -95,10 +96,12 @@ class AgentNode(LockstepNode):
             self.get_logger().warning(
                 f"strategy {p['strategy']!r} is deprecated (it is the same as "
                 f"{DEPRECATED_STRATEGIES[p['strategy']]!r}, which replaces it in the next release)")
-        # plans leave hwcomm the headroom to lead the lag in use (learned, or declared)
+        # plans leave hwcomm the headroom to lead the lag in use (learned, or declared) and
+        # keep within the acceleration its limiter allows (the floor's traction, learned)
         self.plan_lag = self.hwcomm_lag.sent
-        controller = PoseController(controller_config(dict(p.values,
-                                                           motor_time_constant=self.plan_lag)))
+        self.plan_accel = min(self.hwcomm_accel.sent, p['max_linear_accel'])
+        controller = PoseController(controller_config(dict(
+            p.values, motor_time_constant=self.plan_lag, max_linear_accel=self.plan_accel)))
         settings = dict(cycle_settings(p.values, controller), refiner=self.optimizer.
                         for_controller(controller, p.values, self.get_logger()))
         if self.core is None:
@@ -184,7 +187,8 @@ class AgentNode(LockstepNode):
     # --- the delay measured while driving (core/online_delay.py) ---------------------------
     def _on_delay_timer(self) -> None:
         """Once a second: the worker's estimate collected and the next asked for; with
-        adapt, the delay and the motor lag in use moved toward it (agent_adapt.py)."""
+        adapt, the delay, the motor lag and the acceleration limit in use moved toward it
+        (agent_adapt.py)."""
         p = self.params
         now = self._now()
         dt = 0.0 if self._delay_tick is None else now - self._delay_tick

@@ -56,10 +56,11 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'covariance takes the camera\'s pose as it is; 0 = never filter', lo=0.0, hi=1.0),
     Param('pose_filter_model_error_yaw', 0.002, 'The same for the heading, rad',
           lo=0.0, hi=1.0),
-    Param('delay_estimation', 'adapt', 'The delay and the motors\' lag measured while '
-          'driving (core/online_delay.py, in a worker process): off; monitor = report them '
-          'in diagnostics; adapt = also drive the predictor with the delay and give hwcomm '
-          'the lag to lead by (gradually, within their ranges)',
+    Param('delay_estimation', 'adapt', 'The delay, the motors\' lag and the floor\'s '
+          'traction measured while driving (core/online_delay.py, in a worker process): '
+          'off; monitor = report them in diagnostics; adapt = also drive the predictor with '
+          'the delay, give hwcomm the lag to lead by and the traction as its acceleration '
+          'limit (gradually, within their ranges)',
           choices=ONLINE_MODES),
     Param('delay_window', 10.0, 'Seconds of odom and executed commands per estimate',
           lo=2.0, hi=120.0, read_only=True),

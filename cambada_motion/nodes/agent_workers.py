@@ -72,12 +72,8 @@ class PlanOptimizerWorker:
 
     def for_controller(self, controller, values: dict, logger) -> PlanRefiner | None:
         """The refiner of ``controller``'s plans with the agent's parameter ``values``, or
-        None (not time_optimal, plan_optimizer off, a body-frame limiter, no casadi)."""
+        None (not time_optimal, plan_optimizer off, no casadi)."""
         if not controller.plans or values['plan_optimizer'] == 'off':
-            return None
-        if values['limiter_frame'] != 'world':
-            logger.info('plan_optimizer: only with the world-frame limiter (the robot\'s '
-                        'limiter_frame world); the plans are not refined', once=True)
             return None
         import importlib.util
         if importlib.util.find_spec('casadi') is None:
@@ -86,7 +82,8 @@ class PlanOptimizerWorker:
             return None
         r = robot_from(values)
         return self.refiner(OptimizerConfig(controller.plan_limits, tuple(r.wheel_angles),
-                                            r.robot_radius, r.wheel_radius),
+                                            r.robot_radius, r.wheel_radius,
+                                            frame=r.limiter_frame),
                             values['plan_optimizer_lead'])
 
     def refiner(self, config: OptimizerConfig, lead: float) -> PlanRefiner:

@@ -129,6 +129,33 @@ def test_the_agent_learns_the_motors_lag_and_hwcomm_leads_by_it(graphs, tmp_path
         probe.close()
 
 
+def test_the_agent_learns_the_floors_traction_and_hwcomm_limits_to_it(graphs, tmp_path,
+                                                                      domain_id):
+    """A floor that transmits 2.4 of the robot's 3.0 m/s^2, unknown to the robot's nodes:
+    with adapt, within 15 s of driving the agent's estimate comes within 0.1 of 2.4, and
+    the acceleration limit in use, and hwcomm's max_linear_accel parameter with it, to 0.9
+    of the estimate."""
+    g = start_sim(graphs, tmp_path, domain_id, fake_odometry={'traction_limit': 2.4},
+                  agent={'delay_estimation': 'adapt'})
+    probe = sim_probe(domain_id=domain_id, graphs=[g])
+    try:
+        ready(probe)
+
+        def in_use():
+            v = probe.diagnostic('agent', 'accel_limit_in_use_ms2')
+            return float(v) if v else 3.0
+        drive_random_goals(probe, 15.0, lambda: in_use() < 2.3)
+        est = probe.diagnostic('agent', 'estimated_traction_ms2')
+        assert est and abs(float(est) - 2.4) < 0.1, est
+        assert in_use() == pytest.approx(0.9 * float(est), abs=0.02)
+        client = AsyncParameterClient(probe.node, 'hwcomm')
+        assert client.wait_for_services(timeout_sec=5.0)
+        got = _call(probe, client.get_parameters(['max_linear_accel']))
+        assert got.values[0].double_value == pytest.approx(in_use(), abs=0.02)
+    finally:
+        probe.close()
+
+
 def test_a_killed_agent_leaves_no_worker_behind(graphs, tmp_path, domain_id):
     """The agent's delay estimation and time_optimal's plan optimiser run in worker
     processes. An agent killed with SIGKILL (a crash) takes them along instead of leaving

@@ -4,6 +4,7 @@ it splices with (core/motion_plan.py), and the agent keeping the plan it made
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -94,11 +95,42 @@ def test_since_and_spliced_keep_the_plan_and_join_another_at_its_start():
     assert joined.end == pytest.approx(10.7)
 
 
-def _loop(start, goal, *, refiner=None, hop=0.0005, duration=4.0, agent=None):
+BODY = replace(CONFIG, frame='body')
+
+
+def test_the_body_frame_disc_is_the_world_disc_without_rotation():
+    """2 m along body -x, no turn: w = 0, so |a - w x v| = |a| and the body-frame optimum
+    is the same closed-form 2 sqrt(d / a) = 1.633 s."""
+    plan = TrajectoryOptimizer(BODY).solve(_job(Pose2D(2.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.0)))
+    assert plan is not None
+    assert plan.duration == pytest.approx(2.0 * math.sqrt(2.0 / 3.0), abs=2e-3)
+
+
+def test_a_body_frame_plan_leaves_room_for_the_turn_of_the_velocity():
+    """1.5 m with a half turn: the world-frame plan asks |a - w x v| up to far beyond
+    a_max (the turn of its velocity); the body-frame plan keeps it within a_max at every
+    10 ms sample (within 3 %: the disc holds at the nodes, 25 ms apart here), and is
+    slower for it."""
+    start, goal = Pose2D(1.5, 0.0, 0.0), Pose2D(0.0, 0.0, math.pi)
+
+    def body_accel(plan):
+        vx, vy, w, t = (np.asarray(v) for v in (plan.vx, plan.vy, plan.w, plan.times))
+        ax, ay = np.diff(vx) / np.diff(t), np.diff(vy) / np.diff(t)
+        return np.hypot(ax + w[:-1] * vy[:-1], ay - w[:-1] * vx[:-1])
+    world = OPT.solve(_job(start, goal))
+    body = TrajectoryOptimizer(BODY).solve(_job(start, goal, plan_motion(
+        start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=LIMITS, kinematics=KIN, frame='body')))
+    assert world is not None and body is not None
+    assert body_accel(world).max() > 1.5 * R.max_linear_accel
+    assert body_accel(body).max() <= 1.03 * R.max_linear_accel
+    assert body.duration > world.duration
+
+
+def _loop(start, goal, *, refiner=None, hop=0.0005, duration=4.0, agent=None, frame='world'):
     agent = agent or agent_cycle(strategy='time_optimal', plan_output='plan',
-                                 plan_frame='world')
+                                 plan_frame=frame)
     agent.refiner = refiner
-    tr = simulate(agent, hwcomm_cycle(limiter_frame='world'), plant(start),
+    tr = simulate(agent, hwcomm_cycle(limiter_frame=frame), plant(start),
                   agent_period=AGENT['control_period'], camera_period=1.0 / ROBOT['camera_rate'],
                   sensing_delay=ROBOT['sensing_delay'], duration=duration, goal=goal, hop=hop,
                   hwcomm_offset=0.005, agent_trigger='odom', hwcomm_on_cmd=True)
@@ -123,6 +155,23 @@ def test_the_refined_plan_takes_over_and_arrives_sooner_on_the_line(move):
     agent, tr, t_opt = _loop(start, goal, refiner=refiner)
     assert (refiner.sent, refiner.taken, refiner.late, refiner.failed) == (1, 1, 0, 0)
     assert t_opt < t_plain - 0.01 * t_plain, (t_opt, t_plain)
+    assert max(abs(p.y) for p in tr.true_pose) < 0.01
+    assert min(p.x for p in tr.true_pose) > -0.005
+
+
+@pytest.mark.parametrize('move', [(4.0, 45.0, 0.0), (3.0, 170.0, 0.0)])
+def test_with_the_body_frame_limiter_the_refined_plan_takes_over_too(move):
+    """The same with hwcomm's body-frame limiter and the optimiser in that frame: taken,
+    sooner than plan_motion's body-frame plan by >= 2 %, within 1 cm of the line, no
+    overshoot."""
+    m, deg, h0 = move
+    start = Pose2D(m, 0.0, math.radians(h0))
+    goal = Pose2D(0.0, 0.0, math.radians(h0 + deg))
+    _, _, t_plain = _loop(start, goal, frame='body')
+    refiner = PlanRefiner(InlineSolver(BODY, latency=0.05))
+    _, tr, t_opt = _loop(start, goal, refiner=refiner, frame='body')
+    assert (refiner.sent, refiner.taken, refiner.late, refiner.failed) == (1, 1, 0, 0)
+    assert t_opt < t_plain - 0.02 * t_plain, (t_opt, t_plain)
     assert max(abs(p.y) for p in tr.true_pose) < 0.01
     assert min(p.x for p in tr.true_pose) > -0.005
 

@@ -177,7 +177,7 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
                f"`{cfg.get('moves_limiter_frame') or cfg.get('limiter_frame') or 'world'}`"
                + (f', each {repeats} times' if repeats > 1 else '') + '. `time_optimal` '
                'sends a time-stamped plan at the limits, kept while the robot follows it and '
-               'refined by an optimiser (with the world-frame limiter), which hwcomm '
+               'refined by an optimiser in that limiter frame, which hwcomm '
                'evaluates at its own cycle (`cambada_motion/core/motion_plan.py`, '
                '`optimal_plan.py`). The reference is `rest_optimum_s`, the least time of a '
                'robot that stops on the goal; `line_optimum_s` (arriving still moving) is the '

@@ -110,10 +110,11 @@ ROBUSTNESS = {
 }
 
 
-#: The conditions whose robot learns before its move: an unknown motor lag is learned
-#: while driving (``delay_estimation: adapt``), so each of their moves follows
-#: ``robustness_warmup`` seconds of random goals, as on a robot that has been driving.
-LEARNING = ('lag_30ms', 'lag_80ms', 'all')
+#: The conditions whose robot learns before its move: an unknown motor lag and the floor's
+#: traction are learned while driving (``delay_estimation: adapt``), so each of their
+#: moves follows ``robustness_warmup`` seconds of random goals, as on a robot that has been
+#: driving.
+LEARNING = ('lag_30ms', 'lag_80ms', 'slip', 'all')
 
 
 @dataclass
