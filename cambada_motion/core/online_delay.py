@@ -53,6 +53,9 @@ from .lag_estimation import estimate_lag, lag_response
 from .traction_estimation import estimate_traction, slip_response
 
 MODES = ('off', 'monitor', 'adapt')
+#: Slip shows only above the acceleration limit in use: a traction estimate not below
+#: this share of it is the catch-up of hwcomm's velocity staircase (or a lag), not slip
+SLIP_BELOW = 0.97
 STATES = ('no_excitation', 'converging', 'locked')
 
 
@@ -149,7 +152,8 @@ def estimate_window(snap: dict) -> WindowResult:
             te = None
         if te is not None and math.isfinite(te.traction) and not te.edge \
                 and te.contrast >= cfg.traction_contrast * te.residual \
-                and abs(te.delay_s - snap['delay']) <= cfg.lag_delay_agreement:
+                and abs(te.delay_s - snap['delay']) <= cfg.lag_delay_agreement \
+                and te.traction < SLIP_BELOW * snap['limit']:
             traction = te.traction
         slip = traction if math.isfinite(traction) else known
         if slip is not None:               # the delay fitted on what the floor makes
@@ -235,6 +239,7 @@ class OnlineDelayEstimator:
             lo, hi = max(lo, self.estimate - cfg.narrow), min(hi, self.estimate + cfg.narrow)
         return {'config': cfg, 'd_min': lo, 'd_max': hi, 'delay': self.applied,
                 'led': cmds[:, 4], 'a_max': self.a_max, 'traction': self.traction,
+                'limit': self.traction_applied,
                 't_recv': poses[:, 0], 't_stamp': poses[:, 1], 'x': poses[:, 2],
                 'y': poses[:, 3], 'yaw': poses[:, 4], 't_cmd': cmds[:, 0], 'vx': cmds[:, 1],
                 'vy': cmds[:, 2], 'w': cmds[:, 3]}
@@ -251,10 +256,7 @@ class OnlineDelayEstimator:
         self.reason = ''
         if math.isfinite(r.lag_s):
             self.lag = r.lag_s
-        # slip shows only above the limit in use: an estimate not below it is the
-        # staircase's catch-up, not the floor's limit
-        if math.isfinite(r.traction) and (self.traction_applied is None or
-                                          r.traction < 0.97 * self.traction_applied):
+        if math.isfinite(r.traction):
             self.traction = r.traction
         self.estimate, self.ci_half, self.sensing = r.delay_s, r.ci_half_s, r.sensing_s
         self._recent.append(r.delay_s)

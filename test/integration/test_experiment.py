@@ -245,8 +245,10 @@ def test_the_robustness_runs_and_the_condition_keys():
     assert lag['hwcomm']['motor_time_constant'] == 0.0         # unknown to the robot's nodes
     assert by['lag_80ms_known'][0].overrides['hwcomm']['motor_time_constant'] == 0.08
     assert by['receive_stamps'][0].overrides['agent']['use_odom_stamps'] is False
-    # an unknown lag is learned while driving: those moves follow the warm-up, no other
-    assert {r.variant.split(':')[0] for r in runs if r.warmup} == {'lag_30ms', 'lag_80ms', 'all'}
+    # an unknown lag and the floor's traction are learned while driving: those moves
+    # follow the warm-up, no other
+    assert {r.variant.split(':')[0] for r in runs if r.warmup} == {'lag_30ms', 'lag_80ms',
+                                                                  'slip', 'all'}
     assert {r.warmup for r in runs if r.warmup} == {cfg['robustness_warmup']}
     seeds = {r.overrides['fake_odometry']['noise_seed'] for r in by['noise']}
     assert seeds == {0, 1}
