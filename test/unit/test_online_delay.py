@@ -88,12 +88,11 @@ def test_a_window_of_constant_commands_is_judged_without_the_estimate():
     assert quick_verdict(est2.snapshot()) is None       # varying: the estimate runs
 
 
-@pytest.mark.parametrize('led', [0.0, 0.05])
-def test_learns_the_motors_lag_and_the_delay_beside_it(led):
-    """Motors lagging 80 ms behind the setpoints (a plant, not the estimator's own model),
-    the delay 0.165 s: the window gives both, whether hwcomm leads the setpoints by
-    nothing or by a wrong 50 ms (its setpoints then are the executed commands led, which
-    the lagging plant follows); the lag in use moves toward the estimate at lag_rate."""
+def plant_window(est: OnlineDelayEstimator, *, led: float = 0.0, lag: float = 0.0,
+                 traction: float = 0.0, gain: float = 1.0) -> None:
+    """10 s of the excitation (scaled by ``gain``) through hwcomm (leading by ``led``, no
+    limit to speak of) into a plant with motors lagging ``lag`` on a floor of
+    ``traction`` (0 = no slip), the delay 0.165 s, the poses stamped 0.12 s back."""
     from cambada_motion.core.geometry import Pose2D
     from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
     from cambada_motion.core.kinematics import OmniKinematics
@@ -102,35 +101,9 @@ def test_learns_the_motors_lag_and_the_delay_beside_it(led):
     hw = HwcommCycle(HwcommConfig(chord_arc=False, motor_time_constant=led,
                                   max_linear_accel=50.0, max_angular_accel=100.0,
                                   max_wheel_speed=1e3), kin)
-    plant = OmniPlant(PlantConfig(actuation_delay=0.045, motor_time_constant=0.08,
-                                  max_wheel_speed=1e3, motor_timeout=0.0), kin, Pose2D())
-    est = OnlineDelayEstimator(CFG, initial_delay=0.165, initial_lag=led)
-    for t in np.arange(0.0, 10.0, 0.01):
-        hw.set_command(*(float(v) for v in excitation(float(t))), float(t))
-        out = hw.step(float(t))
-        plant.command(float(t), out.setpoints)
-        est.add_command(float(t), *out.executed)
-    for t in np.arange(0.5, 10.0, 0.04):
-        p = plant.advance_to(t - 0.12)
-        est.add_pose(float(t), float(t) - 0.12, p.x, p.y, p.theta)
-    est.update(estimate_window(est.snapshot()))
-    assert est.lag == pytest.approx(0.08, abs=2e-3)
-    assert est.estimate == pytest.approx(0.165, abs=2e-3)
-    assert est.step_lag(1.0, 0.0, 0.25) == pytest.approx(led + CFG.lag_rate)
-
-
-def _slipping_window(traction: float, est: OnlineDelayEstimator, gain: float = 1.5):
-    """10 s of the excitation (scaled by ``gain``) through hwcomm (no limit to speak of)
-    into a plant on a floor of ``traction`` (0 = no slip), the delay 0.165 s."""
-    from cambada_motion.core.geometry import Pose2D
-    from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
-    from cambada_motion.core.kinematics import OmniKinematics
-    from cambada_motion.core.plant import OmniPlant, PlantConfig
-    kin = OmniKinematics()
-    hw = HwcommCycle(HwcommConfig(chord_arc=False, max_linear_accel=50.0,
-                                  max_angular_accel=100.0, max_wheel_speed=1e3), kin)
-    plant = OmniPlant(PlantConfig(actuation_delay=0.045, traction_limit=traction,
-                                  max_wheel_speed=1e3, motor_timeout=0.0), kin, Pose2D())
+    plant = OmniPlant(PlantConfig(actuation_delay=0.045, motor_time_constant=lag,
+                                  traction_limit=traction, max_wheel_speed=1e3,
+                                  motor_timeout=0.0), kin, Pose2D())
     for t in np.arange(0.0, 10.0, 0.01):
         hw.set_command(*(gain * float(v) for v in excitation(float(t))), float(t))
         out = hw.step(float(t))
@@ -141,6 +114,20 @@ def _slipping_window(traction: float, est: OnlineDelayEstimator, gain: float = 1
         est.add_pose(float(t), float(t) - 0.12, p.x, p.y, p.theta)
 
 
+@pytest.mark.parametrize('led', [0.0, 0.05])
+def test_learns_the_motors_lag_and_the_delay_beside_it(led):
+    """Motors lagging 80 ms behind the setpoints (a plant, not the estimator's own model),
+    the delay 0.165 s: the window gives both, whether hwcomm leads the setpoints by
+    nothing or by a wrong 50 ms (its setpoints then are the executed commands led, which
+    the lagging plant follows); the lag in use moves toward the estimate at lag_rate."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165, initial_lag=led)
+    plant_window(est, led=led, lag=0.08)
+    est.update(estimate_window(est.snapshot()))
+    assert est.lag == pytest.approx(0.08, abs=2e-3)
+    assert est.estimate == pytest.approx(0.165, abs=2e-3)
+    assert est.step_lag(1.0, 0.0, 0.25) == pytest.approx(led + CFG.lag_rate)
+
+
 def test_learns_the_floors_traction_where_the_wheels_slip():
     """The excitation at 1.5 times its size asks up to about 3 m/s^2 of the base over the
     floor; a floor that transmits 1.5 slips: the window gives 1.5 (the plant's own slip,
@@ -148,14 +135,14 @@ def test_learns_the_floors_traction_where_the_wheels_slip():
     moves from the robot's 3.0 toward 0.9 * 1.5 at 1 m/s^2 per second. A floor that
     holds gives none, and the limit stays a_max."""
     est = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
-    _slipping_window(1.5, est)
+    plant_window(est, traction=1.5, gain=1.5)
     est.update(estimate_window(est.snapshot()))
     assert est.traction == pytest.approx(1.5, abs=0.05)
     assert est.estimate == pytest.approx(0.165, abs=2e-3)
     assert est.step_traction(1.0) == pytest.approx(2.0)
     assert est.step_traction(10.0) == pytest.approx(0.9 * est.traction)
     firm = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
-    _slipping_window(0.0, firm)
+    plant_window(firm, gain=1.5)
     firm.update(estimate_window(firm.snapshot()))
     assert firm.traction is None and firm.step_traction(10.0) == 3.0
     assert firm.estimate == pytest.approx(0.165, abs=2e-3)
