@@ -32,10 +32,11 @@ the agent's own odometry and executed commands (numpy; no rclpy).
 - **The floor's traction** (:mod:`.traction_estimation`), from the same window and the
   commands as the lag makes them; once known, the lag and the delay are fitted on the
   motion the floor makes of the commands (slip is no lag). A window counts for it if slip
-  fits better than none by
-  at least ``traction_contrast`` of the residual, its delay is the delay in use within
-  ``lag_delay_agreement`` and it lies below the limit in use (slip shows only above it). The traction in use (:meth:`OnlineDelayEstimator.step_traction`,
-  the acceleration the agent gives hwcomm's limiter and its own plans) moves toward
+  fits better than none by at least ``traction_contrast`` of the residual, its delay is
+  the delay in use within ``lag_delay_agreement`` and it lies below ``SLIP_BELOW`` of the
+  limit in use (slip shows only above it). The traction in use
+  (:meth:`OnlineDelayEstimator.step_traction`, the acceleration the agent gives hwcomm's
+  limiter and its own plans) moves toward
   ``traction_margin`` of the estimate, never above the robot's a_max, by at most
   ``traction_rate`` per second. A limit at or below the floor's traction makes no slip, so
   no later window raises it again.

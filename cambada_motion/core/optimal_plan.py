@@ -16,8 +16,9 @@ the goal* (a plan a robot can drive), held within ``line_tolerance`` of the stra
   wheel ``|w_i| <= margin * C`` with the real wheel geometry at every node, the
   acceleration disc of HWcomm's limiter frame (:func:`accel_disc`: ``world`` over the
   floor; ``body`` of the base_link velocity, at both ends of each interval),
-  ``|w| <= max_angular_speed``, ``|alpha| <= max_angular_accel``; minimise T. A guess (the heuristic plan) selects the
-  local optimum; the result is sampled at 10 ms as a :class:`MotionPlan`.
+  ``|w| <= max_angular_speed``, ``|alpha| <= max_angular_accel``; minimise T. A guess
+  (the heuristic plan) selects the local optimum; the result is sampled at 10 ms as a
+  :class:`MotionPlan`.
 * :class:`PlanRefiner` — when to ask for it and what to do with the answer. A solve takes
   10-200 ms, longer than a camera frame, so it runs elsewhere (the agent: a worker
   process; the virtual-time loop: :class:`InlineSolver`): the robot starts on the

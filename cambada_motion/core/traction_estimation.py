@@ -13,9 +13,9 @@
   (:class:`.delay_estimation.Pairs`); J(A, d) the mean squared error, the delay d
   searched near the one in use.
 * **Minimum.** J over the grid of A (0.1 m/s^2 apart) and of no slip at all, each at its
-  best delay (2 ms apart); refined by a parabola. ``contrast``: how much lower J is at the estimate than without slip, against
-  the residual. A window that never asked for more than A shows no slip and gives none
-  (:mod:`.online_delay`).
+  best delay (2 ms apart); refined by a parabola. ``contrast``: how much lower J is at
+  the estimate than without slip, against the residual. A window that never asked for
+  more than A shows no slip and gives none (:mod:`.online_delay`).
 """
 from __future__ import annotations
 

@@ -146,3 +146,16 @@ def test_learns_the_floors_traction_where_the_wheels_slip():
     firm.update(estimate_window(firm.snapshot()))
     assert firm.traction is None and firm.step_traction(10.0) == 3.0
     assert firm.estimate == pytest.approx(0.165, abs=2e-3)
+
+
+def test_a_traction_not_below_the_limit_in_use_is_not_taken():
+    """The same slipping window with the limit already at 1.4 (below the floor's 1.5):
+    an estimate of 1.5 is no slip the limit let through, so none is taken and the limit
+    stays."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
+    est.traction_applied = 1.4
+    plant_window(est, traction=1.5, gain=1.5)
+    r = estimate_window(est.snapshot())
+    est.update(r)
+    assert np.isnan(r.traction) and est.traction is None
+    assert est.step_traction(10.0) == 1.4
