@@ -47,10 +47,8 @@ class AgentNode(LockstepNode):
         self.core: AgentCycle | None = None
         self.params = ParamSet(self, PARAMS, on_change=self._configure)
         self.setup_lockstep(self.params['lockstep'])
-        self.optimizer = PlanOptimizerWorker(self.lockstep, self.log)
+        self.optimizer = PlanOptimizerWorker(self.lockstep, self.log, self.hold)
         self.delay_worker = DelayWorker(self.lockstep, self.log)
-        if self.lockstep:    # the clock waits for the optimiser's warm-up
-            self.holds.append(self.optimizer.busy)
         self.scheduling = apply_middleware_priority(self, self.params['middleware_priority'])
         control = apply_scheduling(self, 'control_priority', self.params['control_priority'],
                                    set_executor_priority, 'the control thread', 'control ')

@@ -37,6 +37,7 @@ class HwcommParameter:
         self._pending = self._client.set_parameters(
             [Parameter(self.name, Parameter.Type.DOUBLE, float(value))])
         self._pending.add_done_callback(lambda f, v=float(value): self._done(f, v))
+        self._node.hold(self._pending)     # lockstep: hwcomm has it before the clock moves
 
     def _done(self, future, value: float) -> None:
         key = f'hwcomm_{self.name}'

@@ -59,16 +59,13 @@ class PlanOptimizerWorker:
     """The optimiser's process, started (and warmed up) when a configuration needs it, so
     that the first goal does not wait; a new robot or limits start a new one."""
 
-    def __init__(self, lockstep: bool, log):
+    def __init__(self, lockstep: bool, log, hold=lambda future: None):
         self.lockstep = lockstep
         self._log = log          # a ThrottledLog
+        self._hold = hold        # the lockstep clock waits for the warm-up
         self._pool = None
         self._config: OptimizerConfig | None = None
         self.ready = None        # a future: done once the worker has warmed up
-
-    def busy(self) -> bool:
-        """Warming up (the lockstep clock waits for it)."""
-        return self.ready is not None and not self.ready.done()
 
     def for_controller(self, controller, values: dict, logger) -> PlanRefiner | None:
         """The refiner of ``controller``'s plans with the agent's parameter ``values``, or
@@ -91,6 +88,7 @@ class PlanOptimizerWorker:
             self.close()
             self._pool = _pool(_plan_worker_init, config)
             self.ready = self._pool.submit(int)     # start the worker now; done = ready
+            self._hold(self.ready)
             self._config = config
         pool = self._pool
 

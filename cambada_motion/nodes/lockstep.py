@@ -123,7 +123,7 @@ class LockstepNode(Node):
         self._pending: list[tuple[str, int, Callable, object]] = []
         self.taken: dict[str, list[int]] = {}    # topic -> per subscription
         self.published: dict[str, list] = {}     # topic -> [count, publisher]
-        self.holds: list[Callable[[], bool]] = []   # busy while any says True
+        self._held: set = set()      # futures the clock waits for (:meth:`hold`)
         self._on_change = on_change
         self._round_id = 0           # the last round run
         self._waiting = None         # a round waiting for its messages
@@ -132,6 +132,21 @@ class LockstepNode(Node):
         if not observer:
             self._report_pub = msg_defs.LOCKSTEP.publisher(self)
             msg_defs.LOCKSTEP_ROUND.subscription(self, self._on_round)
+
+    def hold(self, future) -> None:
+        """In lockstep, the clock waits until ``future`` is done (a parameter set on
+        another node, a worker's warm-up): the node reports itself busy, and reports again
+        when it is done. Without lockstep, nothing."""
+        if not self._lockstep or future.done():
+            return
+        with self._lock:
+            self._held.add(future)
+        future.add_done_callback(self._release)
+
+    def _release(self, future) -> None:
+        with self._lock:
+            self._held.discard(future)
+        self._report()
 
     def _watch_clock(self) -> None:
         """Once a (wall) second with use_sim_time: simulated time that has not moved for
@@ -290,7 +305,7 @@ class LockstepNode(Node):
             timers = [t.due_ns for t in self._virtual_timers.values() if not t.is_canceled()]
             out = {'node': self._name, 'round': self._round_id, 't': self._now_ns(),
                    'next': min(timers) if timers else None,
-                   'busy': any(h() for h in self.holds),
+                   'busy': bool(self._held),
                    'sub': {k: list(v) for k, v in self.taken.items()},
                    'pub': {k: n for k, (n, _) in self.published.items()}}
             if matched:

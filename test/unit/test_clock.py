@@ -103,6 +103,30 @@ def test_a_timer_of_no_period_fires_once_in_the_instant_it_is_due(lockstep_node)
     assert fired == [40_000_000]
 
 
+def test_a_held_future_keeps_the_node_busy_and_its_end_is_reported(lockstep_node):
+    """A parameter set on hwcomm (or a worker's warm-up) holds the clock: the node reports
+    busy until the future is done, then reports again, and the driver's round waits."""
+    from concurrent.futures import Future
+
+    from cambada_motion.tools.harness.clock import LockstepDriver
+    node, reports = lockstep_node, []
+    node._report = lambda matched=False: reports.append(node.counts())
+    node._round(1, 40_000_000)
+    future = Future()
+    node.hold(future)
+    assert node.counts()['busy']
+    driver = LockstepDriver.__new__(LockstepDriver)      # its bookkeeping only
+    driver.round_id, driver.observers, driver.expected = 1, [], [node._name]
+    driver.reports = {node._name: node.counts()}
+    assert driver._done([node._name]) == f'{node._name} is busy'
+    future.set_result(None)
+    assert reports and not reports[-1]['busy'] and reports[-1]['round'] == 1
+    driver.reports = {node._name: reports[-1]}
+    assert driver._done([node._name]) is None
+    node.hold(future)                          # already done: nothing held
+    assert not node.counts()['busy']
+
+
 def test_lockstep_refuses_a_node_without_sim_time():
     import rclpy
 

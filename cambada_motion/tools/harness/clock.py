@@ -115,6 +115,8 @@ class LockstepDriver:
             r = self.reports.get(n)
             if r is None or r['round'] < self.round_id:
                 return f'{n} has not run round {self.round_id}'
+            if r['busy']:      # waiting for a future of its (LockstepNode.hold)
+                return f'{n} is busy'
         totals = self.published()
         for o in self.observers:
             why = behind(o.counts(), totals)
