@@ -19,7 +19,9 @@ goal, in the least time the constraints allow, at the limits themselves (no marg
 
 1. *Translation* along the straight line to the goal: the 1-D bang-bang profile
    (:func:`cambada_motion.core.trajectory.profile`) at a_max, speed-capped at V; a
-   velocity across the line (a moving start) is braked away at a_max meanwhile.
+   velocity across the line (a moving start) is braked and the robot brought back onto
+   the line meanwhile, the two sharing the disc |a| <= a_max (the least share across
+   that ends with the profile), so the limiter takes none of the line's braking.
 2. *The wheels*: with the heading theta(t) the body velocity is known, so each wheel's
    translational part A_i(t) is, and |A_i + B_i w| <= C bounds the angular velocity at
    every instant to [w_lo(t), w_hi(t)] (:func:`rotation_bounds`) — the direction-dependent
@@ -121,6 +123,12 @@ def rotation_profile(angle: float, w0: float, cap: np.ndarray, alpha: float,
 ROTATION_SLACK = 0.03
 #: The translation's share of a_max tried with the body-frame limiter (see plan_motion).
 BODY_ACCEL_FRACTIONS = (1.0, 0.85, 0.7)
+#: The most of a_max (as sin of the acceleration's angle to the line) that braking a
+#: velocity across the line takes from the profile along it.
+CROSS_SHARE_MAX = 0.6
+#: m: how far braking a velocity across the line may take the robot off it (within
+#: CROSS_SHARE_MAX)
+CROSS_EXCURSION = 0.008
 
 
 def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D, *,
@@ -205,33 +213,51 @@ def via_headings(pose: Pose2D, goal: Pose2D, kinematics: OmniKinematics) -> tupl
 def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, step,
                  passes, iterations, via=None) -> MotionPlan:
     a_max, alpha = limits.linear_accel, limits.angular_accel
-    a = fraction * a_max
     ex, ey = goal.x - pose.x, goal.y - pose.y
     d = math.hypot(ex, ey)
     ux, uy = (ex / d, ey / d) if d > 1e-9 else (1.0, 0.0)
     v_par = velocity[0] * ux + velocity[1] * uy
     px, py = velocity[0] - v_par * ux, velocity[1] - v_par * uy
     p0 = math.hypot(px, py)
+    a_all = fraction * a_max
+
+    def trans_time(v_cap: float, a: float) -> float:
+        return sum(t for t, _ in profile(d, v_par, v_cap, a)) if d > 1e-9 else \
+            abs(v_par) / a
+
+    # One disc |a| <= a_all for both directions: across the line the velocity p0 is braked
+    # and the robot brought back onto the line at a_cross = share a_all, in
+    # (1 + sqrt 2) p0 / a_cross (stop, then back by p0^2 / 2 a_cross from rest); along
+    # it the profile has a = sqrt(1 - share^2) a_all. The share: the least with which the
+    # way back ends with the profile (three fixed-point steps) and the robot leaves the
+    # line by at most CROSS_EXCURSION (p0^2 / 2 a_cross); at most CROSS_SHARE_MAX.
+    share, cross_time = 0.0, 0.0
+    if p0 > 1e-9:
+        near = p0 * p0 / (2.0 * a_all * CROSS_EXCURSION)
+        for _ in range(3):
+            t_line = trans_time(limits.max_speed, math.sqrt(1.0 - share * share) * a_all)
+            share = min(max((1.0 + math.sqrt(2.0)) * p0 / (a_all * max(t_line, 1e-6)),
+                            near), CROSS_SHARE_MAX)
+        cross_time = (1.0 + math.sqrt(2.0)) * p0 / (share * a_all)
+    a = math.sqrt(1.0 - share * share) * a_all
     dth = wrap_angle(goal.theta - pose.theta)
     sign = 1.0 if dth > 0.0 or (dth == 0.0 and velocity[2] >= 0.0) else -1.0
     angle, w0 = abs(dth), sign * velocity[2]
-
-    def trans_time(v_cap: float) -> float:
-        return sum(t for t, _ in profile(d, v_par, v_cap, a)) if d > 1e-9 else \
-            abs(v_par) / a
 
     # A grid long enough for the rotation alone, or for the translation slowed to let
     # the rotation finish with it: up to twice the longer of the two on their own.
     rot_alone = angle / max(limits.max_angular_speed, 1e-6) \
         + 2.0 * limits.max_angular_speed / alpha
-    t_fast = trans_time(limits.max_speed)
-    horizon = 2.0 * max(t_fast, rot_alone) + p0 / a + 0.1
+    t_fast = trans_time(limits.max_speed, a)
+    horizon = 2.0 * max(t_fast, rot_alone, cross_time) + 0.1
     v_min = limits.max_speed
-    while v_min > 0.02 * limits.max_speed and trans_time(0.5 * v_min) < horizon - 0.1:
+    while v_min > 0.02 * limits.max_speed and trans_time(0.5 * v_min, a) < horizon - 0.1:
         v_min *= 0.5
     n = int(math.ceil(horizon / step)) + 2
     tau = np.arange(n) * step
-    perp = np.maximum(1.0 - a * tau / p0, 0.0) if p0 > 1e-9 else np.zeros(n)
+    # the velocity across the line, as a multiple of (px, py): braked, then back onto it
+    perp = _profile_velocity(profile(0.0, p0, limits.max_speed, share * a_all), p0, tau) \
+        / p0 if p0 > 1e-9 else np.zeros(n)
 
     def translation(v_cap: float):
         if d > 1e-9:
@@ -291,7 +317,7 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
         cruise heading ``via``), then by ``a_then`` as late as they allow (ending with the
         translation)."""
         vxw, vyw = translation(v_cap)
-        t_end = trans_time(v_cap)
+        t_end = trans_time(v_cap, a)
         k_end = min(n - 1, int(math.ceil(t_end / step)))
         body = body_cap(vxw, vyw)
         lo_all, hi_all = None, None
@@ -342,14 +368,14 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
     lo_v, hi_v = v_min, limits.max_speed
     for k in range(passes):
         res = ev(hi_v, theta)
-        if res is not None and res[3] <= trans_time(hi_v) + ROTATION_SLACK:
+        if res is not None and res[3] <= trans_time(hi_v, a) + ROTATION_SLACK:
             best = (hi_v, res)
         else:
             found = None
             for _ in range(iterations if k == 0 else max(4, iterations // 2)):
                 mid = 0.5 * (lo_v + hi_v)
                 res = ev(mid, theta)
-                if res is not None and res[3] <= trans_time(mid) + ROTATION_SLACK:
+                if res is not None and res[3] <= trans_time(mid, a) + ROTATION_SLACK:
                     lo_v, found = mid, (mid, res)
                 else:
                     hi_v = mid
@@ -368,10 +394,10 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
         vxw, vyw = translation(v_min)
         w = np.zeros(n)
         theta = np.full(n, pose.theta)
-        end = trans_time(v_min)
+        end = max(trans_time(v_min, a), cross_time)
     else:
         v_cap, (vxw, vyw, w, t_rot) = best
-        end = max(trans_time(v_cap), t_rot if math.isfinite(t_rot) else 0.0, p0 / a)
+        end = max(trans_time(v_cap, a), t_rot if math.isfinite(t_rot) else 0.0, cross_time)
     m = min(n, int(math.ceil(end / step)) + 2)
     w = sign * w[:m]
     th = theta[:m]

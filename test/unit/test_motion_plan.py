@@ -10,8 +10,8 @@ import pytest
 
 from cambada_motion.core.geometry import Pose2D, rotate, wrap_angle
 from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
-from cambada_motion.core.motion_plan import (MotionPlan, PlanLimits, fastest_speed,
-                                              plan_motion, rotation_profile)
+from cambada_motion.core.motion_plan import (CROSS_EXCURSION, MotionPlan, PlanLimits,
+                                              fastest_speed, plan_motion, rotation_profile)
 from cambada_motion.core.robot import DEFAULT_ROBOT as R
 from cambada_motion.core.simulation import simulate
 
@@ -97,6 +97,25 @@ def test_a_plan_from_motion_brakes_a_velocity_across_the_line():
     plan, goal = _plan(2.0, 0.0, 0.0, velocity=(0.0, 1.0, 0.0))
     assert plan.vy[0] == pytest.approx(1.0)
     assert plan.vy[-1] == 0.0 and plan.x[-1] == pytest.approx(2.0, abs=1e-3)
+
+
+def test_braking_with_a_velocity_across_the_line_keeps_within_the_disc():
+    """A replan while braking, 0.39 m before the goal at 1.55 m/s, 1.5 cm off the line
+    it drove (a camera's noise): the new line is 2.2 deg off the velocity, so 0.059 m/s
+    of it is across. Braked at a_max across and at a_max along, the plan asked for
+    sqrt(2) a_max = 4.24 m/s^2; the limiter took it from the braking along the line and the
+    robot overshot. Now the two share the disc: within a_max at every sample, back on the
+    line within CROSS_EXCURSION, and at rest on the goal."""
+    start, goal = Pose2D(0.39, 0.015, 0.0), Pose2D(0.0, 0.0, 0.0)
+    plan = plan_motion(start, (-1.55, 0.0, 0.0), goal, t0=0.0, limits=LIMITS,
+                       kinematics=KIN)
+    t, vx, vy = (np.array(v) for v in (plan.times, plan.vx, plan.vy))
+    accel = np.hypot(np.diff(vx), np.diff(vy)) / np.diff(t)
+    assert accel.max() <= R.max_linear_accel * 1.02
+    ux, uy = -start.x / math.hypot(start.x, start.y), -start.y / math.hypot(start.x, start.y)
+    off = [abs((x - start.x) * uy - (y - start.y) * ux) for x, y in zip(plan.x, plan.y)]
+    assert max(off) <= CROSS_EXCURSION * 1.05
+    assert math.hypot(plan.x[-1] - goal.x, plan.y[-1] - goal.y) < 1e-3
 
 
 def test_sample_is_linear_between_points_and_none_outside():
