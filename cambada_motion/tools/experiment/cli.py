@@ -31,6 +31,11 @@ from .spec import (CONDITION_KEYS, DEFAULTS, EXPERIMENTS, EXTRA_EXPERIMENTS, ON_
                    saved_settings)
 
 
+#: domains per parallel job the runs go round (run k in ROS_DOMAIN_ID + 1 + k mod this
+#: times --jobs): a domain comes back after that many runs, when its graph is long gone
+DOMAIN_RING = 8
+
+
 def report(out: str, records: list, cfg: dict, wall: float | None, args, argv) -> None:
     """report.md in ``out``, and with ``--results`` the results document's section."""
     from .report import write_report
@@ -126,9 +131,10 @@ def main(argv=None) -> int:
     ap.add_argument('--params-file', help='the robot\'s params file (default: the installed '
                     'config/cambada_motion.yaml); its /** section describes the robot')
     ap.add_argument('--domain', type=int, metavar='ID', help='run everything in this '
-                    'ROS_DOMAIN_ID (0-101). Default: run k in ROS_DOMAIN_ID + k (mod 100, '
-                    'plus 1), a fresh domain per run, so that no run hears the departed '
-                    'participants of the one before')
+                    'ROS_DOMAIN_ID (0-101). Default: run k in ROS_DOMAIN_ID + 1 + (k mod '
+                    'DOMAIN_RING jobs), a fresh domain per run, so that no run hears the '
+                    'departed participants of the one before, within a few domains, so that '
+                    'another tool beside it in another ROS_DOMAIN_ID is not reached')
     args = ap.parse_args(argv)
     if args.compare:
         from .compare import spread, table
@@ -189,9 +195,11 @@ def main(argv=None) -> int:
     base_domain = int(os.environ.get('ROS_DOMAIN_ID') or random.randrange(1, 60))
     print(f'{len(runs)} runs of {", ".join(args.only or EXPERIMENTS)} -> {out}', flush=True)
     t_start = time.monotonic()
-    records = run_all(runs, cfg, out, args.jobs if cfg['clock'] == 'sim' else 1,
+    jobs = args.jobs if cfg['clock'] == 'sim' else 1
+    ring = min(DOMAIN_RING * jobs, 100)
+    records = run_all(runs, cfg, out, jobs,
                       lambda i: args.domain if args.domain is not None
-                      else (base_domain + i) % 100 + 1)
+                      else (base_domain + i % ring) % 100 + 1)
     wall = time.monotonic() - t_start
     report(out, records, cfg, wall, args, argv)
     print(f'wrote {os.path.join(out, "report.md")} ({len(records)}/{len(runs)} runs, '
