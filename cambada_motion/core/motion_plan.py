@@ -131,6 +131,16 @@ CROSS_SHARE_MAX = 0.6
 CROSS_EXCURSION = 0.008
 
 
+def cross_return_time(p0: float, a_cross: float) -> float:
+    """s to brake a velocity p0 across the line at a_cross and come back onto the line.
+
+    Braking takes p0 / a_cross and leaves the robot p0^2 / 2 a_cross off the line; from
+    rest, back over that distance (accelerate half way, brake half way) takes
+    sqrt(2) p0 / a_cross: (1 + sqrt 2) p0 / a_cross in all.
+    """
+    return (1.0 + math.sqrt(2.0)) * p0 / a_cross
+
+
 def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D, *,
                 t0: float, limits: PlanLimits, kinematics: OmniKinematics,
                 frame: str = 'world', accel_fractions: tuple[float, ...] | None = None,
@@ -226,9 +236,8 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
             abs(v_par) / a
 
     # One disc |a| <= a_all for both directions: across the line the velocity p0 is braked
-    # and the robot brought back onto the line at a_cross = share a_all, in
-    # (1 + sqrt 2) p0 / a_cross (stop, then back by p0^2 / 2 a_cross from rest); along
-    # it the profile has a = sqrt(1 - share^2) a_all. The share: the least with which the
+    # and the robot brought back onto the line at a_cross = share a_all
+    # (cross_return_time); along it the profile has a = sqrt(1 - share^2) a_all. The share: the least with which the
     # way back ends with the profile (three fixed-point steps) and the robot leaves the
     # line by at most CROSS_EXCURSION (p0^2 / 2 a_cross); at most CROSS_SHARE_MAX.
     share, cross_time = 0.0, 0.0
@@ -236,9 +245,9 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
         near = p0 * p0 / (2.0 * a_all * CROSS_EXCURSION)
         for _ in range(3):
             t_line = trans_time(limits.max_speed, math.sqrt(1.0 - share * share) * a_all)
-            share = min(max((1.0 + math.sqrt(2.0)) * p0 / (a_all * max(t_line, 1e-6)),
-                            near), CROSS_SHARE_MAX)
-        cross_time = (1.0 + math.sqrt(2.0)) * p0 / (share * a_all)
+            share = min(max(cross_return_time(p0, a_all) / max(t_line, 1e-6), near),
+                        CROSS_SHARE_MAX)
+        cross_time = cross_return_time(p0, share * a_all)
     a = math.sqrt(1.0 - share * share) * a_all
     dth = wrap_angle(goal.theta - pose.theta)
     sign = 1.0 if dth > 0.0 or (dth == 0.0 and velocity[2] >= 0.0) else -1.0

@@ -10,8 +10,9 @@ import pytest
 
 from cambada_motion.core.geometry import Pose2D, rotate, wrap_angle
 from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
-from cambada_motion.core.motion_plan import (CROSS_EXCURSION, MotionPlan, PlanLimits,
-                                              fastest_speed, plan_motion, rotation_profile)
+from cambada_motion.core.motion_plan import (CROSS_EXCURSION, CROSS_SHARE_MAX, MotionPlan,
+                                              PlanLimits, cross_return_time, fastest_speed,
+                                              plan_motion, rotation_profile)
 from cambada_motion.core.robot import DEFAULT_ROBOT as R
 from cambada_motion.core.simulation import simulate
 
@@ -93,10 +94,24 @@ def test_each_standard_move_plan_is_feasible_and_ends_at_the_goal(m, deg, h0):
                                            abs=1e-6)
 
 
+def test_cross_return_time_is_braking_then_back_over_the_excursion():
+    """p0 = 0.6 m/s at 2 m/s^2: braked in 0.3 s, 0.09 m off the line; back from rest over
+    0.09 m, half accelerating and half braking, in 2 sqrt(0.045 / 2) = 0.3 sqrt 2 s."""
+    assert cross_return_time(0.6, 2.0) == pytest.approx(0.3 + 0.3 * math.sqrt(2.0))
+
+
 def test_a_plan_from_motion_brakes_a_velocity_across_the_line():
+    """1 m/s across a 2 m line: keeping within CROSS_EXCURSION would need a share of
+    1 / (2 * 3 * 0.008) = 20.8 of a_max, so the share is CROSS_SHARE_MAX = 0.6: across at
+    0.6 * 3 = 1.8 m/s^2 (off the line by 1 / (2 * 1.8) = 0.278 m at most), along at
+    sqrt(1 - 0.36) * 3 = 2.4 m/s^2."""
     plan, goal = _plan(2.0, 0.0, 0.0, velocity=(0.0, 1.0, 0.0))
     assert plan.vy[0] == pytest.approx(1.0)
     assert plan.vy[-1] == 0.0 and plan.x[-1] == pytest.approx(2.0, abs=1e-3)
+    dt = plan.times[1] - plan.times[0]
+    assert (plan.vy[1] - plan.vy[0]) / dt == pytest.approx(-CROSS_SHARE_MAX * 3.0)
+    assert (plan.vx[1] - plan.vx[0]) / dt == pytest.approx(0.8 * 3.0)
+    assert max(plan.y) == pytest.approx(1.0 / (2.0 * 1.8), abs=1e-3)
 
 
 def test_braking_with_a_velocity_across_the_line_keeps_within_the_disc():
