@@ -141,6 +141,29 @@ def cross_return_time(p0: float, a_cross: float) -> float:
     return (1.0 + math.sqrt(2.0)) * p0 / a_cross
 
 
+#: The share of C a start velocity beyond the wheels is scaled into (see within_wheels).
+START_WITHIN = 0.999
+
+
+def within_wheels(theta: float, velocity: tuple[float, float, float],
+                  kinematics: OmniKinematics, max_wheel_speed: float
+                  ) -> tuple[float, float, float]:
+    """``velocity`` (vx, vy in odom, w) at heading ``theta``, scaled (direction kept) so
+    that no wheel is above START_WITHIN of C. A robot cruising at the wheels' limit moves
+    at C or a hair above it (HWcomm's saturation scaling, the float sums); planned from
+    there, every speed cap starts beyond the wheels and the plan fell back to its slowest
+    (half speed). The difference is the hair: it never exceeds what the wheels can do."""
+    vx, vy, w = velocity
+    c, s = math.cos(theta), math.sin(theta)
+    wheels = kinematics.inverse(c * vx + s * vy, -s * vx + c * vy, w)
+    top = max(abs(v) for v in wheels)
+    limit = START_WITHIN * max_wheel_speed
+    if top <= limit:
+        return velocity
+    k = limit / top
+    return vx * k, vy * k, w * k
+
+
 def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D, *,
                 t0: float, limits: PlanLimits, kinematics: OmniKinematics,
                 frame: str = 'world', accel_fractions: tuple[float, ...] | None = None,
@@ -165,6 +188,7 @@ def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D
         accel_fractions = BODY_ACCEL_FRACTIONS if frame == 'body' else (1.0,)
     if vias is None:
         vias = (None,) + via_headings(pose, goal, kinematics)
+    velocity = within_wheels(pose.theta, velocity, kinematics, limits.max_wheel_speed)
     plans = []
     for k in accel_fractions:
         for via in vias:

@@ -10,9 +10,10 @@ import pytest
 
 from cambada_motion.core.geometry import Pose2D, rotate, wrap_angle
 from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
-from cambada_motion.core.motion_plan import (CROSS_EXCURSION, CROSS_SHARE_MAX, MotionPlan,
-                                              PlanLimits, cross_return_time, fastest_speed,
-                                              plan_motion, rotation_profile)
+from cambada_motion.core.motion_plan import (CROSS_EXCURSION, CROSS_SHARE_MAX, START_WITHIN,
+                                              MotionPlan, PlanLimits, cross_return_time,
+                                              fastest_speed, plan_motion, rotation_profile,
+                                              within_wheels)
 from cambada_motion.core.robot import DEFAULT_ROBOT as R
 from cambada_motion.core.simulation import simulate
 
@@ -131,6 +132,37 @@ def test_braking_with_a_velocity_across_the_line_keeps_within_the_disc():
     off = [abs((x - start.x) * uy - (y - start.y) * ux) for x, y in zip(plan.x, plan.y)]
     assert max(off) <= CROSS_EXCURSION * 1.05
     assert math.hypot(plan.x[-1] - goal.x, plan.y[-1] - goal.y) < 1e-3
+
+
+def test_within_wheels_scales_a_start_beyond_the_wheels_and_keeps_its_direction():
+    """Facing 45 deg and moving at 2.28 m/s along -x of odom, wheel 0 turns at
+    44.05 rad/s, above C = 44: scaled by 0.999 * 44 / 44.05 into the wheels. 2.2 m/s is
+    within them and comes back unchanged."""
+    th = math.radians(45.0)
+    wheels = KIN.inverse(-2.28 * math.cos(th), 2.28 * math.sin(th), 0.0)
+    top = max(abs(v) for v in wheels)
+    assert top > R.max_wheel_speed
+    vx, vy, w = within_wheels(th, (-2.28, 0.0, 0.0), KIN, R.max_wheel_speed)
+    assert (vx, vy, w) == pytest.approx((-2.28 * START_WITHIN * R.max_wheel_speed / top,
+                                         0.0, 0.0))
+    assert within_wheels(th, (-2.2, 0.0, 0.3), KIN, R.max_wheel_speed) == (-2.2, 0.0, 0.3)
+
+
+def test_a_replan_at_the_wheels_limit_keeps_its_speed():
+    """A replan 2.2 m before the goal, cruising at the wheels' limit (2.28 m/s at 45 deg,
+    a hair above C): every speed cap started beyond the wheels, and the plan fell back
+    to half speed, 1.27 m/s, arriving after 1.82 s (the wall-clock 4 m / 45 deg runs at
+    1.2x the optimum). Scaled into the wheels (v0 = 2.2755 m/s) it cruises on and brakes
+    at a_max: (2.2 - v0^2 / 6) / v0 + v0 / 3 = 1.346 s."""
+    th = math.radians(45.0)
+    plan = plan_motion(Pose2D(2.2, 0.0, th), (-2.28, 0.0, 0.0), Pose2D(0.0, 0.0, th),
+                       t0=0.0, limits=LIMITS, kinematics=KIN)
+    v0 = 2.28 * START_WITHIN * R.max_wheel_speed / max(
+        abs(v) for v in KIN.inverse(-2.28 * math.cos(th), 2.28 * math.sin(th), 0.0))
+    assert plan.duration == pytest.approx((2.2 - v0 * v0 / 6.0) / v0 + v0 / 3.0, abs=0.015)
+    speed = np.hypot(plan.vx, plan.vy)
+    assert speed[np.asarray(plan.times) < 0.55].min() > 2.27
+    assert math.hypot(plan.x[-1], plan.y[-1]) < 1e-3
 
 
 def test_sample_is_linear_between_points_and_none_outside():
