@@ -91,7 +91,8 @@
     # (The agent and fake_odometry have middleware_priority, default 1: SCHED_FIFO for
     # their Fast DDS threads only; -p middleware_priority:=0 likewise. The agent's
     # control_priority, default 40: SCHED_FIFO for its executor thread; -p
-    # control_priority:=0 likewise.)
+    # control_priority:=0 likewise; fake_odometry's simulation_priority, default 45, the
+    # same for the simulated robot's.)
     can_dbc: ""                   # "" = share/cambada_motion/config/cambada_wheels.dbc
     can_send_timeout: 0.005       # s per send, in the writer thread (never the cycle)
     can_reopen_after: 10          # consecutive failed sends -> close and reopen the bus

@@ -24,13 +24,14 @@ from ..core.cycle_monitor import LatencyWindow
 from ..core.dropouts import DropoutSchedule
 from ..core.plant import OmniPlant
 from ..core.validation import Rejections, check_wheels
-from ..process import main_for
+from ..process import main_for, set_executor_priority
 from ..throttle import ThrottledLog
 from .diagnostics import diagnostic
 from .fake_odometry_params import (PARAMS, SENSING_DELAY, TRUTH_BACKFILL, check_values,
                                    dropout_config, plant_config)
 from .lockstep import LockstepNode
-from .params import ParamSet, apply_middleware_priority, frames_of, robot_from
+from .params import (ParamSet, apply_middleware_priority, apply_scheduling, frames_of,
+                     robot_from)
 
 __all__ = ['FakeOdometryNode', 'PARAMS', 'main']
 
@@ -42,6 +43,9 @@ class FakeOdometryNode(LockstepNode):
         p = self.params
         self.setup_lockstep(p['lockstep'])
         self._scheduling = apply_middleware_priority(self, p['middleware_priority'])
+        sim = apply_scheduling(self, 'simulation_priority', p['simulation_priority'],
+                               set_executor_priority, 'the simulation thread', 'simulation ')
+        self._scheduling = f'{self._scheduling}; {sim}'
         self._plant_config = plant_config(p.values)
         self._kinematics = robot_from(p.values).kinematics()
         self._start = Pose2D(p['initial_x'], p['initial_y'], wrap_angle(p['initial_yaw']))

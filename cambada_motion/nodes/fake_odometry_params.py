@@ -23,6 +23,14 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
                       read_only=True) + \
     robot_params('sensing_delay') + (
     FRAME_PREFIX, MIDDLEWARE_PRIORITY, LOCKSTEP,
+    Param('simulation_priority', 45, 'SCHED_FIFO priority (1-99) of the executor thread '
+          '(the simulated motor boards and camera), between the agent\'s control_priority '
+          'and hwcomm\'s thread_priority: motor boards do not pause when the computer is '
+          'busy, but a simulated one acts on a setpoint only once it has taken it, and on '
+          'the normal scheduler a busy machine held it up for 0.1-0.2 s, the robot driving '
+          'on an old setpoint meanwhile. 0 = the normal scheduler. Needs root, CAP_SYS_NICE '
+          'or an rtprio limit; without them a WARN and the normal scheduler; per computer',
+          lo=0, hi=99, read_only=True, per_robot=True),
     Param('publish_tf', True, 'Publish odom -> base_link on /tf with each odom message (the '
           'simulated camera is the pose source)', read_only=True),
     Param('camera_rate', 25.0, 'odom publishing rate, Hz (the paper\'s 25 fps)',

@@ -226,7 +226,9 @@ def test_agent_and_fake_odometry_run_their_middleware_threads_real_time(graphs, 
     fake_odometry run SCHED_FIFO 1 where this user may (a WARN and the normal scheduler
     where not); the agent's executor thread runs SCHED_FIFO 40 (control_priority) with
     SCHED_RESET_ON_FORK, its other threads stay on the normal scheduler, and the
-    diagnostics say which; 0 leaves them all normal."""
+    diagnostics say which; 0 leaves them all normal. fake_odometry's executor thread
+    (the simulated motor boards and camera) runs SCHED_FIFO 45 (simulation_priority)
+    whatever its middleware_priority."""
     g = start(graphs, tmp_path, domain_id, agent={}, fake_odometry={'middleware_priority': 0},
               only=True)
     probe = Probe(domain_id=domain_id)
@@ -235,8 +237,11 @@ def test_agent_and_fake_odometry_run_their_middleware_threads_real_time(graphs, 
         want = 'middleware SCHED_FIFO 1' if root else 'normal (SCHED_FIFO 1 refused'
         assert probe.wait_for(lambda: (probe.diagnostic('agent', 'scheduling') or '')
                               .startswith(want), STARTUP), probe.diagnostic('agent', 'scheduling')
-        assert probe.wait_for(lambda: probe.diagnostic('fake_odometry', 'scheduling')
-                              == 'normal', STARTUP)
+        sim_want = 'normal; simulation SCHED_FIFO 45' if root else \
+            'normal; normal (SCHED_FIFO 45 refused'
+        assert probe.wait_for(lambda: (probe.diagnostic('fake_odometry', 'scheduling') or '')
+                              .startswith(sim_want), STARTUP), \
+            probe.diagnostic('fake_odometry', 'scheduling')
         if root:
             assert 'control SCHED_FIFO 40' in probe.diagnostic('agent', 'scheduling')
         agent = _thread_policies(g.process('agent').proc.pid)
@@ -245,7 +250,9 @@ def test_agent_and_fake_odometry_run_their_middleware_threads_real_time(graphs, 
                                  else {(os.SCHED_OTHER, 0)}), agent
         assert agent['dds'] == ({(os.SCHED_FIFO, 1)} if root else {(os.SCHED_OTHER, 0)}), agent
         sim = _thread_policies(g.process('fake_odometry').proc.pid)
-        assert sim['own'] | sim['main'] | sim['dds'] == {(os.SCHED_OTHER, 0)}, sim
+        assert sim['own'] | sim['dds'] == {(os.SCHED_OTHER, 0)}, sim
+        assert sim['main'] == ({(os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, 45)} if root
+                               else {(os.SCHED_OTHER, 0)}), sim
     finally:
         probe.close()
 
