@@ -27,7 +27,7 @@ from .agent_diagnostics import agent_status
 from .agent_goals import GoalIntake
 from .agent_inputs import read_executed, read_odom
 from .agent_params import PARAMS, controller_config, cycle_settings
-from .agent_workers import DelayWorker, PlanOptimizerWorker
+from .agent_workers import PLAN_WORKER_NICE, DelayWorker, PlanOptimizerWorker
 from .diagnostics import diagnostic
 from .lockstep import LockstepNode
 from .params import ParamSet, apply_middleware_priority, apply_scheduling, frames_of, robot_from
@@ -53,6 +53,8 @@ class AgentNode(LockstepNode):
         control = apply_scheduling(self, 'control_priority', self.params['control_priority'],
                                    set_executor_priority, 'the control thread', 'control ')
         self.scheduling = f'{self.scheduling}; {control}'
+        if control.startswith('control SCHED_FIFO'):
+            self.optimizer.nice = PLAN_WORKER_NICE['fifo']
         self.sensing_in_use = self.params['sensing_delay']
         r = robot_from(self.params.values)
         self.delay = OnlineDelayEstimator(OnlineDelayConfig(window=self.params['delay_window']),

@@ -33,14 +33,21 @@ def _delay_worker_init(agent_pid: int) -> None:
         os._exit(0)
 
 
-def _plan_worker_init(agent_pid: int, config) -> None:
-    """The optimiser's worker dies with the agent, gives way to the control processes a
-    little, and builds the program and solves one move before the first goal needs it.
-    A terminal's Ctrl-C is the agent's."""
+#: The optimiser worker's nice value: below the nodes when they run on the normal
+#: scheduler (they come first); above other normal work when they run under SCHED_FIFO
+#: (they come first anyway, and an answer that comes after the plan's lead is lost: on
+#: a busy machine, at nice 5, most answers of a wall-clock 4 m / 45 deg move were).
+PLAN_WORKER_NICE = {'normal': 5, 'fifo': -5}
+
+
+def _plan_worker_init(agent_pid: int, config, nice: int) -> None:
+    """The optimiser's worker dies with the agent, takes its nice value (PLAN_WORKER_NICE;
+    the nearest allowed where a raise is refused), and builds the program and solves one
+    move before the first goal needs it. A terminal's Ctrl-C is the agent's."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        os.nice(5)
-    except OSError:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError:            # no CAP_SYS_NICE for a raise: as the agent
         pass
     die_with_parent(signal.SIGKILL)
     if os.getppid() != agent_pid:
@@ -61,6 +68,9 @@ class PlanOptimizerWorker:
 
     def __init__(self, lockstep: bool, log, hold=lambda future: None):
         self.lockstep = lockstep
+        #: its worker's nice value: the agent sets PLAN_WORKER_NICE['fifo'] when its
+        #: control thread runs under SCHED_FIFO
+        self.nice = PLAN_WORKER_NICE['normal']
         self._log = log          # a ThrottledLog
         self._hold = hold        # the lockstep clock waits for the warm-up
         self._pool = None
@@ -86,7 +96,7 @@ class PlanOptimizerWorker:
     def refiner(self, config: OptimizerConfig, lead: float) -> PlanRefiner:
         if self._pool is None or self._config != config:
             self.close()
-            self._pool = _pool(_plan_worker_init, config)
+            self._pool = _pool(_plan_worker_init, config, self.nice)
             self.ready = self._pool.submit(int)     # start the worker now; done = ready
             self._hold(self.ready)
             self._config = config

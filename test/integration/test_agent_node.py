@@ -160,7 +160,8 @@ def test_a_killed_agent_leaves_no_worker_behind(graphs, tmp_path, domain_id):
     """The agent's delay estimation and time_optimal's plan optimiser run in worker
     processes. An agent killed with SIGKILL (a crash) takes them along instead of leaving
     orphans (66 MB each for the estimation's). The optimiser reports itself ready in the
-    agent's diagnostics, and its plans drive the robot (optimizer_taken)."""
+    agent's diagnostics, runs at PLAN_WORKER_NICE, and its plans drive the robot
+    (optimizer_taken)."""
     g = start(graphs, tmp_path, domain_id,
               agent={'delay_window': 2.0, 'strategy': 'time_optimal'},
               hwcomm={}, fake_odometry={})
@@ -183,6 +184,24 @@ def test_a_killed_agent_leaves_no_worker_behind(graphs, tmp_path, domain_id):
         while not workers_up() and time.monotonic() < deadline:
             probe.wait_for(lambda: False, 2.0)    # drive back and forth meanwhile
         assert len(workers) >= 2, f'the agent started workers {workers}, not both'
+        # the optimiser's worker: nice -5 beside an agent under SCHED_FIFO, 5 beside one
+        # on the normal scheduler (PLAN_WORKER_NICE)
+        nice = -5 if os.geteuid() == 0 else 5
+
+        def spawned(pid):
+            try:
+                with open(f'/proc/{pid}/cmdline') as f:
+                    return 'spawn_main' in f.read()    # not multiprocessing's tracker
+            except OSError:
+                return False
+
+        def optimiser_niced():
+            idle = _idle_worker(agent)
+            others = [w for w in workers if w != idle and spawned(w)]
+            return idle is not None and len(others) == 1 and \
+                os.getpriority(os.PRIO_PROCESS, others[0]) == nice
+        assert probe.wait_for(optimiser_niced, 10.0), \
+            [(w, os.getpriority(os.PRIO_PROCESS, w)) for w in workers]
         assert probe.wait_for(lambda: int(probe.diagnostic('agent', 'optimizer_taken') or 0)
                               >= 1, 10.0), probe.diagnostic('agent')
         g.kill('agent')
