@@ -285,7 +285,7 @@ class AgentCycle:
         velocity of the old one, which HWcomm follows until the new one arrives.)"""
         velocity = self._plan_start_velocity(pose, t)
         plan = self.controller.plan(pose, self.goal, t, velocity,
-                                    refined=self.refiner is not None)
+                                    refined=self.refiner is not None and self.refiner.in_time())
         if self.clock is not None and not any(velocity):
             late = self.clock() + self.PLAN_SEND - (t - self.actuation_delay)
             if late > 0.0:

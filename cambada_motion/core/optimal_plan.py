@@ -238,16 +238,28 @@ def solve_job(config: OptimizerConfig, job: Job) -> MotionPlan | None:
     return opt.solve(job)
 
 
-def warm_up(config: OptimizerConfig) -> None:
-    """Builds the optimizer of ``config`` and solves one move, so the first goal does not
-    pay for either (the worker's initializer)."""
+#: The move the optimiser's warm-up solves (m, rad): long and turning, as the moves whose
+#: solves take longest (5 m / 90 deg: some 0.4-0.9 s on a busy 2-core machine).
+WARM_UP_MOVE = (5.0, math.pi / 2.0)
+
+
+def warm_up(config: OptimizerConfig) -> float:
+    """Builds the optimizer of ``config`` and solves WARM_UP_MOVE, so the first goal does
+    not pay for either; returns the solve's wall time (s): what an answer may take."""
+    import time
     from .motion_plan import plan_motion
     kin = config.kinematics()
-    start, goal = Pose2D(1.0, 0.0, 0.0), Pose2D(0.0, 0.0, 0.5)
+    dist, turn = WARM_UP_MOVE
+    start, goal = Pose2D(dist, 0.0, 0.0), Pose2D(0.0, 0.0, turn)
     plan = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=config.limits,
-                       kinematics=kin, frame=config.frame)
-    solve_job(config, Job(0.0, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, plan.theta[-1]),
-                          (1.0, 0.0, -1.0, 0.0), config.line_tolerance, plan))
+                       kinematics=kin, frame=config.frame, vias=(None,))
+    if config not in _OPTIMIZERS:
+        _OPTIMIZERS[config] = TrajectoryOptimizer(config)
+        _OPTIMIZERS[config]._build()
+    began = time.perf_counter()
+    solve_job(config, Job(0.0, (dist, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, plan.theta[-1]),
+                          (0.0, 0.0, -1.0, 0.0), config.line_tolerance, plan))
+    return time.perf_counter() - began
 
 
 #: s from a request to the optimiser's answer in simulated time (the virtual-time loop, a
@@ -296,18 +308,38 @@ class PlanRefiner:
 
     def __init__(self, submit: Callable[[Job, float], Pending], lead: float = 0.25,
                  line_tolerance: float = 0.003, min_duration: float = 0.3,
-                 max_failures: int = 3):
+                 max_failures: int = 3, slowest: Callable[[], float] = lambda: 0.0):
         self.submit, self.lead = submit, lead
+        #: s: the longest an answer has taken, at least ``slowest()`` (the warm-up's
+        #: solve; 0 where answers come at a fixed simulated time)
+        self._slowest = slowest
+        self.answer_time = 0.0
         self._goal: Pose2D | None = None
         self._settles = -math.inf     # a correction taken is in effect from then
         self.line_tolerance, self.min_duration = line_tolerance, min_duration
         self.max_failures = max_failures
-        self._pending: tuple[Pending, Job] | None = None
+        self._pending: tuple[Pending, Job, float] | None = None   # and when asked
         self._tag = 0
         self._line: tuple[float, float, float, float] | None = None
         self._failures = 0
         # counts, for diagnostics
         self.taken = self.late = self.failed = self.sent = 0
+
+    def in_time(self) -> bool:
+        """Whether answers come in time to be taken (MIN_AHEAD before ``lead``). If not
+        (a slow or busy computer, a long move), the agent's own plans must stand alone:
+        they search the cruise headings too, as without the optimiser."""
+        return max(self.answer_time, self._slowest()) + self.MIN_AHEAD <= self.lead
+
+    #: How many times the longest answer yet a job starts ahead where that is more than
+    #: ``lead`` (a busy machine's solves vary by as much: 0.3-1.0 s for 4 m / 45 deg here).
+    AHEAD_MARGIN = 2.0
+
+    def ahead(self) -> float:
+        """s from a job's request to its start: ``lead``, or AHEAD_MARGIN times the
+        longest answer yet where answers take longer (so that they come in time)."""
+        return max(self.lead, self.AHEAD_MARGIN * max(self.answer_time, self._slowest())
+                   + self.MIN_AHEAD)
 
     def new_goal(self, start: Pose2D, goal: Pose2D) -> None:
         """A new goal from ``start``: its straight line, and no answer of the old goal."""
@@ -326,7 +358,7 @@ class PlanRefiner:
         self._tag += 1
         self._goal = goal
         self._pending = None
-        self._submit(plan, plan.t0 + self.lead, now)
+        self._submit(plan, plan.t0 + self.ahead(), now)
 
     def correct(self, plan: MotionPlan, deviation: tuple[float, float, float], t: float,
                 now: float) -> bool:
@@ -336,7 +368,7 @@ class PlanRefiner:
         if self._pending is not None or t < self._settles:
             return True       # under way, or taken and not yet in effect (the plan
             #                   before its start is the old one: still off by as much)
-        return self._submit(plan, t + self.lead, now, deviation)
+        return self._submit(plan, t + self.ahead(), now, deviation)
 
     def _submit(self, plan: MotionPlan, t_s: float, now: float,
                 offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> bool:
@@ -361,7 +393,7 @@ class PlanRefiner:
                         y=tuple(v + dy for v in guess.y),
                         theta=tuple(v + dth for v in guess.theta))
         job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag)
-        self._pending = (self.submit(job, now), job)
+        self._pending = (self.submit(job, now), job, now)
         self.sent += 1
         return True
 
@@ -382,10 +414,11 @@ class PlanRefiner:
         new plan to keep), or None if there is none (yet)."""
         if self._pending is None:
             return None
-        pending, job = self._pending
+        pending, job, asked = self._pending
         if not pending.ready(now):
             return None
         self._pending = None
+        self.answer_time = max(self.answer_time, now - asked)
         result = pending.result()
         if job.tag != self._tag:
             return None
@@ -395,7 +428,7 @@ class PlanRefiner:
             return None
         if job.t0 - t < self.MIN_AHEAD:
             self.late += 1        # once more, further ahead (the plan is still kept)
-            self._submit(plan, t + 2.0 * self.lead, now)
+            self._submit(plan, t + max(2.0 * self.lead, self.ahead()), now)
             return None
         self.taken += 1
         self._settles = job.t0 + self.SETTLE

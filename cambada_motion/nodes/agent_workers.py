@@ -41,9 +41,9 @@ PLAN_WORKER_NICE = {'normal': 5, 'fifo': -5}
 
 
 def _plan_worker_init(agent_pid: int, config, nice: int) -> None:
-    """The optimiser's worker dies with the agent, takes its nice value (PLAN_WORKER_NICE;
-    the nearest allowed where a raise is refused), and builds the program and solves one
-    move before the first goal needs it. A terminal's Ctrl-C is the agent's."""
+    """The optimiser's worker dies with the agent and takes its nice value
+    (PLAN_WORKER_NICE; as the agent's where a raise is refused). A terminal's Ctrl-C is
+    the agent's."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         os.setpriority(os.PRIO_PROCESS, 0, nice)
@@ -52,7 +52,6 @@ def _plan_worker_init(agent_pid: int, config, nice: int) -> None:
     die_with_parent(signal.SIGKILL)
     if os.getppid() != agent_pid:
         os._exit(0)
-    warm_up(config)
 
 
 def _pool(initializer, *initargs) -> concurrent.futures.ProcessPoolExecutor:
@@ -97,7 +96,9 @@ class PlanOptimizerWorker:
         if self._pool is None or self._config != config:
             self.close()
             self._pool = _pool(_plan_worker_init, config, self.nice)
-            self.ready = self._pool.submit(int)     # start the worker now; done = ready
+            # start the worker now: it builds the program and solves a long move before
+            # the first goal needs it; done = ready, its result the solve's wall time
+            self.ready = self._pool.submit(warm_up, config)
             self._hold(self.ready)
             self._config = config
         pool = self._pool
@@ -114,7 +115,15 @@ class PlanOptimizerWorker:
             if self.lockstep:    # a fixed simulated time after the request; the clock waits
                 return Pending(lambda t: t >= now + SIMULATED_SOLVE_TIME, result)
             return Pending(lambda t: fut.done(), result)
-        return PlanRefiner(submit, lead=lead)
+        ready = self.ready
+
+        def slowest() -> float:
+            """The warm-up's solve time (wall clock; in lockstep answers come at a fixed
+            simulated time)."""
+            if self.lockstep or not ready.done() or ready.exception() is not None:
+                return 0.0
+            return float(ready.result())
+        return PlanRefiner(submit, lead=lead, slowest=slowest)
 
     def values(self, refiner: PlanRefiner | None) -> dict:
         """Its diagnostics."""

@@ -194,6 +194,26 @@ def test_an_answer_that_comes_too_late_is_not_taken_and_the_plan_goes_on():
     assert t_slow < t
 
 
+def test_a_slow_optimiser_is_asked_ahead_of_its_answer_and_the_plan_stands_alone():
+    """Answers 0.6 s after the job, later than the lead (0.25 s): told so by its warm-up
+    (``slowest``), the refiner asks for the plan from 2 * 0.6 + MIN_AHEAD = 1.22 s
+    ahead, and the agent's own plan searches the cruise headings meanwhile. The answer is
+    taken, and 4 m / 45 deg arrives as with answers in time. Without the warm-up's time
+    the first answer comes too late, the robot drives the direct turn meanwhile, and the
+    move is slower by more than 2 %."""
+    start, goal = Pose2D(4.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(45.0))
+    _, _, t_fast = _loop(start, goal, refiner=PlanRefiner(InlineSolver(CONFIG, latency=0.05)))
+    told = PlanRefiner(InlineSolver(CONFIG, latency=0.6), slowest=lambda: 0.6)
+    assert not told.in_time() and told.ahead() == pytest.approx(1.22)
+    _, tr, t_told = _loop(start, goal, refiner=told)
+    assert (told.taken, told.late) == (1, 0)
+    assert t_told <= t_fast + 0.011
+    assert max(abs(p.y) for p in tr.true_pose) < 0.01
+    untold = PlanRefiner(InlineSolver(CONFIG, latency=0.6))
+    _, _, t_untold = _loop(start, goal, refiner=untold)
+    assert untold.late == 1 and t_untold > t_told * 1.02, (t_untold, t_told)
+
+
 def test_the_plan_made_is_kept_while_the_robot_follows_it_even_with_slow_hops():
     """15 ms on every hop (odom, the plan, the executed commands): replanning from scratch
     every frame let the late turn of 3 m / 170 deg slip and overshot 8.5 cm (2.42 s); the

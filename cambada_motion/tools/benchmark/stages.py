@@ -50,7 +50,7 @@ def core_costs(repeat: int = 5, calls: int = 2000, params: str | None = None) ->
     def hw_step():
         t_hw[0] += 0.01
         hw.step(t_hw[0])
-    from ...core.optimal_plan import Job, OptimizerConfig, TrajectoryOptimizer
+    from ...core.optimal_plan import WARM_UP_MOVE, Job, OptimizerConfig, TrajectoryOptimizer
     optimizer = TrajectoryOptimizer(OptimizerConfig(limits, tuple(robot.wheel_angles),
                                                     robot.robot_radius, robot.wheel_radius))
 
@@ -64,6 +64,8 @@ def core_costs(repeat: int = 5, calls: int = 2000, params: str | None = None) ->
                    plan)
     turn = job_for(Pose2D(3.0, 0.0, 0.0), Pose2D(0.0, 0.0, 2.967))
     sideways = job_for(Pose2D(3.0, 0.0, math.pi / 2), Pose2D(0.0, 0.0, math.pi / 2))
+    dist, angle = WARM_UP_MOVE
+    long_turn = job_for(Pose2D(dist, 0.0, 0.0), Pose2D(0.0, 0.0, angle))
     optimizer.solve(turn)                      # built once, as the agent's worker at start
 
     def refine():
@@ -71,6 +73,9 @@ def core_costs(repeat: int = 5, calls: int = 2000, params: str | None = None) ->
 
     def refine_sideways():
         optimizer.solve(sideways)
+
+    def refine_long_turn():
+        optimizer.solve(long_turn)
     agent = AgentCycle(ctl('pid'), robot.actuation_delay)
     agent.history = hist
     agent.on_pose(pose, 1.835)
@@ -100,6 +105,8 @@ def core_costs(repeat: int = 5, calls: int = 2000, params: str | None = None) ->
             limits=limits, kinematics=kin, frame='body', accel_fractions=(0.85,)),
         'plan optimiser (IPOPT, N = 40): the same move, from the plan above': refine,
         'plan optimiser (IPOPT, N = 40): 3 m sideways, from its plan': refine_sideways,
+        'plan optimiser (IPOPT, N = 40): 5 m with a 90 deg turn (its warm-up), from its plan':
+            refine_long_turn,
         'whole hwcomm cycle': hw_step,
         'whole agent cycle': lambda: agent.step(2.0, 0.04),
     }
