@@ -149,19 +149,24 @@ def within_wheels(theta: float, velocity: tuple[float, float, float],
                   kinematics: OmniKinematics, max_wheel_speed: float
                   ) -> tuple[float, float, float]:
     """``velocity`` (vx, vy in odom, w) at heading ``theta``, scaled (direction kept) so
-    that no wheel is above START_WITHIN of C. A robot cruising at the wheels' limit moves
+    that no wheel is above START_WITHIN of C, with its rotation and without. A robot cruising at the wheels' limit moves
     at C or a hair above it (HWcomm's saturation scaling, the float sums); planned from
     there, every speed cap starts beyond the wheels and the plan fell back to its slowest
     (half speed). The difference is the hair: it never exceeds what the wheels can do."""
     vx, vy, w = velocity
     c, s = math.cos(theta), math.sin(theta)
-    wheels = kinematics.inverse(c * vx + s * vy, -s * vx + c * vy, w)
-    top = max(abs(v) for v in wheels)
     limit = START_WITHIN * max_wheel_speed
-    if top <= limit:
+
+    def top(vx, vy, w):
+        return max(abs(v) for v in kinematics.inverse(c * vx + s * vy, -s * vx + c * vy, w))
+    k = min(1.0, limit / max(top(vx, vy, w), 1e-12))
+    vx, vy, w = vx * k, vy * k, w * k
+    # and the translation within the wheels without the rotation too: the plan may stop
+    # the rotation at once (a robot turning away from the goal's heading at C)
+    k = min(1.0, limit / max(top(vx, vy, 0.0), 1e-12))
+    if k == 1.0 and (vx, vy, w) == tuple(velocity):
         return velocity
-    k = limit / top
-    return vx * k, vy * k, w * k
+    return vx * k, vy * k, w
 
 
 def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D, *,

@@ -276,15 +276,17 @@ class InlineSolver:
 
     def __call__(self, job: Job, now: float) -> 'Pending':
         plan = solve_job(self.config, job)
-        return Pending(lambda t: t >= now + self.latency, lambda: plan)
+        return Pending(lambda t: t >= now + self.latency, lambda: plan, lambda: self.latency)
 
 
 @dataclass
 class Pending:
-    """A solve under way: ``ready(now)``, then ``result()`` (a MotionPlan or None)."""
+    """A solve under way: ``ready(now)``, then ``result()`` (a MotionPlan or None) and
+    ``took()``, s from the request to the answer (not to the cycle that finds it)."""
 
     ready: Callable[[float], bool]
     result: Callable[[], MotionPlan | None]
+    took: Callable[[], float] = lambda: 0.0
 
 
 class PlanRefiner:
@@ -318,7 +320,7 @@ class PlanRefiner:
         self._settles = -math.inf     # a correction taken is in effect from then
         self.line_tolerance, self.min_duration = line_tolerance, min_duration
         self.max_failures = max_failures
-        self._pending: tuple[Pending, Job, float] | None = None   # and when asked
+        self._pending: tuple[Pending, Job] | None = None
         self._tag = 0
         self._line: tuple[float, float, float, float] | None = None
         self._failures = 0
@@ -393,7 +395,7 @@ class PlanRefiner:
                         y=tuple(v + dy for v in guess.y),
                         theta=tuple(v + dth for v in guess.theta))
         job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag)
-        self._pending = (self.submit(job, now), job, now)
+        self._pending = (self.submit(job, now), job)
         self.sent += 1
         return True
 
@@ -414,11 +416,11 @@ class PlanRefiner:
         new plan to keep), or None if there is none (yet)."""
         if self._pending is None:
             return None
-        pending, job, asked = self._pending
+        pending, job = self._pending
         if not pending.ready(now):
             return None
         self._pending = None
-        self.answer_time = max(self.answer_time, now - asked)
+        self.answer_time = max(self.answer_time, pending.took())
         result = pending.result()
         if job.tag != self._tag:
             return None

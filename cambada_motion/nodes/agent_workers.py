@@ -9,6 +9,7 @@ import concurrent.futures
 import multiprocessing
 import os
 import signal
+import time
 
 from ..core.optimal_plan import (SIMULATED_SOLVE_TIME, OptimizerConfig, Pending, PlanRefiner,
                                  solve_job, warm_up)
@@ -104,7 +105,10 @@ class PlanOptimizerWorker:
         pool = self._pool
 
         def submit(job, now):
+            asked = time.monotonic()
             fut = pool.submit(solve_job, config, job)
+            answered = []        # when the worker's answer came (its future's callback)
+            fut.add_done_callback(lambda _: answered.append(time.monotonic()))
 
             def result():
                 try:
@@ -113,8 +117,10 @@ class PlanOptimizerWorker:
                     self._log.error('plan_optimizer', f'plan optimizer: {exc!r}', 5.0)
                     return None
             if self.lockstep:    # a fixed simulated time after the request; the clock waits
-                return Pending(lambda t: t >= now + SIMULATED_SOLVE_TIME, result)
-            return Pending(lambda t: fut.done(), result)
+                return Pending(lambda t: t >= now + SIMULATED_SOLVE_TIME, result,
+                               lambda: SIMULATED_SOLVE_TIME)
+            return Pending(lambda t: fut.done(), result,
+                           lambda: answered[0] - asked if answered else time.monotonic() - asked)
         ready = self.ready
 
         def slowest() -> float:

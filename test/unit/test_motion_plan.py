@@ -165,6 +165,25 @@ def test_a_replan_at_the_wheels_limit_keeps_its_speed():
     assert math.hypot(plan.x[-1], plan.y[-1]) < 1e-3
 
 
+def test_a_replan_turning_away_at_the_wheels_limit_keeps_its_speed():
+    """1.9 m before the goal at 2.3 m/s, facing 40 deg and turning away from the goal's
+    45 deg at -0.5 rad/s: within C with that rotation (wheel 0 at 43.3 rad/s), beyond it
+    without (45.3). Every speed cap, which may stop the rotation at once, started beyond
+    the wheels, and the plan fell back to 1.27 m/s (1.58 s). The translation scaled within
+    the wheels without the rotation (v0 = 2.3 * 0.999 * 44 / 45.3 = 2.232 m/s), it
+    cruises on and brakes at a_max: (1.9 - v0^2 / 6) / v0 + v0 / 3 = 1.223 s."""
+    th = math.radians(40.0)
+    plan = plan_motion(Pose2D(1.9, 0.0, th), (-2.3, 0.0, -0.5),
+                       Pose2D(0.0, 0.0, math.radians(45.0)), t0=0.0, limits=LIMITS,
+                       kinematics=KIN)
+    body = (-2.3 * math.cos(th), 2.3 * math.sin(th))
+    assert max(abs(v) for v in KIN.inverse(*body, -0.5)) < R.max_wheel_speed
+    v0 = 2.3 * START_WITHIN * R.max_wheel_speed / max(abs(v) for v in KIN.inverse(*body, 0.0))
+    assert math.hypot(plan.vx[0], plan.vy[0]) == pytest.approx(v0)
+    assert plan.duration == pytest.approx((1.9 - v0 * v0 / 6.0) / v0 + v0 / 3.0, abs=0.03)
+    assert math.degrees(plan.theta[-1]) == pytest.approx(45.0, abs=0.1)
+
+
 def test_sample_is_linear_between_points_and_none_outside():
     p = MotionPlan(10.0, (0.0, 0.1, 0.3), (0.0, 1.0, 1.0), (0.0, 0.0, -2.0), (0.0, 0.5, 0.5),
                    (0.0, 0.0, 0.1))
