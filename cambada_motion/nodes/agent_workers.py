@@ -55,6 +55,19 @@ def _plan_worker_init(agent_pid: int, config, nice: int) -> None:
         os._exit(0)
 
 
+def _stop(pool: concurrent.futures.ProcessPoolExecutor) -> None:
+    """Shuts ``pool`` down without waiting for the work under way (a warm-up solve, a
+    window's estimate): its worker ends now. Otherwise the agent's exit waits for it (the
+    executor's exit hook joins the worker) and outlasts its 3 s stop."""
+    processes = list((getattr(pool, '_processes', None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        try:
+            proc.terminate()
+        except (OSError, AttributeError, ValueError):   # gone already
+            pass
+
+
 def _pool(initializer, *initargs) -> concurrent.futures.ProcessPoolExecutor:
     # spawn, not fork: a forked copy of the agent would carry DDS's threads
     return concurrent.futures.ProcessPoolExecutor(
@@ -143,7 +156,7 @@ class PlanOptimizerWorker:
 
     def close(self) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            _stop(self._pool)
             self._pool = None
 
 
@@ -187,5 +200,5 @@ class DelayWorker:
 
     def close(self) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            _stop(self._pool)
             self._pool = None
