@@ -36,8 +36,8 @@ def _delay_worker_init(agent_pid: int) -> None:
 
 #: The optimiser worker's nice value: below the nodes when they run on the normal
 #: scheduler (they come first); above other normal work when they run under SCHED_FIFO
-#: (they come first anyway, and an answer that comes after the plan's lead is lost: on
-#: a busy machine, at nice 5, most answers of a wall-clock 4 m / 45 deg move were).
+#: (they come first anyway, and an answer that comes after the plan's lead is lost; on a
+#: busy machine other work at nice 0 holds a worker at nice 5 past it).
 PLAN_WORKER_NICE = {'normal': 5, 'fifo': -5}
 
 
