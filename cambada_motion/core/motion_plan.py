@@ -148,25 +148,22 @@ START_WITHIN = 0.999
 def within_wheels(theta: float, velocity: tuple[float, float, float],
                   kinematics: OmniKinematics, max_wheel_speed: float
                   ) -> tuple[float, float, float]:
-    """``velocity`` (vx, vy in odom, w) at heading ``theta``, scaled (direction kept) so
-    that no wheel is above START_WITHIN of C, with its rotation and without. A robot cruising at the wheels' limit moves
-    at C or a hair above it (HWcomm's saturation scaling, the float sums); planned from
-    there, every speed cap starts beyond the wheels and the plan fell back to its slowest
-    (half speed). The difference is the hair: it never exceeds what the wheels can do."""
+    """``velocity`` (vx, vy in odom, w) at heading ``theta``, scaled so that no wheel is
+    above START_WITHIN of C, with its rotation and, the translation alone, without it (a
+    plan may stop the rotation at once). A robot cruising at the wheels' limit moves at C
+    or a hair above it (HWcomm's saturation scaling, float sums); planned from there,
+    every speed cap would start beyond the wheels and the plan take its slowest."""
     vx, vy, w = velocity
     c, s = math.cos(theta), math.sin(theta)
     limit = START_WITHIN * max_wheel_speed
 
-    def top(vx, vy, w):
-        return max(abs(v) for v in kinematics.inverse(c * vx + s * vy, -s * vx + c * vy, w))
-    k = min(1.0, limit / max(top(vx, vy, w), 1e-12))
+    def scale(w_: float) -> float:
+        top = max(abs(v) for v in kinematics.inverse(c * vx + s * vy, -s * vx + c * vy, w_))
+        return min(1.0, limit / max(top, 1e-12))
+    k = scale(w)
     vx, vy, w = vx * k, vy * k, w * k
-    # and the translation within the wheels without the rotation too: the plan may stop
-    # the rotation at once (a robot turning away from the goal's heading at C)
-    k = min(1.0, limit / max(top(vx, vy, 0.0), 1e-12))
-    if k == 1.0 and (vx, vy, w) == tuple(velocity):
-        return velocity
-    return vx * k, vy * k, w
+    k_t = scale(0.0)
+    return (vx * k_t, vy * k_t, w) if k * k_t < 1.0 else velocity
 
 
 def plan_motion(pose: Pose2D, velocity: tuple[float, float, float], goal: Pose2D, *,
@@ -266,8 +263,8 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
 
     # One disc |a| <= a_all for both directions: across the line the velocity p0 is braked
     # and the robot brought back onto the line at a_cross = share a_all
-    # (cross_return_time); along it the profile has a = sqrt(1 - share^2) a_all. The share: the least with which the
-    # way back ends with the profile (three fixed-point steps) and the robot leaves the
+    # (cross_return_time); along it the profile has a = sqrt(1 - share^2) a_all. The
+    # share: the least with which the way back ends with the profile (three fixed-point steps) and the robot leaves the
     # line by at most CROSS_EXCURSION (p0^2 / 2 a_cross); at most CROSS_SHARE_MAX.
     share, cross_time = 0.0, 0.0
     if p0 > 1e-9:

@@ -229,17 +229,22 @@ def _sampled(t0: float, T: float, X, U, step: float = STEP) -> MotionPlan:
 _OPTIMIZERS: dict = {}
 
 
-def solve_job(config: OptimizerConfig, job: Job) -> MotionPlan | None:
-    """``job`` with the optimizer of ``config``, built once per process (the agent's
-    worker calls this)."""
+def _optimizer(config: OptimizerConfig) -> TrajectoryOptimizer:
+    """The optimizer of ``config``, made once per process."""
     opt = _OPTIMIZERS.get(config)
     if opt is None:
         opt = _OPTIMIZERS[config] = TrajectoryOptimizer(config)
-    return opt.solve(job)
+    return opt
+
+
+def solve_job(config: OptimizerConfig, job: Job) -> MotionPlan | None:
+    """``job`` with the optimizer of ``config``, built once per process (the agent's
+    worker calls this)."""
+    return _optimizer(config).solve(job)
 
 
 #: The move the optimiser's warm-up solves (m, rad): long and turning, as the moves whose
-#: solves take longest (5 m / 90 deg: some 0.4-0.9 s on a busy 2-core machine).
+#: solves take longest (its time: `benchmark --stages`).
 WARM_UP_MOVE = (5.0, math.pi / 2.0)
 
 
@@ -253,9 +258,9 @@ def warm_up(config: OptimizerConfig) -> float:
     start, goal = Pose2D(dist, 0.0, 0.0), Pose2D(0.0, 0.0, turn)
     plan = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=config.limits,
                        kinematics=kin, frame=config.frame, vias=(None,))
-    if config not in _OPTIMIZERS:
-        _OPTIMIZERS[config] = TrajectoryOptimizer(config)
-        _OPTIMIZERS[config]._build()
+    opt = _optimizer(config)
+    if opt._solver is None:
+        opt._build()                   # the build is not part of an answer's time
     began = time.perf_counter()
     solve_job(config, Job(0.0, (dist, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, plan.theta[-1]),
                           (0.0, 0.0, -1.0, 0.0), config.line_tolerance, plan))
@@ -307,6 +312,9 @@ class PlanRefiner:
     #: s after a taken answer starts until the deviation is judged against it (the
     #: executed commands the deviation is judged on lag by a hop and a cycle)
     SETTLE = 0.05
+    #: How many times the longest answer yet a job starts ahead where that is more than
+    #: ``lead`` (a busy machine's solve times vary by about as much)
+    AHEAD_MARGIN = 2.0
 
     def __init__(self, submit: Callable[[Job, float], Pending], lead: float = 0.25,
                  line_tolerance: float = 0.003, min_duration: float = 0.3,
@@ -332,10 +340,6 @@ class PlanRefiner:
         (a slow or busy computer, a long move), the agent's own plans must stand alone:
         they search the cruise headings too, as without the optimiser."""
         return max(self.answer_time, self._slowest()) + self.MIN_AHEAD <= self.lead
-
-    #: How many times the longest answer yet a job starts ahead where that is more than
-    #: ``lead`` (a busy machine's solves vary by as much: 0.3-1.0 s for 4 m / 45 deg here).
-    AHEAD_MARGIN = 2.0
 
     def ahead(self) -> float:
         """s from a job's request to its start: ``lead``, or AHEAD_MARGIN times the

@@ -150,9 +150,8 @@ def test_within_wheels_scales_a_start_beyond_the_wheels_and_keeps_its_direction(
 
 def test_a_replan_at_the_wheels_limit_keeps_its_speed():
     """A replan 2.2 m before the goal, cruising at the wheels' limit (2.28 m/s at 45 deg,
-    a hair above C): every speed cap started beyond the wheels, and the plan fell back
-    to half speed, 1.27 m/s, arriving after 1.82 s (the wall-clock 4 m / 45 deg runs at
-    1.2x the optimum). Scaled into the wheels (v0 = 2.2755 m/s) it cruises on and brakes
+    a hair above C): unscaled, every speed cap starts beyond the wheels and the plan
+    falls back to half speed, 1.27 m/s, arriving after 1.82 s. Scaled into the wheels (v0 = 2.2755 m/s) it cruises on and brakes
     at a_max: (2.2 - v0^2 / 6) / v0 + v0 / 3 = 1.346 s."""
     th = math.radians(45.0)
     plan = plan_motion(Pose2D(2.2, 0.0, th), (-2.28, 0.0, 0.0), Pose2D(0.0, 0.0, th),
@@ -168,8 +167,8 @@ def test_a_replan_at_the_wheels_limit_keeps_its_speed():
 def test_a_replan_turning_away_at_the_wheels_limit_keeps_its_speed():
     """1.9 m before the goal at 2.3 m/s, facing 40 deg and turning away from the goal's
     45 deg at -0.5 rad/s: within C with that rotation (wheel 0 at 43.3 rad/s), beyond it
-    without (45.3). Every speed cap, which may stop the rotation at once, started beyond
-    the wheels, and the plan fell back to 1.27 m/s (1.58 s). The translation scaled within
+    without (45.3). Unscaled, every speed cap, which may stop the rotation at once, starts
+    beyond the wheels and the plan falls back to 1.27 m/s (1.58 s). The translation scaled within
     the wheels without the rotation (v0 = 2.3 * 0.999 * 44 / 45.3 = 2.232 m/s), it
     cruises on and brakes at a_max: (1.9 - v0^2 / 6) / v0 + v0 / 3 = 1.223 s."""
     th = math.radians(40.0)
