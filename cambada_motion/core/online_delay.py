@@ -33,17 +33,24 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   commands as the lag makes them; once known, the lag and the delay are fitted on the
   motion the floor makes of the commands (slip is no lag). A window counts for it if slip
   fits better than none by at least ``traction_contrast`` of the residual, its delay is
-  the delay in use within ``lag_delay_agreement`` and it lies below ``SLIP_BELOW`` of the
+  the delay in use within ``lag_delay_agreement`` (``traction_delay_agreement`` while no
+  lag is known: an unknown lag moves the delay fitted beside the slip, and the slip hides
+  the lag from its own fit) and it lies below ``SLIP_BELOW`` of the
   limit in use (slip shows only above it). The traction in use
   (:meth:`OnlineDelayEstimator.step_traction`, the acceleration the agent gives hwcomm's
   limiter and its own plans) moves toward
   ``traction_margin`` of the estimate, never above the robot's a_max, by at most
   ``traction_rate`` per second. A limit at or below the floor's traction makes no slip, so
-  no later window raises it again.
+  no later window raises it again. Below the traction the base still makes each step of
+  hwcomm's velocity staircase a little late (:func:`.traction_estimation.slip_lag`, a few
+  ms at the limit in use): :meth:`OnlineDelayEstimator.slip_lag`, which the agent adds to
+  the delay its predictor uses (the delay estimate is fitted without it, on the motion the
+  floor makes).
 """
 from __future__ import annotations
 
 import collections
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -51,13 +58,15 @@ import numpy as np
 
 from .delay_estimation import estimate_delay
 from .lag_estimation import estimate_lag, lag_response
-from .traction_estimation import estimate_traction, slip_response
+from .traction_estimation import estimate_traction, slip_lag, slip_response
 
 MODES = ('off', 'monitor', 'adapt')
 #: Slip shows only above the acceleration limit in use: a traction estimate not below
 #: this share of it is the catch-up of hwcomm's velocity staircase (or a lag), not slip
 SLIP_BELOW = 0.97
 STATES = ('no_excitation', 'converging', 'locked')
+#: the newest commands whose spacing gives hwcomm's cycle (the hold of each step)
+SLIP_HOLDS = 50
 
 
 @dataclass(frozen=True)
@@ -85,6 +94,10 @@ class OnlineDelayConfig:
     lag_delay_agreement: float = 0.015
     traction: bool = True       # estimate the floor's traction too
     traction_contrast: float = 1.0   # slip must fit better than none by this share of the residual
+    #: s: while no lag is known, the delay fitted with the slip must be the delay in use
+    #: within this (once one is, within ``lag_delay_agreement``): an unknown lag beside
+    #: the slip moves the fitted delay by about itself, and slip hides the lag's fit
+    traction_delay_agreement: float = 0.04
     traction_margin: float = 0.9     # the share of the estimate put in use
     traction_rate: float = 1.0       # m/s^2 of change of the traction in use per second, at most
 
@@ -144,6 +157,8 @@ def estimate_window(snap: dict) -> WindowResult:
             made = lag_response(snap['t_cmd'], np.column_stack([vx, vy, w]), lag, snap['led'])
             vx, vy, w = made[:, 0], made[:, 1], made[:, 2]
     traction = math.nan
+    agreement = cfg.traction_delay_agreement if snap.get('lag') is None and math.isnan(lag) \
+        else cfg.lag_delay_agreement
     if cfg.traction and snap.get('a_max'):
         try:
             te = estimate_traction(snap['t_cmd'], vx, vy, w, snap['t_recv'], snap['x'],
@@ -153,7 +168,7 @@ def estimate_window(snap: dict) -> WindowResult:
             te = None
         if te is not None and math.isfinite(te.traction) and not te.edge \
                 and te.contrast >= cfg.traction_contrast * te.residual \
-                and abs(te.delay_s - snap['delay']) <= cfg.lag_delay_agreement \
+                and abs(te.delay_s - snap['delay']) <= agreement \
                 and te.traction < SLIP_BELOW * snap['limit']:
             traction = te.traction
         slip = traction if math.isfinite(traction) else known
@@ -240,6 +255,7 @@ class OnlineDelayEstimator:
             lo, hi = max(lo, self.estimate - cfg.narrow), min(hi, self.estimate + cfg.narrow)
         return {'config': cfg, 'd_min': lo, 'd_max': hi, 'delay': self.applied,
                 'led': cmds[:, 4], 'a_max': self.a_max, 'traction': self.traction,
+                'lag': self.lag,
                 'limit': self.traction_applied,
                 't_recv': poses[:, 0], 't_stamp': poses[:, 1], 'x': poses[:, 2],
                 'y': poses[:, 3], 'yaw': poses[:, 4], 't_cmd': cmds[:, 0], 'vx': cmds[:, 1],
@@ -285,6 +301,16 @@ class OnlineDelayEstimator:
             step = self.config.traction_rate * max(0.0, dt)
             self.traction_applied += max(-step, min(step, target - self.traction_applied))
         return self.traction_applied
+
+    def slip_lag(self, accel: float) -> float:
+        """s the base makes the commands late on the floor as last estimated, hwcomm limiting
+        the acceleration to ``accel`` in cycles as far apart as the newest commands (the
+        median of their spacing); 0 while no slip is known."""
+        if self.traction is None or len(self._cmds) < 2:
+            return 0.0
+        stamps = [c[0] for c in itertools.islice(reversed(self._cmds), SLIP_HOLDS)]
+        hold = float(np.median(-np.diff(stamps)))
+        return slip_lag(hold, accel, self.traction)
 
     def step_applied(self, dt: float, lo: float, hi: float) -> float:
         """The delay in use after ``dt`` more seconds: toward the estimate at most

@@ -75,7 +75,7 @@ class Job:
     state: tuple[float, ...]
     goal: tuple[float, float, float]
     line: tuple[float, float, float, float]
-    line_tolerance: float
+    line_tolerance: float | tuple[float, float]   # m off it, or (least, most): the band
     guess: MotionPlan
     tag: int = 0                  # which plan it refines (the caller's bookkeeping)
 
@@ -182,7 +182,9 @@ class TrajectoryOptimizer:
         a_rows = [u0 + 3 * k + 2 for k in range(n)]
         lbx[a_rows], ubx[a_rows] = -lim.angular_accel, lim.angular_accel
         lbg, ubg = self._lbg.copy(), self._ubg.copy()
-        lbg[self._line_rows], ubg[self._line_rows] = -job.line_tolerance, job.line_tolerance
+        band = job.line_tolerance
+        lo, hi = (-band, band) if isinstance(band, (int, float)) else band
+        lbg[self._line_rows], ubg[self._line_rows] = lo, hi
         res = self._solver(x0=_guess_vector(job.guess, n), lbx=lbx, ubx=ubx, lbg=lbg,
                            ubg=ubg, p=list(job.line))
         if not self._solver.stats()['success']:
@@ -403,17 +405,20 @@ class PlanRefiner:
         self.sent += 1
         return True
 
-    def _line_for(self, s) -> tuple[tuple[float, float, float, float], float]:
-        """The goal's line and a tolerance the state ``s`` can keep (off the line by e
-        and moving away at v: e + v^2 / 4 + 2 mm, the braking distance at 2 m/s^2, below
-        a_max, with a margin; the plan relaxes to that)."""
+    def _line_for(self, s) -> tuple[tuple[float, float, float, float],
+                                    float | tuple[float, float]]:
+        """The goal's line and the band off it (least, most; m, right of the line positive)
+        the state ``s`` can keep: within ``line_tolerance`` of it, and from where ``s`` is
+        to where it stops across the line braking at 2 m/s^2 (below a_max; v |v| / 4),
+        with 2 mm of margin. A plan off the line may use that side of it, not the other."""
         if self._line is None:
             return (s[0], s[1], 1.0, 0.0), 1e3
         gx, gy, ux, uy = self._line
         cross = (s[0] - gx) * uy - (s[1] - gy) * ux
         v_across = s[3] * uy - s[4] * ux
-        return self._line, max(self.line_tolerance, abs(cross) + v_across * v_across / 4.0
-                               + 0.002)
+        stop = cross + v_across * abs(v_across) / 4.0
+        tol = self.line_tolerance
+        return self._line, (min(-tol, min(cross, stop) - 0.002), max(tol, max(cross, stop) + 0.002))
 
     def refined(self, plan: MotionPlan, t: float, now: float) -> MotionPlan | None:
         """The plan to follow from ``t`` on: ``plan`` spliced with a finished answer (the

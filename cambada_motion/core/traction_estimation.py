@@ -7,7 +7,7 @@
   ``traction_limit``). :func:`slip_response` turns the executed body twists into the
   twists such a base makes, for a whole grid of A at once. Even below A a step of
   hwcomm's velocity staircase takes step / A to catch up: a lag of a few ms the model
-  keeps too.
+  keeps too (:func:`slip_lag`, which the agent's predictor adds to its delay).
 * **Prediction error.** As for the delay and the lag: every pose j predicted from the
   sensed pose i about ``horizon`` earlier and the modelled motion between them
   (:class:`.delay_estimation.Pairs`); J(A, d) the mean squared error, the delay d
@@ -28,6 +28,17 @@ from .delay_estimation import Pairs, command_trajectory
 
 #: m/s^2: the tractions searched
 STEP = 0.1
+
+
+def slip_lag(hold: float, accel: float, traction: float) -> float:
+    """s: how late a base on a floor of ``traction`` (m/s^2) makes the velocity of wheels
+    that step it by ``accel`` * ``hold`` every ``hold`` s. Each step is made at ``traction``
+    in accel * hold / traction, half of it late on average (the mean of
+    :func:`slip_response` over a hold): hold / 2 * accel / traction; at most hold / 2,
+    where the base no longer catches up."""
+    if traction <= 0.0 or accel <= 0.0 or hold <= 0.0:
+        return 0.0
+    return 0.5 * hold * min(1.0, accel / traction)
 
 
 def slip_response(t_cmd, twist: np.ndarray, traction) -> np.ndarray:

@@ -83,10 +83,14 @@ def adapt(agent, dt: float) -> None:
             abs(agent.hwcomm_accel.sent - agent.plan_accel) > PLAN_ACCEL_STEP:
         agent._configure(set())        # the controller made again with them
     applied = agent.delay.step_applied(dt, *DELAY_RANGES.whole)
+    motion = robot_from(p.values).actuation_delay
     which, value = split_applied(applied, p['use_odom_stamps'], agent.delay.sensing,
-                                 p['sensing_delay'], robot_from(p.values).actuation_delay,
-                                 DELAY_RANGES)
+                                 p['sensing_delay'], motion, DELAY_RANGES)
     if which == 'sensing':
         agent.sensing_in_use = value
-    elif abs(value - agent.core.actuation_delay) > 1e-6:
-        agent.core.set_actuation_delay(value)
+    else:
+        motion = value
+    # the floor makes hwcomm's steps late below its traction too: the predictor's share
+    agent.slip_lag = agent.delay.slip_lag(agent.hwcomm_accel.sent)
+    if abs(motion + agent.slip_lag - agent.core.actuation_delay) > 1e-6:
+        agent.core.set_actuation_delay(motion + agent.slip_lag)

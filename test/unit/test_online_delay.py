@@ -146,6 +146,10 @@ def test_learns_the_floors_traction_where_the_wheels_slip():
     firm.update(estimate_window(firm.snapshot()))
     assert firm.traction is None and firm.step_traction(10.0) == 3.0
     assert firm.estimate == pytest.approx(0.165, abs=2e-3)
+    # the predictor's share: the window's 10 ms holds at the limit in use on that floor
+    # (slip_lag: hold / 2 * limit / traction); none on the floor that holds
+    assert est.slip_lag(est.traction_applied) == pytest.approx(0.005 * 0.9, rel=1e-6)
+    assert firm.slip_lag(3.0) == 0.0
 
 
 def test_a_traction_not_below_the_limit_in_use_is_not_taken():

@@ -295,3 +295,19 @@ def test_with_camera_noise_the_end_of_the_plan_is_driven_not_replanned():
     end = tr.true_pose[-1]
     assert math.hypot(end.x, end.y) < 0.02
     assert abs(wrap_angle(end.theta - goal.theta)) < math.radians(2.0)
+
+
+def test_a_correction_keeps_to_the_side_of_the_line_it_is_on():
+    """The line from (4, 0) to the origin (along -x; left of it is -y). A state 1 cm to
+    its right (y = +1 cm) moving away at 0.2 m/s across it: it stops 0.2^2 / 4 = 1 cm
+    further out, so the band is from -3 mm (the line's own tolerance on the other side)
+    to 1 + 1 + 0.2 = 2.2 cm on its side. Moving back toward the line at 0.2 m/s it stops
+    0 cm off, so the band is [-3 mm, 1.2 cm]: it may not use the other side."""
+    refiner = PlanRefiner(InlineSolver(CONFIG), line_tolerance=0.003)
+    refiner.new_goal(Pose2D(4.0, 0.0, 0.0), Pose2D())
+    line, away = refiner._line_for((2.0, 0.01, 0.0, -2.0, 0.2, 0.0))
+    assert line == (0.0, 0.0, -1.0, 0.0)
+    # cross = (x - gx) uy - (y - gy) ux = y: positive to the right of the line
+    assert away == pytest.approx((-0.003, 0.022))
+    _, back = refiner._line_for((2.0, 0.01, 0.0, -2.0, -0.2, 0.0))
+    assert back == pytest.approx((-0.003, 0.012))

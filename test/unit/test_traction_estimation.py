@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from cambada_motion.core.traction_estimation import slip_response
+from cambada_motion.core.traction_estimation import slip_lag, slip_response
 
 
 def test_a_step_the_floor_can_follow_is_caught_up_within_the_hold():
@@ -27,3 +27,18 @@ def test_a_step_beyond_the_floor_ramps_over_holds_and_no_slip_is_the_wheels():
     made = slip_response(t, twist, np.array([2.4, np.inf]))
     assert made[0, 1:, 0] == pytest.approx([0.012, 0.036, 0.05 - 0.002 * (0.5 * 0.002 / 0.024)])
     assert made[1, :, 0] == pytest.approx(twist[:, 0])
+
+
+def test_below_the_traction_the_base_makes_the_staircase_late_by_the_slip_lag():
+    """hwcomm's staircase at 2.16 m/s^2 in 10 ms holds on a floor of 2.4: each step of
+    0.0216 m/s is made 0.55 of it in its hold (above), so the base runs 0.45 * 0.0216 =
+    0.00972 m/s behind the wheels, which is 0.00972 / 2.16 = 4.5 ms of the ramp:
+    hold / 2 * 2.16 / 2.4. Beyond the traction it is hold / 2 (a ramp at the traction);
+    on a floor that holds, none."""
+    assert slip_lag(0.01, 2.16, 2.4) == pytest.approx(0.0045)
+    t = np.arange(20) * 0.01
+    ramp = np.column_stack([2.16 * t, np.zeros(20), np.zeros(20)])
+    made = slip_response(t, ramp, 2.4)
+    assert ramp[10:, 0] - made[10:, 0] == pytest.approx(np.full(10, 2.16 * 0.0045))
+    assert slip_lag(0.01, 3.0, 2.4) == pytest.approx(0.005)
+    assert slip_lag(0.01, 2.16, 0.0) == 0.0
