@@ -134,7 +134,8 @@ def test_the_agent_learns_the_floors_traction_and_hwcomm_limits_to_it(graphs, tm
     """A floor that transmits 2.4 of the robot's 3.0 m/s^2, unknown to the robot's nodes:
     with adapt, within 15 s of driving the agent's estimate comes within 0.1 of 2.4, and
     the acceleration limit in use, and hwcomm's max_linear_accel parameter with it, to 0.9
-    of the estimate."""
+    of the estimate; the predictor's delay holds the floor's lag of hwcomm's 10 ms steps,
+    0.005 * 0.9 = 4.5 ms (traction_estimation.slip_lag)."""
     g = start_sim(graphs, tmp_path, domain_id, fake_odometry={'traction_limit': 2.4},
                   agent={'delay_estimation': 'adapt'})
     probe = sim_probe(domain_id=domain_id, graphs=[g])
@@ -152,6 +153,11 @@ def test_the_agent_learns_the_floors_traction_and_hwcomm_limits_to_it(graphs, tm
         assert client.wait_for_services(timeout_sec=5.0)
         got = _call(probe, client.get_parameters(['max_linear_accel']))
         assert got.values[0].double_value == pytest.approx(in_use(), abs=0.02)
+
+        def slip_lag():
+            return float(probe.diagnostic('agent', 'slip_lag_in_use_s') or 0.0)
+        assert probe.wait_for(lambda: slip_lag() > 0.0, 3.0)
+        assert slip_lag() == pytest.approx(0.005 * in_use() / float(est), abs=3e-4)
     finally:
         probe.close()
 
