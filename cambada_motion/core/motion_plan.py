@@ -264,8 +264,9 @@ def _plan_motion(pose, velocity, goal, t0, limits, kinematics, frame, fraction, 
     # One disc |a| <= a_all for both directions: across the line the velocity p0 is braked
     # and the robot brought back onto the line at a_cross = share a_all
     # (cross_return_time); along it the profile has a = sqrt(1 - share^2) a_all. The
-    # share: the least with which the way back ends with the profile (three fixed-point steps) and the robot leaves the
-    # line by at most CROSS_EXCURSION (p0^2 / 2 a_cross); at most CROSS_SHARE_MAX.
+    # share: the least with which the way back ends with the profile (three fixed-point
+    # steps) and the robot leaves the line by at most CROSS_EXCURSION (p0^2 / 2 a_cross);
+    # at most CROSS_SHARE_MAX.
     share, cross_time = 0.0, 0.0
     if p0 > 1e-9:
         near = p0 * p0 / (2.0 * a_all * CROSS_EXCURSION)

@@ -405,20 +405,20 @@ class PlanRefiner:
         self.sent += 1
         return True
 
-    def _line_for(self, s) -> tuple[tuple[float, float, float, float],
-                                    float | tuple[float, float]]:
+    def _line_for(self, s) -> tuple[tuple[float, float, float, float], tuple[float, float]]:
         """The goal's line and the band off it (least, most; m, right of the line positive)
         the state ``s`` can keep: within ``line_tolerance`` of it, and from where ``s`` is
         to where it stops across the line braking at 2 m/s^2 (below a_max; v |v| / 4),
         with 2 mm of margin. A plan off the line may use that side of it, not the other."""
         if self._line is None:
-            return (s[0], s[1], 1.0, 0.0), 1e3
+            return (s[0], s[1], 1.0, 0.0), (-1e3, 1e3)
         gx, gy, ux, uy = self._line
         cross = (s[0] - gx) * uy - (s[1] - gy) * ux
         v_across = s[3] * uy - s[4] * ux
         stop = cross + v_across * abs(v_across) / 4.0
         tol = self.line_tolerance
-        return self._line, (min(-tol, min(cross, stop) - 0.002), max(tol, max(cross, stop) + 0.002))
+        return self._line, (min(-tol, cross - 0.002, stop - 0.002),
+                            max(tol, cross + 0.002, stop + 0.002))
 
     def refined(self, plan: MotionPlan, t: float, now: float) -> MotionPlan | None:
         """The plan to follow from ``t`` on: ``plan`` spliced with a finished answer (the

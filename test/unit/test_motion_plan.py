@@ -151,8 +151,9 @@ def test_within_wheels_scales_a_start_beyond_the_wheels_and_keeps_its_direction(
 def test_a_replan_at_the_wheels_limit_keeps_its_speed():
     """A replan 2.2 m before the goal, cruising at the wheels' limit (2.28 m/s at 45 deg,
     a hair above C): unscaled, every speed cap starts beyond the wheels and the plan
-    falls back to half speed, 1.27 m/s, arriving after 1.82 s. Scaled into the wheels (v0 = 2.2755 m/s) it cruises on and brakes
-    at a_max: (2.2 - v0^2 / 6) / v0 + v0 / 3 = 1.346 s."""
+    falls back to half speed, 1.27 m/s, arriving after 1.82 s. Scaled into the wheels
+    (v0 = 2.2755 m/s) it cruises on and brakes at a_max:
+    (2.2 - v0^2 / 6) / v0 + v0 / 3 = 1.346 s."""
     th = math.radians(45.0)
     plan = plan_motion(Pose2D(2.2, 0.0, th), (-2.28, 0.0, 0.0), Pose2D(0.0, 0.0, th),
                        t0=0.0, limits=LIMITS, kinematics=KIN)
@@ -168,8 +169,8 @@ def test_a_replan_turning_away_at_the_wheels_limit_keeps_its_speed():
     """1.9 m before the goal at 2.3 m/s, facing 40 deg and turning away from the goal's
     45 deg at -0.5 rad/s: within C with that rotation (wheel 0 at 43.3 rad/s), beyond it
     without (45.3). Unscaled, every speed cap, which may stop the rotation at once, starts
-    beyond the wheels and the plan falls back to 1.27 m/s (1.58 s). The translation scaled within
-    the wheels without the rotation (v0 = 2.3 * 0.999 * 44 / 45.3 = 2.232 m/s), it
+    beyond the wheels and the plan falls back to 1.27 m/s (1.58 s). The translation
+    scaled within the wheels without the rotation (v0 = 2.3 * 0.999 * 44 / 45.3 = 2.232 m/s), it
     cruises on and brakes at a_max: (1.9 - v0^2 / 6) / v0 + v0 / 3 = 1.223 s."""
     th = math.radians(40.0)
     plan = plan_motion(Pose2D(1.9, 0.0, th), (-2.3, 0.0, -0.5),
