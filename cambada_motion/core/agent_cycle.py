@@ -37,7 +37,7 @@ from .geometry import Pose2D, rotate, wrap_angle
 from .plan import MotionPlan, body_command
 from .optimal_plan import PlanRefiner
 from .pose_filter import PoseFilterConfig, fuse, steady_gain
-from .predictor import CommandHistory, ExecutedCommand, predict_pose
+from .predictor import CommandHistory, ExecutedCommand, predict_pose, sensed_pose
 
 
 #: A cycle on each camera frame: without a frame for this many control periods after the
@@ -50,7 +50,9 @@ FALLBACK_DELAY = 1.1
 @dataclass(frozen=True)
 class AgentOutput:
     command: tuple[float, float, float]   # body twist for cmd_vel
-    predicted: Pose2D                     # pose the command was computed for
+    #: the pose predicted for t_target (the base's: on a slippery floor the command is
+    #: computed for the wheels', where the base will be slip_lag later)
+    predicted: Pose2D
     t_target: float                       # when that pose is expected: now + d_a (s)
     #: time_optimal's plan (from t_target), for HWcomm to evaluate; ``command`` is then
     #: its velocity at t_target, in base_link
@@ -117,6 +119,26 @@ class AgentCycle:
         """A new d_a in use (the delay measured while driving); nothing else changes."""
         self.actuation_delay = actuation_delay
 
+    #: s the floor moves the base later than the wheels turn (slip below its traction,
+    #: core/traction_estimation.py): the translation only, never the rotation. The
+    #: predictor then gives the wheels' pose, where the base will be that much later;
+    #: plans and control are made for it, and the base follows them that much late.
+    slip_lag = 0.0
+
+    def set_slip_lag(self, slip_lag: float) -> None:
+        self.slip_lag = slip_lag
+
+    def _predict(self, t: float) -> Pose2D:
+        return predict_pose(self.sensed, self.t_sensed, t, self.history, self.actuation_delay,
+                            self.slip_lag)
+
+    def _base(self, t: float, pose: Pose2D) -> Pose2D:
+        """The base's pose at ``t`` where ``pose`` is the wheels' (the same without slip)."""
+        if self.slip_lag <= 0.0 or not self.use_predictor:
+            return pose
+        return sensed_pose(self.sensed, self.t_sensed, t, self.history, self.actuation_delay,
+                           self.slip_lag)
+
     def _for_hwcomm(self, plan: MotionPlan) -> MotionPlan:
         """``plan`` as HWcomm is to sample it: HWcomm takes a point due at t to the bus at
         t - bus_delay, the agent wants it there at t - actuation_delay."""
@@ -165,8 +187,8 @@ class AgentCycle:
                                                                           std_yaw)
         if (k_xy < 1.0 or k_yaw < 1.0) and self.sensed is not None and \
                 t_sensed - self.t_sensed <= self.feedback_timeout:
-            prior = predict_pose(self.sensed, self.t_sensed, t_sensed, self.history,
-                                 self.actuation_delay)
+            prior = sensed_pose(self.sensed, self.t_sensed, t_sensed, self.history,
+                                self.actuation_delay, self.slip_lag)
             pose = fuse(prior, pose, k_xy, k_yaw, f)
         self.sensed = pose
         self.t_sensed = t_sensed
@@ -231,8 +253,7 @@ class AgentCycle:
         s = plan.state(t_known)
         if s is None:
             return None
-        known = predict_pose(self.sensed, self.t_sensed, t_known, self.history,
-                             self.actuation_delay) if self.use_predictor else pose
+        known = self._predict(t_known) if self.use_predictor else pose
         return known.x - s[0], known.y - s[1], wrap_angle(known.theta - s[2])
 
     def _kept_plan(self, pose: Pose2D, t: float, now: float) -> MotionPlan | None:
@@ -311,8 +332,7 @@ class AgentCycle:
         if self.feedback_stale(now):
             self.reset_history()     # no HWcomm: nothing moves the robot any more
         if self.use_predictor:
-            pose = predict_pose(self.sensed, self.t_sensed, t_target, self.history,
-                                self.actuation_delay)
+            pose = self._predict(t_target)
         else:
             pose = self.sensed
         newest = self.history.newest
@@ -333,7 +353,7 @@ class AgentCycle:
                 self.replans += 1
                 if refiner is not None:
                     refiner.planned(plan, self.goal, now)
-            return AgentOutput(body_command(plan, t_target, pose.theta), pose, t_target,
-                               self._for_hwcomm(plan))
+            return AgentOutput(body_command(plan, t_target, pose.theta),
+                               self._base(t_target, pose), t_target, self._for_hwcomm(plan))
         cmd = self.controller.compute(pose, self.goal, dt, velocity)
-        return AgentOutput(cmd, pose, t_target)
+        return AgentOutput(cmd, self._base(t_target, pose), t_target)

@@ -43,9 +43,9 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   ``traction_rate`` per second. A limit at or below the floor's traction makes no slip, so
   no later window raises it again. Below the traction the base still makes each step of
   hwcomm's velocity staircase a little late (:func:`.traction_estimation.slip_lag`, a few
-  ms at the limit in use): :meth:`OnlineDelayEstimator.slip_lag`, which the agent adds to
-  the delay its predictor uses (the delay estimate is fitted without it, on the motion the
-  floor makes).
+  ms at the limit in use): :meth:`OnlineDelayEstimator.slip_lag`, by which the agent's
+  predictor has the base's translation follow the wheels (the delay estimate is fitted
+  without it, on the motion the floor makes).
 """
 from __future__ import annotations
 

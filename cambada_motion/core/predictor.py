@@ -29,7 +29,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
-from .geometry import Pose2D, integrate_twist
+from .geometry import Pose2D, integrate_twist, wrap_angle
 
 #: Relative tolerance of the floor in :func:`paper_window` (0.12/0.04 = 2.9999999999999996).
 _FLOOR_EPS = 1e-9
@@ -146,14 +146,44 @@ class CommandHistory:
 
 
 def predict_pose(pose: Pose2D, t_sensed: float, t_target: float,
-                 history: CommandHistory, actuation_delay: float) -> Pose2D:
+                 history: CommandHistory, actuation_delay: float,
+                 slip_lag: float = 0.0) -> Pose2D:
     """The pose at ``t_target`` from the pose sensed (true) at ``t_sensed``.
 
     Integrates, exactly, every executed command over the time it was in effect on the
     robot (its stamp plus ``actuation_delay``) inside [t_sensed, t_target].
+
+    With ``slip_lag`` > 0 the floor moves the base that much later than the wheels turn
+    (below the traction each velocity step takes that long on average to be made,
+    core/traction_estimation.py), and the rotation is not late: the pose is the wheels'
+    (where the base will be ``slip_lag`` later, its heading now), and the sensed position
+    is where the wheels had taken the base ``slip_lag`` before ``t_sensed``.
     """
-    p = pose
-    for dt, c in history.segments(t_sensed, t_target, actuation_delay):
+    if slip_lag > 0.0:
+        before = _turned(history.segments(t_sensed - slip_lag, t_sensed, actuation_delay))
+        pose = Pose2D(pose.x, pose.y, pose.theta - before)
+        t_sensed -= slip_lag
+    return _integrate(pose, history.segments(t_sensed, t_target, actuation_delay))
+
+
+def sensed_pose(pose: Pose2D, t_sensed: float, t: float, history: CommandHistory,
+                actuation_delay: float, slip_lag: float = 0.0) -> Pose2D:
+    """The pose a camera sees at ``t`` (the base's): :func:`predict_pose`'s position of
+    ``slip_lag`` before, its heading at ``t``."""
+    if slip_lag <= 0.0:
+        return predict_pose(pose, t_sensed, t, history, actuation_delay)
+    p = predict_pose(pose, t_sensed, t - slip_lag, history, actuation_delay, slip_lag)
+    turned = _turned(history.segments(t - slip_lag, t, actuation_delay))
+    return Pose2D(p.x, p.y, wrap_angle(p.theta + turned))
+
+
+def _integrate(pose: Pose2D, segments) -> Pose2D:
+    for dt, c in segments:
         if c is not None:
-            p = integrate_twist(p, c.vx, c.vy, c.w, dt)
-    return p
+            pose = integrate_twist(pose, c.vx, c.vy, c.w, dt)
+    return pose
+
+
+def _turned(segments) -> float:
+    """rad the commands of ``segments`` turn the robot."""
+    return sum(c.w * dt for dt, c in segments if c is not None)

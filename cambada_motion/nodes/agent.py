@@ -61,7 +61,6 @@ class AgentNode(LockstepNode):
                                           r.delay, r.motor_time_constant, r.max_linear_accel)
         self.hwcomm_lag = hwcomm_lag(self, r.motor_time_constant)
         self.hwcomm_accel = hwcomm_accel(self, r.max_linear_accel)
-        self.slip_lag = 0.0          # s the floor makes the commands late (agent_adapt.py)
         self._configure(set())
         self._cmd_topic = msg_defs.CMD_VEL_STAMPED if self.params['cmd_vel_stamped'] \
             else msg_defs.CMD_VEL

@@ -15,6 +15,15 @@ from ..core.online_delay import split_applied
 from .agent_params import DELAY_RANGES, LAG_RANGE
 from .params import robot_from
 
+
+class _Queued:
+    """A request waiting for its round (LockstepNode.apart_from): not done."""
+
+    @staticmethod
+    def done() -> bool:
+        return False
+
+
 class HwcommParameter:
     """One of hwcomm's parameters, set by the agent: ``sent`` is its value as far as the
     agent knows."""
@@ -27,16 +36,21 @@ class HwcommParameter:
 
     def update(self, value: float) -> None:
         """Sends ``value`` when it differs from the one sent by at least the resolution;
-        one request at a time."""
+        one request at a time. In lockstep the request goes in a round that does not run
+        hwcomm, so that hwcomm's cycles take it at the same instant in every run."""
         if self._pending is not None and not self._pending.done():
             return
         if abs(value - self.sent) < self.resolution:
             return
         if not self._client.services_are_ready():
             return
+        self._pending = _Queued()
+        self._node.apart_from(msg_defs.HWCOMM_NODE, lambda: self._send(float(value)))
+
+    def _send(self, value: float) -> None:
         self._pending = self._client.set_parameters(
-            [Parameter(self.name, Parameter.Type.DOUBLE, float(value))])
-        self._pending.add_done_callback(lambda f, v=float(value): self._done(f, v))
+            [Parameter(self.name, Parameter.Type.DOUBLE, value)])
+        self._pending.add_done_callback(lambda f: self._done(f, value))
         self._node.hold(self._pending)     # lockstep: hwcomm has it before the clock moves
 
     def _done(self, future, value: float) -> None:
@@ -90,7 +104,7 @@ def adapt(agent, dt: float) -> None:
         agent.sensing_in_use = value
     else:
         motion = value
-    # the floor makes hwcomm's steps late below its traction too: the predictor's share
-    agent.slip_lag = agent.delay.slip_lag(agent.hwcomm_accel.sent)
-    if abs(motion + agent.slip_lag - agent.core.actuation_delay) > 1e-6:
-        agent.core.set_actuation_delay(motion + agent.slip_lag)
+    if abs(motion - agent.core.actuation_delay) > 1e-6:
+        agent.core.set_actuation_delay(motion)
+    # the floor makes hwcomm's steps late below its traction too: the translation's
+    agent.core.set_slip_lag(agent.delay.slip_lag(agent.hwcomm_accel.sent))

@@ -26,7 +26,7 @@ def delay_values(agent) -> dict:
             'motor_lag_in_use_s': f'{agent.hwcomm_lag.sent:.4f}',
             'estimated_traction_ms2': '' if d.traction is None else f'{d.traction:.2f}',
             'accel_limit_in_use_ms2': f'{agent.hwcomm_accel.sent:.2f}',
-            'slip_lag_in_use_s': f'{agent.slip_lag:.4f}',
+            'slip_lag_in_use_s': f'{agent.core.slip_lag:.4f}',
             'delay_windows': d.windows, 'delay_windows_used': d.used,
             'delay_estimate_note': d.reason}
 

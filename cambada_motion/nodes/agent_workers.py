@@ -18,14 +18,16 @@ from ..process import die_with_parent, run_in_background
 from .params import robot_from
 
 
-def _delay_worker_init(agent_pid: int) -> None:
+def _delay_worker_init(agent_pid: int, lockstep: bool) -> None:
     """The delay estimation worker runs only on CPU time the nodes leave (SCHED_IDLE: at
     nice 10, with several robots on one machine, it still delayed the agents), and dies
     with the agent: an agent killed with SIGKILL (a crash) would otherwise leave it behind
-    for good. A terminal's Ctrl-C (SIGINT to the whole process group) is the agent's."""
+    for good. A terminal's Ctrl-C (SIGINT to the whole process group) is the agent's.
+    In lockstep the clock waits for its estimate, so it runs at nice 10: under SCHED_IDLE
+    several simulations at once left it no CPU for tens of seconds, and the clock stood."""
     from .. import fastpaths
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if fastpaths.enabled('scheduling'):
+    if fastpaths.enabled('scheduling') and not lockstep:
         run_in_background(10)
     else:
         os.nice(10)
@@ -175,7 +177,7 @@ class DelayWorker:
         start (its imports, at normal priority before it can go to SCHED_IDLE) must not
         fall on a motion, where it took the CPU from the control processes."""
         if self._pool is None:
-            self._pool = _pool(_delay_worker_init)
+            self._pool = _pool(_delay_worker_init, self.lockstep)
             self._pool.submit(int)
 
     def tick(self, estimator) -> None:

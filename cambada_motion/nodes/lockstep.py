@@ -127,6 +127,8 @@ class LockstepNode(Node):
         self._on_change = on_change
         self._round_id = 0           # the last round run
         self._waiting = None         # a round waiting for its messages
+        self._running: list = []     # the nodes the round under way runs
+        self._apart: list[tuple[str, Callable]] = []    # calls for :meth:`apart_from`
         self._name = self.get_fully_qualified_name()
         self._quoted = json.dumps(self._name)
         if not observer:
@@ -142,6 +144,18 @@ class LockstepNode(Node):
         with self._lock:
             self._held.add(future)
         future.add_done_callback(self._release)
+
+    def apart_from(self, node: str, call: Callable[[], None]) -> None:
+        """Runs ``call`` (a request to the services of ``node``, a node name relative to
+        this node's namespace) now; in lockstep, at the end of the first round from this
+        one on that does not run ``node``. A service is served as it comes, not in a round:
+        a request that comes while ``node`` runs a round takes effect before or after that
+        round's work as the machine's timing has it."""
+        if not self._lockstep:
+            call()
+            return
+        ns = self.get_namespace().rstrip('/')
+        self._apart.append((f'{ns}/{node}', call))
 
     def _release(self, future) -> None:
         with self._lock:
@@ -267,6 +281,7 @@ class LockstepNode(Node):
                 if any(n < want for n in counts):
                     return
         self._waiting = None
+        self._running = r['run']
         self._round(r['round'], r['t'], targets)
 
     def _round(self, round_id: int, t_ns: int, targets: dict | None = None) -> None:
@@ -288,6 +303,12 @@ class LockstepNode(Node):
             self._pending = later
         for _, _, callback, args in sorted(pending, key=lambda p: (p[0], p[1])):
             self._call(callback, *args)
+        calls, self._apart = self._apart, []     # the requests to nodes not in this round
+        for node, call in calls:
+            if node in self._running:
+                self._apart.append((node, call))
+            else:
+                self._call(call)
         self._round_id = round_id
         self._report(matched=t_ns == 0)
 

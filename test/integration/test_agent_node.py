@@ -134,7 +134,7 @@ def test_the_agent_learns_the_floors_traction_and_hwcomm_limits_to_it(graphs, tm
     """A floor that transmits 2.4 of the robot's 3.0 m/s^2, unknown to the robot's nodes:
     with adapt, within 15 s of driving the agent's estimate comes within 0.1 of 2.4, and
     the acceleration limit in use, and hwcomm's max_linear_accel parameter with it, to 0.9
-    of the estimate; the predictor's delay holds the floor's lag of hwcomm's 10 ms steps,
+    of the estimate; the predictor holds the floor's lag of hwcomm's 10 ms steps,
     0.005 * 0.9 = 4.5 ms (traction_estimation.slip_lag)."""
     g = start_sim(graphs, tmp_path, domain_id, fake_odometry={'traction_limit': 2.4},
                   agent={'delay_estimation': 'adapt'})

@@ -127,6 +127,26 @@ def test_a_held_future_keeps_the_node_busy_and_its_end_is_reported(lockstep_node
     assert not node.counts()['busy']
 
 
+def test_a_request_to_another_node_waits_for_a_round_that_does_not_run_it(lockstep_node):
+    """A service is served as it comes: a parameter set on hwcomm sent while hwcomm runs
+    the same round would take effect before or after its cycle by chance. It goes at the
+    end of the first round that does not run hwcomm."""
+    node, sent = lockstep_node, []
+    node.create_timer(0.01, lambda: node.apart_from('hwcomm', lambda: sent.append(
+        node._now_ns())))
+    node._running = ['/hwcomm', node._name]
+    node._round(1, 10_000_000)                 # asked for in a round hwcomm runs: waits
+    assert sent == []
+    node._round(2, 10_000_000)                 # hwcomm again (its extra cycle): waits
+    assert sent == []
+    node._running = [node._name]
+    node._round(3, 10_000_000)                 # the agent alone: sent, at the same instant
+    assert sent == [10_000_000]
+    node._running = ['/fake_odometry', node._name]
+    node._round(4, 20_000_000)                 # the timer again; hwcomm not in it: at once
+    assert sent == [10_000_000, 20_000_000]
+
+
 def test_lockstep_refuses_a_node_without_sim_time():
     import rclpy
 

@@ -10,7 +10,7 @@ from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
 from cambada_motion.core.kinematics import OmniKinematics
 from cambada_motion.core.plant import OmniPlant, PlantConfig
 from cambada_motion.core.predictor import (CommandHistory, ExecutedCommand, paper_window,
-                                           predict_lockstep, predict_pose)
+                                           predict_lockstep, predict_pose, sensed_pose)
 from cambada_motion.core.simulation import simulate
 
 
@@ -51,6 +51,40 @@ def test_stamps_reduce_to_the_paper_formula():
     p_paper = predict_lockstep(start, cmds, 0.165, dt)
     assert (p_stamp.x, p_stamp.y, p_stamp.theta) == pytest.approx(
         (p_paper.x, p_paper.y, p_paper.theta), abs=1e-12)
+
+
+def test_on_a_slippery_floor_the_base_follows_the_wheels_translation_the_slip_lag_late():
+    """Below the traction the floor makes each of hwcomm's velocity steps late (the slip
+    lag, 5 ms here): the base moves along the wheels' path 5 ms late, and turns as they
+    do. The predictor gives the wheels' pose (where the base will be 5 ms later), from a
+    sensed position that is where the wheels had it 5 ms before."""
+    hist = CommandHistory()
+    hist.add(ExecutedCommand(0.0, 1.0, 0.0, 0.0))        # 1 m/s ahead from the bus at 0
+    hist.add(ExecutedCommand(0.1, 1.0, 0.0, 2.0))        # then on an arc, 2 rad/s
+    # at 0.1 the wheels have driven 1 m/s since 0.045, the base since 0.05
+    p = predict_pose(Pose2D(), 0.0, 0.1, hist, 0.045, slip_lag=0.005)
+    assert (p.x, p.y, p.theta) == pytest.approx((0.055, 0.0, 0.0))
+    p = sensed_pose(Pose2D(), 0.0, 0.1, hist, 0.045, slip_lag=0.005)
+    assert (p.x, p.y, p.theta) == pytest.approx((0.05, 0.0, 0.0))
+    # at 0.2: 0.1 m straight, then 0.055 s of the arc (radius 0.5 m); the base 5 ms of it
+    # behind, with the wheels' heading
+    p = predict_pose(Pose2D(), 0.0, 0.2, hist, 0.045, slip_lag=0.005)
+    assert (p.x, p.y, p.theta) == pytest.approx(
+        (0.1 + 0.5 * math.sin(0.11), 0.5 * (1 - math.cos(0.11)), 0.11))
+    p = sensed_pose(Pose2D(), 0.0, 0.2, hist, 0.045, slip_lag=0.005)
+    assert (p.x, p.y, p.theta) == pytest.approx(
+        (0.1 + 0.5 * math.sin(0.1), 0.5 * (1 - math.cos(0.1)), 0.11))
+    # sensed on the arc: the camera's heading is the wheels' (0.02 rad at 0.155), its
+    # position theirs at 0.15 (heading 0.01), from where they drive 0.05 s of the arc
+    p = predict_pose(Pose2D(1.0, 0.0, 0.02), 0.155, 0.2, hist, 0.045, slip_lag=0.005)
+    a, b = 0.01, 0.11
+    assert (p.x, p.y, p.theta) == pytest.approx(
+        (1.0 + 0.5 * (math.sin(b) - math.sin(a)), 0.5 * (math.cos(a) - math.cos(b)), b))
+    # no slip lag: the wheels' pose is the base's
+    assert predict_pose(Pose2D(), 0.0, 0.2, hist, 0.045) == \
+        sensed_pose(Pose2D(), 0.0, 0.2, hist, 0.045)
+    assert predict_pose(Pose2D(), 0.0, 0.2, hist, 0.045).x == pytest.approx(
+        0.1 + 0.5 * math.sin(0.11))
 
 
 def test_history_refuses_the_past_and_keeps_what_is_in_effect():
