@@ -17,6 +17,11 @@ the same). Each delay is counted once, from stamps:
   the command's stamp (or arrival) and its cycle
   (:class:`~cambada_motion.core.hwcomm_cycle.HwcommCycle`). So the agent needs d_a
   alone, and nothing of HWcomm's cycle.
+* *the floor's slip lag* (``slip_lag``, learned with ``delay_estimation: adapt``): on a
+  floor whose traction is near the acceleration limit the base follows the wheels'
+  translation that much late, their rotation not. The agent then predicts and plans the
+  wheels' pose, and takes a camera's position as where the wheels had the base slip_lag
+  before its frame.
 
 Without trustworthy stamps (``use_odom_stamps: false``) the node takes the pose as true
 at its receipt - d_s (``sensing_delay``): it then predicts over d_s + d_a, the paper's
