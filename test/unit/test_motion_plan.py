@@ -304,4 +304,3 @@ def test_with_the_body_frame_limiter_the_plan_leaves_room_for_the_turn_of_the_ve
     plan = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=LIMITS, kinematics=KIN,
                        frame='body')
     assert plan.accel_fraction < 1.0
-
