@@ -18,17 +18,27 @@ the agent's own odometry and executed commands (numpy; no rclpy).
 - **State.** ``converging`` while the interval is wider than ``lock_ci`` or the last
   estimates disagree by more than that; ``locked`` when two in a row agree within it.
 - **Adaptation** (:meth:`OnlineDelayEstimator.step_applied`): the delay the predictor uses
-  moves toward the estimate by at most ``adapt_rate`` seconds per second, only from
-  excited windows, and stays within the parameter's range, so one bad window cannot throw
-  the predictor off.
+  moves toward the delay it needs (below) by at most ``adapt_rate`` seconds per second,
+  only from excited windows, and stays within the parameter's range, so one bad window
+  cannot throw the predictor off.
 - **The motors' lag** (:mod:`.lag_estimation`), from the same window: the lag and the
   delay fitted together (hwcomm leading each command by the lag it was given), then the
   delay's interval from the commands as the lagging wheels make them. A window counts for
-  the lag if the error rises by at least ``lag_contrast`` of the residual 20 ms of lag
-  away and the delay fitted with it is the delay in use within ``lag_delay_agreement``
-  (wheel slip fits a lag too, but with a delay well short of the real one). The lag in use
+  the lag if it is at least ``LAG_MIN``, the error rises by at least ``lag_contrast`` of
+  the residual 20 ms of lag away (``lag_update_contrast`` once a lag is known), and the
+  delay fitted with it is the delay in use or the declared one (the robot description's)
+  within ``lag_delay_agreement`` (wheel slip fits a lag too, but with a delay well short
+  of the real one; an unknown lag moves the delay in use by about itself, away from the
+  lag's own fit, so the declared delay is the one it still agrees with). The estimate is
+  the median of the last ``LAG_WINDOWS`` windows that showed the lag; a window that does
+  not show it is fitted beside that estimate. The lag in use
   (:meth:`OnlineDelayEstimator.step_lag`, which the agent gives hwcomm) moves toward the
   estimate by at most ``lag_rate`` seconds per second.
+- **The delay the predictor needs** (:meth:`OnlineDelayEstimator.target`): the estimate,
+  and, where it was fitted beside a lag, the part of that lag hwcomm does not lead (the
+  predictor takes the executed commands as made at once). A step of the lag in use moves
+  the delay in use by as much the other way at once, as far as it had taken that lag in:
+  hwcomm leading more makes the robot answer that much sooner.
 - **The floor's traction** (:mod:`.traction_estimation`), from the same window and the
   commands as the lag makes them; once known, the lag and the delay are fitted on the
   motion the floor makes of the commands (slip is no lag). A window counts for it if slip
@@ -67,6 +77,13 @@ SLIP_BELOW = 0.97
 STATES = ('no_excitation', 'converging', 'locked')
 #: the newest commands whose spacing gives hwcomm's cycle (the hold of each step)
 SLIP_HOLDS = 50
+#: the lag estimate is the median of the last this many windows that showed it: under
+#: camera noise one window's fit swings by several ms, and each swing of the lag in use
+#: moves hwcomm's lead and the delay in use
+LAG_WINDOWS = 5
+#: s: a fitted lag below this is no lag shown (camera noise fits a few ms where there is
+#: none, and the delay takes in a lag this small as well)
+LAG_MIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -87,10 +104,14 @@ class OnlineDelayConfig:
     #: cannot excite the delay: the window is judged without running the estimate
     min_variation: float = 0.05
     lag: bool = True            # estimate the motors' lag too
-    lag_contrast: float = 0.1   # share of the residual the error must rise 20 ms away
+    lag_contrast: float = 0.05  # share of the residual the error must rise 20 ms away
+    #: ... once a lag is known: hwcomm leading it, a window tells the lag apart less well,
+    #: and the weak ones fit it short
+    lag_update_contrast: float = 0.1
     lag_rate: float = 0.02      # s of change of the lag in use per second, at most
-    #: s: the delay fitted with the lag must be the delay in use within this: slip fits a
-    #: "lag" too, with a delay 30-90 ms short of the real one, and leading it slips more
+    #: s: the delay fitted with the lag must be the delay in use or the declared one within
+    #: this: slip fits a "lag" too, with a delay 30-90 ms short of the real one, and
+    #: leading it slips more
     lag_delay_agreement: float = 0.015
     traction: bool = True       # estimate the floor's traction too
     traction_contrast: float = 1.0   # slip must fit better than none by this share of the residual
@@ -115,6 +136,9 @@ class WindowResult:
     edge: bool = False          # the minimum lay on the edge of the search range
     lag_s: float = math.nan     # the motors' lag, s; nan if the window did not show it
     traction: float = math.nan  # the floor's traction, m/s^2; nan if the window showed no slip
+    #: the lag the delay was fitted beside (the window's own, else the one known), s;
+    #: nan: none, the delay then takes in whatever lag hwcomm did not lead
+    model_lag_s: float = math.nan
 
 
 def quick_verdict(snap: dict) -> WindowResult | None:
@@ -140,6 +164,7 @@ def estimate_window(snap: dict) -> WindowResult:
     vx, vy, w = snap['vx'], snap['vy'], snap['w']
     known = snap.get('traction')           # the floor's traction as last estimated
     lag = math.nan
+    model = None
     if cfg.lag:
         lx, ly, lw = vx, vy, w
         if known is not None:              # slip is no lag: the lag fitted on the motion
@@ -151,10 +176,15 @@ def estimate_window(snap: dict) -> WindowResult:
                               led=snap['led'], horizon=cfg.horizon)
         except ValueError:
             le = None
-        if le is not None and not le.edge and le.contrast >= cfg.lag_contrast * le.residual \
-                and abs(le.delay_s - snap['delay']) <= cfg.lag_delay_agreement:
+        contrast = cfg.lag_contrast if snap.get('lag') is None else cfg.lag_update_contrast
+        if le is not None and not le.edge and le.tau_s >= LAG_MIN \
+                and le.contrast >= contrast * le.residual \
+                and min(abs(le.delay_s - snap['delay']), abs(le.delay_s - snap['declared'])) \
+                <= cfg.lag_delay_agreement:
             lag = le.tau_s
-            made = lag_response(snap['t_cmd'], np.column_stack([vx, vy, w]), lag, snap['led'])
+        model = lag if math.isfinite(lag) else snap.get('lag')   # else the one known
+        if model is not None:
+            made = lag_response(snap['t_cmd'], np.column_stack([vx, vy, w]), model, snap['led'])
             vx, vy, w = made[:, 0], made[:, 1], made[:, 2]
     traction = math.nan
     agreement = cfg.traction_delay_agreement if snap.get('lag') is None and math.isnan(lag) \
@@ -195,7 +225,7 @@ def estimate_window(snap: dict) -> WindowResult:
     elif half > cfg.max_ci:
         reason = f'interval +-{1e3 * half:.1f} ms wider than +-{1e3 * cfg.max_ci:.0f} ms'
     return WindowResult(est.delay_s, half, sensing, not reason, reason, est.pairs, edge, lag,
-                        traction)
+                        traction, math.nan if model is None else model)
 
 
 class OnlineDelayEstimator:
@@ -207,12 +237,14 @@ class OnlineDelayEstimator:
         self._poses: collections.deque = collections.deque()    # (t_recv, t_stamp, x, y, yaw)
         self._cmds: collections.deque = collections.deque()     # (stamp, vx, vy, w, led)
         self.estimate: float | None = None
+        self.model_lag = math.nan   # the lag the estimate was fitted beside (nan: none)
         self.ci_half: float | None = None
         self.sensing: float | None = None
         self.state = 'no_excitation'
         self.reason = 'no window estimated yet'
         self.applied = initial_delay
-        self.lag: float | None = None       # the motors' lag, as last estimated
+        self.declared = initial_delay       # the robot description's
+        self.lag: float | None = None       # the motors' lag, as estimated (LAG_WINDOWS)
         self.lag_applied = initial_lag      # ... and in use (hwcomm leads by it)
         self.a_max = a_max                  # the robot's (None: traction not estimated)
         self.traction: float | None = None  # the floor's, as last estimated
@@ -220,6 +252,7 @@ class OnlineDelayEstimator:
         self.windows = 0            # windows estimated
         self.used = 0               # of them, excited ones
         self._recent: collections.deque = collections.deque(maxlen=2)
+        self._lags: collections.deque = collections.deque(maxlen=LAG_WINDOWS)
         self._widen = True
 
     # --- data -----------------------------------------------------------------------------
@@ -254,6 +287,7 @@ class OnlineDelayEstimator:
         if self.estimate is not None and not self._widen:
             lo, hi = max(lo, self.estimate - cfg.narrow), min(hi, self.estimate + cfg.narrow)
         return {'config': cfg, 'd_min': lo, 'd_max': hi, 'delay': self.applied,
+                'declared': self.declared,
                 'led': cmds[:, 4], 'a_max': self.a_max, 'traction': self.traction,
                 'lag': self.lag,
                 'limit': self.traction_applied,
@@ -272,10 +306,12 @@ class OnlineDelayEstimator:
         self.used += 1
         self.reason = ''
         if math.isfinite(r.lag_s):
-            self.lag = r.lag_s
+            self._lags.append(r.lag_s)
+            self.lag = float(np.median(self._lags))
         if math.isfinite(r.traction):
             self.traction = r.traction
         self.estimate, self.ci_half, self.sensing = r.delay_s, r.ci_half_s, r.sensing_s
+        self.model_lag = r.model_lag_s
         self._recent.append(r.delay_s)
         agree = len(self._recent) == 2 and \
             abs(self._recent[0] - self._recent[1]) <= self.config.lock_ci
@@ -283,12 +319,29 @@ class OnlineDelayEstimator:
 
     def step_lag(self, dt: float, lo: float, hi: float) -> float:
         """The lag in use after ``dt`` more seconds: toward the estimate at most
-        ``lag_rate`` s per s, within [lo, hi]; unchanged without an estimate."""
+        ``lag_rate`` s per s, within [lo, hi]; unchanged without an estimate. The delay in
+        use moves by as much the other way, but not past :meth:`target`."""
+        before = self.lag_applied
         if self.lag is not None and self.state != 'no_excitation':
             step = self.config.lag_rate * max(0.0, dt)
             self.lag_applied += max(-step, min(step, self.lag - self.lag_applied))
         self.lag_applied = max(lo, min(hi, self.lag_applied))
+        # led that much more, the robot answers that much sooner: the delay in use follows,
+        # as far as it had taken the lag in (never past the delay now needed)
+        delta, need, a = self.lag_applied - before, self.target(), self.applied
+        if delta and need is not None:
+            self.applied = max(min(a, need), a - delta) if delta > 0 else \
+                min(max(a, need), a - delta)
         return self.lag_applied
+
+    def target(self) -> float | None:
+        """The delay the predictor needs (None without an estimate): the estimate, and, where
+        it was fitted beside a lag, the part of that lag hwcomm does not lead."""
+        if self.estimate is None:
+            return None
+        if math.isnan(self.model_lag):
+            return self.estimate
+        return self.estimate + self.model_lag - self.lag_applied
 
     def step_traction(self, dt: float) -> float | None:
         """The acceleration limit in use after ``dt`` more seconds: toward
@@ -313,11 +366,11 @@ class OnlineDelayEstimator:
         return slip_lag(hold, accel, self.traction)
 
     def step_applied(self, dt: float, lo: float, hi: float) -> float:
-        """The delay in use after ``dt`` more seconds: toward the estimate at most
+        """The delay in use after ``dt`` more seconds: toward :meth:`target` at most
         ``adapt_rate`` s per s, within [lo, hi]; unchanged without an excited estimate."""
         if self.estimate is not None and self.state != 'no_excitation':
             step = self.config.adapt_rate * max(0.0, dt)
-            self.applied += max(-step, min(step, self.estimate - self.applied))
+            self.applied += max(-step, min(step, self.target() - self.applied))
         self.applied = max(lo, min(hi, self.applied))
         return self.applied
 

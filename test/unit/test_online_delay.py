@@ -4,7 +4,7 @@ import pytest
 
 from cambada_motion.core.delay_estimation import command_trajectory, excitation
 from cambada_motion.core.online_delay import (OnlineDelayConfig, OnlineDelayEstimator,
-                                              estimate_window)
+                                              WindowResult, estimate_window)
 
 CFG = OnlineDelayConfig(window=10.0, bootstrap=50)
 
@@ -126,6 +126,75 @@ def test_learns_the_motors_lag_and_the_delay_beside_it(led):
     assert est.lag == pytest.approx(0.08, abs=2e-3)
     assert est.estimate == pytest.approx(0.165, abs=2e-3)
     assert est.step_lag(1.0, 0.0, 0.25) == pytest.approx(led + CFG.lag_rate)
+
+
+def test_a_lag_the_delay_in_use_has_taken_in_is_still_learned():
+    """A 30 ms lag nobody declared: driving, the delay in use has moved to 0.195 s
+    (0.165 s and about the lag), 30 ms from the delay the lag's fit gives beside the lag.
+    That fit agrees with the declared 0.165 s, so the window still gives the lag."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    est.applied = 0.195
+    plant_window(est, lag=0.03)
+    est.update(estimate_window(est.snapshot()))
+    assert est.lag == pytest.approx(0.03, abs=2e-3)
+    assert est.estimate == pytest.approx(0.165, abs=2e-3)
+
+
+def test_a_window_that_does_not_show_the_lag_is_fitted_with_the_one_known():
+    """The 30 ms lag known from an earlier window; this window's own lag fit is refused
+    (its delay, 0.165 s, is 85 ms from both the delay in use and the declared one, set
+    to 0.25 s here). The delay is still fitted on the commands as the known lag makes
+    them: 0.165 s, not the 0.195 s the lag would add to a fit without it."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.25)
+    est.lag = 0.03
+    plant_window(est, lag=0.03)
+    r = estimate_window(est.snapshot())
+    assert np.isnan(r.lag_s)
+    assert r.delay_s == pytest.approx(0.165, abs=2e-3)
+
+
+def test_the_delay_in_use_keeps_the_part_of_a_known_lag_hwcomm_does_not_lead():
+    """0.19 s in use, taking in a lag nobody declared. A window gives the lag, 30 ms, and
+    beside it a delay of 0.16 s: with hwcomm leading nothing yet the predictor still needs
+    0.16 + 0.03 = 0.19 s. A second later hwcomm leads 20 ms (lag_rate) of it, so the
+    robot answers 20 ms sooner: 0.17 s, at once, not at adapt_rate."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.19)
+    est.update(WindowResult(0.16, 1e-3, 0.12, True, '', 200, lag_s=0.03, model_lag_s=0.03))
+    assert est.target() == pytest.approx(0.19)
+    assert est.step_lag(1.0, 0.0, 0.25) == pytest.approx(0.02)
+    assert est.applied == pytest.approx(0.17)
+    assert est.step_applied(1.0, 0.02, 0.5) == pytest.approx(0.17)
+    assert est.step_lag(1.0, 0.0, 0.25) == pytest.approx(0.03)
+    assert est.step_applied(1.0, 0.02, 0.5) == pytest.approx(0.16)
+    # learned before the delay in use took it in (still the declared 0.165 s): the lead
+    # leaves it be, short of the 0.16 + 0.03 - 0.02 = 0.17 s now needed, and it moves up
+    fresh = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    fresh.update(WindowResult(0.16, 1e-3, 0.12, True, '', 200, lag_s=0.03, model_lag_s=0.03))
+    fresh.step_lag(1.0, 0.0, 0.25)
+    assert fresh.applied == pytest.approx(0.165)
+    assert fresh.step_applied(1.0, 0.02, 0.5) == pytest.approx(0.17)
+
+
+def test_the_lag_is_the_median_of_the_last_windows_that_showed_it():
+    """Noisy windows fit 30, 8, 29, 12 and 28 ms: the lag is their median, 28 ms, not the
+    last one; a sixth window's 31 ms pushes the first out (8, 12, 28, 29, 31: 28 ms)."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    for lag in (0.03, 0.008, 0.029, 0.012, 0.028):
+        est.update(WindowResult(0.165, 1e-3, 0.12, True, '', 200, lag_s=lag, model_lag_s=lag))
+    assert est.lag == pytest.approx(0.028)
+    est.update(WindowResult(0.165, 1e-3, 0.12, True, '', 200, lag_s=0.031, model_lag_s=0.031))
+    assert est.lag == pytest.approx(0.028)
+
+
+def test_motors_without_lag_show_none():
+    """The same window from motors without lag: the lag's fit lies below LAG_MIN, so the
+    window shows no lag, and the delay is the whole 0.165 s."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    plant_window(est)
+    r = estimate_window(est.snapshot())
+    est.update(r)
+    assert np.isnan(r.lag_s) and est.lag is None
+    assert r.delay_s == pytest.approx(0.165, abs=2e-3)
 
 
 def test_learns_the_floors_traction_where_the_wheels_slip():
