@@ -82,7 +82,7 @@ SLIP_HOLDS = 50
 #: moves hwcomm's lead and the delay in use
 LAG_WINDOWS = 5
 #: s: a fitted lag below this is no lag shown (camera noise fits a few ms where there is
-#: none, a slippery floor about 10 ms: the slip of hwcomm's velocity steps, which the
+#: none, a slippery floor a little more: the slip of hwcomm's velocity steps, which the
 #: predictor's slip lag holds; the delay takes in a lag this small as well)
 LAG_MIN = 0.015
 
