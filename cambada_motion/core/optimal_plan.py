@@ -250,9 +250,11 @@ def solve_job(config: OptimizerConfig, job: Job) -> MotionPlan | None:
 WARM_UP_MOVE = (5.0, math.pi / 2.0)
 
 
-def warm_up(config: OptimizerConfig) -> float:
-    """Builds the optimizer of ``config`` and solves WARM_UP_MOVE, so the first goal does
-    not pay for either; returns the solve's wall time (s): what an answer may take."""
+def warm_up(config: OptimizerConfig, lead: float = 0.25) -> float:
+    """Builds the optimizer of ``config`` and solves WARM_UP_MOVE twice, from rest and
+    from its plan's state ``lead`` into the move (as a goal's first job), so the first
+    goal does not pay for either; returns the longer solve's wall time (s): what an
+    answer may take."""
     import time
     from .motion_plan import plan_motion
     kin = config.kinematics()
@@ -263,10 +265,17 @@ def warm_up(config: OptimizerConfig) -> float:
     opt = _optimizer(config)
     if opt._solver is None:
         opt._build()                   # the build is not part of an answer's time
-    began = time.perf_counter()
-    solve_job(config, Job(0.0, (dist, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, plan.theta[-1]),
-                          (0.0, 0.0, -1.0, 0.0), config.line_tolerance, plan))
-    return time.perf_counter() - began
+    line, goal_state = (0.0, 0.0, -1.0, 0.0), (0.0, 0.0, plan.theta[-1])
+    jobs = (Job(0.0, (dist, 0.0, 0.0, 0.0, 0.0, 0.0), goal_state, line,
+                config.line_tolerance, plan),
+            Job(lead, tuple(plan.state(lead)), goal_state, line, config.line_tolerance,
+                replace(plan.since(lead), t0=0.0)))
+    took = 0.0
+    for job in jobs:
+        began = time.perf_counter()
+        solve_job(config, job)
+        took = max(took, time.perf_counter() - began)
+    return took
 
 
 #: s from a request to the optimiser's answer in simulated time (the virtual-time loop, a
@@ -320,12 +329,16 @@ class PlanRefiner:
 
     def __init__(self, submit: Callable[[Job, float], Pending], lead: float = 0.25,
                  line_tolerance: float = 0.003, min_duration: float = 0.3,
-                 max_failures: int = 3, slowest: Callable[[], float] = lambda: 0.0):
+                 max_failures: int = 3, slowest: Callable[[], float] = lambda: 0.0,
+                 cycle: float = 0.04):
         self.submit, self.lead = submit, lead
+        #: s between the agent's cycles: an answer is found up to one cycle after it came
+        self.cycle = cycle
         #: s: the longest an answer has taken, at least ``slowest()`` (the warm-up's
         #: solve; 0 where answers come at a fixed simulated time)
         self._slowest = slowest
         self.answer_time = 0.0
+        self.last_answer_time = 0.0   # s, the latest answer's (diagnostics)
         self._goal: Pose2D | None = None
         self._settles = -math.inf     # a correction taken is in effect from then
         self.line_tolerance, self.min_duration = line_tolerance, min_duration
@@ -337,17 +350,25 @@ class PlanRefiner:
         # counts, for diagnostics
         self.taken = self.late = self.failed = self.sent = 0
 
+    def warm_up_time(self) -> float:
+        """s: the warm-up's solve (0 where answers come at a fixed simulated time)."""
+        return self._slowest()
+
     def in_time(self) -> bool:
         """Whether answers come in time to be taken (MIN_AHEAD before ``lead``). If not
         (a slow or busy computer, a long move), the agent's own plans must stand alone:
         they search the cruise headings too, as without the optimiser."""
-        return max(self.answer_time, self._slowest()) + self.MIN_AHEAD <= self.lead
+        return self._needed(1.0) <= self.lead
 
     def ahead(self) -> float:
         """s from a job's request to its start: ``lead``, or AHEAD_MARGIN times the
         longest answer yet where answers take longer (so that they come in time)."""
-        return max(self.lead, self.AHEAD_MARGIN * max(self.answer_time, self._slowest())
-                   + self.MIN_AHEAD)
+        return max(self.lead, self._needed(self.AHEAD_MARGIN))
+
+    def _needed(self, margin: float) -> float:
+        """s a job must start ahead of its request for an answer ``margin`` times the
+        longest yet: its answer, the cycle that finds it, and MIN_AHEAD."""
+        return margin * max(self.answer_time, self._slowest()) + self.cycle + self.MIN_AHEAD
 
     def new_goal(self, start: Pose2D, goal: Pose2D) -> None:
         """A new goal from ``start``: its straight line, and no answer of the old goal."""
@@ -429,7 +450,8 @@ class PlanRefiner:
         if not pending.ready(now):
             return None
         self._pending = None
-        self.answer_time = max(self.answer_time, pending.took())
+        self.last_answer_time = pending.took()
+        self.answer_time = max(self.answer_time, self.last_answer_time)
         result = pending.result()
         if job.tag != self._tag:
             return None

@@ -106,15 +106,15 @@ class PlanOptimizerWorker:
         return self.refiner(OptimizerConfig(controller.plan_limits, tuple(r.wheel_angles),
                                             r.robot_radius, r.wheel_radius,
                                             frame=r.limiter_frame),
-                            values['plan_optimizer_lead'])
+                            values['plan_optimizer_lead'], values['control_period'])
 
-    def refiner(self, config: OptimizerConfig, lead: float) -> PlanRefiner:
+    def refiner(self, config: OptimizerConfig, lead: float, cycle: float) -> PlanRefiner:
         if self._pool is None or self._config != config:
             self.close()
             self._pool = _pool(_plan_worker_init, config, self.nice)
             # start the worker now: it builds the program and solves a long move before
-            # the first goal needs it; done = ready, its result the solve's wall time
-            self.ready = self._pool.submit(warm_up, config)
+            # the first goal needs it; done = ready, its result the longer solve's wall time
+            self.ready = self._pool.submit(warm_up, config, lead)
             self._hold(self.ready)
             self._config = config
         pool = self._pool
@@ -144,7 +144,7 @@ class PlanOptimizerWorker:
             if self.lockstep or not ready.done() or ready.exception() is not None:
                 return 0.0
             return float(ready.result())
-        return PlanRefiner(submit, lead=lead, slowest=slowest)
+        return PlanRefiner(submit, lead=lead, slowest=slowest, cycle=cycle)
 
     def values(self, refiner: PlanRefiner | None) -> dict:
         """Its diagnostics."""
@@ -154,7 +154,10 @@ class PlanOptimizerWorker:
             'failed' if self.ready.exception() else 'ready'
         return {'plan_optimizer': 'ipopt', 'plan_optimizer_state': state,
                 'optimizer_jobs': refiner.sent, 'optimizer_taken': refiner.taken,
-                'optimizer_late': refiner.late, 'optimizer_failed': refiner.failed}
+                'optimizer_late': refiner.late, 'optimizer_failed': refiner.failed,
+                'optimizer_warm_up_s': f'{refiner.warm_up_time():.3f}',
+                'optimizer_slowest_s': f'{refiner.answer_time:.3f}',
+                'optimizer_last_s': f'{refiner.last_answer_time:.3f}'}
 
     def close(self) -> None:
         if self._pool is not None:

@@ -78,6 +78,21 @@ def test_sideways_the_optimum_swings_the_heading_and_beats_the_heuristic_plan():
     assert max(abs(v) for v in plan.y) <= 0.006   # on the line: 5 mm at the nodes, a little more between
 
 
+def test_the_warm_up_times_a_job_from_rest_and_one_from_a_moving_state(monkeypatch):
+    """The warm-up, whose time tells the refiner how far ahead to ask, solves WARM_UP_MOVE
+    from rest and from its plan's state ``lead`` into the move, as a goal's first job
+    (moving: such jobs take more iterations than one from rest), and returns the longer."""
+    from cambada_motion.core import optimal_plan
+    jobs, clock = [], iter([0.0, 0.05, 1.0, 1.12])
+    monkeypatch.setattr(optimal_plan, 'solve_job', lambda config, job: jobs.append(job))
+    monkeypatch.setattr('time.perf_counter', lambda: next(clock))
+    assert optimal_plan.warm_up(CONFIG, lead=0.25) == pytest.approx(0.12)
+    rest, moving = jobs
+    assert rest.t0 == 0.0 and rest.state[3:] == (0.0, 0.0, 0.0)
+    assert moving.t0 == 0.25 and math.hypot(moving.state[3], moving.state[4]) > 0.3
+    assert moving.guess.t0 == 0.0 and moving.goal == rest.goal
+
+
 def test_since_and_spliced_keep_the_plan_and_join_another_at_its_start():
     plan = plan_motion(Pose2D(1.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 1.0),
                        t0=10.0, limits=LIMITS, kinematics=KIN)
@@ -204,7 +219,7 @@ def test_a_slow_optimiser_is_asked_ahead_of_its_answer_and_the_plan_stands_alone
     start, goal = Pose2D(4.0, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(45.0))
     _, _, t_fast = _loop(start, goal, refiner=PlanRefiner(InlineSolver(CONFIG, latency=0.05)))
     told = PlanRefiner(InlineSolver(CONFIG, latency=0.6), slowest=lambda: 0.6)
-    assert not told.in_time() and told.ahead() == pytest.approx(1.22)
+    assert not told.in_time() and told.ahead() == pytest.approx(1.26)
     _, tr, t_told = _loop(start, goal, refiner=told)
     assert (told.taken, told.late) == (1, 0)
     assert t_told <= t_fast + 0.011
