@@ -297,6 +297,26 @@ class AgentCycle:
             return plan.since(t)
         return None
 
+    def _shifted_plan(self, pose: Pose2D, t: float, now: float) -> MotionPlan | None:
+        """With the optimiser, a robot too far off its plan to keep it, at a velocity
+        the agent's own planner cannot start from (:meth:`PoseController.can_start`: it
+        turns at the wheels' limit, as the optimum drives), goes on with the plan shifted
+        by how far it is off, and the optimiser is asked for the plan from there. A plan
+        of the agent's own would start slower and turning less than the robot; held to
+        a_max and the angular acceleration limit, the robot falls behind it and
+        overshoots. None where that does not apply (then a new plan is made)."""
+        plan, refiner = self._plan, self.refiner
+        if refiner is None or plan is None or t >= plan.end - refiner.min_duration:
+            return None
+        if self.controller.can_start(pose, self._plan_start_velocity(pose, t)):
+            return None
+        dev = self._deviation(plan, pose, t)
+        if dev is None:
+            return None
+        self._plan = plan.since(t, *dev)
+        refiner.planned(self._plan, self.goal, now)
+        return self._plan
+
     #: s from a plan made to HWcomm's cycle that puts it on the bus (the hop, the cycle)
     PLAN_SEND = 0.002
 
@@ -353,6 +373,8 @@ class AgentCycle:
                     if better is not None:
                         self._plan = better
             plan = self._kept_plan(pose, t_target, now)
+            if plan is None:
+                plan = self._shifted_plan(pose, t_target, now)
             if plan is None:
                 plan = self._plan = self._new_plan(pose, t_target)
                 self.replans += 1

@@ -33,7 +33,7 @@ from dataclasses import dataclass, replace
 
 from .geometry import Pose2D, rotate, wrap_angle
 from .kinematics import OmniKinematics
-from .motion_plan import MotionPlan, PlanLimits, fastest_speed, plan_motion
+from .motion_plan import MotionPlan, PlanLimits, fastest_speed, plan_motion, within_wheels
 from .robot import DEFAULT_ROBOT as _R
 from .trajectory import plan_step
 
@@ -175,6 +175,13 @@ class PoseController:
         c = self.config
         return c.strategy == 'time_optimal' and c.plan_output == 'plan' \
             and not c.constant_angular_speed
+
+    def can_start(self, pose: Pose2D, velocity: tuple[float, float, float]) -> bool:
+        """Whether :meth:`plan` starts at ``velocity`` itself: not when it is beyond the
+        wheels without the rotation that keeps it within them (a robot turning at the
+        wheels' limit, as the optimum drives), which :func:`within_wheels` scales down."""
+        return within_wheels(pose.theta, velocity, self._kinematics,
+                             self._plan_limits.max_wheel_speed) == tuple(velocity)
 
     def plan(self, pose: Pose2D, goal: Pose2D, t0: float,
              velocity: tuple[float, float, float], refined: bool = False) -> MotionPlan:

@@ -326,3 +326,59 @@ def test_a_correction_keeps_to_the_side_of_the_line_it_is_on():
     assert away == pytest.approx((-0.003, 0.022))
     _, back = refiner._line_for((2.0, 0.01, 0.0, -2.0, -0.2, 0.0))
     assert back == pytest.approx((-0.003, 0.012))
+
+
+def test_a_robot_knocked_off_the_optimum_turning_at_the_wheels_limit_goes_on_with_it_shifted(
+        monkeypatch):
+    """3 m sideways, the robot's true heading knocked by 0.04 rad 1 s in (a collision, or
+    late cycles), while it turns at the wheels' limit: too far off to keep the plan, and
+    too fast for the agent's own planner to start from. The plan goes on shifted by the
+    knock, the optimiser replans from there, and the robot arrives within 1 % of the
+    time without the knock, overshooting less than 5 mm. A plan of the agent's own from
+    there starts slower and without the rotation: the robot overshoots it by more than
+    5 cm."""
+    start, goal = Pose2D(3.0, 0.0, math.pi / 2), Pose2D(0.0, 0.0, math.pi / 2)
+    _, _, t_plain = _loop(start, goal, refiner=PlanRefiner(InlineSolver(CONFIG, latency=0.05)))
+
+    def knocked_run():
+        agent = agent_cycle(strategy='time_optimal', plan_output='plan', plan_frame='world')
+        agent.refiner = PlanRefiner(InlineSolver(CONFIG, latency=0.05))
+        robot = plant(start)
+        knocked = []
+
+        def camera(t, pose):                # the knock moves the true pose, once
+            if t >= 1.0 and not knocked:
+                knocked.append(t)
+                robot.pose = replace(robot.pose, theta=robot.pose.theta + 0.04)
+                return robot.pose
+            return pose
+        tr = simulate(agent, hwcomm_cycle(limiter_frame='world'), robot,
+                      agent_period=AGENT['control_period'],
+                      camera_period=1.0 / ROBOT['camera_rate'],
+                      sensing_delay=ROBOT['sensing_delay'], duration=4.0, goal=goal,
+                      hop=0.0005, hwcomm_offset=0.005, agent_trigger='odom',
+                      hwcomm_on_cmd=True, camera=camera)
+        inside = [math.hypot(p.x - goal.x, p.y - goal.y) < 0.02
+                  and abs(wrap_angle(p.theta - goal.theta)) < math.radians(2.0)
+                  for p in tr.true_pose]
+        assert knocked and inside[-1]
+        t_arrive = tr.t[max(i for i, ok in enumerate(inside) if not ok) + 1]
+        return t_arrive, -min(p.x for p in tr.true_pose)
+    t_arrive, overshoot = knocked_run()
+    assert t_arrive <= 1.01 * t_plain, (t_arrive, t_plain)
+    assert overshoot < 0.005
+    from cambada_motion.core.agent_cycle import AgentCycle
+    monkeypatch.setattr(AgentCycle, '_shifted_plan', lambda self, pose, t, now: None)
+    _, overshoot_own = knocked_run()
+    assert overshoot_own > 0.05
+
+
+def test_the_agents_planner_cannot_start_from_a_robot_turning_at_the_wheels_limit():
+    """At 14 deg heading, 2.62 m/s with -1.82 rad/s (the optimum braking while it turns,
+    4 m / 45 deg): within the wheels only with that rotation, so plan_motion would scale
+    the start down; 1 m/s without rotation, or at rest, it starts as the robot moves."""
+    controller = agent_cycle(strategy='time_optimal', plan_output='plan').controller
+    pose = Pose2D(1.19, 0.0, math.radians(14.0))
+    assert not controller.can_start(pose, (-2.62, 0.08, -1.82))
+    assert controller.can_start(pose, (-1.0, 0.0, 0.0))
+    assert controller.can_start(pose, (0.0, 0.0, 0.0))
