@@ -274,7 +274,8 @@ class AgentCycle:
         robot drifts off a plan by a few mm/s: HWcomm's cycles come a little late on
         average, and a staircase that holds each velocity longer falls behind) keeps the
         plan too, and asks the optimiser for it corrected by the deviation, spliced in
-        ``lead`` later; a replan from scratch would give up the optimum's path."""
+        ``lead`` later; a replan from scratch would give up the optimum's path. Further
+        off, it may go on shifted (:meth:`_shifted_plan`)."""
         plan = self._plan
         if plan is None or t >= plan.end:
             return None
@@ -295,23 +296,20 @@ class AgentCycle:
             # rest corrects what is left (replanning the last few tenths of a second from
             # poses that carry the camera's noise overshoots)
             return plan.since(t)
-        return None
+        return self._shifted_plan(plan, dev, pose, t, now)
 
-    def _shifted_plan(self, pose: Pose2D, t: float, now: float) -> MotionPlan | None:
-        """With the optimiser, a robot too far off its plan to keep it, at a velocity
-        the agent's own planner cannot start from (:meth:`PoseController.can_start`: it
-        turns at the wheels' limit, as the optimum drives), goes on with the plan shifted
-        by how far it is off, and the optimiser is asked for the plan from there. A plan
-        of the agent's own would start slower and turning less than the robot; held to
-        a_max and the angular acceleration limit, the robot falls behind it and
-        overshoots. None where that does not apply (then a new plan is made)."""
-        plan, refiner = self._plan, self.refiner
-        if refiner is None or plan is None or t >= plan.end - refiner.min_duration:
-            return None
-        if self.controller.can_start(pose, self._plan_start_velocity(pose, t)):
-            return None
-        dev = self._deviation(plan, pose, t)
-        if dev is None:
+    def _shifted_plan(self, plan: MotionPlan, dev: tuple[float, float, float],
+                      pose: Pose2D, t: float, now: float) -> MotionPlan | None:
+        """With the optimiser, a robot ``dev`` off ``plan``, too far to keep it, at a
+        velocity the agent's own planner cannot start from (:meth:`PoseController.can_start`:
+        it turns at the wheels' limit, as the optimum drives), goes on with the plan
+        shifted by ``dev``, and the optimiser is asked for the plan from there. A plan of
+        the agent's own would start slower and turning less than the robot; held to a_max
+        and the angular acceleration limit, the robot falls behind it and overshoots.
+        None where that does not apply (then a new plan is made)."""
+        refiner = self.refiner
+        if refiner is None or t >= plan.end - refiner.min_duration or \
+                self.controller.can_start(pose, self._plan_start_velocity(pose, t)):
             return None
         self._plan = plan.since(t, *dev)
         refiner.planned(self._plan, self.goal, now)
@@ -373,8 +371,6 @@ class AgentCycle:
                     if better is not None:
                         self._plan = better
             plan = self._kept_plan(pose, t_target, now)
-            if plan is None:
-                plan = self._shifted_plan(pose, t_target, now)
             if plan is None:
                 plan = self._plan = self._new_plan(pose, t_target)
                 self.replans += 1

@@ -368,7 +368,7 @@ def test_a_robot_knocked_off_the_optimum_turning_at_the_wheels_limit_goes_on_wit
     assert t_arrive <= 1.01 * t_plain, (t_arrive, t_plain)
     assert overshoot < 0.005
     from cambada_motion.core.agent_cycle import AgentCycle
-    monkeypatch.setattr(AgentCycle, '_shifted_plan', lambda self, pose, t, now: None)
+    monkeypatch.setattr(AgentCycle, '_shifted_plan', lambda self, *args: None)
     _, overshoot_own = knocked_run()
     assert overshoot_own > 0.05
 
