@@ -18,6 +18,11 @@
 * **Excitation.** The lag shows only where the commands change: ``contrast`` is how much
   J rises 20 ms of lag away from the minimum (the delay fitted again there), against the
   residual; a window with too little is not used (:mod:`.online_delay`).
+* **At a known delay.** Under camera noise J hardly changes along a ridge on which more
+  lag and less delay cancel: the joint minimum wanders along it by tens of ms of each.
+  Given a delay (the robot description's), the lag is the minimum of J at that delay
+  (:attr:`LagEstimate.at_delay`), and ``cost`` says how much worse that delay fits than
+  the joint minimum.
 """
 from __future__ import annotations
 
@@ -67,6 +72,22 @@ class LagEstimate:
     contrast: float          # RMS rise of the error 20 ms of lag away, m
     pairs: int
     edge: bool               # the minimum lies on the largest lag searched
+    at_delay: 'LagEstimate | None' = None   # the lag at the delay given (``delay``)
+    #: RMS rise of the error from the joint minimum to the minimum at the delay given, m
+    cost: float = math.nan
+
+
+def _refined(taus: np.ndarray, best: np.ndarray) -> tuple[float, int]:
+    """The lag of the least of ``best`` (J on the grid ``taus``), refined by a parabola
+    through the best three, and its index."""
+    i = int(np.argmin(best))
+    tau_hat = float(taus[i])
+    if 0 < i < len(taus) - 1:
+        c0, c1, c2 = best[i - 1:i + 2]
+        den = c0 - 2.0 * c1 + c2
+        if den > 0:
+            tau_hat += 0.5 * (c0 - c2) / den * float(taus[1] - taus[0])
+    return tau_hat, i
 
 
 def _costs(t_cmd, twist, led, taus, delays, pairs_of) -> np.ndarray:
@@ -80,13 +101,15 @@ def _costs(t_cmd, twist, led, taus, delays, pairs_of) -> np.ndarray:
 
 def estimate_lag(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float, d_max: float,
                  led=0.0, tau_max: float = float(TAUS[-1]), horizon: float = 0.4,
-                 yaw_weight: float = 0.25) -> LagEstimate:
+                 yaw_weight: float = 0.25, delay: float | None = None) -> LagEstimate:
     """The lag and the delay (in [d_min, d_max], s; with ``t_pose`` the receipt times: the
     whole delay) that together best map the executed commands onto the sensed poses,
     hwcomm leading them by ``led`` (one value or one per command). A delay and a lag both
     slow the motion down; only the lag also smooths its corners, which tells them apart.
     Coarse grids (20 ms of lag, 5 ms of delay), then fine ones (2 ms, 1 ms) around the
-    best, then a parabola in the lag. Raises ValueError with too little data."""
+    best, then a parabola in the lag. With ``delay`` (in [d_min, d_max]) also the lag at
+    that delay, on the same grids (``at_delay``, ``cost``). Raises ValueError with too
+    little data."""
     t_cmd = np.asarray(t_cmd, dtype=float)
     order = np.argsort(t_cmd, kind='stable')
     t_cmd = t_cmd[order]
@@ -104,12 +127,7 @@ def estimate_lag(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float, d_max: fl
     cost = _costs(t_cmd, twist, led, taus, delays, pairs.with_trajectory)
     i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
     best = cost[:, j]
-    tau_hat = float(taus[i])
-    if 0 < i < len(taus) - 1:                # a parabola through the best three
-        c0, c1, c2 = best[i - 1:i + 2]
-        den = c0 - 2.0 * c1 + c2
-        if den > 0:
-            tau_hat += 0.5 * (c0 - c2) / den * float(taus[1] - taus[0])
+    tau_hat, i = _refined(taus, best)
     residual = math.sqrt(max(float(best[i]), 0.0))
     # the error 20 ms of lag away, the delay fitted again: how well the lag is told apart
     away = [t for t in (tau_hat - 0.02, tau_hat + 0.02) if 0.0 <= t <= tau_max]
@@ -117,5 +135,28 @@ def estimate_lag(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float, d_max: fl
     rise = _costs(t_cmd, twist, led, np.array(away), wide, pairs.with_trajectory).min(axis=1) \
         if away else np.array([best[i]])
     contrast = math.sqrt(max(0.0, float(rise.min()) - float(best[i])))
+    at = None
+    if delay is not None and d_min <= delay <= d_max:
+        at = _at_delay(t_cmd, twist, led, tau_max, delay, pairs)
     return LagEstimate(tau_hat, float(delays[j]), residual, contrast, pairs.n,
+                       tau_hat >= tau_max - 1e-3, at,
+                       math.nan if at is None else
+                       math.sqrt(max(0.0, at.residual ** 2 - float(best[i]))))
+
+
+def _at_delay(t_cmd, twist, led, tau_max: float, delay: float, pairs) -> LagEstimate:
+    """The lag that best maps the commands onto the poses at the delay ``delay``: J at
+    that delay on the coarse grid of lags, then the fine one around the best, then a
+    parabola; ``contrast``: the rise of J 20 ms of lag away at the same delay."""
+    def j_of(taus):
+        return _costs(t_cmd, twist, led, taus, np.array([delay]), pairs.with_trajectory)[:, 0]
+    taus = np.arange(0.0, tau_max + 1e-9, 0.02)
+    i = int(np.argmin(j_of(taus)))
+    taus = np.arange(max(0.0, taus[i] - 0.02), min(tau_max, taus[i] + 0.02) + 1e-9, 0.002)
+    best = j_of(taus)
+    tau_hat, i = _refined(taus, best)
+    away = np.array([t for t in (tau_hat - 0.02, tau_hat + 0.02) if 0.0 <= t <= tau_max])
+    rise = j_of(away).min() if len(away) else best[i]
+    return LagEstimate(tau_hat, delay, math.sqrt(max(float(best[i]), 0.0)),
+                       math.sqrt(max(0.0, float(rise) - float(best[i]))), pairs.n,
                        tau_hat >= tau_max - 1e-3)

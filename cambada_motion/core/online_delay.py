@@ -29,7 +29,13 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   delay fitted with it is the delay in use or the declared one (the robot description's)
   within ``lag_delay_agreement`` (wheel slip fits a lag too, but with a delay well short
   of the real one; an unknown lag moves the delay in use by about itself, away from the
-  lag's own fit, so the declared delay is the one it still agrees with). The estimate is
+  lag's own fit, so the declared delay is the one it still agrees with). Under camera
+  noise that joint fit wanders along the ridge on which more lag and less delay cancel,
+  so the declared delay decides where it explains the window: if the lag fitted at the
+  declared delay leaves an error at most ``lag_delay_cost`` of the residual above the
+  joint minimum's, that lag is the window's (the same ``LAG_MIN`` and contrast, at that
+  delay). A window that shows slip while none is known gives no lag (the slip fits
+  one). The estimate is
   the median of the last ``LAG_WINDOWS`` windows that showed the lag; a window that does
   not show it is fitted beside that estimate. The lag in use
   (:meth:`OnlineDelayEstimator.step_lag`, which the agent gives hwcomm) moves toward the
@@ -114,6 +120,9 @@ class OnlineDelayConfig:
     #: this: slip fits a "lag" too, with a delay 30-90 ms short of the real one, and
     #: leading it slips more
     lag_delay_agreement: float = 0.015
+    #: share of the residual by which the lag fitted at the declared delay may fit worse
+    #: than the joint minimum and still give the window's lag
+    lag_delay_cost: float = 0.2
     traction: bool = True       # estimate the floor's traction too
     traction_contrast: float = 1.0   # slip must fit better than none by this share of the residual
     #: s: while no lag is known, the delay fitted with the slip must be the delay in use
@@ -165,7 +174,6 @@ def estimate_window(snap: dict) -> WindowResult:
     vx, vy, w = snap['vx'], snap['vy'], snap['w']
     known = snap.get('traction')           # the floor's traction as last estimated
     lag = math.nan
-    model = None
     if cfg.lag:
         lx, ly, lw = vx, vy, w
         if known is not None:              # slip is no lag: the lag fitted on the motion
@@ -174,38 +182,56 @@ def estimate_window(snap: dict) -> WindowResult:
         try:
             le = estimate_lag(snap['t_cmd'], lx, ly, lw, snap['t_recv'], snap['x'], snap['y'],
                               snap['yaw'], d_min=snap['d_min'], d_max=snap['d_max'],
-                              led=snap['led'], horizon=cfg.horizon)
+                              led=snap['led'], horizon=cfg.horizon, delay=snap['declared'])
         except ValueError:
             le = None
         contrast = cfg.lag_contrast if snap.get('lag') is None else cfg.lag_update_contrast
-        if le is not None and not le.edge and le.tau_s >= LAG_MIN \
-                and le.contrast >= contrast * le.residual \
+
+        def shows(e):                      # a lag told apart from none and from the edge
+            return not e.edge and e.tau_s >= LAG_MIN and e.contrast >= contrast * e.residual
+        at = None if le is None else le.at_delay
+        if at is not None and le.cost <= cfg.lag_delay_cost * le.residual and shows(at):
+            lag = at.tau_s                 # the declared delay explains the window
+        elif le is not None and shows(le) \
                 and min(abs(le.delay_s - snap['delay']), abs(le.delay_s - snap['declared'])) \
                 <= cfg.lag_delay_agreement:
             lag = le.tau_s
-        model = lag if math.isfinite(lag) else snap.get('lag')   # else the one known
-        if model is not None:
-            made = lag_response(snap['t_cmd'], np.column_stack([vx, vy, w]), model, snap['led'])
-            vx, vy, w = made[:, 0], made[:, 1], made[:, 2]
-    traction = math.nan
-    agreement = cfg.traction_delay_agreement if snap.get('lag') is None and math.isnan(lag) \
-        else cfg.lag_delay_agreement
-    if cfg.traction and snap.get('a_max'):
+    raw = np.column_stack([vx, vy, w])
+
+    def lagged(lag):                       # the commands as the lag (else the known) makes them
+        model = lag if math.isfinite(lag) else snap.get('lag')
+        return model, raw if model is None else \
+            lag_response(snap['t_cmd'], raw, model, snap['led'])
+
+    def floor(made, lag):                  # the window's traction, nan if it shows no slip
+        agreement = cfg.traction_delay_agreement if snap.get('lag') is None and \
+            math.isnan(lag) else cfg.lag_delay_agreement
         try:
-            te = estimate_traction(snap['t_cmd'], vx, vy, w, snap['t_recv'], snap['x'],
-                                   snap['y'], snap['yaw'], delay=snap['delay'],
-                                   a_max=snap['a_max'], horizon=cfg.horizon)
+            te = estimate_traction(snap['t_cmd'], made[:, 0], made[:, 1], made[:, 2],
+                                   snap['t_recv'], snap['x'], snap['y'], snap['yaw'],
+                                   delay=snap['delay'], a_max=snap['a_max'],
+                                   horizon=cfg.horizon)
         except ValueError:
-            te = None
-        if te is not None and math.isfinite(te.traction) and not te.edge \
+            return math.nan
+        if math.isfinite(te.traction) and not te.edge \
                 and te.contrast >= cfg.traction_contrast * te.residual \
                 and abs(te.delay_s - snap['delay']) <= agreement \
                 and te.traction < SLIP_BELOW * snap['limit']:
-            traction = te.traction
+            return te.traction
+        return math.nan
+
+    model, made = lagged(lag) if cfg.lag else (None, raw)
+    traction = math.nan
+    if cfg.traction and snap.get('a_max'):
+        traction = floor(made, lag)
+        if known is None and math.isfinite(traction) and math.isfinite(lag):
+            lag = math.nan                 # slip nobody knew of fits a lag too
+            model, made = lagged(lag)
+            traction = floor(made, lag)
         slip = traction if math.isfinite(traction) else known
         if slip is not None:               # the delay fitted on what the floor makes
-            made = slip_response(snap['t_cmd'], np.column_stack([vx, vy, w]), slip)
-            vx, vy, w = made[:, 0], made[:, 1], made[:, 2]
+            made = slip_response(snap['t_cmd'], made, slip)
+    vx, vy, w = made[:, 0], made[:, 1], made[:, 2]
     try:
         est = estimate_delay(snap['t_cmd'], vx, vy, w, snap['t_recv'],
                              snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],

@@ -89,10 +89,13 @@ def test_a_window_of_constant_commands_is_judged_without_the_estimate():
 
 
 def plant_window(est: OnlineDelayEstimator, *, led: float = 0.0, lag: float = 0.0,
-                 traction: float = 0.0, gain: float = 1.0) -> None:
+                 traction: float = 0.0, gain: float = 1.0, actuation: float = 0.045,
+                 noise: tuple[float, float] = (0.0, 0.0), seed: int = 0) -> None:
     """10 s of the excitation (scaled by ``gain``) through hwcomm (leading by ``led``, no
     limit to speak of) into a plant with motors lagging ``lag`` on a floor of
-    ``traction`` (0 = no slip), the delay 0.165 s, the poses stamped 0.12 s back."""
+    ``traction`` (0 = no slip), the delay 0.12 s + ``actuation`` (0.165 s), the poses
+    stamped 0.12 s back, with Gaussian camera noise of ``noise`` (m, rad) std."""
+    rng = np.random.default_rng(seed)
     from cambada_motion.core.geometry import Pose2D
     from cambada_motion.core.hwcomm_cycle import HwcommConfig, HwcommCycle
     from cambada_motion.core.kinematics import OmniKinematics
@@ -101,7 +104,7 @@ def plant_window(est: OnlineDelayEstimator, *, led: float = 0.0, lag: float = 0.
     hw = HwcommCycle(HwcommConfig(chord_arc=False, motor_time_constant=led,
                                   max_linear_accel=50.0, max_angular_accel=100.0,
                                   max_wheel_speed=1e3), kin)
-    plant = OmniPlant(PlantConfig(actuation_delay=0.045, motor_time_constant=lag,
+    plant = OmniPlant(PlantConfig(actuation_delay=actuation, motor_time_constant=lag,
                                   traction_limit=traction, max_wheel_speed=1e3,
                                   motor_timeout=0.0), kin, Pose2D())
     for t in np.arange(0.0, 10.0, 0.01):
@@ -111,7 +114,8 @@ def plant_window(est: OnlineDelayEstimator, *, led: float = 0.0, lag: float = 0.
         est.add_command(float(t), *out.executed)
     for t in np.arange(0.5, 10.0, 0.04):
         p = plant.advance_to(t - 0.12)
-        est.add_pose(float(t), float(t) - 0.12, p.x, p.y, p.theta)
+        dx, dy, dth = rng.standard_normal(3) * (noise[0], noise[0], noise[1])
+        est.add_pose(float(t), float(t) - 0.12, p.x + dx, p.y + dy, p.theta + dth)
 
 
 @pytest.mark.parametrize('led', [0.0, 0.05])
@@ -138,6 +142,43 @@ def test_a_lag_the_delay_in_use_has_taken_in_is_still_learned():
     est.update(estimate_window(est.snapshot()))
     assert est.lag == pytest.approx(0.03, abs=2e-3)
     assert est.estimate == pytest.approx(0.165, abs=2e-3)
+
+
+@pytest.mark.parametrize('seed', [0, 3, 5])
+def test_under_camera_noise_the_lag_is_fitted_at_the_declared_delay(seed):
+    """Motors lagging 30 ms; a first noisy window gave 24 ms, which hwcomm leads and the
+    delay in use (0.172 s) has taken the rest of. Under 1 cm and 1 deg of camera noise the
+    joint fit of lag and delay wanders along the ridge on which more lag and less delay
+    cancel (0 ms / 0.193 s, 15.7 ms / 0.178 s, 39.6 ms / 0.158 s for these seeds), and
+    tells the lag apart too weakly to count. The declared 0.165 s explains the window
+    about as well, and the lag fitted at it is within 3 ms of the 30 ms, with the delay
+    beside it within 2 ms of 0.165 s."""
+    from cambada_motion.core.lag_estimation import estimate_lag
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165, initial_lag=0.024)
+    est.lag, est.applied = 0.024, 0.172
+    plant_window(est, led=0.024, lag=0.03, noise=(0.01, np.radians(1.0)), seed=seed)
+    snap = est.snapshot()
+    joint = estimate_lag(snap['t_cmd'], snap['vx'], snap['vy'], snap['w'], snap['t_recv'],
+                         snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],
+                         d_max=snap['d_max'], led=snap['led'], delay=0.165)
+    assert abs(joint.tau_s - 0.03) > 0.009
+    assert joint.contrast < CFG.lag_update_contrast * joint.residual
+    assert joint.cost <= CFG.lag_delay_cost * joint.residual
+    r = estimate_window(snap)
+    assert r.lag_s == pytest.approx(0.03, abs=3e-3)
+    assert r.delay_s == pytest.approx(0.165, abs=2e-3)
+
+
+def test_a_delay_longer_than_declared_is_no_lag():
+    """Motors without lag, the delay 0.185 s where the description declares 0.165 s (the
+    delay in use has learned it). The declared delay would need a lag of about 20 ms, but
+    fits the noise-free window far worse than the joint fit: the window shows no lag."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    est.applied = 0.185
+    plant_window(est, actuation=0.065)
+    r = estimate_window(est.snapshot())
+    assert np.isnan(r.lag_s)
+    assert r.delay_s == pytest.approx(0.185, abs=2e-3)
 
 
 def test_a_window_that_does_not_show_the_lag_is_fitted_with_the_one_known():
