@@ -27,7 +27,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -77,19 +77,6 @@ class LagEstimate:
     cost: float = math.nan
 
 
-def _refined(taus: np.ndarray, best: np.ndarray) -> tuple[float, int]:
-    """The lag of the least of ``best`` (J on the grid ``taus``), refined by a parabola
-    through the best three, and its index."""
-    i = int(np.argmin(best))
-    tau_hat = float(taus[i])
-    if 0 < i < len(taus) - 1:
-        c0, c1, c2 = best[i - 1:i + 2]
-        den = c0 - 2.0 * c1 + c2
-        if den > 0:
-            tau_hat += 0.5 * (c0 - c2) / den * float(taus[1] - taus[0])
-    return tau_hat, i
-
-
 def _costs(t_cmd, twist, led, taus, delays, pairs_of) -> np.ndarray:
     """J at every (lag, delay) of the grids: (len(taus), len(delays))."""
     out = np.empty((len(taus), len(delays)))
@@ -108,8 +95,8 @@ def estimate_lag(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float, d_max: fl
     slow the motion down; only the lag also smooths its corners, which tells them apart.
     Coarse grids (20 ms of lag, 5 ms of delay), then fine ones (2 ms, 1 ms) around the
     best, then a parabola in the lag. With ``delay`` (in [d_min, d_max]) also the lag at
-    that delay, on the same grids (``at_delay``, ``cost``). Raises ValueError with too
-    little data."""
+    that delay, on the same pose pairs (``at_delay``, ``cost``). Raises ValueError with
+    too little data."""
     t_cmd = np.asarray(t_cmd, dtype=float)
     order = np.argsort(t_cmd, kind='stable')
     t_cmd = t_cmd[order]
@@ -117,6 +104,18 @@ def estimate_lag(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float, d_max: fl
     twist = np.column_stack([np.asarray(v, dtype=float)[order] for v in (vx, vy, w)])
     pairs = Pairs.build(command_trajectory(t_cmd, *twist.T), t_pose, x, y, yaw, d_min, d_max,
                         horizon, yaw_weight)
+    joint = _fit(t_cmd, twist, led, tau_max, d_min, d_max, pairs)
+    if delay is None or not d_min <= delay <= d_max:
+        return joint
+    at = _fit(t_cmd, twist, led, tau_max, delay, delay, pairs)
+    return replace(joint, at_delay=at,
+                   cost=math.sqrt(max(0.0, at.residual ** 2 - joint.residual ** 2)))
+
+
+def _fit(t_cmd, twist, led, tau_max: float, d_min: float, d_max: float,
+         pairs: Pairs) -> LagEstimate:
+    """The grid search of :func:`estimate_lag` over the delays [d_min, d_max] (one delay
+    where they are equal)."""
     taus = np.arange(0.0, tau_max + 1e-9, 0.02)
     delays = np.arange(d_min, d_max + 1e-9, 0.005)
     cost = _costs(t_cmd, twist, led, taus, delays, pairs.with_trajectory)
@@ -127,7 +126,12 @@ def estimate_lag(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float, d_max: fl
     cost = _costs(t_cmd, twist, led, taus, delays, pairs.with_trajectory)
     i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
     best = cost[:, j]
-    tau_hat, i = _refined(taus, best)
+    tau_hat = float(taus[i])
+    if 0 < i < len(taus) - 1:                # a parabola through the best three
+        c0, c1, c2 = best[i - 1:i + 2]
+        den = c0 - 2.0 * c1 + c2
+        if den > 0:
+            tau_hat += 0.5 * (c0 - c2) / den * float(taus[1] - taus[0])
     residual = math.sqrt(max(float(best[i]), 0.0))
     # the error 20 ms of lag away, the delay fitted again: how well the lag is told apart
     away = [t for t in (tau_hat - 0.02, tau_hat + 0.02) if 0.0 <= t <= tau_max]
@@ -135,28 +139,5 @@ def estimate_lag(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float, d_max: fl
     rise = _costs(t_cmd, twist, led, np.array(away), wide, pairs.with_trajectory).min(axis=1) \
         if away else np.array([best[i]])
     contrast = math.sqrt(max(0.0, float(rise.min()) - float(best[i])))
-    at = None
-    if delay is not None and d_min <= delay <= d_max:
-        at = _at_delay(t_cmd, twist, led, tau_max, delay, pairs)
     return LagEstimate(tau_hat, float(delays[j]), residual, contrast, pairs.n,
-                       tau_hat >= tau_max - 1e-3, at,
-                       math.nan if at is None else
-                       math.sqrt(max(0.0, at.residual ** 2 - float(best[i]))))
-
-
-def _at_delay(t_cmd, twist, led, tau_max: float, delay: float, pairs) -> LagEstimate:
-    """The lag that best maps the commands onto the poses at the delay ``delay``: J at
-    that delay on the coarse grid of lags, then the fine one around the best, then a
-    parabola; ``contrast``: the rise of J 20 ms of lag away at the same delay."""
-    def j_of(taus):
-        return _costs(t_cmd, twist, led, taus, np.array([delay]), pairs.with_trajectory)[:, 0]
-    taus = np.arange(0.0, tau_max + 1e-9, 0.02)
-    i = int(np.argmin(j_of(taus)))
-    taus = np.arange(max(0.0, taus[i] - 0.02), min(tau_max, taus[i] + 0.02) + 1e-9, 0.002)
-    best = j_of(taus)
-    tau_hat, i = _refined(taus, best)
-    away = np.array([t for t in (tau_hat - 0.02, tau_hat + 0.02) if 0.0 <= t <= tau_max])
-    rise = j_of(away).min() if len(away) else best[i]
-    return LagEstimate(tau_hat, delay, math.sqrt(max(float(best[i]), 0.0)),
-                       math.sqrt(max(0.0, float(rise) - float(best[i]))), pairs.n,
                        tau_hat >= tau_max - 1e-3)

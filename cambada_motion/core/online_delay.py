@@ -165,6 +165,40 @@ def quick_verdict(snap: dict) -> WindowResult | None:
                         'constant velocity: no accelerations or turns in the window', 0)
 
 
+def _shows_lag(e, contrast: float) -> bool:
+    """Whether a lag fit (:class:`.lag_estimation.LagEstimate`) shows a lag: at least
+    LAG_MIN, off the edge, and the error rising by ``contrast`` of the residual 20 ms away."""
+    return not e.edge and e.tau_s >= LAG_MIN and e.contrast >= contrast * e.residual
+
+
+def _lagged(snap: dict, raw: np.ndarray, lag: float):
+    """(the lag modelled, the commands ``raw`` as wheels lagging it make them): the
+    window's lag, else the one known, else none (the commands as they are)."""
+    model = lag if math.isfinite(lag) else snap.get('lag')
+    return model, raw if model is None else \
+        lag_response(snap['t_cmd'], raw, model, snap['led'])
+
+
+def _window_traction(snap: dict, made: np.ndarray, lag: float) -> float:
+    """The floor's traction the window shows, fitted on the commands as the motors make
+    them (``made``); nan where it shows no slip (see the module's description)."""
+    cfg = snap['config']
+    agreement = cfg.traction_delay_agreement if snap.get('lag') is None and \
+        math.isnan(lag) else cfg.lag_delay_agreement
+    try:
+        te = estimate_traction(snap['t_cmd'], made[:, 0], made[:, 1], made[:, 2],
+                               snap['t_recv'], snap['x'], snap['y'], snap['yaw'],
+                               delay=snap['delay'], a_max=snap['a_max'], horizon=cfg.horizon)
+    except ValueError:
+        return math.nan
+    if math.isfinite(te.traction) and not te.edge \
+            and te.contrast >= cfg.traction_contrast * te.residual \
+            and abs(te.delay_s - snap['delay']) <= agreement \
+            and te.traction < SLIP_BELOW * snap['limit']:
+        return te.traction
+    return math.nan
+
+
 def estimate_window(snap: dict) -> WindowResult:
     """The estimate of one snapshot (:meth:`OnlineDelayEstimator.snapshot`). Plain data in
     and out, so it runs in a worker process."""
@@ -173,11 +207,12 @@ def estimate_window(snap: dict) -> WindowResult:
         math.nan
     vx, vy, w = snap['vx'], snap['vy'], snap['w']
     known = snap.get('traction')           # the floor's traction as last estimated
+    raw = np.column_stack([vx, vy, w])
     lag = math.nan
     if cfg.lag:
         lx, ly, lw = vx, vy, w
         if known is not None:              # slip is no lag: the lag fitted on the motion
-            made = slip_response(snap['t_cmd'], np.column_stack([vx, vy, w]), known)
+            made = slip_response(snap['t_cmd'], raw, known)
             lx, ly, lw = made[:, 0], made[:, 1], made[:, 2]   # the floor makes of them
         try:
             le = estimate_lag(snap['t_cmd'], lx, ly, lw, snap['t_recv'], snap['x'], snap['y'],
@@ -186,48 +221,22 @@ def estimate_window(snap: dict) -> WindowResult:
         except ValueError:
             le = None
         contrast = cfg.lag_contrast if snap.get('lag') is None else cfg.lag_update_contrast
-
-        def shows(e):                      # a lag told apart from none and from the edge
-            return not e.edge and e.tau_s >= LAG_MIN and e.contrast >= contrast * e.residual
         at = None if le is None else le.at_delay
-        if at is not None and le.cost <= cfg.lag_delay_cost * le.residual and shows(at):
+        if at is not None and le.cost <= cfg.lag_delay_cost * le.residual \
+                and _shows_lag(at, contrast):
             lag = at.tau_s                 # the declared delay explains the window
-        elif le is not None and shows(le) \
+        elif le is not None and _shows_lag(le, contrast) \
                 and min(abs(le.delay_s - snap['delay']), abs(le.delay_s - snap['declared'])) \
                 <= cfg.lag_delay_agreement:
             lag = le.tau_s
-    raw = np.column_stack([vx, vy, w])
-
-    def lagged(lag):                       # the commands as the lag (else the known) makes them
-        model = lag if math.isfinite(lag) else snap.get('lag')
-        return model, raw if model is None else \
-            lag_response(snap['t_cmd'], raw, model, snap['led'])
-
-    def floor(made, lag):                  # the window's traction, nan if it shows no slip
-        agreement = cfg.traction_delay_agreement if snap.get('lag') is None and \
-            math.isnan(lag) else cfg.lag_delay_agreement
-        try:
-            te = estimate_traction(snap['t_cmd'], made[:, 0], made[:, 1], made[:, 2],
-                                   snap['t_recv'], snap['x'], snap['y'], snap['yaw'],
-                                   delay=snap['delay'], a_max=snap['a_max'],
-                                   horizon=cfg.horizon)
-        except ValueError:
-            return math.nan
-        if math.isfinite(te.traction) and not te.edge \
-                and te.contrast >= cfg.traction_contrast * te.residual \
-                and abs(te.delay_s - snap['delay']) <= agreement \
-                and te.traction < SLIP_BELOW * snap['limit']:
-            return te.traction
-        return math.nan
-
-    model, made = lagged(lag) if cfg.lag else (None, raw)
+    model, made = _lagged(snap, raw, lag) if cfg.lag else (None, raw)
     traction = math.nan
     if cfg.traction and snap.get('a_max'):
-        traction = floor(made, lag)
+        traction = _window_traction(snap, made, lag)
         if known is None and math.isfinite(traction) and math.isfinite(lag):
             lag = math.nan                 # slip nobody knew of fits a lag too
-            model, made = lagged(lag)
-            traction = floor(made, lag)
+            model, made = _lagged(snap, raw, lag)
+            traction = _window_traction(snap, made, lag)
         slip = traction if math.isfinite(traction) else known
         if slip is not None:               # the delay fitted on what the floor makes
             made = slip_response(snap['t_cmd'], made, slip)
