@@ -3,6 +3,8 @@ per fault of the README's "Safety" section. Each runs a drill of
 :mod:`cambada_motion.tools.drills.faults` (``fault_drill`` prints the same measurements) and
 asserts its checks: the robot stops within the stated bound, nothing non-finite reaches
 a wheel setpoint or a CAN frame, the nodes stay alive, recover, and exit 0."""
+import warnings
+
 import pytest
 
 from cambada_motion.tools.drills import faults
@@ -14,6 +16,8 @@ def test_fault_drill(name, tmp_path, domain_id):
     print(f'\n{name}: {result.measured}')
     failed = [k for k, ok in result.checks.items() if not ok]
     assert not failed, f'{name}: failed checks {failed}; measured {result.measured}'
+    for check, why in result.unjudged.items():      # a timing tail on a withholding host
+        warnings.warn(f'{name}: {check} not judged: {why}')
     assert result.exit_codes and all(c == 0 for c in result.exit_codes.values()), \
         result.exit_codes
 

@@ -79,6 +79,8 @@ def main(argv=None) -> int:
                 print(f'    {k}: {_fmt(v)}')
             for k, v in res.checks.items():
                 print(f'    {"ok " if v else "NOT"} {k}')
+            for k, why in res.unjudged.items():
+                print(f'    --- {k}: not judged, {why}')
             if res.exit_codes and any(res.exit_codes.values()):
                 print(f'    exit codes: {res.exit_codes}')
     if args.results:

@@ -23,9 +23,9 @@ from msg_defs.conversions import to_sec, to_stamp
 
 from ...core.cycle_monitor import latency_summary
 from ..harness.launcher import node_values, robot
-from .harness import (GOAL, INJECTED_STAMP, STARTUP, STOPPED, Drill, DrillResult, executed_msg,
-                      frames_checks, goal_msg, odom_msg, rss_kib, speed_of, stop_bounds,
-                      twist_msg)
+from .harness import (GOAL, INJECTED_STAMP, STARTUP, STOPPED, Drill, DrillResult, cpu_stolen,
+                      cpu_ticks, executed_msg, frames_checks, goal_msg, odom_msg, rss_kib,
+                      speed_of, stop_bounds, twist_msg)
 
 
 # --- the drills ---------------------------------------------------------------------------
@@ -234,6 +234,7 @@ def drill_can_faults(base: str, domain_id: int, params: str | None = None) -> Dr
         p = d.probe
         t0 = d.fault_at_speed(lambda: mode('full'), stop_bounds(params)['can_fault'],
                               'robot_stops')
+        host = cpu_ticks()
         r.checks['hwcomm_reports_can_error'] = d.wait_diag(
             'hwcomm', lambda st: st.level == b'\x02' and 'CAN' in st.message)
         p.wait_for(lambda: d.now() > t0 + 1.0, 2.0)
@@ -244,17 +245,22 @@ def drill_can_faults(base: str, domain_id: int, params: str | None = None) -> Dr
               if to_sec(m.header.stamp) >= t0]
         gaps = latency_summary(b - a for a, b in zip(ex, ex[1:]))
         r.measured['cycle_interval_during_fault'] = gaps
+        r.measured['cpu_stolen_by_host'] = stolen = cpu_stolen(host)
         # A cycle that waited for its sends (5 ms timeout each) would run every 15 ms or
         # slower: the median says so. The p99 allows two or three stalls of this shared
         # machine (one CI run: a 77 ms stall, p99 20.1 ms, median 10.0 ms).
         period_ms = 1e3 * node_values('hwcomm', params)['cycle_period']
-        r.checks['control_cycle_not_blocked'] = gaps['median_ms'] <= 1.1 * period_ms \
-            and gaps['p99_ms'] < 2.5 * period_ms
+        r.checks['control_cycle_not_blocked'] = gaps['median_ms'] <= 1.1 * period_ms
+        r.judge_tail('control_cycle_tail_within_2.5_periods', gaps['p99_ms'] < 2.5 * period_ms,
+                     stolen)
         mode('ok')
         t_ok = d.now()
+        sent0 = int(d.diag('hwcomm', 'can_frames_sent') or 0)
+        # the CAN error gone and frames sent again (a status of late cycles is no CAN fault)
         r.checks['frames_flow_again'] = p.wait_for(
             lambda: d.diag('hwcomm', 'watchdog') == 'fresh'
-            and d.diag('hwcomm').level == b'\x00', 5.0)
+            and d.diag('hwcomm').level != b'\x02'
+            and int(d.diag('hwcomm', 'can_frames_sent') or 0) > sent0, 5.0)
         r.measured['recovery_s'] = d.now() - t_ok
         r.measured['send_errors'] = int(d.diag('hwcomm', 'can_send_errors') or 0)
         r.measured['reopens'] = int(d.diag('hwcomm', 'can_reopens') or 0)
@@ -292,6 +298,7 @@ def drill_load(base: str, domain_id: int, seconds: float = 5.0, params: str | No
         nan = float('nan')
         junk = [twist_msg(nan), twist_msg(1e300), twist_msg(0.0, float('inf')), twist_msg(1e9),
                 twist_msg(0.0, 0.0, 1e6)]
+        host = cpu_ticks()
         start = time.monotonic()
         while (elapsed := time.monotonic() - start) < seconds:
             due = int(elapsed * 1000.0) + 1          # messages due at 1 kHz
@@ -304,6 +311,7 @@ def drill_load(base: str, domain_id: int, seconds: float = 5.0, params: str | No
                     good += 1
             time.sleep(0.002)
         t1 = d.now()
+        stolen = cpu_stolen(host)
         sent = good + garbage
         # every message hwcomm took is counted, as accepted or refused: wait for the count
         p.wait_for(lambda: sum(counts()) - good0 - bad0 >= sent, 2.5)
@@ -320,12 +328,14 @@ def drill_load(base: str, domain_id: int, seconds: float = 5.0, params: str | No
             cycle_interval=latency_summary(b - a for a, b in zip(ex, ex[1:])),
             overruns=int(d.diag('hwcomm', 'overruns') or 0) - over0,
             cycles=int(d.diag('hwcomm', 'cycles') or 0) - cycles0,
-            rss_kib_before=rss0, rss_kib_after=rss1)
+            rss_kib_before=rss0, rss_kib_after=rss1, cpu_stolen_by_host=stolen)
         r.checks['cmd_vel_at_1khz'] = r.measured['cmd_vel_rate_hz'] >= 900
         # the cycle keeps its period on average (rate), and no cycle comes two periods late
-        # but in the rarest 1 % (2 cores shared by five processes and the flood)
-        r.checks['cycle_keeps_its_period'] = r.measured['cycle_rate_hz'] >= 98.0 and \
-            r.measured['cycle_interval']['p99_ms'] <= 20.0
+        # but in the rarest 1 % (2 cores shared by five processes and the flood; judged
+        # when the host gave the machine its CPU)
+        r.checks['cycle_keeps_its_period'] = r.measured['cycle_rate_hz'] >= 98.0
+        r.judge_tail('cycle_tail_within_two_periods',
+                     r.measured['cycle_interval']['p99_ms'] <= 20.0, stolen)
         # Exact: of what reached hwcomm, every garbage message refused and every good one
         # taken. A message the reader queue overwrote (lost) reached nobody; the counts
         # are exact when none was lost, and within the lost count otherwise.

@@ -56,6 +56,8 @@ class DrillResult:
     measured: dict = field(default_factory=dict)
     checks: dict = field(default_factory=dict)
     exit_codes: dict = field(default_factory=dict)
+    #: checks of a timing tail not judged, with the reason (the host withheld the CPU)
+    unjudged: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -64,7 +66,40 @@ class DrillResult:
     def as_dict(self) -> dict:
         return {'name': self.name, 'fault': self.fault, 'ok': self.ok,
                 'measured': self.measured, 'checks': self.checks,
-                'exit_codes': self.exit_codes}
+                'unjudged': self.unjudged, 'exit_codes': self.exit_codes}
+
+    def judge_tail(self, name: str, ok: bool, stolen: float | None) -> None:
+        """A check on the rarest cycles (a p99): judged when the host gave the machine its
+        CPU over the window (``stolen``, a fraction: :func:`cpu_stolen`), reported
+        otherwise. A cycle's tail is then the host's: SCHED_FIFO orders the drill's own
+        processes, not the hypervisor's."""
+        if stolen is not None and stolen > STOLEN_LIMIT:
+            self.unjudged[name] = f'the host withheld {100 * stolen:.0f} % of the CPU'
+        else:
+            self.checks[name] = ok
+
+
+#: The largest share of the CPU time the host may withhold (steal) for a tail to be judged
+STOLEN_LIMIT = 0.10
+
+
+def cpu_ticks() -> tuple[int, int] | None:
+    """(stolen, all) CPU ticks since boot (/proc/stat: the time a virtual machine's CPUs
+    were ready but the host ran something else), or None where there is no such count."""
+    try:
+        with open('/proc/stat') as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return (fields[7], sum(fields[:8])) if len(fields) >= 8 else None
+
+
+def cpu_stolen(since: tuple[int, int] | None) -> float | None:
+    """The share of the CPU time the host withheld since the :func:`cpu_ticks` mark."""
+    now = cpu_ticks()
+    if since is None or now is None or now[1] <= since[1]:
+        return None
+    return (now[0] - since[0]) / (now[1] - since[1])
 
 
 def speed_of(odom) -> float:
@@ -292,7 +327,8 @@ def drill_table(results) -> str:
              '| drill | fault | result | measured | checks that failed |', '|---|---|---|---|---|']
     for r in results:
         measured = '; '.join(f'{k} {_fmt(v)}' for k, v in r.measured.items())
-        failed = ', '.join(k for k, ok in r.checks.items() if not ok) or '–'
+        failed = ', '.join([k for k, ok in r.checks.items() if not ok]
+                           + [f'{k} not judged ({why})' for k, why in r.unjudged.items()]) or '–'
         lines.append(f"| {r.name} | {r.fault} | {'pass' if r.ok else 'FAIL'} | {measured} | "
                      f'{failed} |')
     return '\n'.join(lines)
