@@ -91,6 +91,9 @@ class AgentCycle:
         self.replans = 0
         self.emergency_stop = False
         self._plan: MotionPlan | None = None
+        #: the plan last sent to HWcomm, which it follows until the next one arrives (kept
+        #: over a new goal or new settings, so that the next plan takes over from it)
+        self._sent: MotionPlan | None = None
         self.reconfigure(controller, actuation_delay, use_predictor, feedback_timeout,
                          pose_filter, bus_delay, refiner)
 
@@ -175,6 +178,7 @@ class AgentCycle:
             dropped, self.goal = self.goal, None
             self.controller.reset()
             self._drop_plan()
+            self._sent = None
         self.emergency_stop = active
         return dropped
 
@@ -213,6 +217,20 @@ class AgentCycle:
     #: is following it. (It samples each cycle's hold at its middle, a_max dt / 2 apart.)
     PLAN_FOLLOWED = (0.05, 0.1)
 
+    def _followed(self, pose: Pose2D) -> MotionPlan | None:
+        """The plan last sent, if HWcomm follows it: the newest executed command is the
+        plan's velocity of its hold (within PLAN_FOLLOWED); else None."""
+        newest, plan = self.history.newest, self._sent
+        if newest is None or plan is None:
+            return None
+        then = plan.sample(newest.stamp + self.actuation_delay)
+        if then is None:
+            return None
+        vx, vy = rotate(newest.vx, newest.vy, pose.theta)
+        tol_v, tol_w = self.PLAN_FOLLOWED
+        return plan if math.hypot(then[0] - vx, then[1] - vy) <= tol_v and \
+            abs(then[2] - newest.w) <= tol_w else None
+
     def _plan_start_velocity(self, pose: Pose2D, t0: float) -> tuple[float, float, float]:
         """The velocity over the floor in effect at ``t0``, where the new plan starts.
         While HWcomm follows the last plan it is that plan's velocity at t0: the newest
@@ -221,16 +239,11 @@ class AgentCycle:
         newest = self.history.newest
         if newest is None:
             return 0.0, 0.0, 0.0
+        plan = self._followed(pose)
+        ours = plan.sample(t0) if plan is not None else None
+        if ours is not None:
+            return ours
         vx, vy = rotate(newest.vx, newest.vy, pose.theta)
-        plan = self._plan
-        if plan is not None:
-            then = plan.sample(newest.stamp + self.actuation_delay)
-            ours = plan.sample(t0)
-            tol_v, tol_w = self.PLAN_FOLLOWED
-            if then is not None and ours is not None and \
-                    math.hypot(then[0] - vx, then[1] - vy) <= tol_v and \
-                    abs(then[2] - newest.w) <= tol_w:
-                return ours
         return vx, vy, newest.w
 
     #: While the pose predicted for t_target is within this (m, rad) of where the plan
@@ -327,6 +340,10 @@ class AgentCycle:
         ``clock`` read after planning, it starts then (+ PLAN_SEND); the robot stands
         meanwhile, so nothing else changes. (Moving, a new plan continues from the
         velocity of the old one, which HWcomm follows until the new one arrives.)"""
+        followed = self._followed(pose)
+        if followed is not None and followed.end > t + self.PLAN_SWITCH and any(
+                followed.sample(t) or ()):
+            return self._plan_after(followed, pose, t)
         velocity = self._plan_start_velocity(pose, t)
         plan = self.controller.plan(pose, self.goal, t, velocity,
                                     refined=self.refiner is not None and self.refiner.in_time())
@@ -338,7 +355,28 @@ class AgentCycle:
                 plan = rest.spliced(replace(plan, t0=t + late))
         return plan
 
+    #: s: a new plan made while HWcomm follows the last one (moving) takes over this long
+    #: after t_target; until then it is the last one. HWcomm samples a plan at the middle
+    #: of the hold its next cycle starts, up to 1.5 of its 10 ms periods after t_target,
+    #: and the plan arrives PLAN_SEND after it is made: a plan that began at t_target
+    #: would have its first samples replaced by the last plan's, and where it then
+    #: accelerates at the limit the robot would stay that much behind it to its end.
+    PLAN_SWITCH = 0.02
+
+    def _plan_after(self, followed: MotionPlan, pose: Pose2D, t: float) -> MotionPlan:
+        """A new plan from where ``followed``, the plan HWcomm follows, is PLAN_SWITCH
+        after ``t`` (shifted to the pose predicted for t), that plan until then."""
+        s = followed.state(t)
+        head = followed.since(t, pose.x - s[0], pose.y - s[1],
+                              wrap_angle(pose.theta - s[2]))
+        t_s = t + self.PLAN_SWITCH
+        x, y, th, vx, vy, w = head.state(t_s)
+        plan = self.controller.plan(Pose2D(x, y, th), self.goal, t_s, (vx, vy, w),
+                                    refined=self.refiner is not None and self.refiner.in_time())
+        return head.spliced(plan)
+
     def reset_history(self) -> None:
+        self._sent = None             # HWcomm is gone: it follows nothing
         if len(self.history):
             self.resets += 1
         self.history.clear()
@@ -376,7 +414,9 @@ class AgentCycle:
                 self.replans += 1
                 if refiner is not None:
                     refiner.planned(plan, self.goal, now)
+            self._sent = plan
             return AgentOutput(body_command(plan, t_target, pose.theta),
                                self._base(t_target, pose), t_target, self._for_hwcomm(plan))
+        self._sent = None
         cmd = self.controller.compute(pose, self.goal, dt, velocity)
         return AgentOutput(cmd, self._base(t_target, pose), t_target)

@@ -382,3 +382,33 @@ def test_the_agents_planner_cannot_start_from_a_robot_turning_at_the_wheels_limi
     assert not controller.can_start(pose, (-2.62, 0.08, -1.82))
     assert controller.can_start(pose, (-1.0, 0.0, 0.0))
     assert controller.can_start(pose, (0.0, 0.0, 0.0))
+
+
+def test_a_new_goal_while_moving_takes_over_from_the_plan_hwcomm_follows():
+    """A new goal at 1.6 m/s: the new plan is the old one for PLAN_SWITCH after t_target,
+    then its own. HWcomm samples a plan at the middle of its next hold, up to 15 ms after
+    t_target; a new plan that began at t_target had those samples replaced by the old
+    plan's, and accelerating at the limit from there the robot lagged it to the end (by
+    8-18 ms in the combined robustness condition: overshoots of 1-5 cm)."""
+    from cambada_motion.core.agent_cycle import AgentCycle
+    from cambada_motion.core.predictor import ExecutedCommand
+    d_a = AGENT['actuation_delay']
+    core = agent_cycle(strategy='time_optimal', plan_output='plan', plan_frame='world')
+    core.set_goal(Pose2D(3.0, 0.0, 0.0))
+    core.on_pose(Pose2D(0.0, 0.0, 0.0), 0.0)
+    old = core.step(0.0, 0.04).plan
+    for k in range(60):                      # HWcomm follows it (heading 0: body = odom)
+        s = old.sample(k * 0.01 + d_a + 0.005)
+        core.on_executed(ExecutedCommand(k * 0.01, s[0], s[1], s[2]))
+    x, y, th = old.state(0.5)[:3]
+    core.on_pose(Pose2D(x, y, th), 0.5)
+    core.set_goal(Pose2D(0.0, 2.0, 0.0))     # back and to the left: the plan turns at once
+    now = 0.6
+    new = core.step(now, 0.04).plan
+    t = now + d_a
+    assert math.hypot(*old.sample(t)[:2]) > 1.5
+    for tt in np.arange(t, t + AgentCycle.PLAN_SWITCH, 0.001):
+        assert new.sample(tt) == pytest.approx(old.sample(tt), abs=1e-6)
+    later = t + AgentCycle.PLAN_SWITCH + 0.05
+    assert math.hypot(new.sample(later)[0] - old.sample(later)[0],
+                      new.sample(later)[1] - old.sample(later)[1]) > 0.05
