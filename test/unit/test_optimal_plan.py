@@ -388,8 +388,8 @@ def test_a_new_goal_while_moving_takes_over_from_the_plan_hwcomm_follows():
     """A new goal at 1.6 m/s: the new plan is the old one for PLAN_SWITCH after t_target,
     then its own. HWcomm samples a plan at the middle of its next hold, up to 15 ms after
     t_target; a new plan that began at t_target had those samples replaced by the old
-    plan's, and accelerating at the limit from there the robot lagged it to the end (by
-    8-18 ms in the combined robustness condition: overshoots of 1-5 cm)."""
+    plan's, and accelerating at the limit from there the robot lagged it to the end (in
+    the combined robustness condition it overshot 4 m / 45° by 2.4 cm)."""
     from cambada_motion.core.agent_cycle import AgentCycle
     from cambada_motion.core.predictor import ExecutedCommand
     d_a = AGENT['actuation_delay']
