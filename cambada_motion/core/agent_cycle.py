@@ -338,11 +338,12 @@ class AgentCycle:
         tens of ms), and HWcomm samples a plan at its own clock, so a plan that began at t
         would lose its beginning and the robot would lag it from the start. With the
         ``clock`` read after planning, it starts then (+ PLAN_SEND); the robot stands
-        meanwhile, so nothing else changes. (Moving, a new plan continues from the
-        velocity of the old one, which HWcomm follows until the new one arrives.)"""
+        meanwhile, so nothing else changes. Moving, HWcomm follows the plan last sent
+        until the new one arrives, so the new one takes over from it PLAN_SWITCH later
+        (:meth:`_plan_after`)."""
         followed = self._followed(pose)
-        if followed is not None and followed.end > t + self.PLAN_SWITCH and any(
-                followed.sample(t) or ()):
+        if followed is not None and followed.x and followed.end > t + self.PLAN_SWITCH \
+                and any(followed.sample(t) or ()):
             return self._plan_after(followed, pose, t)
         velocity = self._plan_start_velocity(pose, t)
         plan = self.controller.plan(pose, self.goal, t, velocity,
