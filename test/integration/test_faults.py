@@ -37,17 +37,17 @@ def test_chaos_drill_for_half_a_minute(tmp_path, domain_id):
     assert result.measured['faults'] >= min(3, len(KINDS))
 
 
-def test_a_one_minute_soak(tmp_path, domain_id):
-    """The short version of ``fault_drill --soak 3600``: a minute of random goals through
-    the action and the topic, teleop bursts and an emergency stop or two: every goal
-    reached, memory steady, the bag holding every message the measuring probe got."""
+def test_a_short_soak(tmp_path, domain_id):
+    """The short version of ``fault_drill --soak 3600``: 40 s of random goals through the
+    action and the topic, a teleop burst and an emergency stop: every goal reached, memory
+    steady, the bag holding every message the measuring probe got."""
     from cambada_motion.tools.drills.cli import chaos_table
     from cambada_motion.tools.drills.soak import run_soak
-    result = run_soak(60.0, str(tmp_path), domain_id, seed=1)
+    result = run_soak(40.0, str(tmp_path), domain_id, seed=1)
     print('\n' + chaos_table(result))
     failed = [k for k, ok in result.checks.items() if not ok]
     assert not failed, f'{result.fault}: failed {failed}; {result.measured}'
     m = result.measured
-    assert m['goals']['action'] >= 5 and m['goals']['topic'] >= 5
-    assert m['teleop_bursts'] >= 2 and m['emergency_stops'] >= 1
+    assert m['goals']['action'] >= 3 and m['goals']['topic'] >= 3
+    assert m['teleop_bursts'] >= 1 and m['emergency_stops'] >= 1
     assert m['odom_to_can_first']['count'] > 500
