@@ -317,8 +317,8 @@ class AgentCycle:
         velocity the agent's own planner cannot start from (:meth:`PoseController.can_start`:
         it turns at the wheels' limit, as the optimum drives), goes on with the plan
         shifted by ``dev``, and the optimiser is asked for the plan from there. A plan of
-        the agent's own would start slower and turning less than the robot; held to a_max
-        and the angular acceleration limit, the robot falls behind it and overshoots.
+        the agent's own would start slower than the robot, scaled into the wheels without
+        its rotation (about 2 % later to the goal in the test of this).
         None where that does not apply (then a new plan is made)."""
         refiner = self.refiner
         if refiner is None or t >= plan.end - refiner.min_duration or \
@@ -366,10 +366,11 @@ class AgentCycle:
 
     def _plan_after(self, followed: MotionPlan, pose: Pose2D, t: float) -> MotionPlan:
         """A new plan from where ``followed``, the plan HWcomm follows, is PLAN_SWITCH
-        after ``t`` (shifted to the pose predicted for t), that plan until then."""
+        after ``t`` (moved to the pose predicted for t, its velocity turned with the
+        heading: MotionPlan.moved), that plan until then."""
         s = followed.state(t)
-        head = followed.since(t, pose.x - s[0], pose.y - s[1],
-                              wrap_angle(pose.theta - s[2]))
+        head = followed.moved(pose.x - s[0], pose.y - s[1], wrap_angle(pose.theta - s[2]),
+                              about=(s[0], s[1])).since(t)
         t_s = t + self.PLAN_SWITCH
         x, y, th, vx, vy, w = head.state(t_s)
         plan = self.controller.plan(Pose2D(x, y, th), self.goal, t_s, (vx, vy, w),

@@ -45,8 +45,10 @@ fresh, drives again, else the robot brakes to rest.
 the bus the plan's velocity over the floor at the middle of the hold these setpoints will
 have at the wheels (now + d_a + dt/2: the mean velocity of a hold of a linear profile),
 turned into base_link by the heading the plan started from plus the rotation executed
-since (the same account of the wait as for ``cmd_vel``). A late agent cycle thus changes
-nothing: the plan says when to brake. After its end it commands rest; a ``cmd_vel`` that
+since (the same account of the wait as for ``cmd_vel``), plus the steps of the plan's own
+heading until then (:meth:`MotionPlan.heading_steps`: a correction spliced in with the
+robot's heading and its velocity turned with it, which HWcomm then commands on without a
+step). A late agent cycle thus changes nothing: the plan says when to brake. After its end it commands rest; a ``cmd_vel`` that
 arrives later takes over, and a plan that arrives later takes over from ``cmd_vel``; both
 age into the stale-command braking alike.
 
@@ -134,6 +136,7 @@ class HwcommCycle:
         self.reconfigure(config, kinematics)
         self._cmd: tuple[float, float, float] | None = None
         self._plan: MotionPlan | None = None   # the newest input, when it is a plan
+        self._plan_steps: tuple[float, ...] = ()   # its heading_steps()
         self._cmd_time = -math.inf      # arrival (staleness)
         self._teleop: tuple[float, float, float] | None = None
         self._teleop_time = -math.inf
@@ -225,6 +228,7 @@ class HwcommCycle:
         self.plan_changed = old is None or any(
             not _same(old.sample(tt), plan.sample(tt)) for tt in (t, t + dt, t + 2 * dt))
         self._plan, self._cmd = plan, None
+        self._plan_steps = plan.heading_steps()
         self._cmd_time = now
         self._turned_since_cmd = self._w * max(0.0, now - ref)
         return None
@@ -267,12 +271,16 @@ class HwcommCycle:
     def _plan_command(self, now: float) -> tuple[float, float, float]:
         """The plan's velocity for the hold that starts at the wheels at now + d_a, in
         base_link as the robot will then be: the plan's first heading + the rotation
-        executed since its start was put on the bus (rest after the plan's end)."""
+        executed since its start was put on the bus + the steps of the plan's heading
+        until then (a correction spliced in with the robot's heading; rest after the
+        plan's end)."""
         plan = self._plan
-        s = plan.sample(now + self.config.actuation_delay + 0.5 * self.config.cycle_period)
+        t = now + self.config.actuation_delay + 0.5 * self.config.cycle_period
+        s = plan.sample(t)
         if s is None:
             return 0.0, 0.0, 0.0
-        bx, by = rotate(s[0], s[1], -(plan.theta[0] + self._turned_since_cmd))
+        step = plan.interpolate(self._plan_steps, t)     # where the velocity is sampled
+        bx, by = rotate(s[0], s[1], -(plan.theta[0] + self._turned_since_cmd + step))
         return bx, by, s[2]
 
     def _wheels_for(self, vx: float, vy: float, w: float) -> tuple[float, float, float]:

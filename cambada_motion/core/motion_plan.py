@@ -94,7 +94,17 @@ def rotation_profile(angle: float, w0: float, cap: np.ndarray, alpha: float,
     The bound is made reachable backwards (it may not fall faster than alpha lets w fall)
     and forwards from w0 (running minima); the rotation follows it and then brakes at
     alpha from the first instant j at which braking would cover the rest of the angle:
-    S_j + w_j^2 / (2 alpha) >= angle, S_j the angle turned before j."""
+    S_j + w_j^2 / (2 alpha) >= angle, S_j the angle turned before j.
+
+    A robot turning away (w0 < 0) first brakes that rotation at alpha, and the profile
+    from rest then turns the angle it has added too: w stays continuous, so the angular
+    limiter behind the plan is never left behind it."""
+    if w0 < 0.0:
+        k = min(int(math.ceil(-w0 / (alpha * step) - 1e-9)), len(cap) - 1)
+        ramp = np.minimum(w0 + alpha * np.arange(k) * step, 0.0)    # braking, then 0 at k
+        away = float(np.sum(np.append(ramp, 0.0)[1:] + ramp) * 0.5) * step   # <= 0
+        rest, end = rotation_profile(angle - away, 0.0, cap[k:], alpha, step)
+        return np.concatenate((ramp, rest)), k * step + end
     tau = np.arange(len(cap)) * step
     cap = np.maximum(cap, 0.0)
     back = np.minimum.accumulate((cap + alpha * tau)[::-1])[::-1] - alpha * tau

@@ -397,30 +397,33 @@ class PlanRefiner:
         if self._pending is not None or t < self._settles:
             return True       # under way, or taken and not yet in effect (the plan
             #                   before its start is the old one: still off by as much)
-        return self._submit(plan, t + self.ahead(), now, deviation)
+        return self._submit(plan, t + self.ahead(), now, deviation, t)
 
     def _submit(self, plan: MotionPlan, t_s: float, now: float,
-                offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> bool:
-        """A job for ``plan`` from its state at ``t_s`` (rounded to its grid), its
-        position and heading shifted by ``offset``; False if none is sent."""
+                offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                at: float | None = None) -> bool:
+        """A job for ``plan`` from its state at ``t_s`` (rounded to its grid), the plan
+        moved by ``offset``, the robot's deviation from it at ``at``; False if none is
+        sent."""
         if self._failures >= self.max_failures or self._goal is None:
             return False
         t_s = plan.t0 + round((t_s - plan.t0) / STEP) * STEP
         if plan.end - t_s < self.min_duration:
             return False
-        s = plan.state(t_s)
-        if s is None:
+        if plan.state(t_s) is None:
             return False
-        dx, dy, dth = offset
-        s = (s[0] + dx, s[1] + dy, s[2] + dth, s[3], s[4], s[5])
+        # the robot's state: the plan moved as the robot is off it (its velocity turned
+        # with its heading: MotionPlan.moved), so the answer starts from the velocity
+        # the robot has and HWcomm's command goes on without a step where it takes over
+        if any(offset):
+            here = (plan.state(at) if at is not None else None) or plan.state(t_s)
+            plan = plan.moved(*offset, about=here[:2])
+        guess = replace(plan.since(t_s), t0=0.0)
+        s = guess.state(0.0)
         goal = self._goal
         # the goal's heading, unwrapped as the plan turns to it
-        gth = plan.theta[-1] + dth + wrap_angle(goal.theta - plan.theta[-1] - dth)
+        gth = plan.theta[-1] + wrap_angle(goal.theta - plan.theta[-1])
         line, tol = self._line_for(s)
-        guess = plan.since(t_s)
-        guess = replace(guess, t0=0.0, x=tuple(v + dx for v in guess.x),
-                        y=tuple(v + dy for v in guess.y),
-                        theta=tuple(v + dth for v in guess.theta))
         job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag)
         self._pending = (self.submit(job, now), job)
         self.sent += 1

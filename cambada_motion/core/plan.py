@@ -13,7 +13,7 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass
 
-from .geometry import rotate
+from .geometry import rotate, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -56,6 +56,15 @@ class MotionPlan:
                 self.vy[i] + f * (self.vy[j] - self.vy[i]),
                 self.w[i] + f * (self.w[j] - self.w[i]))
 
+    def interpolate(self, values: tuple[float, ...], t: float) -> float:
+        """One value per sample (e.g. :meth:`heading_steps`) at instant ``t``, linear
+        between samples; the first before t0, the last after the end."""
+        k = self._where(t)
+        if k is None:
+            return values[0] if t < self.t0 else values[-1]
+        i, j, f = k
+        return values[i] + f * (values[j] - values[i])
+
     @property
     def end(self) -> float:
         """The instant (wheel time) after which the plan commands rest."""
@@ -87,6 +96,33 @@ class MotionPlan:
                           pick(self.vx, 3), pick(self.vy, 4), pick(self.w, 5),
                           pick(self.theta, 2, dtheta), pick(self.x, 0, dx),
                           pick(self.y, 1, dy), self.accel_fraction, self.via)
+
+    def heading_steps(self) -> tuple[float, ...]:
+        """rad, per sample: how far the heading has stepped since t0 beyond the rotation
+        of ``w`` (linear between samples, so its integral is the trapezoid's), wrapped
+        (headings may come wrapped, as from a message). Zero along a plan of one piece; a
+        correction spliced in with the robot's heading (:meth:`moved`) steps it."""
+        out, turned = [0.0], 0.0
+        for k in range(1, len(self.times)):
+            turned += 0.5 * (self.w[k] + self.w[k - 1]) * (self.times[k] - self.times[k - 1])
+            out.append(wrap_angle(self.theta[k] - self.theta[0] - turned))
+        return tuple(out)
+
+    def moved(self, dx: float, dy: float, dtheta: float,
+              about: tuple[float, float]) -> 'MotionPlan':
+        """The plan as a robot drives it whose pose is (dx, dy, dtheta) off it at the
+        point ``about``: turned by dtheta about that point, velocities with it, then
+        shifted by (dx, dy). HWcomm turns the plan's velocities into base_link by the
+        heading it believes, the plan's, so a robot dtheta off in heading drives them
+        turned by dtheta."""
+        ax, ay = about
+        rel = [rotate(x - ax, y - ay, dtheta) for x, y in zip(self.x, self.y)]
+        vel = [rotate(vx, vy, dtheta) for vx, vy in zip(self.vx, self.vy)]
+        return MotionPlan(self.t0, self.times, tuple(v[0] for v in vel),
+                          tuple(v[1] for v in vel), self.w,
+                          tuple(v + dtheta for v in self.theta),
+                          tuple(ax + dx + r[0] for r in rel), tuple(ay + dy + r[1] for r in rel),
+                          self.accel_fraction, self.via)
 
     def spliced(self, then: 'MotionPlan') -> 'MotionPlan':
         """This plan until ``then`` starts (then.t0 > t0), then ``then``."""

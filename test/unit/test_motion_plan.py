@@ -48,6 +48,21 @@ def test_rotation_profile_is_the_bang_bang_rotation_where_nothing_else_binds():
     assert np.max(np.abs(np.diff(w))) <= 10.0 * step * 1.01
 
 
+def test_a_rotation_turning_away_brakes_first_without_a_step():
+    """0.5 rad to go while turning away at 0.3 rad/s (alpha 10, w_max 4): braked to rest
+    in 0.03 s first (w -0.3, -0.2, -0.1, then 0), which adds 0.3^2 / 20 = 0.0045 rad,
+    then the rotation of 0.5045 rad from rest: bang-bang, 2 sqrt(0.5045 / 10) = 0.449 s.
+    A profile that began at 0 stepped w by 0.3 rad/s, three cycles of HWcomm's angular
+    limit, and the robot turned behind its plan (5 m / 90 deg, combined robustness
+    condition)."""
+    step = 0.01
+    w, t_end = rotation_profile(0.5, -0.3, np.full(200, 4.0), 10.0, step)
+    assert w[:4] == pytest.approx([-0.3, -0.2, -0.1, 0.0], abs=1e-12)
+    assert np.max(np.abs(np.diff(w))) <= 10.0 * step * 1.01
+    assert float(np.sum((w[1:] + w[:-1]) * 0.5) * step) == pytest.approx(0.5)
+    assert t_end == pytest.approx(0.03 + 2.0 * math.sqrt(0.5045 / 10.0), abs=step)
+
+
 def test_pure_translation_in_an_idle_wheel_direction_is_the_bang_bang_time():
     """2 m along body x (wheel 2 at 180 deg is idle): 2 sqrt(d / a) = 1.633 s, peak
     2.45 m/s, above the rim speed 2.2 the old plan was held to."""

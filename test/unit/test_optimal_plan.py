@@ -11,8 +11,8 @@ import pytest
 
 from cambada_motion.core.geometry import Pose2D, wrap_angle
 from cambada_motion.core.motion_plan import MotionPlan, plan_motion
-from cambada_motion.core.optimal_plan import (InlineSolver, Job, OptimizerConfig, PlanRefiner,
-                                              TrajectoryOptimizer)
+from cambada_motion.core.optimal_plan import (InlineSolver, Job, OptimizerConfig, Pending,
+                                              PlanRefiner, TrajectoryOptimizer)
 from cambada_motion.core.robot import DEFAULT_ROBOT as R
 from cambada_motion.core.simulation import simulate
 
@@ -335,8 +335,7 @@ def test_a_robot_knocked_off_the_optimum_turning_at_the_wheels_limit_goes_on_wit
     too fast for the agent's own planner to start from. The plan goes on shifted by the
     knock, the optimiser replans from there, and the robot arrives within 1 % of the
     time without the knock, overshooting less than 5 mm. A plan of the agent's own from
-    there starts slower and without the rotation: the robot overshoots it by more than
-    5 cm."""
+    there starts slower (``within_wheels``): the robot arrives about 2 % later."""
     start, goal = Pose2D(3.0, 0.0, math.pi / 2), Pose2D(0.0, 0.0, math.pi / 2)
     _, _, t_plain = _loop(start, goal, refiner=PlanRefiner(InlineSolver(CONFIG, latency=0.05)))
 
@@ -369,8 +368,8 @@ def test_a_robot_knocked_off_the_optimum_turning_at_the_wheels_limit_goes_on_wit
     assert overshoot < 0.005
     from cambada_motion.core.agent_cycle import AgentCycle
     monkeypatch.setattr(AgentCycle, '_shifted_plan', lambda self, *args: None)
-    _, overshoot_own = knocked_run()
-    assert overshoot_own > 0.05
+    t_own, _ = knocked_run()
+    assert t_own > 1.01 * t_plain, (t_own, t_plain)
 
 
 def test_the_agents_planner_cannot_start_from_a_robot_turning_at_the_wheels_limit():
@@ -412,3 +411,94 @@ def test_a_new_goal_while_moving_takes_over_from_the_plan_hwcomm_follows():
     later = t + AgentCycle.PLAN_SWITCH + 0.05
     assert math.hypot(new.sample(later)[0] - old.sample(later)[0],
                       new.sample(later)[1] - old.sample(later)[1]) > 0.05
+
+
+def _straight(v: float, heading: float, t0: float = 0.0, n: int = 41, step: float = 0.02,
+              start=(0.0, 0.0)) -> MotionPlan:
+    """A plan at ``v`` m/s along +x, the robot's heading ``heading``, no rotation."""
+    times = tuple(k * step for k in range(n))
+    return MotionPlan(t0, times, (v,) * n, (0.0,) * n, (0.0,) * n, (heading,) * n,
+                      tuple(start[0] + v * t for t in times), (start[1],) * n)
+
+
+def test_a_plan_moved_as_the_robot_is_off_it_turns_about_that_point():
+    """1 m/s along x from the origin, the robot 0.1 rad off in heading and (1, 2) mm off
+    at x = 0.2 m: the plan turned by 0.1 about (0.2, 0) and shifted; its velocity turned
+    with it (cos 0.1, sin 0.1) = (0.99500, 0.09983), the heading 0.1, w unchanged."""
+    moved = _straight(1.0, 0.0).moved(0.001, 0.002, 0.1, about=(0.2, 0.0))
+    assert moved.vx[5] == pytest.approx(0.995004) and moved.vy[5] == pytest.approx(0.0998334)
+    assert moved.theta[5] == pytest.approx(0.1) and moved.w == (0.0,) * 41
+    # the point at x = 0.2 (t = 0.2) stays where it is, shifted by (1, 2) mm
+    assert (moved.x[10], moved.y[10]) == pytest.approx((0.201, 0.002))
+    # x = 0.4 is 0.2 m on: (0.2 + 0.2 cos 0.1, 0.2 sin 0.1) + the shift
+    assert (moved.x[20], moved.y[20]) == pytest.approx((0.200 + 0.199001 + 0.001,
+                                                        0.0199667 + 0.002), abs=1e-6)
+
+
+def test_heading_steps_are_where_the_heading_moves_beyond_its_rotation():
+    """A plan turning at 1 rad/s whose heading steps by 0.01 rad between 0.1 and 0.12 s
+    (a correction spliced in): the steps are 0 up to 0.1 s and 0.01 from 0.12 s on,
+    wrapped across +-pi; HWcomm reads them between samples linearly."""
+    times = tuple(k * 0.02 for k in range(11))
+    theta = tuple(math.remainder(3.1 + t + (0.01 if t > 0.11 else 0.0), math.tau)
+                  for t in times)
+    plan = MotionPlan(0.0, times, (1.0,) * 11, (0.0,) * 11, (1.0,) * 11, theta)
+    steps = plan.heading_steps()
+    assert steps[:6] == pytest.approx((0.0,) * 6, abs=1e-12)
+    assert steps[6:] == pytest.approx((0.01,) * 5, abs=1e-12)
+    assert plan.interpolate(steps, 0.11) == pytest.approx(0.005)
+    assert plan.interpolate(steps, -1.0) == 0.0 and plan.interpolate(steps, 9.0) == \
+        pytest.approx(0.01)
+
+
+def test_a_correction_with_the_robots_heading_takes_over_without_a_step_in_the_command():
+    """1.5 m/s along x, the robot's heading 0 as the plan says until 0.2 s; from there
+    a correction says the robot is 0.01 rad off (heading 0.01), its velocity turned with
+    it (MotionPlan.moved). HWcomm must command on without a step: its base_link velocity
+    stays (1.5, 0) through the splice, within one message and where a later message
+    starts after it. Turned into base_link by the message's first heading alone, the
+    command stepped by 1.5 * 0.01 = 0.015 m/s across where the splice came; braking at
+    the limit, the direction-priority limiter takes such a step from the braking and the
+    robot runs behind its plan to the end (1.5 m / 180 deg in the combined robustness
+    condition: 6 ms behind, 1.9 cm overshoot)."""
+    d_a = AGENT['actuation_delay']
+    plan = _straight(1.5, 0.0)
+    fixed = plan.spliced(plan.moved(0.0, 0.0, 0.01, about=(0.3, 0.0)).since(0.2))
+    for later_message in (False, True):
+        hw = hwcomm_cycle(limiter_frame='world')
+        for k in range(100):                 # up to 1.5 m/s first
+            now = -1.0 - d_a + 0.01 * k
+            hw.set_command(1.5, 0.0, 0.0, now)
+            hw.step(now)
+        assert hw.set_plan(plan, -d_a) is None
+        body = []
+        for k in range(40):
+            now = -d_a + 0.01 * k
+            if k == 10:                      # a message in which the splice comes
+                assert hw.set_plan(fixed.since(now + d_a), now) is None
+            if later_message and k == 30:    # and one that starts after it
+                assert hw.set_plan(fixed.since(now + d_a), now) is None
+            body.append(hw.step(now).executed)
+        for b in body:
+            assert b[0] == pytest.approx(1.5, abs=1e-4) and b[1] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_correction_starts_from_the_velocity_the_robot_has():
+    """The robot 0.02 rad off a plan at 1 m/s along x: the job the correction sends
+    starts from the plan's velocity turned by 0.02 (the robot drives that), its heading
+    0.02 on, its position the plan's turned about where the deviation was seen."""
+    jobs = []
+
+    def submit(job, now):
+        jobs.append(job)
+        return Pending(lambda now: True, lambda: None)
+    refiner = PlanRefiner(submit, lead=0.2)
+    plan = _straight(1.0, 0.0, n=101)
+    refiner.new_goal(Pose2D(0.0, 0.0, 0.0), Pose2D(2.0, 0.0, 0.0))
+    refiner.planned(plan, Pose2D(2.0, 0.0, 0.0), 0.0)
+    assert refiner.refined(plan, 0.1, 0.1) is None      # that job's answer: none
+    assert refiner.correct(plan, (0.0, 0.0, 0.02), 0.5, 0.5)
+    x, y, th, vx, vy, w = jobs[-1].state
+    assert jobs[-1].t0 == pytest.approx(0.7)
+    assert (vx, vy, th) == pytest.approx((math.cos(0.02), math.sin(0.02), 0.02))
+    assert (x, y) == pytest.approx((0.5 + 0.2 * math.cos(0.02), 0.2 * math.sin(0.02)))
