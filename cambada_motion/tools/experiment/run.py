@@ -160,8 +160,12 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
                                'after its warm-up')
         if not probe.send_goal(sx, sy, syaw):
             raise RuntimeError(f'{spec.label}: the agent did not take the start as a goal')
-        probe.sleep(0.2)   # a few frames at the start pose, then the move (unconfirmed:
-        probe.send_goal(gx, gy, gyaw, confirm=False)   # predicted_pose flows already)
+        # a few frames at the start pose, and the robot at rest (after a warm-up it may
+        # still correct the last millimetres): every move starts from rest, as its rest
+        # optimum does; then the move (unconfirmed: predicted_pose flows already)
+        probe.sleep(0.2)
+        probe.wait_for(lambda: at_rest(probe, REST_HOLD), REST_TIMEOUT, period=0.02)
+        probe.send_goal(gx, gy, gyaw, confirm=False)
         t_sent = probe.now()
         hold_n = max(1, int(cfg['hold'] * 100))     # ground truth at 100 Hz
 
@@ -184,6 +188,21 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
     rec.update(run_metrics(data, limits_of(cfg, spec.a_max), spec.check_yaw,
                            optimum=optimum_of(spec, cfg)))
     return rec
+
+
+#: s the robot must have stood still (REST_SPEED) before a measured move; s to wait for it
+REST_HOLD, REST_TIMEOUT = 0.2, 3.0
+#: m/s, rad/s: standing still
+REST_SPEED = (0.002, 0.005)
+
+
+def at_rest(probe, hold: float) -> bool:
+    """The true speed below REST_SPEED over the last ``hold`` s (ground truth at 100 Hz)."""
+    n = max(1, round(hold * 100))
+    msgs = probe.get(msg_defs.GROUND_TRUTH)[-n:]
+    return len(msgs) == n and all(
+        math.hypot(m.twist.twist.linear.x, m.twist.twist.linear.y) < REST_SPEED[0]
+        and abs(m.twist.twist.angular.z) < REST_SPEED[1] for m in msgs)
 
 
 def _near(probe, goal, tol: float, speed: float = 1e30) -> bool:
