@@ -160,11 +160,12 @@ def execute(spec: RunSpec, cfg: dict, out: str, domain: int) -> dict:
                                'after its warm-up')
         if not probe.send_goal(sx, sy, syaw):
             raise RuntimeError(f'{spec.label}: the agent did not take the start as a goal')
-        # a few frames at the start pose, and the robot at rest (after a warm-up it may
-        # still correct the last millimetres): every move starts from rest, as its rest
-        # optimum does; then the move (unconfirmed: predicted_pose flows already)
+        # a few frames at the start pose, then the move (unconfirmed: predicted_pose flows
+        # already); after a warm-up the robot may still correct the last millimetres of
+        # its way back, so the move waits until it is at rest, as its rest optimum starts
         probe.sleep(0.2)
-        probe.wait_for(lambda: at_rest(probe, REST_HOLD), REST_TIMEOUT, period=0.02)
+        if spec.warmup > 0.0:
+            probe.wait_for(lambda: at_rest(probe, REST_HOLD), REST_TIMEOUT, period=0.02)
         probe.send_goal(gx, gy, gyaw, confirm=False)
         t_sent = probe.now()
         hold_n = max(1, int(cfg['hold'] * 100))     # ground truth at 100 Hz
