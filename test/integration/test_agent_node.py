@@ -133,9 +133,11 @@ def test_the_agent_learns_the_floors_traction_and_hwcomm_limits_to_it(graphs, tm
                                                                       domain_id):
     """A floor that transmits 2.4 of the robot's 3.0 m/s^2, unknown to the robot's nodes:
     with adapt, within 15 s of driving the agent's estimate comes within 0.1 of 2.4, and
-    the acceleration limit in use, and hwcomm's max_linear_accel parameter with it, to 0.9
-    of the estimate; the predictor holds the floor's lag of hwcomm's 10 ms steps,
-    0.005 * 0.9 = 4.5 ms (traction_estimation.slip_lag)."""
+    the acceleration limit in use, and hwcomm's max_linear_accel parameter with it, to
+    traction_margin (0.95) of the estimate; the predictor holds the floor's lag of
+    hwcomm's 10 ms steps, 0.005 * 0.95 = 4.75 ms (traction_estimation.slip_lag)."""
+    from cambada_motion.core.online_delay import OnlineDelayConfig
+    margin = OnlineDelayConfig().traction_margin
     g = start_sim(graphs, tmp_path, domain_id, fake_odometry={'traction_limit': 2.4},
                   agent={'delay_estimation': 'adapt'})
     probe = sim_probe(domain_id=domain_id, graphs=[g])
@@ -145,10 +147,11 @@ def test_the_agent_learns_the_floors_traction_and_hwcomm_limits_to_it(graphs, tm
         def in_use():
             v = probe.diagnostic('agent', 'accel_limit_in_use_ms2')
             return float(v) if v else 3.0
-        drive_random_goals(probe, 15.0, lambda: in_use() < 2.3)
+        drive_random_goals(probe, 15.0, lambda: in_use() < margin * 2.5)
         est = probe.diagnostic('agent', 'estimated_traction_ms2')
         assert est and abs(float(est) - 2.4) < 0.1, est
-        assert in_use() == pytest.approx(0.9 * float(est), abs=0.02)
+        assert probe.wait_for(lambda: in_use() == pytest.approx(margin * float(est), abs=0.02),
+                              2.0), (in_use(), est)
         client = AsyncParameterClient(probe.node, 'hwcomm')
         assert client.wait_for_services(timeout_sec=5.0)
         got = _call(probe, client.get_parameters(['max_linear_accel']))
