@@ -129,7 +129,7 @@ class OnlineDelayConfig:
     #: within this (once one is, within ``lag_delay_agreement``): an unknown lag beside
     #: the slip moves the fitted delay by about itself, and slip hides the lag's fit
     traction_delay_agreement: float = 0.04
-    traction_margin: float = 0.95     # the share of the estimate put in use
+    traction_margin: float = 0.9     # the share of the estimate put in use
     traction_rate: float = 1.0       # m/s^2 of change of the traction in use per second, at most
 
 

@@ -242,7 +242,7 @@ def test_learns_the_floors_traction_where_the_wheels_slip():
     """The excitation at 1.5 times its size asks up to about 3 m/s^2 of the base over the
     floor; a floor that transmits 1.5 slips: the window gives 1.5 (the plant's own slip,
     1 ms steps, not the estimator's model) and the delay beside it, and the limit in use
-    moves from the robot's 3.0 toward 0.95 * 1.5 at 1 m/s^2 per second. A floor that
+    moves from the robot's 3.0 toward 0.9 * 1.5 at 1 m/s^2 per second. A floor that
     holds gives none, and the limit stays a_max."""
     est = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
     plant_window(est, traction=1.5, gain=1.5)
@@ -250,7 +250,7 @@ def test_learns_the_floors_traction_where_the_wheels_slip():
     assert est.traction == pytest.approx(1.5, abs=0.05)
     assert est.estimate == pytest.approx(0.165, abs=2e-3)
     assert est.step_traction(1.0) == pytest.approx(2.0)
-    assert est.step_traction(10.0) == pytest.approx(0.95 * est.traction)
+    assert est.step_traction(10.0) == pytest.approx(0.9 * est.traction)
     firm = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
     plant_window(firm, gain=1.5)
     firm.update(estimate_window(firm.snapshot()))
@@ -258,7 +258,7 @@ def test_learns_the_floors_traction_where_the_wheels_slip():
     assert firm.estimate == pytest.approx(0.165, abs=2e-3)
     # the predictor's share: the window's 10 ms holds at the limit in use on that floor
     # (slip_lag: hold / 2 * limit / traction); none on the floor that holds
-    assert est.slip_lag(est.traction_applied) == pytest.approx(0.005 * 0.95, rel=1e-6)
+    assert est.slip_lag(est.traction_applied) == pytest.approx(0.005 * 0.9, rel=1e-6)
     assert firm.slip_lag(3.0) == 0.0
 
 
