@@ -48,9 +48,9 @@ turned into base_link by the heading the plan started from plus the rotation exe
 since (the same account of the wait as for ``cmd_vel``), plus the steps of the plan's own
 heading until then (:meth:`MotionPlan.heading_steps`: a correction spliced in with the
 robot's heading and its velocity turned with it, which HWcomm then commands on without a
-step). A late agent cycle thus changes nothing: the plan says when to brake. After its end it commands rest; a ``cmd_vel`` that
-arrives later takes over, and a plan that arrives later takes over from ``cmd_vel``; both
-age into the stale-command braking alike.
+step). A late agent cycle thus changes nothing: the plan says when to brake. After its
+end it commands rest; a ``cmd_vel`` that arrives later takes over, and a plan that
+arrives later takes over from ``cmd_vel``; both age into the stale-command braking alike.
 
 Nothing here knows about ROS; :mod:`cambada_motion.nodes.hwcomm` calls :meth:`step`.
 """
