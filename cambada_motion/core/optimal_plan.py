@@ -397,14 +397,17 @@ class PlanRefiner:
         if self._pending is not None or t < self._settles:
             return True       # under way, or taken and not yet in effect (the plan
             #                   before its start is the old one: still off by as much)
-        return self._submit(plan, t + self.ahead(), now, deviation, t)
+        here = plan.state(t)
+        if here is None:
+            return False
+        # the robot's state: the plan moved as the robot is off it (its velocity turned
+        # with its heading: MotionPlan.moved), so the answer starts from the velocity
+        # the robot has and HWcomm's command goes on without a step where it takes over
+        return self._submit(plan.moved(*deviation, about=here[:2]), t + self.ahead(), now)
 
-    def _submit(self, plan: MotionPlan, t_s: float, now: float,
-                offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                at: float | None = None) -> bool:
-        """A job for ``plan`` from its state at ``t_s`` (rounded to its grid), the plan
-        moved by ``offset``, the robot's deviation from it at ``at``; False if none is
-        sent."""
+    def _submit(self, plan: MotionPlan, t_s: float, now: float) -> bool:
+        """A job for ``plan`` from its state at ``t_s`` (rounded to its grid); False if
+        none is sent."""
         if self._failures >= self.max_failures or self._goal is None:
             return False
         t_s = plan.t0 + round((t_s - plan.t0) / STEP) * STEP
@@ -412,12 +415,6 @@ class PlanRefiner:
             return False
         if plan.state(t_s) is None:
             return False
-        # the robot's state: the plan moved as the robot is off it (its velocity turned
-        # with its heading: MotionPlan.moved), so the answer starts from the velocity
-        # the robot has and HWcomm's command goes on without a step where it takes over
-        if any(offset):
-            here = (plan.state(at) if at is not None else None) or plan.state(t_s)
-            plan = plan.moved(*offset, about=here[:2])
         guess = replace(plan.since(t_s), t0=0.0)
         s = guess.state(0.0)
         goal = self._goal
