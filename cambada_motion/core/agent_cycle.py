@@ -86,6 +86,7 @@ class AgentCycle:
         self.sensed: Pose2D | None = None
         self.t_sensed = -math.inf
         self.pose_noise = (0.0, 0.0)    # m, rad: the sensed pose's, after the filter
+        self.camera_noise = (0.0, 0.0)  # m, rad: the camera's (the last pose's covariance)
         self.resets = 0
         #: time_optimal: plans made (a kept plan is not counted)
         self.replans = 0
@@ -203,6 +204,7 @@ class AgentCycle:
         self.t_sensed = t_sensed
         # the filtered pose's noise (steady state: sqrt(K) of the camera's)
         self.pose_noise = (math.sqrt(k_xy) * std_xy, math.sqrt(k_yaw) * std_yaw)
+        self.camera_noise = (std_xy, std_yaw)
         return True
 
     def on_executed(self, cmd: ExecutedCommand) -> bool:

@@ -54,9 +54,11 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   the lag from its own fit) and it lies below ``SLIP_BELOW`` of the
   limit in use (slip shows only above it). The traction in use
   (:meth:`OnlineDelayEstimator.step_traction`, the acceleration the agent gives hwcomm's
-  limiter and its own plans) moves toward
-  ``traction_margin`` of the estimate, never above the robot's a_max, by at most
-  ``traction_rate`` per second. A limit at or below the floor's traction makes no slip, so
+  limiter and its own plans) moves toward a share of the estimate
+  (:meth:`OnlineDelayEstimator.traction_share`: ``traction_margin``, less
+  ``traction_noise_margin`` per m of camera noise, at most ``traction_lag_margin`` while
+  a learned lag is led), never above the robot's a_max, by at most ``traction_rate``
+  per second. A limit at or below the floor's traction makes no slip, so
   no later window raises it again. Below the traction the base still makes each step of
   hwcomm's velocity staircase a little late (:func:`.traction_estimation.slip_lag`, a few
   ms at the limit in use): :meth:`OnlineDelayEstimator.slip_lag`, by which the agent's
@@ -129,7 +131,15 @@ class OnlineDelayConfig:
     #: within this (once one is, within ``lag_delay_agreement``): an unknown lag beside
     #: the slip moves the fitted delay by about itself, and slip hides the lag's fit
     traction_delay_agreement: float = 0.04
-    traction_margin: float = 0.9     # the share of the estimate put in use
+    #: the share of the estimate put in use by a robot that knows its motion well (no
+    #: camera noise, no lag learned) ...
+    traction_margin: float = 0.97
+    #: ... less this share per m of the camera's noise (std, x and y): corrections of
+    #: noisy poses at the floor's limit overshoot (docs/robustness.md, "Slip")
+    traction_noise_margin: float = 5.0
+    #: ... and at most this share while hwcomm leads a learned lag: its error (a few ms)
+    #: makes the led wheels ask the floor for more than the limit
+    traction_lag_margin: float = 0.92
     traction_rate: float = 1.0       # m/s^2 of change of the traction in use per second, at most
 
 
@@ -379,14 +389,25 @@ class OnlineDelayEstimator:
             return self.estimate
         return self.estimate + self.model_lag - self.lag_applied
 
-    def step_traction(self, dt: float) -> float | None:
+    def traction_share(self, noise_xy: float = 0.0) -> float:
+        """The share of the traction estimate put in use with the camera's noise
+        ``noise_xy`` (m, std): ``traction_margin`` less ``traction_noise_margin`` per m of
+        it, at most ``traction_lag_margin`` while a learned lag is led (at least 0.5)."""
+        cfg = self.config
+        share = cfg.traction_margin - cfg.traction_noise_margin * max(0.0, noise_xy)
+        if self.lag is not None:
+            share = min(share, cfg.traction_lag_margin)
+        return max(0.5, share)
+
+    def step_traction(self, dt: float, noise_xy: float = 0.0) -> float | None:
         """The acceleration limit in use after ``dt`` more seconds: toward
-        ``traction_margin`` of the estimate (at most a_max) by at most ``traction_rate``
-        per s; a_max until a window shows slip; None without an a_max."""
+        :meth:`traction_share` (``noise_xy``: the camera's noise, m) of the estimate (at
+        most a_max) by at most ``traction_rate`` per s; a_max until a window shows slip;
+        None without an a_max."""
         if self.a_max is None:
             return None
         if self.traction is not None:
-            target = min(self.a_max, self.config.traction_margin * self.traction)
+            target = min(self.a_max, self.traction_share(noise_xy) * self.traction)
             step = self.config.traction_rate * max(0.0, dt)
             self.traction_applied += max(-step, min(step, target - self.traction_applied))
         return self.traction_applied

@@ -16,7 +16,8 @@ the goal* (a plan a robot can drive), held within ``line_tolerance`` of the stra
   wheel ``|w_i| <= margin * C`` with the real wheel geometry at every node, the
   acceleration disc of HWcomm's limiter frame (:func:`accel_disc`: ``world`` over the
   floor; ``body`` of the base_link velocity, at both ends of each interval),
-  ``|w| <= max_angular_speed``, ``|alpha| <= max_angular_accel``; minimise T. A guess
+  ``|w| <= max_angular_speed``, ``|alpha| <= max_angular_accel``, and no node past the
+  goal along the line by more than the job's ``overshoot``; minimise T. A guess
   (the heuristic plan) selects the local optimum; the result is sampled at 10 ms as a
   :class:`MotionPlan`.
 * :class:`PlanRefiner` — when to ask for it and what to do with the answer. A solve takes
@@ -78,6 +79,10 @@ class Job:
     line_tolerance: float | tuple[float, float]   # m off it, or (least, most): the band
     guess: MotionPlan
     tag: int = 0                  # which plan it refines (the caller's bookkeeping)
+    #: m: the most the path may pass the line's point (the goal, as PlanRefiner gives
+    #: it) along (ux, uy): the end is at rest on the goal, but the least time to it may
+    #: pass the goal and come back
+    overshoot: float = math.inf
 
 
 def interval_end(x, u, h):
@@ -135,7 +140,7 @@ class TrajectoryOptimizer:
                 g.append(a)
                 lo.append(-math.inf)
                 hi.append(a2)
-        line_rows = []
+        line_rows, along_rows = [], []
         for k in range(1, n + 1):     # node 0 is the given start (it may be at C itself)
             xk = X[:, k]
             cs, sn = ca.cos(xk[2]), ca.sin(xk[2])
@@ -148,13 +153,17 @@ class TrajectoryOptimizer:
             g.append((xk[0] - P[0]) * P[3] - (xk[1] - P[1]) * P[2])
             lo.append(0.0)
             hi.append(0.0)
+            along_rows.append(len(lo))          # past the line's point, along it
+            g.append((xk[0] - P[0]) * P[2] + (xk[1] - P[1]) * P[3])
+            lo.append(-math.inf)
+            hi.append(math.inf)
         nlp = {'x': ca.vertcat(T, ca.vec(X), ca.vec(U)), 'p': P, 'f': T, 'g': ca.vertcat(*g)}
         opts = {'print_time': False,
                 'ipopt': {'print_level': 0, 'sb': 'yes', 'max_iter': cfg.max_iterations,
                           'tol': 1e-6, 'acceptable_tol': 1e-4}}
         self._solver = ca.nlpsol('plan', 'ipopt', nlp, opts)
         self._lbg, self._ubg = np.array(lo), np.array(hi)
-        self._line_rows = np.array(line_rows)
+        self._line_rows, self._along_rows = np.array(line_rows), np.array(along_rows)
 
     def solve(self, job: Job, step: float = STEP) -> MotionPlan | None:
         """The plan of ``job`` (t0 = job.t0) sampled every ``step``, or None when IPOPT
@@ -185,6 +194,7 @@ class TrajectoryOptimizer:
         band = job.line_tolerance
         lo, hi = (-band, band) if isinstance(band, (int, float)) else band
         lbg[self._line_rows], ubg[self._line_rows] = lo, hi
+        ubg[self._along_rows] = job.overshoot
         res = self._solver(x0=_guess_vector(job.guess, n), lbx=lbx, ubx=ubx, lbg=lbg,
                            ubg=ubg, p=list(job.line))
         if not self._solver.stats()['success']:
@@ -226,6 +236,22 @@ def _sampled(t0: float, T: float, X, U, step: float = STEP) -> MotionPlan:
         cols.append(X[3 + j, k] + U[j, k] * d)
     x, y, th, vx, vy, w = (tuple(float(v) for v in c) for c in cols)
     return MotionPlan(t0, tuple(float(v) for v in tau), vx, vy, w, th, x, y)
+
+
+#: m/s^2: the braking by which PlanRefiner bounds where a state can stop across the line
+#: (below a_max and the tractions a floor is learned at; along it: its ``brake``)
+BRAKE = 2.0
+
+
+#: the share of the plans' acceleration limit by which PlanRefiner takes a state to stop
+#: along the goal's line: a little below it, so that the bound leaves a solve room beside
+#: a turn or a correction across
+STOP_SHARE = 0.9
+
+
+def _stops_at(p: float, v: float, brake: float = BRAKE) -> float:
+    """m: where a coordinate at ``p`` moving at ``v`` stops, braking at ``brake``."""
+    return p + v * abs(v) / (2.0 * brake)
 
 
 _OPTIMIZERS: dict = {}
@@ -330,7 +356,8 @@ class PlanRefiner:
     def __init__(self, submit: Callable[[Job, float], Pending], lead: float = 0.25,
                  line_tolerance: float = 0.003, min_duration: float = 0.3,
                  max_failures: int = 3, slowest: Callable[[], float] = lambda: 0.0,
-                 cycle: float = 0.04):
+                 cycle: float = 0.04, overshoot_tolerance: float = 0.003,
+                 plan_accel: float | None = None):
         self.submit, self.lead = submit, lead
         #: s between the agent's cycles: an answer is found up to one cycle after it came
         self.cycle = cycle
@@ -342,6 +369,10 @@ class PlanRefiner:
         self._goal: Pose2D | None = None
         self._settles = -math.inf     # a correction taken is in effect from then
         self.line_tolerance, self.min_duration = line_tolerance, min_duration
+        self.overshoot_tolerance = overshoot_tolerance   # m past the goal along its line
+        #: m/s^2 by which a state is taken to stop along the line: STOP_SHARE of the
+        #: plans' acceleration limit (``plan_accel``), else BRAKE
+        self.brake = BRAKE if plan_accel is None else STOP_SHARE * plan_accel
         self.max_failures = max_failures
         self._pending: tuple[Pending, Job] | None = None
         self._tag = 0
@@ -420,26 +451,30 @@ class PlanRefiner:
         goal = self._goal
         # the goal's heading, unwrapped as the plan turns to it
         gth = plan.theta[-1] + wrap_angle(goal.theta - plan.theta[-1])
-        line, tol = self._line_for(s)
-        job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag)
+        line, tol, past = self._line_for(s)
+        job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag, past)
         self._pending = (self.submit(job, now), job)
         self.sent += 1
         return True
 
-    def _line_for(self, s) -> tuple[tuple[float, float, float, float], tuple[float, float]]:
-        """The goal's line and the band off it (least, most; m, right of the line positive)
-        the state ``s`` can keep: within ``line_tolerance`` of it, and from where ``s`` is
-        to where it stops across the line braking at 2 m/s^2 (below a_max; v |v| / 4),
-        with 2 mm of margin. A plan off the line may use that side of it, not the other."""
+    def _line_for(self, s) -> tuple[tuple[float, float, float, float], tuple[float, float],
+                                    float]:
+        """The goal's line, the band off it (least, most; m, right of the line positive)
+        and how far past the goal along it (m) the state ``s`` can keep: within
+        ``line_tolerance`` across and ``overshoot_tolerance`` along, and as far as ``s``
+        is, or stops braking at BRAKE across and ``brake`` along, with 2 mm of margin. A
+        plan off the line may use that side of it, not the other."""
         if self._line is None:
-            return (s[0], s[1], 1.0, 0.0), (-1e3, 1e3)
+            return (s[0], s[1], 1.0, 0.0), (-1e3, 1e3), math.inf
         gx, gy, ux, uy = self._line
         cross = (s[0] - gx) * uy - (s[1] - gy) * ux
-        v_across = s[3] * uy - s[4] * ux
-        stop = cross + v_across * abs(v_across) / 4.0
+        stop = _stops_at(cross, s[3] * uy - s[4] * ux)
+        along = (s[0] - gx) * ux + (s[1] - gy) * uy       # past the goal: > 0
         tol = self.line_tolerance
         return self._line, (min(-tol, cross - 0.002, stop - 0.002),
-                            max(tol, cross + 0.002, stop + 0.002))
+                            max(tol, cross + 0.002, stop + 0.002)), \
+            max(self.overshoot_tolerance, along + 0.002,
+                _stops_at(along, s[3] * ux + s[4] * uy, self.brake) + 0.002)
 
     def refined(self, plan: MotionPlan, t: float, now: float) -> MotionPlan | None:
         """The plan to follow from ``t`` on: ``plan`` spliced with a finished answer (the

@@ -90,7 +90,7 @@ def adapt(agent, dt: float) -> None:
     acceleration hwcomm has taken."""
     p = agent.params
     agent.hwcomm_lag.update(agent.delay.step_lag(dt, *LAG_RANGE))
-    accel = agent.delay.step_traction(dt)
+    accel = agent.delay.step_traction(dt, agent.core.camera_noise[0])
     if accel is not None:
         agent.hwcomm_accel.update(accel)
     if abs(agent.hwcomm_lag.sent - agent.plan_lag) > PLAN_LAG_STEP or \

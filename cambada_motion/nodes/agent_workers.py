@@ -144,7 +144,8 @@ class PlanOptimizerWorker:
             if self.lockstep or not ready.done() or ready.exception() is not None:
                 return 0.0
             return float(ready.result())
-        return PlanRefiner(submit, lead=lead, slowest=slowest, cycle=cycle)
+        return PlanRefiner(submit, lead=lead, slowest=slowest, cycle=cycle,
+                           plan_accel=config.limits.linear_accel)
 
     def values(self, refiner: PlanRefiner | None) -> dict:
         """Its diagnostics."""

@@ -134,8 +134,9 @@ def test_the_agent_learns_the_floors_traction_and_hwcomm_limits_to_it(graphs, tm
     """A floor that transmits 2.4 of the robot's 3.0 m/s^2, unknown to the robot's nodes:
     with adapt, within 15 s of driving the agent's estimate comes within 0.1 of 2.4, and
     the acceleration limit in use, and hwcomm's max_linear_accel parameter with it, to
-    traction_margin (0.9) of the estimate; the predictor holds the floor's lag of
-    hwcomm's 10 ms steps, 0.005 * 0.9 = 4.5 ms (traction_estimation.slip_lag)."""
+    traction_margin (0.97: no camera noise, no lag learned) of the estimate; the
+    predictor holds the floor's lag of hwcomm's 10 ms steps, 0.005 * 0.97 = 4.85 ms
+    (traction_estimation.slip_lag)."""
     from cambada_motion.core.online_delay import OnlineDelayConfig
     margin = OnlineDelayConfig().traction_margin
     g = start_sim(graphs, tmp_path, domain_id, fake_odometry={'traction_limit': 2.4},

@@ -242,15 +242,16 @@ def test_learns_the_floors_traction_where_the_wheels_slip():
     """The excitation at 1.5 times its size asks up to about 3 m/s^2 of the base over the
     floor; a floor that transmits 1.5 slips: the window gives 1.5 (the plant's own slip,
     1 ms steps, not the estimator's model) and the delay beside it, and the limit in use
-    moves from the robot's 3.0 toward 0.9 * 1.5 at 1 m/s^2 per second. A floor that
-    holds gives none, and the limit stays a_max."""
+    moves from the robot's 3.0 toward 0.97 * 1.5 at 1 m/s^2 per second (no camera
+    noise, no lag learned: traction_margin). A floor that holds gives none, and the
+    limit stays a_max."""
     est = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
     plant_window(est, traction=1.5, gain=1.5)
     est.update(estimate_window(est.snapshot()))
     assert est.traction == pytest.approx(1.5, abs=0.05)
     assert est.estimate == pytest.approx(0.165, abs=2e-3)
     assert est.step_traction(1.0) == pytest.approx(2.0)
-    assert est.step_traction(10.0) == pytest.approx(0.9 * est.traction)
+    assert est.step_traction(10.0) == pytest.approx(0.97 * est.traction)
     firm = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
     plant_window(firm, gain=1.5)
     firm.update(estimate_window(firm.snapshot()))
@@ -258,8 +259,23 @@ def test_learns_the_floors_traction_where_the_wheels_slip():
     assert firm.estimate == pytest.approx(0.165, abs=2e-3)
     # the predictor's share: the window's 10 ms holds at the limit in use on that floor
     # (slip_lag: hold / 2 * limit / traction); none on the floor that holds
-    assert est.slip_lag(est.traction_applied) == pytest.approx(0.005 * 0.9, rel=1e-6)
+    assert est.slip_lag(est.traction_applied) == pytest.approx(0.005 * 0.97, rel=1e-6)
     assert firm.slip_lag(3.0) == 0.0
+
+
+def test_the_share_of_the_traction_in_use_falls_with_camera_noise_and_a_learned_lag():
+    """0.97 of the estimate with nothing uncertain; 1 cm of camera noise takes 5 % per
+    cm off it (0.92), 2 mm 1 % (0.96); a learned lag caps it at 0.92, noise or not; the
+    limit in use moves to that share of the estimate."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
+    assert est.traction_share() == pytest.approx(0.97)
+    assert est.traction_share(0.01) == pytest.approx(0.92)
+    assert est.traction_share(0.002) == pytest.approx(0.96)
+    est.traction = 2.0
+    assert est.step_traction(10.0, 0.01) == pytest.approx(0.92 * 2.0)
+    est.lag = 0.03
+    assert est.traction_share() == pytest.approx(0.92)
+    assert est.traction_share(0.02) == pytest.approx(0.87)
 
 
 def test_a_traction_not_below_the_limit_in_use_is_not_taken():

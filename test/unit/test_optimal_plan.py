@@ -320,12 +320,43 @@ def test_a_correction_keeps_to_the_side_of_the_line_it_is_on():
     0 cm off, so the band is [-3 mm, 1.2 cm]: it may not use the other side."""
     refiner = PlanRefiner(InlineSolver(CONFIG), line_tolerance=0.003)
     refiner.new_goal(Pose2D(4.0, 0.0, 0.0), Pose2D())
-    line, away = refiner._line_for((2.0, 0.01, 0.0, -2.0, 0.2, 0.0))
+    line, away, _ = refiner._line_for((2.0, 0.01, 0.0, -2.0, 0.2, 0.0))
     assert line == (0.0, 0.0, -1.0, 0.0)
     # cross = (x - gx) uy - (y - gy) ux = y: positive to the right of the line
     assert away == pytest.approx((-0.003, 0.022))
-    _, back = refiner._line_for((2.0, 0.01, 0.0, -2.0, -0.2, 0.0))
+    _, back, _ = refiner._line_for((2.0, 0.01, 0.0, -2.0, -0.2, 0.0))
     assert back == pytest.approx((-0.003, 0.012))
+
+
+def test_a_correction_may_pass_the_goal_only_as_far_as_it_must():
+    """The line from (4, 0) to the origin (along -x). 5 cm before the goal at 0.6 m/s
+    toward it, with plans at 3 m/s^2 (braking at STOP_SHARE 0.9 of it, 2.7 m/s^2): it
+    stops 0.6^2 / 5.4 = 6.67 cm on, 1.67 cm past the goal, so the bound is 1.67 + 0.2 =
+    1.87 cm. At 0.2 m/s it stops 0.74 cm on, before the goal: the bound is the
+    tolerance, 3 mm. Without ``plan_accel``, BRAKE (2 m/s^2): 0.36 / 4 - 0.05 + 0.002."""
+    refiner = PlanRefiner(InlineSolver(CONFIG), plan_accel=3.0)
+    refiner.new_goal(Pose2D(4.0, 0.0, 0.0), Pose2D())
+    assert refiner._line_for((0.05, 0.0, 0.0, -0.6, 0.0, 0.0))[2] == pytest.approx(0.0187, abs=1e-4)
+    assert refiner._line_for((0.05, 0.0, 0.0, -0.2, 0.0, 0.0))[2] == pytest.approx(0.003)
+    plain = PlanRefiner(InlineSolver(CONFIG))
+    plain.new_goal(Pose2D(4.0, 0.0, 0.0), Pose2D())
+    assert plain._line_for((0.05, 0.0, 0.0, -0.6, 0.0, 0.0))[2] == pytest.approx(0.042)
+
+
+def test_a_plan_within_its_time_does_not_pass_the_goal_beyond_its_overshoot():
+    """10 cm before the goal at 0.6 m/s toward it (it can stop in 6 cm), with 90 deg to
+    turn: the turn sets the least time (0.793 s), and the translation has time to spare.
+    Without a bound the optimum passes the goal by 14 mm and comes back (the same time);
+    with ``overshoot`` 3 mm it stays before it, and takes no longer."""
+    start, goal = Pose2D(0.1, 0.0, 0.0), Pose2D(0.0, 0.0, math.pi / 2)
+    guess = plan_motion(start, (-0.6, 0.0, 0.0), goal, t0=0.0, limits=CONFIG.limits,
+                        kinematics=KIN, frame=CONFIG.frame, vias=(None,))
+    job = Job(0.0, (0.1, 0.0, 0.0, -0.6, 0.0, 0.0), (0.0, 0.0, math.pi / 2),
+              (0.0, 0.0, -1.0, 0.0), 0.003, guess)
+    free, bound = OPT.solve(job), OPT.solve(replace(job, overshoot=0.003))
+    assert -min(free.x) > 0.01                     # it does pass the goal unbounded
+    assert -min(bound.x) <= 0.003 + 1e-6
+    assert bound.duration == pytest.approx(free.duration, abs=0.002)
 
 
 def test_a_robot_knocked_off_the_optimum_turning_at_the_wheels_limit_goes_on_with_it_shifted(
