@@ -249,6 +249,12 @@ BRAKE = 2.0
 STOP_SHARE = 0.9
 
 
+#: m: a job from further before the goal than this has no overshoot bound: there it never
+#: binds, but its rows move the solver to another path of the same time (noise-free
+#: 4 m / 45°: 0.5 -> 0.7 cm off the line)
+OVERSHOOT_RANGE = 0.5
+
+
 def _stops_at(p: float, v: float, brake: float = BRAKE) -> float:
     """m: where a coordinate at ``p`` moving at ``v`` stops, braking at ``brake``."""
     return p + v * abs(v) / (2.0 * brake)
@@ -463,7 +469,8 @@ class PlanRefiner:
         and how far past the goal along it (m) the state ``s`` can keep: within
         ``line_tolerance`` across and ``overshoot_tolerance`` along, and as far as ``s``
         is, or stops braking at BRAKE across and ``brake`` along, with 2 mm of margin. A
-        plan off the line may use that side of it, not the other."""
+        plan off the line may use that side of it, not the other. Along, only within
+        OVERSHOOT_RANGE of the goal (else inf)."""
         if self._line is None:
             return (s[0], s[1], 1.0, 0.0), (-1e3, 1e3), math.inf
         gx, gy, ux, uy = self._line
@@ -471,10 +478,11 @@ class PlanRefiner:
         stop = _stops_at(cross, s[3] * uy - s[4] * ux)
         along = (s[0] - gx) * ux + (s[1] - gy) * uy       # past the goal: > 0
         tol = self.line_tolerance
+        past = math.inf if along < -OVERSHOOT_RANGE else max(
+            self.overshoot_tolerance, along + 0.002,
+            _stops_at(along, s[3] * ux + s[4] * uy, self.brake) + 0.002)
         return self._line, (min(-tol, cross - 0.002, stop - 0.002),
-                            max(tol, cross + 0.002, stop + 0.002)), \
-            max(self.overshoot_tolerance, along + 0.002,
-                _stops_at(along, s[3] * ux + s[4] * uy, self.brake) + 0.002)
+                            max(tol, cross + 0.002, stop + 0.002)), past
 
     def refined(self, plan: MotionPlan, t: float, now: float) -> MotionPlan | None:
         """The plan to follow from ``t`` on: ``plan`` spliced with a finished answer (the

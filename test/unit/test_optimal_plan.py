@@ -333,7 +333,8 @@ def test_a_correction_may_pass_the_goal_only_as_far_as_it_must():
     toward it, with plans at 3 m/s^2 (braking at STOP_SHARE 0.9 of it, 2.7 m/s^2): it
     stops 0.6^2 / 5.4 = 6.67 cm on, 1.67 cm past the goal, so the bound is 1.67 + 0.2 =
     1.87 cm. At 0.2 m/s it stops 0.74 cm on, before the goal: the bound is the
-    tolerance, 3 mm. Without ``plan_accel``, BRAKE (2 m/s^2): 0.36 / 4 - 0.05 + 0.002."""
+    tolerance, 3 mm. Without ``plan_accel``, BRAKE (2 m/s^2): 0.36 / 4 - 0.05 + 0.002.
+    From 0.6 m before the goal (beyond OVERSHOOT_RANGE) there is none."""
     refiner = PlanRefiner(InlineSolver(CONFIG), plan_accel=3.0)
     refiner.new_goal(Pose2D(4.0, 0.0, 0.0), Pose2D())
     assert refiner._line_for((0.05, 0.0, 0.0, -0.6, 0.0, 0.0))[2] == pytest.approx(0.0187, abs=1e-4)
@@ -341,6 +342,8 @@ def test_a_correction_may_pass_the_goal_only_as_far_as_it_must():
     plain = PlanRefiner(InlineSolver(CONFIG))
     plain.new_goal(Pose2D(4.0, 0.0, 0.0), Pose2D())
     assert plain._line_for((0.05, 0.0, 0.0, -0.6, 0.0, 0.0))[2] == pytest.approx(0.042)
+    # beyond OVERSHOOT_RANGE (0.5 m) before the goal: no bound
+    assert refiner._line_for((0.6, 0.0, 0.0, -0.6, 0.0, 0.0))[2] == math.inf
 
 
 def test_a_plan_within_its_time_does_not_pass_the_goal_beyond_its_overshoot():
