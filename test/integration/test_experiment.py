@@ -252,6 +252,12 @@ def test_the_robustness_runs_and_the_condition_keys():
     assert {r.warmup for r in runs if r.warmup} == {cfg['robustness_warmup']}
     seeds = {r.overrides['fake_odometry']['noise_seed'] for r in by['noise']}
     assert seeds == {0, 1}
+    # a batch split over several runs of the command: seeds 3.. named as in one run
+    later = build_runs(parse_settings(['robustness_repeats=1', 'robustness_first_seed=3',
+                                       'robustness_conditions=noise', 'moves=1:90'])[0],
+                       ['robustness'])
+    assert {r.overrides['fake_odometry']['noise_seed'] for r in later} == {3}
+    assert all(r.label.endswith('_r3') for r in later)
     assert 'robustness' not in EXPERIMENTS                  # the default runs none of it
     _, nodes = parse_settings(['motor_time_constant=0.05', 'stamp_mode=receive'])
     assert nodes == {'fake_odometry': {'motor_time_constant': 0.05, 'stamp_mode': 'receive'}}

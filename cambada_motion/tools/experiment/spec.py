@@ -70,6 +70,7 @@ DEFAULTS = {
     'ident_duration': 8.0,     # s of exciting motion per identification run
     'hold': 0.5,               # s at the goal before a run ends
     'robustness_repeats': 3,   # each move, strategy and condition with this many noise seeds
+    'robustness_first_seed': 0,  # the first of them (a batch split over runs of the command)
     'robustness_strategies': 'pid,time_optimal',
     'robustness_conditions': '',   # '' = all of ROBUSTNESS, else names separated by commas
     'robustness_warmup': 10.0,  # s of driving before each move of a condition that learns
@@ -237,7 +238,8 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
         for variant, kw, settings in ABLATION:
             add('ablation', 'pid', f'ablation_{variant}', ccw, variant,
                 settings=settings, fixed_rate=True, **kw)
-    def move_runs(exp, strategies, repeats, fake=None, nodes=None, condition='', warmup=0.0):
+    def move_runs(exp, strategies, repeats, fake=None, nodes=None, condition='', warmup=0.0,
+                  first=0):
         for move in str(cfg['moves']).split(','):
             dist, turn, heading = parse_move(move)
             h0 = yaw0 if heading is None else heading
@@ -246,9 +248,9 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
             if heading is not None:
                 name += f', from {math.degrees(heading):.0f} deg'
                 tag += f'_from{math.degrees(heading):.0f}deg'
-            for rep, strategy in ((k, st) for k in range(repeats)
+            for rep, strategy in ((k, st) for k in range(first, first + repeats)
                                   for st in strategies.split(',')):
-                suffix = f'_r{rep}' if repeats > 1 else ''
+                suffix = f'_r{rep}' if repeats > 1 or first else ''
                 over = node_overrides(dict(cfg, start_x=cfg['goal_x'] + dist,
                                            start_y=cfg['goal_y']),
                                       strategy=strategy, frame=moves_frame(cfg),
@@ -277,7 +279,8 @@ def build_runs(cfg: dict, only=()) -> list[RunSpec]:
                 fake = dict(fake, traction_limit=fake['traction_limit'] * float(cfg['a_max']))
             move_runs('robustness', str(cfg['robustness_strategies']),
                       int(cfg['robustness_repeats']), fake, nodes, name,
-                      float(cfg['robustness_warmup']) if name in LEARNING else 0.0)
+                      float(cfg['robustness_warmup']) if name in LEARNING else 0.0,
+                      int(cfg['robustness_first_seed']))
     if 'identification' in want:
         for k, delay in enumerate(float(v) for v in str(cfg['ident_delays']).split(',')):
             splits = {round(min(cfg['actuation_delay'], delay), 6),
