@@ -255,6 +255,11 @@ STOP_SHARE = 0.9
 OVERSHOOT_RANGE = 0.5
 
 
+#: m: the margin PlanRefiner leaves beyond where a state is, or stops, across and along
+#: the goal's line (a solve starting on its bound is not at once infeasible)
+BOUND_MARGIN = 0.002
+
+
 def _stops_at(p: float, v: float, brake: float = BRAKE) -> float:
     """m: where a coordinate at ``p`` moving at ``v`` stops, braking at ``brake``."""
     return p + v * abs(v) / (2.0 * brake)
@@ -468,7 +473,7 @@ class PlanRefiner:
         """The goal's line, the band off it (least, most; m, right of the line positive)
         and how far past the goal along it (m) the state ``s`` can keep: within
         ``line_tolerance`` across and ``overshoot_tolerance`` along, and as far as ``s``
-        is, or stops braking at BRAKE across and ``brake`` along, with 2 mm of margin. A
+        is, or stops braking at BRAKE across and ``brake`` along, with BOUND_MARGIN. A
         plan off the line may use that side of it, not the other. Along, only within
         OVERSHOOT_RANGE of the goal (else inf)."""
         if self._line is None:
@@ -478,11 +483,11 @@ class PlanRefiner:
         stop = _stops_at(cross, s[3] * uy - s[4] * ux)
         along = (s[0] - gx) * ux + (s[1] - gy) * uy       # past the goal: > 0
         tol = self.line_tolerance
+        m = BOUND_MARGIN
         past = math.inf if along < -OVERSHOOT_RANGE else max(
-            self.overshoot_tolerance, along + 0.002,
-            _stops_at(along, s[3] * ux + s[4] * uy, self.brake) + 0.002)
-        return self._line, (min(-tol, cross - 0.002, stop - 0.002),
-                            max(tol, cross + 0.002, stop + 0.002)), past
+            self.overshoot_tolerance, along + m,
+            _stops_at(along, s[3] * ux + s[4] * uy, self.brake) + m)
+        return self._line, (min(-tol, cross - m, stop - m), max(tol, cross + m, stop + m)), past
 
     def refined(self, plan: MotionPlan, t: float, now: float) -> MotionPlan | None:
         """The plan to follow from ``t`` on: ``plan`` spliced with a finished answer (the
