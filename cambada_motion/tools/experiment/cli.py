@@ -101,6 +101,12 @@ def main(argv=None) -> int:
                     help='run nothing: compare finished --out folders of the same '
                     'experiment run by run, SIM_DIR WALL_DIR [WALL_DIR ...]: the first on '
                     'the simulated clock, the others on the wall clock (tools/experiment/compare.py)')
+    ap.add_argument('--merge', nargs='+', metavar='DIR',
+                    help='run nothing: gather the runs of finished --out folders of one batch '
+                    'split over several runs of the command (--set robustness_first_seed) '
+                    'into --out and write its report; the folders\' settings must agree, '
+                    'and a run two of them hold must give the same figures '
+                    '(tools/experiment/merge.py)')
     ap.add_argument('--only', action='append',
                     choices=EXPERIMENTS + ON_REQUEST + EXTRA_EXPERIMENTS,
                     default=[], metavar='NAME', help='run only this experiment (repeatable): '
@@ -173,6 +179,13 @@ def main(argv=None) -> int:
                       '--set ignored', flush=True)
             cfg = saved
         report(out, records, cfg, None, args, argv)
+        return 0
+    if args.merge:
+        from .merge import merge
+        records, cfg = merge(out, [os.path.abspath(d) for d in args.merge])
+        report(out, records, cfg, None, args, argv)
+        print(f'wrote {os.path.join(out, "report.md")} ({len(records)} runs from '
+              f'{len(args.merge)} folders)', flush=True)
         return 0
     if os.path.exists(os.path.join(out, 'bags')):
         raise SystemExit(f'{out} already holds results; choose a new --out')
