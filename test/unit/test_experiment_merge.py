@@ -42,13 +42,14 @@ def test_a_batch_split_by_seed_merges_into_the_names_and_settings_of_one_run(tmp
     assert json.loads((tmp_path / 'out' / 'settings.json').read_text())['merged_from']
 
 
-def test_a_run_held_twice_must_give_the_same_figures(tmp_path):
+def test_a_run_held_twice_must_give_the_same_figures(tmp_path, capsys):
     a = _folder(tmp_path, 'a', [('robustness_noise_1m_90deg_pid_r1', 1, 0.02)],
                 robustness_first_seed=1, robustness_repeats=1)
     same = _folder(tmp_path, 'b', [('robustness_noise_1m_90deg_pid_r1', 1, 0.02)],
                    robustness_first_seed=1, robustness_repeats=1)
     records, _ = merge(str(tmp_path / 'out'), [a, same])     # wall time may differ
     assert len(records) == 1
+    assert '1 runs held by two folders gave the same figures' in capsys.readouterr().out
     other = _folder(tmp_path, 'c', [('robustness_noise_1m_90deg_pid_r1', 1, 0.025)],
                     robustness_first_seed=1, robustness_repeats=1)
     with pytest.raises(SystemExit, match='max_line_deviation_m'):

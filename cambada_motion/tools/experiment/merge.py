@@ -76,6 +76,7 @@ def merge(out: str, sources: list[str]) -> tuple[list[dict], dict]:
             loaded.append((d, json.load(f)))
     seeds = {r.get('seed', 0) for _, rs in loaded for r in rs if r['experiment'] == 'robustness'}
     records: dict[str, tuple[str, dict, dict]] = {}     # name -> (folder, its record, ours)
+    twice = 0
     for d, rs in loaded:
         for r in rs:
             name = r['run']
@@ -86,6 +87,7 @@ def merge(out: str, sources: list[str]) -> tuple[list[dict], dict]:
                 if diff:
                     raise SystemExit(f'--merge: {name} differs between {records[name][0]} and '
                                      f'{d} in {", ".join(diff)}: not an exact clock')
+                twice += 1
                 continue
             records[name] = (d, r, dict(r, run=name, bag=os.path.join('bags', name)))
     os.makedirs(out, exist_ok=True)
@@ -98,6 +100,8 @@ def merge(out: str, sources: list[str]) -> tuple[list[dict], dict]:
     held = {r.get('seed', 0) for r in result if r['experiment'] == 'robustness'}
     if held:
         cfg['robustness_repeats'], cfg['robustness_first_seed'] = len(held), min(held)
+    print(f'--merge: {twice} runs held by two folders gave the same figures in both',
+          flush=True)
     save_settings(out, cfg)
     with open(os.path.join(out, 'metrics.json'), 'w') as f:
         json.dump(result, f, indent=1)
