@@ -97,9 +97,8 @@ def merge(out: str, sources: list[str]) -> tuple[list[dict], dict]:
         if os.path.isdir(logs):
             shutil.copytree(logs, os.path.join(out, 'logs', name))
     result = [r for _, _, r in records.values()]
-    held = {r.get('seed', 0) for r in result if r['experiment'] == 'robustness'}
-    if held:
-        cfg['robustness_repeats'], cfg['robustness_first_seed'] = len(held), min(held)
+    if seeds:
+        cfg['robustness_repeats'], cfg['robustness_first_seed'] = len(seeds), min(seeds)
     print(f'--merge: {twice} runs held by two folders gave the same figures in both',
           flush=True)
     save_settings(out, cfg)
