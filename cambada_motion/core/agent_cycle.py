@@ -41,7 +41,7 @@ from .controller import PoseController
 from .geometry import Pose2D, rotate, wrap_angle
 from .plan import MotionPlan, body_command
 from .optimal_plan import CROSS_SMOOTHING, PlanRefiner
-from .pose_filter import PoseFilter, PoseFilterConfig, steady_gain
+from .pose_filter import PoseFilterConfig, fuse, steady_gain
 from .predictor import CommandHistory, ExecutedCommand, predict_pose, sensed_pose
 
 
@@ -119,12 +119,8 @@ class AgentCycle:
         #: Executed commands older than this (s) mean HWcomm stopped: the motor boards
         #: have stopped the wheels, so the buffer is cleared and the robot predicted still.
         self.feedback_timeout = feedback_timeout
-        #: how each camera pose is fused with the prediction (core/pose_filter.py); its
-        #: covariance is kept over new settings
+        #: how each camera pose is fused with the prediction (core/pose_filter.py)
         self.pose_filter = pose_filter
-        if not hasattr(self, 'filter'):
-            self.filter = PoseFilter(pose_filter)
-        self.filter.config = pose_filter
         self.controller.reset()
         self._drop_plan()
 
@@ -199,12 +195,11 @@ class AgentCycle:
         f = self.pose_filter
         k_xy, k_yaw = steady_gain(f.model_error_xy, std_xy), steady_gain(f.model_error_yaw,
                                                                           std_yaw)
-        prior = None
         if (k_xy < 1.0 or k_yaw < 1.0) and self.sensed is not None and \
                 t_sensed - self.t_sensed <= self.feedback_timeout:
             prior = sensed_pose(self.sensed, self.t_sensed, t_sensed, self.history,
                                 self.actuation_delay, self.slip_lag)
-        pose = self.filter.fuse(self.sensed, prior, pose, std_xy, std_yaw)
+            pose = fuse(prior, pose, k_xy, k_yaw, f)
         self.sensed = pose
         self.t_sensed = t_sensed
         # the filtered pose's noise (steady state: sqrt(K) of the camera's)

@@ -124,6 +124,27 @@ def test_smoothing_takes_the_wander_out_of_the_path_across_the_line_at_no_cost_i
     assert max(abs(v) for v in smooth.y) <= 0.0142     # within the band
 
 
+def test_the_jobs_of_a_noisy_camera_ask_for_the_smoothing():
+    """The agent tells the refiner with each pose whether the camera reports noise (the
+    odometry's covariance); the jobs sent then carry CROSS_SMOOTHING, else none."""
+    from cambada_motion.core.optimal_plan import CROSS_SMOOTHING
+    jobs = []
+
+    def submit(job, now):
+        jobs.append(job)
+        return Pending(lambda now: False, lambda: None)
+    core = agent_cycle(strategy='time_optimal', plan_output='plan', plan_frame='world')
+    core.refiner = PlanRefiner(submit)
+    for t, std in ((0.0, 0.0), (0.04, 0.01)):
+        assert core.on_pose(Pose2D(3.0, 0.0, 0.0), t, std, 0.0)
+        assert core.refiner.smoothing == (CROSS_SMOOTHING if std else 0.0)
+        core.refiner.new_goal(Pose2D(3.0, 0.0, 0.0), Pose2D())
+        plan = plan_motion(Pose2D(3.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(), t0=t,
+                           limits=LIMITS, kinematics=KIN, frame='world')
+        core.refiner.planned(plan, Pose2D(), t)
+        assert jobs[-1].smoothing == (CROSS_SMOOTHING if std else 0.0)
+
+
 def test_since_and_spliced_keep_the_plan_and_join_another_at_its_start():
     plan = plan_motion(Pose2D(1.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(0.0, 0.0, 1.0),
                        t0=10.0, limits=LIMITS, kinematics=KIN)

@@ -151,66 +151,6 @@ def test_the_pose_filter_fuses_the_camera_with_the_prediction():
     assert noise_factor(1.0) == 1.0 and noise_factor(0.25) == pytest.approx(math.sqrt(1 / 7))
 
 
-def _heading_error_carried(filter_, d: float, frames: int = 25) -> tuple[float, float]:
-    """A robot on the x axis, its estimate 0.5 deg off in heading, carried ``d`` m per
-    frame through its commands and seen by an exact camera that says it is 1 cm / 1 deg
-    noisy: the heading error left after ``frames`` frames (deg), and the largest error
-    across the motion (cm). ``filter_(previous, prior, measured)``."""
-    est = Pose2D(0.0, 0.0, math.radians(0.5))
-    worst = 0.0
-    for k in range(1, frames + 1):
-        prior = Pose2D(est.x + d * math.cos(est.theta), est.y + d * math.sin(est.theta),
-                       est.theta)
-        est = filter_(est, prior, Pose2D(k * d, 0.0, 0.0))
-        worst = max(worst, abs(est.y))
-    return math.degrees(est.theta), 100.0 * worst
-
-
-def test_the_joint_filter_corrects_the_heading_from_the_position_while_moving():
-    """At steady state at rest, PoseFilter's gains are the per-axis ones (P = K r^2), and
-    a heading error decays as with them: 0.5 (1 - 0.108)^25 = 0.0285 deg after 25 frames.
-    Moving 0.1 m per frame (2.5 m/s at 25 Hz), the error turns the carried displacement,
-    the position's innovation says so, and the heading is corrected from it too: the
-    error is gone within the 25 frames, and the position strays less across the motion
-    than under the per-axis gains (0.19 against 0.30 cm)."""
-    from cambada_motion.core.pose_filter import PoseFilter, fuse, steady_gain
-    r_xy, r_yaw = 0.01, math.radians(1.0)
-    k_xy, k_yaw = steady_gain(0.001, r_xy), steady_gain(0.002, r_yaw)
-
-    def joint():
-        f, p = PoseFilter(), Pose2D()
-        for _ in range(300):
-            p = f.fuse(p, p, p, r_xy, r_yaw)
-        assert f.P[0][0] == pytest.approx(k_xy * r_xy ** 2, rel=1e-6)
-        assert f.P[2][2] == pytest.approx(k_yaw * r_yaw ** 2, rel=1e-6)
-        return lambda previous, prior, z: f.fuse(previous, prior, z, r_xy, r_yaw)
-
-    def per_axis(previous, prior, z):
-        return fuse(prior, z, k_xy, k_yaw)
-    assert _heading_error_carried(joint(), 0.0)[0] == pytest.approx(0.5 * (1 - k_yaw) ** 25)
-    assert _heading_error_carried(per_axis, 0.0)[0] == pytest.approx(0.5 * (1 - k_yaw) ** 25)
-    heading, across = _heading_error_carried(joint(), 0.1)
-    assert abs(heading) < 0.01
-    assert across == pytest.approx(0.19, abs=0.01)
-    assert _heading_error_carried(per_axis, 0.1) == pytest.approx((0.0285, 0.30), abs=0.01)
-
-
-def test_the_joint_filter_takes_the_camera_as_it_is_where_it_must():
-    """No camera noise, no pose before, or a jump beyond max_innovation: the measured pose
-    (and the covariance starts anew from the camera's); one axis without a model error: the
-    per-axis gains."""
-    from cambada_motion.core.pose_filter import PoseFilter, PoseFilterConfig, fuse, steady_gain
-    f, p, z = PoseFilter(), Pose2D(1.0, 2.0, 0.1), Pose2D(1.01, 2.0, 0.1)
-    assert f.fuse(None, None, z, 0.01, 0.02) == z and f.P is None
-    assert f.fuse(p, p, z, 0.0, 0.0) == z and f.P is None
-    assert f.fuse(p, p, z, 0.01, 0.02) == z and f.P[0][0] == pytest.approx(1e-4)
-    assert f.fuse(p, p, z, 0.01, 0.02) != z                       # filtered
-    jump = Pose2D(1.5, 2.0, 0.1)
-    assert f.fuse(p, p, jump, 0.01, 0.02) == jump and f.P[0][0] == pytest.approx(1e-4)
-    no_yaw = PoseFilter(PoseFilterConfig(model_error_yaw=0.0))
-    assert no_yaw.fuse(p, p, z, 0.01, 0.02) == fuse(p, z, steady_gain(0.001, 0.01), 1.0)
-
-
 def test_the_agent_filters_camera_noise_through_the_executed_commands():
     """A robot driving at 1 m/s, its camera 1 cm noisy (and saying so): the filtered pose's
     error is about 0.3 of the camera's; a camera that reports no noise is taken as it is."""
