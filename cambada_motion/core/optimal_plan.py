@@ -310,10 +310,10 @@ WARM_UP_MOVE = (5.0, math.pi / 2.0)
 
 def warm_up(config: OptimizerConfig, lead: float = 0.25) -> float:
     """Builds the optimizers of ``config`` (the time alone, and with CROSS_SMOOTHING)
-    and solves WARM_UP_MOVE with each twice, from rest and
-    from its plan's state ``lead`` into the move (as a goal's first job), so the first
-    goal does not pay for either; returns the longer solve's wall time (s): what an
-    answer may take."""
+    and solves WARM_UP_MOVE with each twice, from rest and from its plan's state ``lead``
+    into the move (as a goal's first job), so the first goal does not pay for either;
+    returns the longer solve's wall time (s) of ``config``'s own: what an answer may
+    take (a noisy camera's answers are timed as they come)."""
     import time
     from .motion_plan import plan_motion
     kin = config.kinematics()
@@ -334,7 +334,8 @@ def warm_up(config: OptimizerConfig, lead: float = 0.25) -> float:
         for job in jobs:
             began = time.perf_counter()
             solve_job(config, job)
-            took = max(took, time.perf_counter() - began)
+            if smoothing == config.smoothing:      # the time of the config's own solves
+                took = max(took, time.perf_counter() - began)
     return took
 
 

@@ -82,9 +82,10 @@ def test_the_warm_up_times_a_job_from_rest_and_one_from_a_moving_state(monkeypat
     """The warm-up, whose time tells the refiner how far ahead to ask, solves WARM_UP_MOVE
     from rest and from its plan's state ``lead`` into the move, as a goal's first job
     (moving: such jobs take more iterations than one from rest), with the time alone and
-    with CROSS_SMOOTHING (a noisy camera's jobs), and returns the longest."""
+    with CROSS_SMOOTHING (a noisy camera's jobs), and returns the longer of the two
+    without (the config's own: a smoothed answer's time is taken as it comes)."""
     from cambada_motion.core import optimal_plan
-    jobs, clock = [], iter([0.0, 0.05, 1.0, 1.12, 2.0, 2.03, 3.0, 3.1])
+    jobs, clock = [], iter([0.0, 0.05, 1.0, 1.12, 2.0, 2.03, 3.0, 3.2])
     monkeypatch.setattr(optimal_plan, 'solve_job', lambda config, job: jobs.append(job))
     monkeypatch.setattr('time.perf_counter', lambda: next(clock))
     assert optimal_plan.warm_up(CONFIG, lead=0.25) == pytest.approx(0.12)
