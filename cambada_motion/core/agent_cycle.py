@@ -40,7 +40,7 @@ from typing import Callable
 from .controller import PoseController
 from .geometry import Pose2D, rotate, wrap_angle
 from .plan import MotionPlan, body_command
-from .optimal_plan import CROSS_SMOOTHING, PlanRefiner
+from .optimal_plan import PlanRefiner
 from .pose_filter import PoseFilterConfig, fuse, steady_gain
 from .predictor import CommandHistory, ExecutedCommand, predict_pose, sensed_pose
 
@@ -205,8 +205,6 @@ class AgentCycle:
         # the filtered pose's noise (steady state: sqrt(K) of the camera's)
         self.pose_noise = (math.sqrt(k_xy) * std_xy, math.sqrt(k_yaw) * std_yaw)
         self.camera_noise = (std_xy, std_yaw)
-        if self.refiner is not None:
-            self.refiner.smoothing = CROSS_SMOOTHING if std_xy > 0.0 or std_yaw > 0.0 else 0.0
         return True
 
     def on_executed(self, cmd: ExecutedCommand) -> bool:

@@ -443,6 +443,14 @@ class DelayRanges:
         return (self.actuation[0] + self.sensing[0], self.actuation[1] + self.sensing[1])
 
 
+def slow_enough(vx: float, vy: float, w: float, robot_radius: float, speed: float) -> bool:
+    """Whether a base moving at (vx, vy, w) is slow enough to take new values in use:
+    slower than ``speed`` (m/s) at its fastest point, |v| + r |w| (0: at any speed). A
+    change of the delay in use moves the prediction by that speed times the change at
+    once (at 2.5 m/s, a centimetre for 4 ms), and the plan made from it with it."""
+    return speed <= 0.0 or math.hypot(vx, vy) + robot_radius * abs(w) < speed
+
+
 def split_applied(applied: float, use_odom_stamps: bool, sensing_estimate: float | None,
                   sensing_delay: float, motion_delay: float,
                   ranges: DelayRanges) -> tuple[str, float]:

@@ -17,9 +17,7 @@ the goal* (a plan a robot can drive), held within ``line_tolerance`` of the stra
   acceleration disc of HWcomm's limiter frame (:func:`accel_disc`: ``world`` over the
   floor; ``body`` of the base_link velocity, at both ends of each interval),
   ``|w| <= max_angular_speed``, ``|alpha| <= max_angular_accel``, and no node past the
-  goal along the line by more than the job's ``overshoot``; minimise T (plus, for a
-  job with ``smoothing`` > 0, that weight times the integral of the squared acceleration
-  across the line: see CROSS_SMOOTHING). A guess
+  goal along the line by more than the job's ``overshoot``; minimise T. A guess
   (the heuristic plan) selects the local optimum; the result is sampled at 10 ms as a
   :class:`MotionPlan`.
 * :class:`PlanRefiner` — when to ask for it and what to do with the answer. A solve takes
@@ -62,9 +60,6 @@ class OptimizerConfig:
     line_tolerance: float = 0.005  # m, from the straight line of the goal
     max_iterations: int = 300
     frame: str = 'world'          # the robot's limiter_frame: where the disc a_max holds
-    #: s per (m/s^2)^2 s: the weight of the acceleration across the line in the cost (0:
-    #: the time alone; PlanRefiner asks for CROSS_SMOOTHING where the pose is noisy)
-    smoothing: float = 0.0
 
     def kinematics(self) -> OmniKinematics:
         return OmniKinematics(self.wheel_angles, self.robot_radius, self.wheel_radius)
@@ -88,8 +83,6 @@ class Job:
     #: it) along (ux, uy): the end is at rest on the goal, but the least time to it may
     #: pass the goal and come back
     overshoot: float = math.inf
-    #: the weight of the acceleration across the line (OptimizerConfig.smoothing)
-    smoothing: float = 0.0
 
 
 def interval_end(x, u, h):
@@ -164,11 +157,7 @@ class TrajectoryOptimizer:
             g.append((xk[0] - P[0]) * P[2] + (xk[1] - P[1]) * P[3])
             lo.append(-math.inf)
             hi.append(math.inf)
-        f = T
-        if cfg.smoothing > 0.0:        # + w * integral of (a . n)^2, n across the line
-            f = f + cfg.smoothing * h * sum((U[0, k] * P[3] - U[1, k] * P[2]) ** 2
-                                            for k in range(n))
-        nlp = {'x': ca.vertcat(T, ca.vec(X), ca.vec(U)), 'p': P, 'f': f, 'g': ca.vertcat(*g)}
+        nlp = {'x': ca.vertcat(T, ca.vec(X), ca.vec(U)), 'p': P, 'f': T, 'g': ca.vertcat(*g)}
         opts = {'print_time': False,
                 'ipopt': {'print_level': 0, 'sb': 'yes', 'max_iter': cfg.max_iterations,
                           'tol': 1e-6, 'acceptable_tol': 1e-4}}
@@ -266,14 +255,6 @@ STOP_SHARE = 0.9
 OVERSHOOT_RANGE = 0.5
 
 
-#: s per (m/s^2)^2 s: the weight PlanRefiner gives the acceleration across the line where
-#: the camera is noisy. The time alone leaves the path across the line free within its
-#: band, and the solver's answer wanders in it (1 cm within 0.2 s); a plan starts from a
-#: noisy pose, so each new one moves the robot across by as much. Without noise the plan
-#: is driven as it is made and the time alone is the cost.
-CROSS_SMOOTHING = 0.01
-
-
 #: m: the margin PlanRefiner leaves beyond where a state is, or stops, across and along
 #: the goal's line (a solve starting on its bound is not at once infeasible)
 BOUND_MARGIN = 0.002
@@ -296,10 +277,8 @@ def _optimizer(config: OptimizerConfig) -> TrajectoryOptimizer:
 
 
 def solve_job(config: OptimizerConfig, job: Job) -> MotionPlan | None:
-    """``job`` with the optimizer of ``config`` and the job's smoothing, built once per
-    process (the agent's worker calls this)."""
-    if job.smoothing != config.smoothing:
-        config = replace(config, smoothing=job.smoothing)
+    """``job`` with the optimizer of ``config``, built once per process (the agent's
+    worker calls this)."""
     return _optimizer(config).solve(job)
 
 
@@ -309,11 +288,10 @@ WARM_UP_MOVE = (5.0, math.pi / 2.0)
 
 
 def warm_up(config: OptimizerConfig, lead: float = 0.25) -> float:
-    """Builds the optimizers of ``config`` (the time alone, and with CROSS_SMOOTHING)
-    and solves WARM_UP_MOVE with each twice, from rest and from its plan's state ``lead``
-    into the move (as a goal's first job), so the first goal does not pay for either;
-    returns the longer solve's wall time (s) of ``config``'s own: what an answer may
-    take (a noisy camera's answers are timed as they come)."""
+    """Builds the optimizer of ``config`` and solves WARM_UP_MOVE twice, from rest and
+    from its plan's state ``lead`` into the move (as a goal's first job), so the first
+    goal does not pay for either; returns the longer solve's wall time (s): what an
+    answer may take."""
     import time
     from .motion_plan import plan_motion
     kin = config.kinematics()
@@ -321,21 +299,19 @@ def warm_up(config: OptimizerConfig, lead: float = 0.25) -> float:
     start, goal = Pose2D(dist, 0.0, 0.0), Pose2D(0.0, 0.0, turn)
     plan = plan_motion(start, (0.0, 0.0, 0.0), goal, t0=0.0, limits=config.limits,
                        kinematics=kin, frame=config.frame, vias=(None,))
+    opt = _optimizer(config)
+    if opt._solver is None:
+        opt._build()                   # the build is not part of an answer's time
     line, goal_state = (0.0, 0.0, -1.0, 0.0), (0.0, 0.0, plan.theta[-1])
+    jobs = (Job(0.0, (dist, 0.0, 0.0, 0.0, 0.0, 0.0), goal_state, line,
+                config.line_tolerance, plan),
+            Job(lead, tuple(plan.state(lead)), goal_state, line, config.line_tolerance,
+                replace(plan.since(lead), t0=0.0)))
     took = 0.0
-    for smoothing in (0.0, CROSS_SMOOTHING):      # a camera without noise, and with it
-        opt = _optimizer(replace(config, smoothing=smoothing))
-        if opt._solver is None:
-            opt._build()               # the build is not part of an answer's time
-        jobs = (Job(0.0, (dist, 0.0, 0.0, 0.0, 0.0, 0.0), goal_state, line,
-                    config.line_tolerance, plan, smoothing=smoothing),
-                Job(lead, tuple(plan.state(lead)), goal_state, line, config.line_tolerance,
-                    replace(plan.since(lead), t0=0.0), smoothing=smoothing))
-        for job in jobs:
-            began = time.perf_counter()
-            solve_job(config, job)
-            if smoothing == config.smoothing:      # the time of the config's own solves
-                took = max(took, time.perf_counter() - began)
+    for job in jobs:
+        began = time.perf_counter()
+        solve_job(config, job)
+        took = max(took, time.perf_counter() - began)
     return took
 
 
@@ -409,9 +385,6 @@ class PlanRefiner:
         #: plans' acceleration limit (``plan_accel``), else BRAKE
         self.brake = BRAKE if plan_accel is None else STOP_SHARE * plan_accel
         self.max_failures = max_failures
-        #: the weight of the acceleration across the line in the jobs sent now:
-        #: CROSS_SMOOTHING while the camera is noisy (AgentCycle sets it with each pose)
-        self.smoothing = 0.0
         self._pending: tuple[Pending, Job] | None = None
         self._tag = 0
         self._line: tuple[float, float, float, float] | None = None
@@ -490,8 +463,7 @@ class PlanRefiner:
         # the goal's heading, unwrapped as the plan turns to it
         gth = plan.theta[-1] + wrap_angle(goal.theta - plan.theta[-1])
         line, tol, past = self._line_for(s)
-        job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag, past,
-                  self.smoothing)
+        job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag, past)
         self._pending = (self.submit(job, now), job)
         self.sent += 1
         return True

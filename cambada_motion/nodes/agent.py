@@ -18,7 +18,7 @@ from msg_defs.conversions import body_twist, odom_to_tf, plan_to_trajectory, pos
 from ..core.agent_cycle import FALLBACK_DELAY, AgentCycle
 from ..core.controller import DEPRECATED_STRATEGIES, PoseController
 from ..core.cycle_monitor import CycleMonitor, LatencyWindow
-from ..core.online_delay import OnlineDelayConfig, OnlineDelayEstimator
+from ..core.online_delay import OnlineDelayConfig, OnlineDelayEstimator, slow_enough
 from ..core.validation import Rejections
 from ..process import main_for, set_executor_priority
 from ..throttle import ThrottledLog
@@ -81,6 +81,7 @@ class AgentNode(LockstepNode):
         self.create_timer(1.0, lambda: self._diag_pub.publish(
             diagnostic(self, *agent_status(self, self._now()))))
         self._delay_tick: float | None = None
+        self._adapt_due: float | None = None   # s of adapt waiting for a slow robot
         self.create_timer(1.0, self._on_delay_timer)
         self._odom_received_at: float | None = None
         self.counts_seen = dict(odom=0, goal=0, executed=0, out_of_order=0, plans_sent=0,
@@ -197,7 +198,24 @@ class AgentNode(LockstepNode):
             return
         self.delay_worker.tick(self.delay)
         if p['delay_estimation'] == 'adapt':
-            adapt(self, dt)
+            self._adapt_due = (self._adapt_due or 0.0) + dt
+            self._adapt_if_slow()
+
+    def _adapt_if_slow(self) -> None:
+        """adapt for the time it has waited, if the robot is slow enough
+        (``adapt_below_speed``; the newest executed command)."""
+        if self._adapt_due is None:
+            return
+        if self.params['delay_estimation'] != 'adapt':
+            self._adapt_due = None
+            return
+        c = self.core.history.newest
+        if c is not None and not slow_enough(c.vx, c.vy, c.w,
+                                             robot_from(self.params.values).robot_radius,
+                                             self.params['adapt_below_speed']):
+            return
+        due, self._adapt_due = self._adapt_due, None
+        adapt(self, due)
 
     def close(self) -> None:
         self.goals.close()
@@ -237,6 +255,7 @@ class AgentNode(LockstepNode):
                 self._timer.reset()      # the fallback waits for the next missing frame
 
     def _control(self, now: float) -> None:
+        self._adapt_if_slow()          # values waiting for the robot to be slow
         if self.core.goal is None:
             return
         if self.core.feedback_stale(now):   # no hwcomm executing (inactive, gone):

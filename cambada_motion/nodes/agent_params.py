@@ -66,6 +66,11 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           lo=2.0, hi=120.0, read_only=True),
     Param('delay_adapt_rate', 0.005, 'adapt: the delay in use changes by at most this many '
           'seconds per second', lo=0.0001, hi=0.1),
+    Param('adapt_below_speed', 0.0, 'adapt: new values are put in use only while the base '
+          'moves slower than this at its fastest point (the newest executed command, m/s), '
+          'since a change of the delay in use moves the prediction by that speed times the '
+          'change; meanwhile the time counts, and they move as far once it is slow; 0 = at '
+          'any speed', lo=0.0, hi=10.0),
     Param('strategy', 'pid', 'pid = translate and rotate together, PID on the pose (the '
           'paper\'s solution); rotate_first = the paper\'s baseline; time_optimal = a '
           'time-optimal plan, kept while the robot follows it (see plan_output); predictive = the old '

@@ -289,3 +289,13 @@ def test_a_traction_not_below_the_limit_in_use_is_not_taken():
     est.update(r)
     assert np.isnan(r.traction) and est.traction is None
     assert est.step_traction(10.0) == 1.4
+
+
+def test_new_values_wait_for_a_slow_base_where_asked():
+    """adapt_below_speed 0.2 m/s: the base's fastest point, |v| + r |w|, must be slower.
+    0.1 m/s and 0.5 rad/s at r = 0.2 m: 0.2, not slower; at 0.4 rad/s: 0.18. 0: any speed."""
+    from cambada_motion.core.online_delay import slow_enough
+    assert not slow_enough(0.06, 0.08, 0.5, 0.2, 0.2)
+    assert slow_enough(0.06, 0.08, -0.4, 0.2, 0.2)
+    assert not slow_enough(2.5, 0.0, 0.0, 0.2, 0.2)
+    assert slow_enough(2.5, 0.0, 4.0, 0.2, 0.0)

@@ -81,69 +81,16 @@ def test_sideways_the_optimum_swings_the_heading_and_beats_the_heuristic_plan():
 def test_the_warm_up_times_a_job_from_rest_and_one_from_a_moving_state(monkeypatch):
     """The warm-up, whose time tells the refiner how far ahead to ask, solves WARM_UP_MOVE
     from rest and from its plan's state ``lead`` into the move, as a goal's first job
-    (moving: such jobs take more iterations than one from rest), with the time alone and
-    with CROSS_SMOOTHING (a noisy camera's jobs), and returns the longer of the two
-    without (the config's own: a smoothed answer's time is taken as it comes)."""
+    (moving: such jobs take more iterations than one from rest), and returns the longer."""
     from cambada_motion.core import optimal_plan
-    jobs, clock = [], iter([0.0, 0.05, 1.0, 1.12, 2.0, 2.03, 3.0, 3.2])
+    jobs, clock = [], iter([0.0, 0.05, 1.0, 1.12])
     monkeypatch.setattr(optimal_plan, 'solve_job', lambda config, job: jobs.append(job))
     monkeypatch.setattr('time.perf_counter', lambda: next(clock))
     assert optimal_plan.warm_up(CONFIG, lead=0.25) == pytest.approx(0.12)
-    rest, moving, rest_smoothed, moving_smoothed = jobs
+    rest, moving = jobs
     assert rest.t0 == 0.0 and rest.state[3:] == (0.0, 0.0, 0.0)
     assert moving.t0 == 0.25 and math.hypot(moving.state[3], moving.state[4]) > 0.3
     assert moving.guess.t0 == 0.0 and moving.goal == rest.goal
-    assert rest.smoothing == moving.smoothing == 0.0
-    assert (rest_smoothed, moving_smoothed) == (
-        replace(rest, smoothing=optimal_plan.CROSS_SMOOTHING),
-        replace(moving, smoothing=optimal_plan.CROSS_SMOOTHING))
-
-
-def test_smoothing_takes_the_wander_out_of_the_path_across_the_line_at_no_cost_in_time():
-    """At 2 m/s, 1.2 cm right of the line and drifting across at 5 cm/s, in a band of
-    [-3 mm, 1.4 cm]: minimising the time alone, the path across the line is free, and the
-    solver's answer changes its acceleration across it 8 times (its integral of squared
-    acceleration across: 0.59 m^2/s^3). With CROSS_SMOOTHING in the cost it does so 4
-    times and that integral is under a sixth; the time grows by under a millisecond."""
-    from cambada_motion.core.optimal_plan import CROSS_SMOOTHING, solve_job
-    v0 = (-2.0, -0.05, 0.0)
-    start, goal = Pose2D(3.0, 0.012, 0.0), Pose2D(0.0, 0.0, math.pi / 2)
-    guess = plan_motion(start, v0, goal, t0=0.0, limits=LIMITS, kinematics=KIN,
-                        frame=CONFIG.frame, vias=(None,))
-    job = Job(0.0, (start.x, start.y, start.theta) + v0, (0.0, 0.0, guess.theta[-1]),
-              (0.0, 0.0, -1.0, 0.0), (-0.003, 0.014), guess)
-
-    def across(plan):            # the line is along -x: across is y
-        ay = np.diff(plan.vy) / np.diff(plan.times)
-        return float(np.sum(ay * ay * np.diff(plan.times))), \
-            int(np.count_nonzero(np.diff(np.sign(ay))))
-    free, smooth = solve_job(CONFIG, job), solve_job(CONFIG, replace(job, smoothing=CROSS_SMOOTHING))
-    (free_a2, free_turns), (smooth_a2, smooth_turns) = across(free), across(smooth)
-    assert free_a2 > 0.5 and smooth_a2 < free_a2 / 6.0
-    assert smooth_turns < free_turns
-    assert free.duration <= smooth.duration < free.duration + 1e-3
-    assert max(abs(v) for v in smooth.y) <= 0.0142     # within the band
-
-
-def test_the_jobs_of_a_noisy_camera_ask_for_the_smoothing():
-    """The agent tells the refiner with each pose whether the camera reports noise (the
-    odometry's covariance); the jobs sent then carry CROSS_SMOOTHING, else none."""
-    from cambada_motion.core.optimal_plan import CROSS_SMOOTHING
-    jobs = []
-
-    def submit(job, now):
-        jobs.append(job)
-        return Pending(lambda now: False, lambda: None)
-    core = agent_cycle(strategy='time_optimal', plan_output='plan', plan_frame='world')
-    core.refiner = PlanRefiner(submit)
-    for t, std in ((0.0, 0.0), (0.04, 0.01)):
-        assert core.on_pose(Pose2D(3.0, 0.0, 0.0), t, std, 0.0)
-        assert core.refiner.smoothing == (CROSS_SMOOTHING if std else 0.0)
-        core.refiner.new_goal(Pose2D(3.0, 0.0, 0.0), Pose2D())
-        plan = plan_motion(Pose2D(3.0, 0.0, 0.0), (0.0, 0.0, 0.0), Pose2D(), t0=t,
-                           limits=LIMITS, kinematics=KIN, frame='world')
-        core.refiner.planned(plan, Pose2D(), t)
-        assert jobs[-1].smoothing == (CROSS_SMOOTHING if std else 0.0)
 
 
 def test_since_and_spliced_keep_the_plan_and_join_another_at_its_start():
