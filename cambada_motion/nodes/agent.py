@@ -209,10 +209,9 @@ class AgentNode(LockstepNode):
         if self.params['delay_estimation'] != 'adapt':
             self._adapt_due = None
             return
-        c = self.core.history.newest
-        if c is not None and not slow_enough(c.vx, c.vy, c.w,
-                                             robot_from(self.params.values).robot_radius,
-                                             self.params['adapt_below_speed']):
+        c, p = self.core.history.newest, self.params
+        if c is not None and not slow_enough(c.vx, c.vy, c.w, p['robot_radius'],
+                                             p['adapt_below_speed']):
             return
         due, self._adapt_due = self._adapt_due, None
         adapt(self, due)
