@@ -8,7 +8,7 @@ import sys
 import signal
 import threading
 import traceback
-from typing import Callable
+from typing import Callable, NoReturn
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -190,7 +190,8 @@ def _bad_command_line(argv, exc: Exception) -> int:
     return 2
 
 
-def main_for(node_factory: Callable[[], Node], args=None, executor_kind: str = 'events') -> int:
+def main_for(node_factory: Callable[[], Node], args=None,
+             executor_kind: str = 'events') -> NoReturn:
     """Runs a node until Ctrl-C / SIGTERM, then closes it and exits 0. ``executor_kind``:
     the node's executor (:func:`make_executor`) unless :data:`EXECUTOR_ENV` chooses one.
 
@@ -201,7 +202,19 @@ def main_for(node_factory: Callable[[], Node], args=None, executor_kind: str = '
     its reason (logged FATAL). ``node.close()`` is called if present. An exception escaping a callback is logged
     and the node goes on. SIGUSR1 dumps every thread's stack to stderr
     (the launcher sends it to a node that does not exit in time, before killing it).
+
+    The process ends with ``os._exit`` once rclpy is shut down (its log files closed):
+    the interpreter's finalisation and the middleware libraries' static destructors
+    after it now and then hung, with no Python frame left to dump, until the launcher
+    killed the node.
     """
+    code = _run(node_factory, args, executor_kind)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def _run(node_factory: Callable[[], Node], args, executor_kind: str) -> int:
     die_with_parent_from_env()   # before any thread starts: a killed runner leaves no node
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     stop = threading.Event()
@@ -235,10 +248,13 @@ def main_for(node_factory: Callable[[], Node], args=None, executor_kind: str = '
                 # log it and go on; the watchdogs keep the robot safe meanwhile
                 log.error('callback', 'callback failed, node goes on:\n' + traceback.format_exc())
     finally:
-        # A C-level watchdog: rarely (about one stop in a hundred here) rcl's node teardown
+        # A C-level watchdog: rarely (docs/limits.md) rcl's node teardown
         # spins inside the middleware holding the GIL; then dump the stacks to the log and
         # exit (status 1) after 3 s instead of hanging until someone kills the process.
         faulthandler.dump_traceback_later(3.0, exit=True)
+        # A stopping node has no deadline: under SCHED_FIFO a teardown that waits on a
+        # middleware thread (priority 1) would keep it off its core.
+        set_thread_priority(0)
         # The executor first: a node it still holds is "in use", and destroy_node then
         # waits for it for ever.
         executor.shutdown(timeout_sec=2.0)
