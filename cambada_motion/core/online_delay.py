@@ -51,7 +51,9 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   fits better than none by at least ``traction_contrast`` of the residual, its delay is
   the delay in use within ``lag_delay_agreement`` (``traction_delay_agreement`` while no
   lag is known: an unknown lag moves the delay fitted beside the slip, and the slip hides
-  the lag from its own fit) and it lies below ``SLIP_BELOW`` of the
+  the lag from its own fit; and where, without slip, the window's error hardly changes
+  with the delay: a lag in use a little off then moves the slip's delay too, and the
+  window would otherwise never count) and it lies below ``SLIP_BELOW`` of the
   limit in use (slip shows only above it). The traction in use
   (:meth:`OnlineDelayEstimator.step_traction`, the acceleration the agent gives hwcomm's
   limiter and its own plans) moves toward a share of the estimate
@@ -189,11 +191,14 @@ def _lagged(snap: dict, raw: np.ndarray, lag: float):
         lag_response(snap['t_cmd'], raw, model, snap['led'])
 
 
-def _window_traction(snap: dict, made: np.ndarray, lag: float) -> float:
+def _window_traction(snap: dict, made: np.ndarray, lag: float, loose: bool = False) -> float:
     """The floor's traction the window shows, fitted on the commands as the motors make
-    them (``made``); nan where it shows no slip (see the module's description)."""
+    them (``made``); nan where it shows no slip (see the module's description).
+    ``loose``: its delay need agree with the one in use only within
+    ``traction_delay_agreement``, even beside a lag (a window the motion without slip
+    does not explain)."""
     cfg = snap['config']
-    agreement = cfg.traction_delay_agreement if snap.get('lag') is None and \
+    agreement = cfg.traction_delay_agreement if loose or snap.get('lag') is None and \
         math.isnan(lag) else cfg.lag_delay_agreement
     try:
         te = estimate_traction(snap['t_cmd'], made[:, 0], made[:, 1], made[:, 2],
@@ -250,13 +255,17 @@ def estimate_window(snap: dict) -> WindowResult:
         slip = traction if math.isfinite(traction) else known
         if slip is not None:               # the delay fitted on what the floor makes
             made = slip_response(snap['t_cmd'], made, slip)
-    vx, vy, w = made[:, 0], made[:, 1], made[:, 2]
     try:
-        est = estimate_delay(snap['t_cmd'], vx, vy, w, snap['t_recv'],
-                             snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],
-                             d_max=snap['d_max'], horizon=cfg.horizon,
-                             bootstrap=cfg.bootstrap, fine_span=cfg.fine_span,
-                             fine_step=cfg.fine_step)
+        est = _fit_delay(snap, made)
+        if cfg.traction and snap.get('a_max') and known is None and math.isnan(traction) \
+                and (snap.get('lag') is not None or math.isfinite(lag)) and _flat(est):
+            # Slip nobody knows of, beside a lag in use that is a little off, leaves the
+            # delay flat (the error is the slip's) and the slip's own delay outside the
+            # tight agreement: with the slip the window may explain itself
+            traction = _window_traction(snap, made, lag, loose=True)
+            if math.isfinite(traction):
+                made = slip_response(snap['t_cmd'], made, traction)
+                est = _fit_delay(snap, made)
     except ValueError as exc:
         return WindowResult(math.nan, math.nan, sensing, False, str(exc), 0)
     half = 0.5 * (est.ci_high_s - est.ci_low_s)
@@ -264,7 +273,7 @@ def estimate_window(snap: dict) -> WindowResult:
     reason = ''
     if est.moving_fraction < cfg.min_moving:
         reason = f'the robot moved in only {est.moving_fraction:.0%} of the window'
-    elif any('hardly changes with the delay' in w for w in est.warnings):
+    elif _flat(est):
         reason = 'no accelerations or turns in the window (constant velocity or at rest)'
     elif edge:
         reason = 'the minimum lies on the edge of the search range'
@@ -272,6 +281,20 @@ def estimate_window(snap: dict) -> WindowResult:
         reason = f'interval +-{1e3 * half:.1f} ms wider than +-{1e3 * cfg.max_ci:.0f} ms'
     return WindowResult(est.delay_s, half, sensing, not reason, reason, est.pairs, edge, lag,
                         traction, math.nan if model is None else model)
+
+
+def _fit_delay(snap: dict, made: np.ndarray):
+    """The delay fitted on the window's commands as the base makes them (``made``)."""
+    cfg = snap['config']
+    return estimate_delay(snap['t_cmd'], made[:, 0], made[:, 1], made[:, 2], snap['t_recv'],
+                          snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],
+                          d_max=snap['d_max'], horizon=cfg.horizon, bootstrap=cfg.bootstrap,
+                          fine_span=cfg.fine_span, fine_step=cfg.fine_step)
+
+
+def _flat(est) -> bool:
+    """The fit's error hardly changes with the delay (:func:`.delay_estimation.estimate_delay`)."""
+    return any('hardly changes with the delay' in w for w in est.warnings)
 
 
 class OnlineDelayEstimator:

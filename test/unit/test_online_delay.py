@@ -263,6 +263,20 @@ def test_learns_the_floors_traction_where_the_wheels_slip():
     assert firm.slip_lag(3.0) == 0.0
 
 
+def test_slip_beside_a_lag_a_little_off_is_still_learned():
+    """Motors lagging 30 ms, hwcomm leading a learned 40 ms, the delay in use 0.17 s, and
+    a floor of 1.5 under commands asking about 3 m/s^2: without the slip the window's
+    error hardly changes with the delay, and the slip's own fit puts the delay more than
+    lag_delay_agreement from the one in use. The window is a slipping one all the same:
+    it gives the traction, and the delay fitted on what the floor makes."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165, initial_lag=0.04, a_max=3.0)
+    est.lag, est.applied = 0.04, 0.17
+    plant_window(est, led=0.04, lag=0.03, traction=1.5, gain=1.5, noise=(0.01, 0.0175))
+    r = estimate_window(est.snapshot())
+    assert r.excited, r.reason
+    assert r.traction == pytest.approx(1.5, abs=0.1)
+
+
 def test_the_share_of_the_traction_in_use_falls_with_camera_noise_and_a_learned_lag():
     """0.97 of the estimate with nothing uncertain; 1 cm of camera noise takes 5 % per
     cm off it (0.92), 2 mm 1 % (0.96); a learned lag caps it at 0.92, noise or not; the
