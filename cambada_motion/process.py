@@ -252,9 +252,6 @@ def _run(node_factory: Callable[[], Node], args, executor_kind: str) -> int:
         # spins inside the middleware holding the GIL; then dump the stacks to the log and
         # exit (status 1) after 3 s instead of hanging until someone kills the process.
         faulthandler.dump_traceback_later(3.0, exit=True)
-        # A stopping node has no deadline: under SCHED_FIFO a teardown that waits on a
-        # middleware thread (priority 1) would keep it off its core.
-        set_thread_priority(0)
         # The executor first: a node it still holds is "in use", and destroy_node then
         # waits for it for ever.
         executor.shutdown(timeout_sec=2.0)
