@@ -8,7 +8,7 @@ import sys
 import signal
 import threading
 import traceback
-from typing import Callable, NoReturn
+from typing import Callable
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -190,8 +190,7 @@ def _bad_command_line(argv, exc: Exception) -> int:
     return 2
 
 
-def main_for(node_factory: Callable[[], Node], args=None,
-             executor_kind: str = 'events') -> NoReturn:
+def main_for(node_factory: Callable[[], Node], args=None, executor_kind: str = 'events') -> int:
     """Runs a node until Ctrl-C / SIGTERM, then closes it and exits 0. ``executor_kind``:
     the node's executor (:func:`make_executor`) unless :data:`EXECUTOR_ENV` chooses one.
 
@@ -202,19 +201,7 @@ def main_for(node_factory: Callable[[], Node], args=None,
     its reason (logged FATAL). ``node.close()`` is called if present. An exception escaping a callback is logged
     and the node goes on. SIGUSR1 dumps every thread's stack to stderr
     (the launcher sends it to a node that does not exit in time, before killing it).
-
-    The process ends with ``os._exit`` once rclpy is shut down (its log files closed):
-    the interpreter's finalisation and the middleware libraries' static destructors
-    after it now and then hung, with no Python frame left to dump, until the launcher
-    killed the node.
     """
-    code = _run(node_factory, args, executor_kind)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
-
-
-def _run(node_factory: Callable[[], Node], args, executor_kind: str) -> int:
     die_with_parent_from_env()   # before any thread starts: a killed runner leaves no node
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     stop = threading.Event()

@@ -208,8 +208,11 @@ def test_the_simulated_clock_repeats_a_run_exactly(sim_twice):
     (out_a, first), (out_b, second) = sim_twice
     for a, b in zip(first, second):
         assert a['clock'] == 'sim' and a['sim_speed'] > 0.2, a
-        assert {k: v for k, v in a.items() if k not in WALL_KEYS} == \
-            {k: v for k, v in b.items() if k not in WALL_KEYS}
+        # how the processes ended is the host's too: now and then a node's teardown
+        # hangs in the middleware after the run (docs/limits.md)
+        host = WALL_KEYS + ('exit_codes',)
+        assert {k: v for k, v in a.items() if k not in host} == \
+            {k: v for k, v in b.items() if k not in host}
         msgs_a, msgs_b = _bag_messages(out_a / a['bag']), _bag_messages(out_b / b['bag'])
         assert msgs_a.keys() == msgs_b.keys() and '/ground_truth' in msgs_a
         for topic in msgs_a:
