@@ -275,6 +275,8 @@ def test_slip_beside_a_lag_a_little_off_is_still_learned():
     r = estimate_window(est.snapshot())
     assert r.excited, r.reason
     assert r.traction == pytest.approx(1.5, abs=0.1)
+    # hwcomm leads 10 ms more than the motors lag: the robot answers 0.155 s after
+    assert r.delay_s == pytest.approx(0.155, abs=0.005)
 
 
 def test_the_share_of_the_traction_in_use_falls_with_camera_noise_and_a_learned_lag():
