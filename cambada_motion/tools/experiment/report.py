@@ -1,6 +1,7 @@
 """The results folder's report.md (plots embedded) from the runs' metrics and bags."""
 from __future__ import annotations
 
+import collections
 import datetime
 import os
 
@@ -85,6 +86,14 @@ def write_report(out: str, records: list[dict], cfg: dict, wall_s: float | None,
         worst = max(abs(r['estimate_error_s']) for r in ident)
         summary.append(f'Delay identification: {len(ident)} recordings of known delays, '
                        f'largest estimation error {worst * 1e3:.1f} ms.')
+    unclean = [r for r in records if any(r.get('exit_codes', {}).values())]
+    if unclean:
+        codes = collections.Counter(f'{n} {c}' for r in unclean
+                                    for n, c in r['exit_codes'].items() if c)
+        summary.append(f'Processes: in {len(unclean)} of {len(records)} runs a node did not '
+                       'exit with status 0 after the run (' +
+                       ', '.join(f'{k}: {v}' for k, v in sorted(codes.items())) +
+                       '; docs/limits.md).')
     if summary:
         md += ['## Summary', ''] + [f'- {s}' for s in summary] + ['']
 
