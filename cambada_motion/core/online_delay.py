@@ -237,9 +237,9 @@ def estimate_window(snap: dict) -> WindowResult:
             le = None
         contrast = cfg.lag_contrast if snap.get('lag') is None else cfg.lag_update_contrast
         at = None if le is None else le.at_delay
-        if at is not None and le.cost <= cfg.lag_delay_cost * le.residual \
-                and _shows_lag(at, contrast):
-            lag = at.tau_s                 # the declared delay explains the window
+        if at is not None and le.cost <= cfg.lag_delay_cost * le.residual:
+            if _shows_lag(at, contrast):   # the declared delay explains the window: its
+                lag = at.tau_s             # lag is the window's, shown or not
         elif le is not None and _shows_lag(le, contrast) \
                 and min(abs(le.delay_s - snap['delay']), abs(le.delay_s - snap['declared'])) \
                 <= cfg.lag_delay_agreement:

@@ -279,6 +279,34 @@ def test_slip_beside_a_lag_a_little_off_is_still_learned():
     assert r.delay_s == pytest.approx(0.155, abs=0.005)
 
 
+def test_a_known_slip_the_declared_delay_explains_fits_no_lag():
+    """A floor of 1.5 known, motors without lag, 2 mm and 0.2 deg of camera noise, the
+    delay in use 0.16 s. Along the ridge on which lag and delay cancel, the joint fit of
+    the slipping window puts 17.5 ms of lag beside 0.147 s, within lag_delay_agreement of
+    the delay in use. The declared 0.165 s explains the window about as well (within
+    lag_delay_cost of the residual) with a lag below LAG_MIN: the window shows none, and
+    the delay beside the known slip is the whole 0.165 s."""
+    from cambada_motion.core.lag_estimation import estimate_lag
+    from cambada_motion.core.online_delay import LAG_MIN
+    from cambada_motion.core.traction_estimation import slip_response
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
+    est.traction, est.traction_applied, est.applied = 1.5, 0.97 * 1.5, 0.16
+    plant_window(est, traction=1.5, gain=1.5, noise=(0.002, np.radians(0.2)), seed=2)
+    snap = est.snapshot()
+    made = slip_response(snap['t_cmd'], np.column_stack([snap['vx'], snap['vy'], snap['w']]),
+                         1.5)
+    joint = estimate_lag(snap['t_cmd'], made[:, 0], made[:, 1], made[:, 2], snap['t_recv'],
+                         snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],
+                         d_max=snap['d_max'], led=snap['led'], delay=0.165)
+    assert joint.tau_s >= LAG_MIN and abs(joint.delay_s - 0.16) <= CFG.lag_delay_agreement
+    assert joint.cost <= CFG.lag_delay_cost * joint.residual
+    assert joint.at_delay.tau_s < LAG_MIN
+    r = estimate_window(snap)
+    assert r.excited, r.reason
+    assert np.isnan(r.lag_s)
+    assert r.delay_s == pytest.approx(0.165, abs=2e-3)
+
+
 def test_the_share_of_the_traction_in_use_falls_with_camera_noise_and_a_learned_lag():
     """0.97 of the estimate with nothing uncertain; 1 cm of camera noise takes 5 % per
     cm off it (0.92), 2 mm 1 % (0.96); a learned lag caps it at 0.92, noise or not; the
