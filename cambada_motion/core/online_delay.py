@@ -36,7 +36,8 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   so the declared delay decides where it explains the window: if the lag fitted at the
   declared delay leaves an error at most ``lag_delay_cost`` of the residual above the
   joint minimum's, that lag is the window's (the same ``LAG_MIN`` and contrast, at that
-  delay). A window that shows slip while none is known gives no lag (the slip fits
+  delay), and where it shows none, the window shows none (the joint fit of a known slip
+  wanders along the same ridge). A window that shows slip while none is known gives no lag (the slip fits
   one). The estimate is
   the median of the last ``LAG_WINDOWS`` windows that showed the lag; a window that does
   not show it is fitted beside that estimate. The lag in use
