@@ -89,6 +89,45 @@ def test_the_agent_measures_its_delay_while_driving(graphs, tmp_path, domain_id)
         probe.close()
 
 
+def test_new_values_wait_until_the_base_is_slow(graphs, tmp_path, domain_id):
+    """The robot of the test above with adapt_below_speed 0.2 m/s, driven on cmd_vel in
+    circles that never come below 0.6 m/s: the agent measures the 0.2 s delay, but for
+    3 s more of driving the delay in use stays the description's 0.165 s. Stopped, the time it waited counts at
+    delay_adapt_rate (5 ms/s): the delay in use comes to 0.2 s within the next delay
+    tick and diagnostics period (1 s each)."""
+    g = start_sim(graphs, tmp_path, domain_id,
+                  fake_odometry={'sensing_delay': 0.155, 'stamp_mode': 'receive'},
+                  agent={'delay_estimation': 'adapt', 'use_odom_stamps': False,
+                         'adapt_below_speed': 0.2})
+    probe = sim_probe(domain_id=domain_id, graphs=[g])
+    try:
+        ready(probe)
+
+        def value(key):
+            v = probe.diagnostic('agent', key)
+            return float(v) if v else None
+
+        def measured():
+            e = value('estimated_delay_s')
+            return e is not None and abs(e - 0.2) <= 0.005
+        t0, in_use, until = probe.now(), [], None
+        while probe.now() - t0 < 30.0 and (until is None or probe.now() < until):
+            t = probe.now() - t0             # 0.6-1.0 m/s, turning at up to 1.5 rad/s
+            probe.send_twist(0.8 + 0.2 * math.sin(1.3 * t), 0.0, 1.5 * math.sin(0.7 * t))
+            in_use.append(value('delay_in_use_s'))
+            if until is None and measured():
+                until = probe.now() + 3.0    # driving on 3 s after it is measured
+            probe.sleep(0.02)
+        assert until is not None and measured(), probe.diagnostic('agent')
+        assert {v for v in in_use if v is not None} <= {0.165}, set(in_use)
+        assert value('delay_in_use_s') == pytest.approx(0.165)
+        probe.send_twist(0.0, 0.0, 0.0)
+        assert probe.wait_for(lambda: abs(value('delay_in_use_s') - 0.2) < 0.004, 3.0), \
+            probe.diagnostic('agent')
+    finally:
+        probe.close()
+
+
 def drive_random_goals(probe, seconds: float, done, seed: int = 3) -> None:
     """Random goals 2 m away (simulated time) until ``done()`` or ``seconds`` have passed."""
     import random
