@@ -92,9 +92,9 @@ def test_the_agent_measures_its_delay_while_driving(graphs, tmp_path, domain_id)
 def test_new_values_wait_until_the_base_is_slow(graphs, tmp_path, domain_id):
     """The robot of the test above with adapt_below_speed 0.2 m/s, driven on cmd_vel in
     circles that never come below 0.6 m/s: the agent measures the 0.2 s delay, but for
-    3 s more of driving the delay in use stays the description's 0.165 s. Stopped, the time it waited counts at
-    delay_adapt_rate (5 ms/s): the delay in use comes to 0.2 s within the next delay
-    tick and diagnostics period (1 s each)."""
+    3 s more of driving the delay in use stays the description's 0.165 s. Stopped, the
+    time it waited counts at delay_adapt_rate (5 ms/s): the delay in use comes to 0.2 s
+    within the next delay tick and diagnostics period (1 s each)."""
     g = start_sim(graphs, tmp_path, domain_id,
                   fake_odometry={'sensing_delay': 0.155, 'stamp_mode': 'receive'},
                   agent={'delay_estimation': 'adapt', 'use_odom_stamps': False,
