@@ -10,10 +10,8 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   with it. Once an estimate exists the search narrows to +-50 ms around it, and widens
   again when the minimum lands on that edge; the bootstrap's grid is +-20 ms at 0.5 ms
   (the offline default: +-30 ms at 0.1 ms). Both cut the cost several-fold.
-- **Excitation.** A window counts only if its poses span at least ``min_span`` of the
-  window (a shorter one has too few of the bootstrap's blocks: under 1 cm of camera noise
-  the first windows of 3-4 s gave 158-170 ms for 165 ms with intervals of +-0.2-1.9 ms),
-  the robot moved in at least ``min_moving`` of the pose pairs, the prediction error depends on the delay (accelerations and turns;
+- **Excitation.** A window counts only if the robot moved in at least ``min_moving`` of
+  the pose pairs, the prediction error depends on the delay (accelerations and turns;
   constant velocity or standing still does not excite it) and the interval is at most
   ``max_ci`` wide. Otherwise the state is ``no_excitation`` and the estimate is frozen:
   standing still or cruising never drifts it.
@@ -109,9 +107,6 @@ class OnlineDelayConfig:
     lock_ci: float = 0.003      # s: interval half-width (and agreement) that locks
     max_ci: float = 0.015       # s: a window with a wider half-width is not used
     min_moving: float = 0.4     # share of the pose pairs in which the robot moved
-    #: share of ``window`` the poses must span: a shorter window (the first seconds of a
-    #: robot's driving) has too few of the bootstrap's 1 s blocks to tell its interval
-    min_span: float = 0.6
     adapt_rate: float = 0.005   # s of change of the delay in use per second, at most
     bootstrap: int = 100
     horizon: float = 0.4        # s between the poses of a pair
@@ -170,16 +165,10 @@ class WindowResult:
 
 
 def quick_verdict(snap: dict) -> WindowResult | None:
-    """A window too short (``min_span``) or whose commands barely vary (at rest, cruising
-    at constant velocity) is not excited, whatever the fit would say: judged here in
-    microseconds, so the worker only runs on windows that can tell something. None = run
-    the estimate."""
+    """A window whose commands barely vary (at rest, cruising at constant velocity) is
+    not excited, whatever the fit would say: judged here in microseconds, so the worker
+    only runs on windows that can tell something. None = run the estimate."""
     cfg: OnlineDelayConfig = snap['config']
-    span = float(snap['t_recv'][-1] - snap['t_recv'][0])
-    if span < cfg.min_span * cfg.window:
-        return WindowResult(math.nan, math.nan, math.nan, False,
-                            f'the window spans only {span:.1f} s of '
-                            f'{cfg.min_span * cfg.window:.1f} s', 0)
     spread = max(float(np.ptp(snap[k])) for k in ('vx', 'vy', 'w'))
     if spread >= cfg.min_variation:
         return None

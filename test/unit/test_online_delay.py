@@ -88,20 +88,6 @@ def test_a_window_of_constant_commands_is_judged_without_the_estimate():
     assert quick_verdict(est2.snapshot()) is None       # varying: the estimate runs
 
 
-def test_a_window_short_of_its_share_of_the_window_is_not_judged():
-    """Excited driving received from 0.5 s: at 4.5 s its poses span 4 s of the 10 s
-    window, short of min_span (0.6: 6 s), so it is not excited and the estimate does not
-    run; at 6.5 s they span 6 s and it runs."""
-    from cambada_motion.core.online_delay import quick_verdict
-    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
-    t, vel = feed(est, 0.0, 6.55, 0.2, excitation)
-    poses_for(est, t, vel, 0.5, 4.51, 0.2)
-    v = quick_verdict(est.snapshot())
-    assert v is not None and not v.excited and v.reason == 'the window spans only 4.0 s of 6.0 s'
-    poses_for(est, t, vel, 4.54, 6.51, 0.2)
-    assert quick_verdict(est.snapshot()) is None
-
-
 def plant_window(est: OnlineDelayEstimator, *, led: float = 0.0, lag: float = 0.0,
                  traction: float = 0.0, gain: float = 1.0, actuation: float = 0.045,
                  noise: tuple[float, float] = (0.0, 0.0), seed: int = 0) -> None:
