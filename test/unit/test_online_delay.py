@@ -307,6 +307,36 @@ def test_a_known_slip_the_declared_delay_explains_fits_no_lag():
     assert r.delay_s == pytest.approx(0.165, abs=2e-3)
 
 
+def test_a_known_slip_fits_no_lag_where_the_joint_fit_trades_delay_for_lag():
+    """A floor of 1.5 known as 1.51, motors without lag, 2 mm and 0.2 deg of camera noise,
+    the delay in use 0.155 s. The joint fit of the window puts 23.8 ms of lag beside
+    0.142 s (delay and lag summing to the declared 0.165 s), within lag_delay_agreement of
+    the delay in use and better than the declared delay by more than lag_delay_cost of
+    the residual. With the slip known the declared delay decides all the same: the lag
+    fitted there is below LAG_MIN, the window shows none, and the delay is the whole."""
+    from cambada_motion.core.lag_estimation import estimate_lag
+    from cambada_motion.core.online_delay import LAG_MIN, _shows_lag
+    from cambada_motion.core.traction_estimation import slip_response
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
+    est.traction, est.traction_applied, est.applied = 1.51, 0.97 * 1.51, 0.155
+    plant_window(est, traction=1.5, gain=1.5, noise=(0.002, np.radians(0.2)), seed=1)
+    snap = est.snapshot()
+    made = slip_response(snap['t_cmd'], np.column_stack([snap['vx'], snap['vy'], snap['w']]),
+                         1.51)
+    joint = estimate_lag(snap['t_cmd'], made[:, 0], made[:, 1], made[:, 2], snap['t_recv'],
+                         snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],
+                         d_max=snap['d_max'], led=snap['led'], delay=0.165)
+    assert _shows_lag(joint, CFG.lag_contrast)
+    assert abs(joint.delay_s - 0.155) <= CFG.lag_delay_agreement
+    assert joint.delay_s + joint.tau_s == pytest.approx(0.165, abs=2e-3)
+    assert joint.cost > CFG.lag_delay_cost * joint.residual
+    assert joint.at_delay.tau_s < LAG_MIN
+    r = estimate_window(snap)
+    assert r.excited, r.reason
+    assert np.isnan(r.lag_s)
+    assert r.delay_s == pytest.approx(0.165, abs=2e-3)
+
+
 def test_the_share_of_the_traction_in_use_falls_with_camera_noise_and_a_learned_lag():
     """0.97 of the estimate with nothing uncertain; 1 cm of camera noise takes 5 % per
     cm off it (0.92), 2 mm 1 % (0.96); a learned lag caps it at 0.92, noise or not; the
