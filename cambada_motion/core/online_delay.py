@@ -34,11 +34,14 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   so the declared delay decides where it explains the window: if the lag fitted at the
   declared delay leaves an error at most ``lag_delay_cost`` of the residual above the
   joint minimum's, that lag is the window's (the same ``LAG_MIN`` and contrast, at that
-  delay), and where it shows none, the window shows none. Once the floor's slip is known
-  the declared delay decides in every window: the floor makes the commands a few ms late
-  and the traction known is a little off, and the joint fit trades delay for that
-  lateness along the same ridge (15.8 ms of lag beside 150.7 ms, the two summing to the
-  declared delay, better than it by 0.27 of the residual). A window that shows slip while none is known gives no lag (the slip fits
+  delay), and where it shows none, the window shows none. Once the floor's slip is known,
+  a window that shows no lag at the declared delay shows none however well the joint fit
+  does: the floor makes the commands a few ms late and the traction known is a little
+  off, and the joint fit trades delay for that lateness along the same ridge (15.8 ms of
+  lag beside 150.7 ms, the two summing to the declared delay, better than it by 0.27 of
+  the residual). Where it does show a lag there, the joint fit decides as without slip
+  (a delay longer than declared needs a lag at the declared one, and is learned as
+  delay). A window that shows slip while none is known gives no lag (the slip fits
   one). The estimate is
   the median of the last ``LAG_WINDOWS`` windows that showed the lag; a window that does
   not show it is fitted beside that estimate. The lag in use
@@ -241,10 +244,10 @@ def estimate_window(snap: dict) -> WindowResult:
             le = None
         contrast = cfg.lag_contrast if snap.get('lag') is None else cfg.lag_update_contrast
         at = None if le is None else le.at_delay
-        declared_explains = at is not None and le.cost <= cfg.lag_delay_cost * le.residual
-        if at is not None and (declared_explains or known is not None):
-            if _shows_lag(at, contrast):   # the declared delay explains the window (or a
-                lag = at.tau_s             # known slip): its lag is the window's, shown or not
+        explains = at is not None and le.cost <= cfg.lag_delay_cost * le.residual
+        if explains or at is not None and known is not None and not _shows_lag(at, contrast):
+            if _shows_lag(at, contrast):   # the declared delay explains the window (or, on
+                lag = at.tau_s             # a known floor, shows no lag there): its lag
         elif le is not None and _shows_lag(le, contrast) \
                 and min(abs(le.delay_s - snap['delay']), abs(le.delay_s - snap['declared'])) \
                 <= cfg.lag_delay_agreement:

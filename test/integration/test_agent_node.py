@@ -91,10 +91,11 @@ def test_the_agent_measures_its_delay_while_driving(graphs, tmp_path, domain_id)
 
 def test_new_values_wait_until_the_base_is_slow(graphs, tmp_path, domain_id):
     """The robot of the test above with adapt_below_speed 0.2 m/s, driven on cmd_vel in
-    circles that never come below 0.6 m/s: the agent measures the 0.2 s delay, but for
-    3 s more of driving the delay in use stays the description's 0.165 s. Stopped, the
-    time it waited counts at delay_adapt_rate (5 ms/s): the delay in use comes to 0.2 s
-    within the next delay tick and diagnostics period (1 s each)."""
+    circles that never come below 0.6 m/s: the agent measures the robot's 0.2 s (in
+    smooth circles a lag is hard to tell from delay, so as a delay, or as a shorter
+    delay and a lag beside it that sum to it), but for 3 s more of driving the delay in
+    use stays the description's 0.165 s and no lag is led. Stopped, the values come in
+    use: the delay in use and the lag hwcomm leads sum to 0.2 s within 5 s."""
     g = start_sim(graphs, tmp_path, domain_id,
                   fake_odometry={'sensing_delay': 0.155, 'stamp_mode': 'receive'},
                   agent={'delay_estimation': 'adapt', 'use_odom_stamps': False,
@@ -107,23 +108,28 @@ def test_new_values_wait_until_the_base_is_slow(graphs, tmp_path, domain_id):
             v = probe.diagnostic('agent', key)
             return float(v) if v else None
 
-        def measured():
+        def measured():               # the delay, and the lag estimated beside it
             e = value('estimated_delay_s')
-            return e is not None and abs(e - 0.2) <= 0.005
+            return e is not None and abs(e + (value('estimated_motor_lag_s') or 0.0)
+                                         - 0.2) <= 0.005
+
+        def answer():                 # the delay in use and the lag hwcomm leads
+            return value('delay_in_use_s') + value('motor_lag_in_use_s')
         t0, in_use, until = probe.now(), [], None
         while probe.now() - t0 < 30.0 and (until is None or probe.now() < until):
             t = probe.now() - t0             # 0.6-1.0 m/s, turning at up to 1.5 rad/s
             probe.send_twist(0.8 + 0.2 * math.sin(1.3 * t), 0.0, 1.5 * math.sin(0.7 * t))
-            in_use.append(value('delay_in_use_s'))
+            in_use.append((value('delay_in_use_s'), value('motor_lag_in_use_s')))
             if until is None and measured():
                 until = probe.now() + 3.0    # driving on 3 s after it is measured
             probe.sleep(0.02)
-        assert until is not None and measured(), probe.diagnostic('agent')
-        assert {v for v in in_use if v is not None} <= {0.165}, set(in_use)
+        assert until is not None and measured(), {k: probe.diagnostic('agent', k) for k in (
+            'estimated_delay_s', 'estimated_motor_lag_s', 'estimated_traction_ms2')}
+        assert {v for v in in_use if v[0] is not None} <= {(0.165, 0.0)}, set(in_use)
         assert value('delay_in_use_s') == pytest.approx(0.165)
         probe.send_twist(0.0, 0.0, 0.0)
-        assert probe.wait_for(lambda: abs(value('delay_in_use_s') - 0.2) < 0.004, 3.0), \
-            probe.diagnostic('agent')
+        assert probe.wait_for(lambda: abs(answer() - 0.2) < 0.004, 5.0), \
+            {k: probe.diagnostic('agent', k) for k in ('delay_in_use_s', 'motor_lag_in_use_s')}
     finally:
         probe.close()
 

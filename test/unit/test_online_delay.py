@@ -181,6 +181,18 @@ def test_a_delay_longer_than_declared_is_no_lag():
     assert r.delay_s == pytest.approx(0.185, abs=2e-3)
 
 
+def test_a_delay_longer_than_declared_on_a_known_floor_is_no_lag():
+    """The same 0.185 s on a floor of 1.5 known: at the declared delay the window shows a
+    lag, which the joint fit, far better, does not: the window shows no lag and gives
+    the delay."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
+    est.traction, est.traction_applied, est.applied = 1.5, 0.97 * 1.5, 0.185
+    plant_window(est, actuation=0.065, traction=1.5, gain=1.5)
+    r = estimate_window(est.snapshot())
+    assert np.isnan(r.lag_s)
+    assert r.delay_s == pytest.approx(0.185, abs=2e-3)
+
+
 def test_a_window_that_does_not_show_the_lag_is_fitted_with_the_one_known():
     """The 30 ms lag known from an earlier window; this window's own lag fit is refused
     (its delay, 0.165 s, is 85 ms from both the delay in use and the declared one, set
