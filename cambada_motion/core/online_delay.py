@@ -244,10 +244,12 @@ def estimate_window(snap: dict) -> WindowResult:
             le = None
         contrast = cfg.lag_contrast if snap.get('lag') is None else cfg.lag_update_contrast
         at = None if le is None else le.at_delay
+        at_lag = at is not None and _shows_lag(at, contrast)
         explains = at is not None and le.cost <= cfg.lag_delay_cost * le.residual
-        if explains or at is not None and known is not None and not _shows_lag(at, contrast):
-            if _shows_lag(at, contrast):   # the declared delay explains the window (or, on
-                lag = at.tau_s             # a known floor, shows no lag there): its lag
+        if explains or at is not None and known is not None and not at_lag:
+            # the declared delay explains the window, or on a known floor shows no lag
+            # there: the lag fitted at it is the window's, shown or not
+            lag = at.tau_s if at_lag else math.nan
         elif le is not None and _shows_lag(le, contrast) \
                 and min(abs(le.delay_s - snap['delay']), abs(le.delay_s - snap['declared'])) \
                 <= cfg.lag_delay_agreement:

@@ -291,25 +291,33 @@ def test_slip_beside_a_lag_a_little_off_is_still_learned():
     assert r.delay_s == pytest.approx(0.155, abs=0.005)
 
 
-def test_a_known_slip_the_declared_delay_explains_fits_no_lag():
-    """A floor of 1.5 known, motors without lag, 2 mm and 0.2 deg of camera noise, the
-    delay in use 0.16 s. Along the ridge on which lag and delay cancel, the joint fit of
-    the slipping window puts 17.5 ms of lag beside 0.147 s, within lag_delay_agreement of
-    the delay in use. The declared 0.165 s explains the window about as well (within
-    lag_delay_cost of the residual) with a lag below LAG_MIN: the window shows none, and
-    the delay beside the known slip is the whole 0.165 s."""
+def _known_slip_window(known: float, applied: float, seed: int):
+    """(snapshot, joint lag fit at the declared 0.165 s) of a window on a floor of 1.5
+    known as ``known``, motors without lag, 2 mm and 0.2 deg of camera noise, the delay
+    in use ``applied``."""
     from cambada_motion.core.lag_estimation import estimate_lag
-    from cambada_motion.core.online_delay import LAG_MIN
     from cambada_motion.core.traction_estimation import slip_response
     est = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
-    est.traction, est.traction_applied, est.applied = 1.5, 0.97 * 1.5, 0.16
-    plant_window(est, traction=1.5, gain=1.5, noise=(0.002, np.radians(0.2)), seed=2)
+    est.traction, est.traction_applied, est.applied = known, 0.97 * known, applied
+    plant_window(est, traction=1.5, gain=1.5, noise=(0.002, np.radians(0.2)), seed=seed)
     snap = est.snapshot()
     made = slip_response(snap['t_cmd'], np.column_stack([snap['vx'], snap['vy'], snap['w']]),
-                         1.5)
+                         known)
     joint = estimate_lag(snap['t_cmd'], made[:, 0], made[:, 1], made[:, 2], snap['t_recv'],
                          snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],
                          d_max=snap['d_max'], led=snap['led'], delay=0.165)
+    return snap, joint
+
+
+def test_a_known_slip_the_declared_delay_explains_fits_no_lag():
+    """A floor of 1.5 known, the delay in use 0.16 s. Along the ridge on which lag and
+    delay cancel, the joint fit of the slipping window puts 17.5 ms of lag beside 0.147 s,
+    within lag_delay_agreement of the delay in use. The declared 0.165 s explains the
+    window about as well (within lag_delay_cost of the residual) with a lag below
+    LAG_MIN: the window shows none, and the delay beside the known slip is the whole
+    0.165 s."""
+    from cambada_motion.core.online_delay import LAG_MIN
+    snap, joint = _known_slip_window(1.5, 0.16, seed=2)
     assert joint.tau_s >= LAG_MIN and abs(joint.delay_s - 0.16) <= CFG.lag_delay_agreement
     assert joint.cost <= CFG.lag_delay_cost * joint.residual
     assert joint.at_delay.tau_s < LAG_MIN
@@ -320,24 +328,14 @@ def test_a_known_slip_the_declared_delay_explains_fits_no_lag():
 
 
 def test_a_known_slip_fits_no_lag_where_the_joint_fit_trades_delay_for_lag():
-    """A floor of 1.5 known as 1.51, motors without lag, 2 mm and 0.2 deg of camera noise,
-    the delay in use 0.155 s. The joint fit of the window puts 23.8 ms of lag beside
-    0.142 s (delay and lag summing to the declared 0.165 s), within lag_delay_agreement of
-    the delay in use and better than the declared delay by more than lag_delay_cost of
-    the residual. With the slip known the declared delay decides all the same: the lag
-    fitted there is below LAG_MIN, the window shows none, and the delay is the whole."""
-    from cambada_motion.core.lag_estimation import estimate_lag
+    """The floor known as 1.51, the delay in use 0.155 s. The joint fit of the window
+    puts 23.8 ms of lag beside 0.142 s (delay and lag summing to the declared 0.165 s),
+    within lag_delay_agreement of the delay in use and better than the declared delay by
+    more than lag_delay_cost of the residual. With the slip known the declared delay
+    decides all the same: the lag fitted there is below LAG_MIN, the window shows none,
+    and the delay is the whole."""
     from cambada_motion.core.online_delay import LAG_MIN, _shows_lag
-    from cambada_motion.core.traction_estimation import slip_response
-    est = OnlineDelayEstimator(CFG, initial_delay=0.165, a_max=3.0)
-    est.traction, est.traction_applied, est.applied = 1.51, 0.97 * 1.51, 0.155
-    plant_window(est, traction=1.5, gain=1.5, noise=(0.002, np.radians(0.2)), seed=1)
-    snap = est.snapshot()
-    made = slip_response(snap['t_cmd'], np.column_stack([snap['vx'], snap['vy'], snap['w']]),
-                         1.51)
-    joint = estimate_lag(snap['t_cmd'], made[:, 0], made[:, 1], made[:, 2], snap['t_recv'],
-                         snap['x'], snap['y'], snap['yaw'], d_min=snap['d_min'],
-                         d_max=snap['d_max'], led=snap['led'], delay=0.165)
+    snap, joint = _known_slip_window(1.51, 0.155, seed=1)
     assert _shows_lag(joint, CFG.lag_contrast)
     assert abs(joint.delay_s - 0.155) <= CFG.lag_delay_agreement
     assert joint.delay_s + joint.tau_s == pytest.approx(0.165, abs=2e-3)
