@@ -24,6 +24,10 @@ commands explain the sensed motion best:
 * **Uncertainty.** A moving-block bootstrap over the pairs (blocks of ``block`` seconds,
   so correlated neighbouring pairs are resampled together) re-minimises the cost on a
   0.1 ms grid around the estimate; the 2.5 and 97.5 percentiles are the 95 % interval.
+  Where one stretch of the recording holds all the excitation (a single acceleration)
+  every resample that holds it gives the same minimum, and the interval is too narrow;
+  the standard error from the pairs' own errors (``std_error_s``, a sandwich of their
+  scores) does not shrink so.
 * **Quality.** Warnings when the robot barely moved, the pairs are few, the minimum lies
   on the edge of the search range, the interval is wide, or the cost hardly depends on
   the delay (a robot standing still, or moving at constant velocity, tells nothing).
@@ -54,6 +58,11 @@ class DelayEstimate:
     candidates: np.ndarray = field(repr=False)  # the grid of delays, s
     cost: np.ndarray = field(repr=False)        # J at each, m^2
     warnings: tuple[str, ...] = ()
+    #: the estimate's standard error from the pairs' own errors, s (a sandwich:
+    #: sqrt(sum (g_k . r_k)^2) / sum |g_k|^2, g_k the change of pair k's prediction per
+    #: second of delay, r_k its error); unlike the bootstrap's interval it does not shrink
+    #: where one stretch of the window holds all the excitation
+    std_error_s: float = math.nan
 
     @property
     def ok(self) -> bool:
@@ -308,9 +317,11 @@ def estimate_delay(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float = 0.0,
     residual = math.hypot(res_xy, yaw_weight * res_yaw)     # = sqrt(J(d_hat))
     # How far the predictions move per second of delay: the excitation.
     h = 2e-3
-    xa, ya, _ = prob.predict(d_hat - h)
-    xb, yb, _ = prob.predict(d_hat + h)
+    xa, ya, tha = prob.predict(d_hat - h)
+    xb, yb, thb = prob.predict(d_hat + h)
     sensitivity = float(np.sqrt(np.mean(((xb - xa) ** 2 + (yb - ya) ** 2))) / (2 * h))
+    std_error = _std_error(prob, d_hat, ((xb - xa) / (2 * h), (yb - ya) / (2 * h),
+                                         (thb - tha) / (2 * h)))
     speed_i = _speed_between(traj, prob.ti - d_hat, prob.tj - d_hat, yaw_weight)
     moving = float(np.mean(speed_i > moving_speed))
 
@@ -331,7 +342,22 @@ def estimate_delay(t_cmd, vx, vy, w, t_pose, x, y, yaw, *, d_min: float = 0.0,
         warnings.append('the prediction error hardly changes with the delay: the motion '
                         'does not excite it (constant velocity or standing still)')
     return DelayEstimate(float(d_hat), ci_low, ci_high, residual, res_xy, res_yaw, n, moving,
-                         sensitivity, grid, cost, tuple(warnings))
+                         sensitivity, grid, cost, tuple(warnings), std_error)
+
+
+def _std_error(prob: '_Problem', d_hat: float, grad) -> float:
+    """The standard error of ``d_hat``, s: each pair's error ``r`` and the change ``g`` of
+    its prediction per second of delay (x, y and the weighted heading) give
+    d_hat - d = -sum g.r / sum |g|^2, so var = sum (g.r)^2 / (sum |g|^2)^2."""
+    px, py, pth = prob.predict(d_hat)
+    w2 = prob.yaw_weight ** 2
+    gx, gy, gth = grad
+    score = gx * (px - prob.pj[:, 0]) + gy * (py - prob.pj[:, 1]) \
+        + w2 * gth * wrap_angle(pth - prob.pj[:, 2])
+    info = float(np.sum(gx * gx + gy * gy + w2 * gth * gth))
+    if not info > 0.0:
+        return math.inf
+    return float(np.sqrt(np.sum(score * score))) / info
 
 
 def _speed_between(traj: CommandTrajectory, ta: np.ndarray, tb: np.ndarray,

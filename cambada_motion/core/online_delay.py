@@ -20,7 +20,13 @@ the agent's own odometry and executed commands (numpy; no rclpy).
 - **Adaptation** (:meth:`OnlineDelayEstimator.step_applied`): the delay the predictor uses
   moves toward the delay it needs (below) by at most ``adapt_rate`` seconds per second,
   only from excited windows, and stays within the parameter's range, so one bad window
-  cannot throw the predictor off.
+  cannot throw the predictor off. It starts to move only when the delay needed lies more
+  than ``adapt_significance`` standard errors of the window's estimate away (the
+  standard error: :func:`.delay_estimation.estimate_delay`'s ``std_error_s``, from the
+  pairs' own errors), and then follows it until it gets there: under camera noise the
+  first windows of a move err by several ms, which the bootstrap's interval does not
+  show (one stretch of the window holds all its excitation), and a delay in use moved by
+  them during the move moves the prediction by v times as much.
 - **The motors' lag** (:mod:`.lag_estimation`), from the same window: the lag and the
   delay fitted together (hwcomm leading each command by the lag it was given), then the
   delay's interval from the commands as the lagging wheels make them. A window counts for
@@ -114,6 +120,12 @@ class OnlineDelayConfig:
     max_ci: float = 0.015       # s: a window with a wider half-width is not used
     min_moving: float = 0.4     # share of the pose pairs in which the robot moved
     adapt_rate: float = 0.005   # s of change of the delay in use per second, at most
+    #: the delay in use starts to move only toward a delay this many standard errors of
+    #: the window's estimate away, and then follows it until it gets there: under camera
+    #: noise the first windows of a move err by more than their standard error says, and
+    #: a delay in use moved by v * that error during a move moves the plan made from it
+    #: (docs/robustness.md, "An estimate put in use during a move")
+    adapt_significance: float = 4.0
     bootstrap: int = 100
     horizon: float = 0.4        # s between the poses of a pair
     fine_span: float = 0.02     # s: the bootstrap's grid, +-, around the estimate (> max_ci)
@@ -168,6 +180,7 @@ class WindowResult:
     #: the lag the delay was fitted beside (the window's own, else the one known), s;
     #: nan: none, the delay then takes in whatever lag hwcomm did not lead
     model_lag_s: float = math.nan
+    std_error_s: float = math.nan   # the delay's standard error (estimate_delay's), s
 
 
 def quick_verdict(snap: dict) -> WindowResult | None:
@@ -290,7 +303,7 @@ def estimate_window(snap: dict) -> WindowResult:
     elif half > cfg.max_ci:
         reason = f'interval +-{1e3 * half:.1f} ms wider than +-{1e3 * cfg.max_ci:.0f} ms'
     return WindowResult(est.delay_s, half, sensing, not reason, reason, est.pairs, edge, lag,
-                        traction, math.nan if model is None else model)
+                        traction, math.nan if model is None else model, est.std_error_s)
 
 
 def _fit_delay(snap: dict, made: np.ndarray):
@@ -318,6 +331,7 @@ class OnlineDelayEstimator:
         self.estimate: float | None = None
         self.model_lag = math.nan   # the lag the estimate was fitted beside (nan: none)
         self.ci_half: float | None = None
+        self.std_error = 0.0        # s, the estimate's (estimate_delay's std_error_s)
         self.sensing: float | None = None
         self.state = 'no_excitation'
         self.reason = 'no window estimated yet'
@@ -333,6 +347,7 @@ class OnlineDelayEstimator:
         self._recent: collections.deque = collections.deque(maxlen=2)
         self._lags: collections.deque = collections.deque(maxlen=LAG_WINDOWS)
         self._widen = True
+        self._following = False     # the delay in use is on its way to the target
 
     # --- data -----------------------------------------------------------------------------
     def add_pose(self, t_recv: float, t_stamp: float, x: float, y: float, yaw: float) -> None:
@@ -391,6 +406,7 @@ class OnlineDelayEstimator:
             self.traction = r.traction
         self.estimate, self.ci_half, self.sensing = r.delay_s, r.ci_half_s, r.sensing_s
         self.model_lag = r.model_lag_s
+        self.std_error = r.std_error_s if math.isfinite(r.std_error_s) else 0.0
         self._recent.append(r.delay_s)
         agree = len(self._recent) == 2 and \
             abs(self._recent[0] - self._recent[1]) <= self.config.lock_ci
@@ -457,10 +473,17 @@ class OnlineDelayEstimator:
 
     def step_applied(self, dt: float, lo: float, hi: float) -> float:
         """The delay in use after ``dt`` more seconds: toward :meth:`target` at most
-        ``adapt_rate`` s per s, within [lo, hi]; unchanged without an excited estimate."""
+        ``adapt_rate`` s per s, within [lo, hi]; unchanged without an excited estimate,
+        and until the target lies more than ``adapt_significance`` standard errors away
+        (then followed until reached)."""
         if self.estimate is not None and self.state != 'no_excitation':
-            step = self.config.adapt_rate * max(0.0, dt)
-            self.applied += max(-step, min(step, self.target() - self.applied))
+            gap = self.target() - self.applied
+            if abs(gap) > self.config.adapt_significance * self.std_error:
+                self._following = True
+            if self._following:
+                step = self.config.adapt_rate * max(0.0, dt)
+                self.applied += max(-step, min(step, gap))
+                self._following = abs(gap) > step
         self.applied = max(lo, min(hi, self.applied))
         return self.applied
 

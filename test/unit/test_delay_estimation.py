@@ -196,3 +196,36 @@ def test_cli_on_a_users_bag(tmp_path, storage):
     proc = subprocess.run(cmd[:2] + ['--pose-topic', 'nothing', '--no-plot'],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and 'has no topic /nothing' in proc.stderr
+
+
+def test_the_standard_error_is_the_sandwich_of_the_pairs_scores():
+    """Two pairs whose x prediction moves 1 and 2 m per s of delay, off by +1 cm and
+    -2 cm: scores 0.01 and -0.04, information 1 + 4 = 5, so
+    se = sqrt(0.01^2 + 0.04^2) / 5 = 0.0082462 s; no motion: no information, inf."""
+    from types import SimpleNamespace
+    from cambada_motion.core.delay_estimation import _std_error
+    zero = np.zeros(2)
+    prob = SimpleNamespace(yaw_weight=0.25, pj=np.array([[0.0, 0, 0], [0.0, 0, 0]]),
+                           predict=lambda d: (np.array([0.01, -0.02]), zero, zero))
+    g = (np.array([1.0, 2.0]), zero, zero)
+    assert _std_error(prob, 0.1, g) == pytest.approx(math.sqrt(0.0017) / 5)
+    assert _std_error(prob, 0.1, (zero, zero, zero)) == math.inf
+
+
+def test_the_standard_error_grows_with_the_cameras_noise():
+    """The same excited motion: without noise the error is a few microseconds; with 1 cm
+    of noise on the poses it is a millisecond or more, and the estimate lies within a few
+    of them of the truth."""
+    t = np.arange(0.0, 12.0, 0.01)
+    vx, vy, w = excitation(t)
+    traj = command_trajectory(t, vx, vy, w)
+    tp = np.arange(0.5, 12.0, 0.04)
+    x, y, th = traj.at(tp - 0.165)
+    clean = estimate_delay(t, vx, vy, w, tp, x, y, th, d_min=0.1, d_max=0.25, bootstrap=20)
+    rng = np.random.default_rng(0)
+    noisy = estimate_delay(t, vx, vy, w, tp, x + rng.normal(0, 0.01, len(tp)),
+                           y + rng.normal(0, 0.01, len(tp)), th, d_min=0.1, d_max=0.25,
+                           bootstrap=20)
+    assert clean.std_error_s < 1e-4
+    assert noisy.std_error_s > 10 * clean.std_error_s
+    assert abs(noisy.delay_s - 0.165) < 5 * noisy.std_error_s

@@ -69,6 +69,24 @@ def test_adaptation_is_gradual_and_bounded():
     assert est.step_applied(100.0, 0.0, 4.0) == 0.25                # frozen
 
 
+def test_the_delay_in_use_moves_only_toward_a_significant_estimate():
+    """adapt_significance = 4 standard errors: 0.160 +- 2 ms is 5 ms from 0.165, within
+    8 ms, and the delay in use stays; 0.150 +- 2 ms is 15 ms away: followed at 5 ms/s all
+    the way, though after 2 s the gap (5 ms) is within 8 ms again; then 0.155 stays out."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
+
+    def window(d):
+        return WindowResult(d, 0.001, 0.1, True, '', 100, std_error_s=0.002)
+
+    est.update(window(0.160))
+    assert est.step_applied(1.0, 0.0, 4.0) == pytest.approx(0.165)
+    est.update(window(0.150))
+    for expected in (0.160, 0.155, 0.150, 0.150):
+        assert est.step_applied(1.0, 0.0, 4.0) == pytest.approx(expected)
+    est.update(window(0.155))
+    assert est.step_applied(1.0, 0.0, 4.0) == pytest.approx(0.150)
+
+
 def test_too_little_data_gives_no_snapshot():
     est = OnlineDelayEstimator(CFG, initial_delay=0.165)
     est.add_pose(0.0, 0.0, 0.0, 0.0, 0.0)
