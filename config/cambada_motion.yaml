@@ -30,7 +30,7 @@
     publish_tf: false             # true: odom -> base_link on /tf from odom (fake_odometry does)
     tf_max_age: 1.0               # s; goals in other frames (map) through /tf and /tf_static
     pose_filter_model_error: 0.001      # m/frame: with odom covariance, fuse camera and prediction
-    pose_filter_model_error_yaw: 0.002  # rad/frame
+    pose_filter_model_error_yaw: 0.0005 # rad/frame
     delay_estimation: adapt       # off | monitor | adapt: the delay, motor lag and traction measured while driving
     delay_window: 10.0            # s of odom and executed commands per estimate
     delay_adapt_rate: 0.005       # s/s: adapt changes the delay in use at most this fast

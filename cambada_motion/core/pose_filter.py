@@ -32,7 +32,7 @@ from .geometry import Pose2D, wrap_angle
 @dataclass(frozen=True)
 class PoseFilterConfig:
     model_error_xy: float = 0.001        # q, m per camera frame (0 = no filter)
-    model_error_yaw: float = 0.002       # q of the heading, rad per frame
+    model_error_yaw: float = 0.0005      # q of the heading, rad per frame
     max_innovation_xy: float = 0.2       # m; beyond: the camera's pose is taken as it is
     max_innovation_yaw: float = 0.5      # rad
 

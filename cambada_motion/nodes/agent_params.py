@@ -54,7 +54,7 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'with the last one carried to its instant through the executed commands, with the '
           'gain this and the odom message\'s covariance give (core/pose_filter.py); a zero '
           'covariance takes the camera\'s pose as it is; 0 = never filter', lo=0.0, hi=1.0),
-    Param('pose_filter_model_error_yaw', 0.002, 'The same for the heading, rad',
+    Param('pose_filter_model_error_yaw', 0.0005, 'The same for the heading, rad',
           lo=0.0, hi=1.0),
     Param('delay_estimation', 'adapt', 'The delay, the motors\' lag and the floor\'s '
           'traction measured while driving (core/online_delay.py, in a worker process): '
