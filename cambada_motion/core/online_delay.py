@@ -20,13 +20,14 @@ the agent's own odometry and executed commands (numpy; no rclpy).
 - **Adaptation** (:meth:`OnlineDelayEstimator.step_applied`): the delay the predictor uses
   moves toward the delay it needs (below) by at most ``adapt_rate`` seconds per second,
   only from excited windows, and stays within the parameter's range, so one bad window
-  cannot throw the predictor off. It starts to move only when the delay needed lies more
-  than ``adapt_significance`` standard errors of the window's estimate away (the
-  standard error: :func:`.delay_estimation.estimate_delay`'s ``std_error_s``, from the
-  pairs' own errors), and then follows it until it gets there: under camera noise the
-  first windows of a move err by several ms, which the bootstrap's interval does not
-  show (one stretch of the window holds all its excitation), and a delay in use moved by
-  them during the move moves the prediction by v times as much.
+  cannot throw the predictor off. The estimate it follows (``trusted``, the declared
+  delay at first) is replaced by a window's only where the two differ by more than
+  ``adapt_significance`` of that window's standard error
+  (:func:`.delay_estimation.estimate_delay`'s ``std_error_s``, from the pairs' own
+  errors): under camera noise the first windows of a move err by several ms, which the
+  bootstrap's interval does not show (one stretch of the window holds all its
+  excitation), and a delay in use moved by them during the move moves the prediction by
+  v times as much. A step of the lag in use is no estimate and is followed at once.
 - **The motors' lag** (:mod:`.lag_estimation`), from the same window: the lag and the
   delay fitted together (hwcomm leading each command by the lag it was given), then the
   delay's interval from the commands as the lagging wheels make them. A window counts for
@@ -120,11 +121,11 @@ class OnlineDelayConfig:
     max_ci: float = 0.015       # s: a window with a wider half-width is not used
     min_moving: float = 0.4     # share of the pose pairs in which the robot moved
     adapt_rate: float = 0.005   # s of change of the delay in use per second, at most
-    #: the delay in use starts to move only toward a delay this many standard errors of
-    #: the window's estimate away, and then follows it until it gets there: under camera
-    #: noise the first windows of a move err by more than their standard error says, and
-    #: a delay in use moved by v * that error during a move moves the plan made from it
-    #: (docs/robustness.md, "An estimate put in use during a move")
+    #: a window's estimate replaces the one the delay in use follows only where the two
+    #: differ by more than this many of its standard errors: under camera noise the first
+    #: windows of a move err by more than their standard error says, and a delay in use
+    #: moved by that error during a move moves the prediction, and the plan made from
+    #: it, by v times as much (docs/robustness.md)
     adapt_significance: float = 4.0
     bootstrap: int = 100
     horizon: float = 0.4        # s between the poses of a pair
@@ -347,7 +348,9 @@ class OnlineDelayEstimator:
         self._recent: collections.deque = collections.deque(maxlen=2)
         self._lags: collections.deque = collections.deque(maxlen=LAG_WINDOWS)
         self._widen = True
-        self._following = False     # the delay in use is on its way to the target
+        #: the estimate the delay in use follows: the declared delay until a window's
+        #: estimate lies more than ``adapt_significance`` standard errors from it
+        self.trusted = initial_delay
 
     # --- data -----------------------------------------------------------------------------
     def add_pose(self, t_recv: float, t_stamp: float, x: float, y: float, yaw: float) -> None:
@@ -407,6 +410,8 @@ class OnlineDelayEstimator:
         self.estimate, self.ci_half, self.sensing = r.delay_s, r.ci_half_s, r.sensing_s
         self.model_lag = r.model_lag_s
         self.std_error = r.std_error_s if math.isfinite(r.std_error_s) else 0.0
+        if abs(r.delay_s - self.trusted) > self.config.adapt_significance * self.std_error:
+            self.trusted = r.delay_s
         self._recent.append(r.delay_s)
         agree = len(self._recent) == 2 and \
             abs(self._recent[0] - self._recent[1]) <= self.config.lock_ci
@@ -435,8 +440,8 @@ class OnlineDelayEstimator:
         if self.estimate is None:
             return None
         if math.isnan(self.model_lag):
-            return self.estimate
-        return self.estimate + self.model_lag - self.lag_applied
+            return self.trusted
+        return self.trusted + self.model_lag - self.lag_applied
 
     def traction_share(self, noise_xy: float = 0.0) -> float:
         """The share of the traction estimate put in use with the camera's noise
@@ -473,17 +478,10 @@ class OnlineDelayEstimator:
 
     def step_applied(self, dt: float, lo: float, hi: float) -> float:
         """The delay in use after ``dt`` more seconds: toward :meth:`target` at most
-        ``adapt_rate`` s per s, within [lo, hi]; unchanged without an excited estimate,
-        and until the target lies more than ``adapt_significance`` standard errors away
-        (then followed until reached)."""
+        ``adapt_rate`` s per s, within [lo, hi]; unchanged without an excited estimate."""
         if self.estimate is not None and self.state != 'no_excitation':
-            gap = self.target() - self.applied
-            if abs(gap) > self.config.adapt_significance * self.std_error:
-                self._following = True
-            if self._following:
-                step = self.config.adapt_rate * max(0.0, dt)
-                self.applied += max(-step, min(step, gap))
-                self._following = abs(gap) > step
+            step = self.config.adapt_rate * max(0.0, dt)
+            self.applied += max(-step, min(step, self.target() - self.applied))
         self.applied = max(lo, min(hi, self.applied))
         return self.applied
 

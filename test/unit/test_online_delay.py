@@ -60,19 +60,19 @@ def test_locks_on_an_excited_window_and_freezes_at_rest_and_cruising():
 
 def test_adaptation_is_gradual_and_bounded():
     est = OnlineDelayEstimator(CFG, initial_delay=0.165)
-    est.estimate, est.state = 0.200, 'converging'
+    est.update(WindowResult(0.200, 1e-3, 0.1, True, '', 100))
     assert est.step_applied(1.0, 0.0, 4.0) == pytest.approx(0.170)   # 5 ms per second
     assert est.step_applied(10.0, 0.0, 4.0) == pytest.approx(0.200)  # never past it
-    est.estimate = 9.0                                              # a wild estimate
+    est.update(WindowResult(9.0, 1e-3, 0.1, True, '', 100))          # a wild estimate
     assert est.step_applied(1000.0, 0.0, 0.25) == 0.25              # the range holds
     est.state = 'no_excitation'
     assert est.step_applied(100.0, 0.0, 4.0) == 0.25                # frozen
 
 
 def test_the_delay_in_use_moves_only_toward_a_significant_estimate():
-    """adapt_significance = 4 standard errors: 0.160 +- 2 ms is 5 ms from 0.165, within
-    8 ms, and the delay in use stays; 0.150 +- 2 ms is 15 ms away: followed at 5 ms/s all
-    the way, though after 2 s the gap (5 ms) is within 8 ms again; then 0.155 stays out."""
+    """adapt_significance = 4 standard errors: 0.160 +- 2 ms is 5 ms from the declared
+    0.165, within 8 ms, and the delay in use stays; 0.150 +- 2 ms is 15 ms away and
+    replaces it: followed at 5 ms/s; then 0.155 is within 8 ms of 0.150 and does not."""
     est = OnlineDelayEstimator(CFG, initial_delay=0.165)
 
     def window(d):
