@@ -20,14 +20,17 @@ the agent's own odometry and executed commands (numpy; no rclpy).
 - **Adaptation** (:meth:`OnlineDelayEstimator.step_applied`): the delay the predictor uses
   moves toward the delay it needs (below) by at most ``adapt_rate`` seconds per second,
   only from excited windows, and stays within the parameter's range, so one bad window
-  cannot throw the predictor off. The estimate it follows (``trusted``, the declared
-  delay at first) is replaced by a window's only where the two differ by more than
-  ``adapt_significance`` of that window's standard error
-  (:func:`.delay_estimation.estimate_delay`'s ``std_error_s``, from the pairs' own
-  errors): under camera noise the first windows of a move err by several ms, which the
-  bootstrap's interval does not show (one stretch of the window holds all its
-  excitation), and a delay in use moved by them during the move moves the prediction by
-  v times as much. A step of the lag in use is no estimate and is followed at once.
+  cannot throw the predictor off. The declared delay (the robot description's) is held
+  until a window's estimate differs from it by more than ``adapt_significance`` of that
+  window's standard error (:func:`.delay_estimation.estimate_delay`'s ``std_error_s``,
+  from the pairs' own errors); from then on every window's estimate is followed. Under
+  camera noise the first windows of a move err by several ms, which the bootstrap's
+  interval does not show (one stretch of the window holds all its excitation), and a
+  delay in use moved by them during the move moves the prediction by v times as much.
+  An estimate that is no better than the description's does not replace it; one that
+  contradicts it does, and the estimator then owns the delay (holding each later
+  estimate against the first, instead, kept the delay in use a few ms off the estimate
+  under the combined condition, where the lag's steps move the delay needed).
 - **The motors' lag** (:mod:`.lag_estimation`), from the same window: the lag and the
   delay fitted together (hwcomm leading each command by the lag it was given), then the
   delay's interval from the commands as the lagging wheels make them. A window counts for
@@ -121,11 +124,11 @@ class OnlineDelayConfig:
     max_ci: float = 0.015       # s: a window with a wider half-width is not used
     min_moving: float = 0.4     # share of the pose pairs in which the robot moved
     adapt_rate: float = 0.005   # s of change of the delay in use per second, at most
-    #: a window's estimate replaces the one the delay in use follows only where the two
-    #: differ by more than this many of its standard errors: under camera noise the first
-    #: windows of a move err by more than their standard error says, and a delay in use
-    #: moved by that error during a move moves the prediction, and the plan made from
-    #: it, by v times as much (docs/robustness.md)
+    #: the declared delay is held until a window's estimate differs from it by more than
+    #: this many of its standard errors: under camera noise the first windows of a move
+    #: err by more than their standard error says, and a delay in use moved by that error
+    #: during a move moves the prediction, and the plan made from it, by v times as much
+    #: (docs/robustness.md)
     adapt_significance: float = 4.0
     bootstrap: int = 100
     horizon: float = 0.4        # s between the poses of a pair
@@ -348,9 +351,9 @@ class OnlineDelayEstimator:
         self._recent: collections.deque = collections.deque(maxlen=2)
         self._lags: collections.deque = collections.deque(maxlen=LAG_WINDOWS)
         self._widen = True
-        #: the estimate the delay in use follows: the declared delay until a window's
-        #: estimate lies more than ``adapt_significance`` standard errors from it
-        self.trusted = initial_delay
+        #: the declared delay is held until a window's estimate lies more than
+        #: ``adapt_significance`` of its standard errors from it; then every window's
+        self.held = True
 
     # --- data -----------------------------------------------------------------------------
     def add_pose(self, t_recv: float, t_stamp: float, x: float, y: float, yaw: float) -> None:
@@ -410,8 +413,8 @@ class OnlineDelayEstimator:
         self.estimate, self.ci_half, self.sensing = r.delay_s, r.ci_half_s, r.sensing_s
         self.model_lag = r.model_lag_s
         self.std_error = r.std_error_s if math.isfinite(r.std_error_s) else 0.0
-        if abs(r.delay_s - self.trusted) > self.config.adapt_significance * self.std_error:
-            self.trusted = r.delay_s
+        if abs(r.delay_s - self.declared) > self.config.adapt_significance * self.std_error:
+            self.held = False
         self._recent.append(r.delay_s)
         agree = len(self._recent) == 2 and \
             abs(self._recent[0] - self._recent[1]) <= self.config.lock_ci
@@ -439,9 +442,10 @@ class OnlineDelayEstimator:
         it was fitted beside a lag, the part of that lag hwcomm does not lead."""
         if self.estimate is None:
             return None
+        base = self.declared if self.held else self.estimate
         if math.isnan(self.model_lag):
-            return self.trusted
-        return self.trusted + self.model_lag - self.lag_applied
+            return base
+        return base + self.model_lag - self.lag_applied
 
     def traction_share(self, noise_xy: float = 0.0) -> float:
         """The share of the traction estimate put in use with the camera's noise

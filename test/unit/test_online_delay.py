@@ -71,8 +71,8 @@ def test_adaptation_is_gradual_and_bounded():
 
 def test_the_delay_in_use_moves_only_toward_a_significant_estimate():
     """adapt_significance = 4 standard errors: 0.160 +- 2 ms is 5 ms from the declared
-    0.165, within 8 ms, and the delay in use stays; 0.150 +- 2 ms is 15 ms away and
-    replaces it: followed at 5 ms/s; then 0.155 is within 8 ms of 0.150 and does not."""
+    0.165, within 8 ms, and the declared delay is held; 0.150 +- 2 ms is 15 ms away and
+    contradicts it: followed at 5 ms/s, and from then on every estimate (0.155)."""
     est = OnlineDelayEstimator(CFG, initial_delay=0.165)
 
     def window(d):
@@ -84,7 +84,7 @@ def test_the_delay_in_use_moves_only_toward_a_significant_estimate():
     for expected in (0.160, 0.155, 0.150, 0.150):
         assert est.step_applied(1.0, 0.0, 4.0) == pytest.approx(expected)
     est.update(window(0.155))
-    assert est.step_applied(1.0, 0.0, 4.0) == pytest.approx(0.150)
+    assert est.step_applied(1.0, 0.0, 4.0) == pytest.approx(0.155)
 
 
 def test_too_little_data_gives_no_snapshot():
