@@ -27,10 +27,6 @@ the agent's own odometry and executed commands (numpy; no rclpy).
   camera noise the first windows of a move err by several ms, which the bootstrap's
   interval does not show (one stretch of the window holds all its excitation), and a
   delay in use moved by them during the move moves the prediction by v times as much.
-  An estimate that is no better than the description's does not replace it; one that
-  contradicts it does, and the estimator then owns the delay (holding each later
-  estimate against the first, instead, kept the delay in use a few ms off the estimate
-  under the combined condition, where the lag's steps move the delay needed).
 - **The motors' lag** (:mod:`.lag_estimation`), from the same window: the lag and the
   delay fitted together (hwcomm leading each command by the lag it was given), then the
   delay's interval from the commands as the lagging wheels make them. A window counts for
@@ -335,7 +331,6 @@ class OnlineDelayEstimator:
         self.estimate: float | None = None
         self.model_lag = math.nan   # the lag the estimate was fitted beside (nan: none)
         self.ci_half: float | None = None
-        self.std_error = 0.0        # s, the estimate's (estimate_delay's std_error_s)
         self.sensing: float | None = None
         self.state = 'no_excitation'
         self.reason = 'no window estimated yet'
@@ -352,7 +347,7 @@ class OnlineDelayEstimator:
         self._lags: collections.deque = collections.deque(maxlen=LAG_WINDOWS)
         self._widen = True
         #: the declared delay is held until a window's estimate lies more than
-        #: ``adapt_significance`` of its standard errors from it; then every window's
+        #: ``adapt_significance`` of its standard errors from it; then the estimate is
         self.held = True
 
     # --- data -----------------------------------------------------------------------------
@@ -412,8 +407,8 @@ class OnlineDelayEstimator:
             self.traction = r.traction
         self.estimate, self.ci_half, self.sensing = r.delay_s, r.ci_half_s, r.sensing_s
         self.model_lag = r.model_lag_s
-        self.std_error = r.std_error_s if math.isfinite(r.std_error_s) else 0.0
-        if abs(r.delay_s - self.declared) > self.config.adapt_significance * self.std_error:
+        se = r.std_error_s if math.isfinite(r.std_error_s) else 0.0
+        if abs(r.delay_s - self.declared) > self.config.adapt_significance * se:
             self.held = False
         self._recent.append(r.delay_s)
         agree = len(self._recent) == 2 and \
