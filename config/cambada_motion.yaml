@@ -34,6 +34,7 @@
     delay_estimation: adapt       # off | monitor | adapt: the delay, motor lag and traction measured while driving
     delay_window: 10.0            # s of odom and executed commands per estimate
     delay_adapt_rate: 0.005       # s/s: adapt changes the delay in use at most this fast
+    delay_adapt_significance: 4.0 # standard errors: the description's delay holds until an estimate differs by more
     adapt_below_speed: 0.0        # m/s: adapt waits for the base to be this slow (0: at any speed)
     control_trigger: odom         # a command per camera frame; timer = every control_period
     control_period: 0.04          # 25 Hz, the camera rate

@@ -57,8 +57,11 @@ class AgentNode(LockstepNode):
             self.optimizer.nice = PLAN_WORKER_NICE['fifo']
         self.sensing_in_use = self.params['sensing_delay']
         r = robot_from(self.params.values)
-        self.delay = OnlineDelayEstimator(OnlineDelayConfig(window=self.params['delay_window']),
-                                          r.delay, r.motor_time_constant, r.max_linear_accel)
+        self.delay = OnlineDelayEstimator(
+            OnlineDelayConfig(window=self.params['delay_window'],
+                              adapt_rate=self.params['delay_adapt_rate'],
+                              adapt_significance=self.params['delay_adapt_significance']),
+            r.delay, r.motor_time_constant, r.max_linear_accel)
         self.hwcomm_lag = hwcomm_lag(self, r.motor_time_constant)
         self.hwcomm_accel = hwcomm_accel(self, r.max_linear_accel)
         self._configure(set())

@@ -65,7 +65,11 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
     Param('delay_window', 10.0, 'Seconds of odom and executed commands per estimate',
           lo=2.0, hi=120.0, read_only=True),
     Param('delay_adapt_rate', 0.005, 'adapt: the delay in use changes by at most this many '
-          'seconds per second', lo=0.0001, hi=0.1),
+          'seconds per second', lo=0.0001, hi=0.1, read_only=True),
+    Param('delay_adapt_significance', 4.0, 'adapt: the robot description\'s delay stays in '
+          'use until a window\'s estimate differs from it by more than this many of the '
+          'estimate\'s standard errors; from then on the estimates are followed; 0 = follow '
+          'them from the first', lo=0.0, hi=100.0, read_only=True),
     Param('adapt_below_speed', 0.0, 'adapt: new values are put in use only while the base '
           'moves slower than this at its fastest point (the newest executed command, m/s), '
           'since a change of the delay in use moves the prediction by that speed times the '

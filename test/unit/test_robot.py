@@ -139,3 +139,11 @@ def test_the_pose_filter_defaults_are_the_agents():
     d = defaults(agent)
     assert (d['pose_filter_model_error'], d['pose_filter_model_error_yaw']) == \
         (PoseFilterConfig().model_error_xy, PoseFilterConfig().model_error_yaw)
+
+
+def test_the_online_delay_defaults_are_the_agents():
+    from cambada_motion.core.online_delay import OnlineDelayConfig
+    d = defaults(agent)
+    c = OnlineDelayConfig()
+    assert (d['delay_window'], d['delay_adapt_rate'], d['delay_adapt_significance']) == \
+        (c.window, c.adapt_rate, c.adapt_significance)
