@@ -34,14 +34,16 @@ sensed pose, as without the paper's §3.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, replace
+from statistics import median
 from typing import Callable
 
 from .controller import PoseController
 from .geometry import Pose2D, rotate, wrap_angle
 from .plan import MotionPlan, body_command
 from .optimal_plan import PlanRefiner
-from .pose_filter import PoseFilterConfig, fuse, steady_gain
+from .pose_filter import PoseFilterConfig, fuse, jumped, kalman_step
 from .predictor import CommandHistory, ExecutedCommand, predict_pose, sensed_pose
 
 
@@ -86,6 +88,9 @@ class AgentCycle:
         self.sensed: Pose2D | None = None
         self.t_sensed = -math.inf
         self.pose_noise = (0.0, 0.0)    # m, rad: the sensed pose's, after the filter
+        #: the filtered pose's variances (m^2 per axis, rad^2); inf = none yet
+        self._pose_var = (math.inf, math.inf)
+        self._frame_gaps: deque[float] = deque(maxlen=8)   # s between the last frames
         self.camera_noise = (0.0, 0.0)  # m, rad: the camera's (the last pose's covariance)
         self.resets = 0
         #: time_optimal: plans made (a kept plan is not counted)
@@ -189,21 +194,36 @@ class AgentCycle:
         ``std_xy``, ``std_yaw``: the camera's noise (the message's covariance); with noise
         the pose is fused with the last one carried to ``t_sensed`` through the executed
         commands (:mod:`cambada_motion.core.pose_filter`), unless the last pose is older
-        than ``feedback_timeout``."""
+        than ``feedback_timeout`` (then the filter starts again from this one)."""
         if t_sensed <= self.t_sensed:
             return False
         f = self.pose_filter
-        k_xy, k_yaw = steady_gain(f.model_error_xy, std_xy), steady_gain(f.model_error_yaw,
-                                                                          std_yaw)
-        if (k_xy < 1.0 or k_yaw < 1.0) and self.sensed is not None and \
+        prior = None
+        noisy = (std_xy > 0.0 and f.model_error_xy > 0.0) or \
+            (std_yaw > 0.0 and f.model_error_yaw > 0.0)
+        if noisy and self.sensed is not None and \
                 t_sensed - self.t_sensed <= self.feedback_timeout:
             prior = sensed_pose(self.sensed, self.t_sensed, t_sensed, self.history,
                                 self.actuation_delay, self.slip_lag)
+        frames = 1.0
+        if prior is None or jumped(prior, pose, f):
+            var = (math.inf, math.inf)    # the camera's pose as it is
+        else:
+            var = self._pose_var
+            # the camera's periods the prior was carried over: more than one after lost
+            # frames (the period: the median of the last intervals)
+            gap = t_sensed - self.t_sensed
+            if self._frame_gaps:
+                frames = max(1.0, float(round(gap / median(self._frame_gaps))))
+            self._frame_gaps.append(gap)
+        k_xy, var_xy = kalman_step(var[0], f.model_error_xy, std_xy, frames)
+        k_yaw, var_yaw = kalman_step(var[1], f.model_error_yaw, std_yaw, frames)
+        if k_xy < 1.0 or k_yaw < 1.0:
             pose = fuse(prior, pose, k_xy, k_yaw, f)
         self.sensed = pose
         self.t_sensed = t_sensed
-        # the filtered pose's noise (steady state: sqrt(K) of the camera's)
-        self.pose_noise = (math.sqrt(k_xy) * std_xy, math.sqrt(k_yaw) * std_yaw)
+        self._pose_var = (var_xy, var_yaw)
+        self.pose_noise = (math.sqrt(var_xy), math.sqrt(var_yaw))
         self.camera_noise = (std_xy, std_yaw)
         return True
 

@@ -83,6 +83,10 @@ class Job:
     #: it) along (ux, uy): the end is at rest on the goal, but the least time to it may
     #: pass the goal and come back
     overshoot: float = math.inf
+    #: (tolerance m, speed m/s): a band wider than +-tolerance closes in to it at this
+    #: speed over the guess's time, so that a plan from off the line comes back to it
+    #: instead of riding the band's far side; None: the band holds as it is
+    funnel: tuple[float, float] | None = None
 
 
 def interval_end(x, u, h):
@@ -193,6 +197,13 @@ class TrajectoryOptimizer:
         lbg, ubg = self._lbg.copy(), self._ubg.copy()
         band = job.line_tolerance
         lo, hi = (-band, band) if isinstance(band, (int, float)) else band
+        if job.funnel is not None:
+            # node k at about k T / n of the guess's T: the band's sides beyond the
+            # tolerance close in at the funnel's speed
+            tol, speed = job.funnel
+            t_k = np.arange(1, n + 1) * (max(job.guess.duration, 0.05) / n)
+            lo = np.minimum(min(lo, -tol) + speed * t_k, -tol)
+            hi = np.maximum(max(hi, tol) - speed * t_k, tol)
         lbg[self._line_rows], ubg[self._line_rows] = lo, hi
         ubg[self._along_rows] = job.overshoot
         res = self._solver(x0=_guess_vector(job.guess, n), lbx=lbx, ubx=ubx, lbg=lbg,
@@ -357,6 +368,11 @@ class PlanRefiner:
     #: s: an answer must start at least this long after the cycle's t (the message's hop
     #: to HWcomm and HWcomm's next cycle come first)
     MIN_AHEAD = 0.02
+    #: m/s: a plan from off the line (the band as far off as the robot is) comes back
+    #: to within ``line_tolerance`` of it at this speed across (Job.funnel): a plan that
+    #: may use the whole band rides its far side, and a correction from there stays as
+    #: far off
+    RETURN_SPEED = 0.04
     #: s after a taken answer starts until the deviation is judged against it (the
     #: executed commands the deviation is judged on lag by a hop and a cycle)
     SETTLE = 0.05
@@ -463,7 +479,8 @@ class PlanRefiner:
         # the goal's heading, unwrapped as the plan turns to it
         gth = plan.theta[-1] + wrap_angle(goal.theta - plan.theta[-1])
         line, tol, past = self._line_for(s)
-        job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag, past)
+        job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag, past,
+                  (self.line_tolerance, self.RETURN_SPEED))
         self._pending = (self.submit(job, now), job)
         self.sent += 1
         return True

@@ -46,13 +46,15 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
              duration: float, goal: Pose2D, hop: float = 0.0, hwcomm_offset: float = 0.0,
              agent_trigger: str = 'timer', hwcomm_on_cmd: bool = False,
              single_delay: float | None = None,
-             camera: Callable[[float, Pose2D], Pose2D | None] | None = None) -> SimTrace:
+             camera: Callable[[float, Pose2D], Pose2D | None] | None = None,
+             camera_std: tuple[float, float] = (0.0, 0.0)) -> SimTrace:
     """Runs ``duration`` seconds of the loop (see the module doc) towards ``goal``.
 
     ``single_delay``: odom without trustworthy stamps (the agent's ``use_odom_stamps:
     false``): the pose is taken as true at its receipt - (single_delay - actuation_delay),
     i.e. receipt - sensing_delay, as the agent node does. ``camera(t, true pose)``: the
-    pose the camera sees at ``t`` (noise), or None for a lost frame (a dropout)."""
+    pose the camera sees at ``t`` (noise), or None for a lost frame (a dropout);
+    ``camera_std``: the noise (m, rad) the odometry's covariance reports to the agent."""
     if agent_trigger not in AGENT_TRIGGERS:
         raise ValueError(f'agent_trigger must be one of {AGENT_TRIGGERS}')
     period = hwcomm.config.cycle_period
@@ -102,7 +104,7 @@ def simulate(agent: AgentCycle, hwcomm: HwcommCycle, plant: OmniPlant, *,
             tc, pose = payload
             if single_delay is not None:
                 tc = t - (single_delay - agent.actuation_delay)
-            if agent.on_pose(pose, tc) and agent_trigger == 'odom':
+            if agent.on_pose(pose, tc, *camera_std) and agent_trigger == 'odom':
                 push(t, _AGENT)
         elif kind == _EXECUTED:
             agent.on_executed(payload)

@@ -287,10 +287,10 @@ class _Noisy:
     def __getattr__(self, name):
         return getattr(self.core, name)
 
-    def on_pose(self, pose, t):
+    def on_pose(self, pose, t, *std):
         g = self.rng.gauss
         return self.core.on_pose(Pose2D(pose.x + g(0.0, self.xy), pose.y + g(0.0, self.xy),
-                                        pose.theta + g(0.0, self.yaw)), t)
+                                        pose.theta + g(0.0, self.yaw)), t, *std)
 
 
 def test_with_camera_noise_the_end_of_the_plan_is_driven_not_replanned():

@@ -151,6 +151,46 @@ def test_the_pose_filter_fuses_the_camera_with_the_prediction():
     assert noise_factor(1.0) == 1.0 and noise_factor(0.25) == pytest.approx(math.sqrt(1 / 7))
 
 
+def test_the_filters_gain_starts_at_one_and_settles_to_the_steady_gain():
+    """P_prior = P + q^2, K = P_prior / (P_prior + r^2), P = K r^2: the first frame as it
+    is (P = r^2), the second about halved (q = 1 mm, r = 1 cm: 1.01e-4 / 2.01e-4 =
+    0.5025), then down to the steady state's 0.0951; no camera noise or no model: 1."""
+    from cambada_motion.core.pose_filter import kalman_step, steady_gain
+    k, var = kalman_step(math.inf, 0.001, 0.01)
+    assert (k, var) == (1.0, pytest.approx(1e-4))
+    k, var = kalman_step(var, 0.001, 0.01)
+    assert k == pytest.approx(1.01e-4 / 2.01e-4) and var == pytest.approx(k * 1e-4)
+    for _ in range(200):
+        k, var = kalman_step(var, 0.001, 0.01)
+    assert k == pytest.approx(steady_gain(0.001, 0.01), rel=1e-9)
+    assert kalman_step(1e-4, 0.001, 0.0) == (1.0, 0.0)
+    assert kalman_step(1e-4, 0.0, 0.01) == (1.0, pytest.approx(1e-4))
+    assert kalman_step(1e-4, 0.001, float('nan')) == (1.0, 0.0)
+
+
+def test_the_first_frames_error_is_averaged_away_not_carried():
+    """A robot at rest whose first frame is 1 deg and 1 cm off, the frames after it exact
+    (the camera says 1 deg and 1 cm of noise): 32 frames later the heading is within
+    0.05 deg (the steady gain alone, K = 0.028 from the first frame, would still carry
+    (1 - 0.028)^32 = 0.4 deg of it). After a jump beyond max_innovation the filter starts
+    again from the new frame."""
+    from cambada_motion.core.agent_cycle import AgentCycle
+    from cambada_motion.core.controller import ControllerConfig, PidGains, PoseController
+    ctl = PoseController(ControllerConfig(linear=PidGains(4.0), angular=PidGains(6.0)))
+    core = AgentCycle(ctl, 0.045)
+    std = (0.01, math.radians(1.0))
+    core.on_pose(Pose2D(0.01, 0.0, math.radians(1.0)), 0.04, *std)
+    for k in range(2, 34):
+        core.on_pose(Pose2D(0.0, 0.0, 0.0), 0.04 * k, *std)
+    assert abs(math.degrees(core.sensed.theta)) < 0.05
+    assert abs(core.sensed.x) < 0.0005
+    assert core.pose_noise[1] < 0.25 * std[1]
+    core.on_pose(Pose2D(1.0, 0.0, 0.0), 0.04 * 34, *std)      # moved by hand
+    assert core.sensed == Pose2D(1.0, 0.0, 0.0) and core.pose_noise == pytest.approx(std)
+    core.on_pose(Pose2D(1.0, 0.0, 0.0), 0.04 * 35, *std)
+    assert core.pose_noise[0] == pytest.approx(0.01 * math.sqrt(0.5025), rel=1e-3)
+
+
 def test_the_agent_filters_camera_noise_through_the_executed_commands():
     """A robot driving at 1 m/s, its camera 1 cm noisy (and saying so): the filtered pose's
     error is about 0.3 of the camera's; a camera that reports no noise is taken as it is."""
@@ -177,3 +217,22 @@ def test_the_agent_filters_camera_noise_through_the_executed_commands():
     assert errors[(0.0, 0.0)] < 1e-9
     assert 0.15 * camera < errors[(0.01, 0.01)] < 0.5 * camera
     assert errors[(0.01, 0.0)] == pytest.approx(camera, rel=0.3)     # unfiltered
+
+
+def test_after_lost_frames_the_prior_counts_the_periods_it_was_carried_over():
+    """Frames every 40 ms, then 400 ms without one: the prior's variance grows by 10 q^2,
+    not q^2 (q = 1 mm, r = 1 cm: from the steady P = 0.0951 r^2 to 0.195 r^2), so the
+    frame after the gap has the gain 0.195 / 1.195 = 0.163, not the steady 0.095."""
+    from cambada_motion.core.agent_cycle import AgentCycle
+    from cambada_motion.core.controller import ControllerConfig, PidGains, PoseController
+    from cambada_motion.core.pose_filter import kalman_step
+    ctl = PoseController(ControllerConfig(linear=PidGains(4.0), angular=PidGains(6.0)))
+    core = AgentCycle(ctl, 0.045)
+    for k in range(1, 101):
+        core.on_pose(Pose2D(), 0.04 * k, 0.01, 0.0)
+    var = core.pose_noise[0] ** 2
+    k10, _ = kalman_step(var, 0.001, 0.01, frames=10.0)
+    k1, _ = kalman_step(var, 0.001, 0.01)
+    core.on_pose(Pose2D(0.01, 0.0, 0.0), 0.04 * 110, 0.01, 0.0)
+    assert core.sensed.x == pytest.approx(0.01 * k10)
+    assert (k10, k1) == (pytest.approx(0.163, abs=1e-3), pytest.approx(0.0951, abs=1e-4))
