@@ -328,6 +328,25 @@ def test_a_correction_keeps_to_the_side_of_the_line_it_is_on():
     assert back == pytest.approx((-0.003, 0.012))
 
 
+def test_a_plan_from_off_the_line_comes_back_to_it_through_the_funnel():
+    """3 m before the goal, 1.3 cm to the left of the line (the band from there: -1.5 to
+    +0.3 cm), at 2.5 m/s with 33 deg of its 90 deg still to turn. The free optimum swings
+    across the band and rides its far side (1.5 cm off, 0.8 s in); with the band closing
+    in at 4 cm/s (RETURN_SPEED) the path is within the 3 mm of the line from 0.4 s on, in
+    the same time (within 1 ms)."""
+    start, goal = Pose2D(3.0, -0.013, 1.0), Pose2D(0.0, 0.0, math.pi / 2)
+    guess = plan_motion(start, (-2.5, 0.0, 0.0), goal, t0=0.0, limits=CONFIG.limits,
+                        kinematics=KIN, frame=CONFIG.frame, vias=(None,))
+    job = Job(0.0, (3.0, -0.013, 1.0, -2.5, 0.0, 0.0), (0.0, 0.0, math.pi / 2),
+              (0.0, 0.0, -1.0, 0.0), (-0.015, 0.003), guess)
+    free = OPT.solve(job)
+    back = OPT.solve(replace(job, funnel=(0.003, PlanRefiner.RETURN_SPEED)))
+    late = [y for t, y in zip(free.times, free.y) if t >= 0.4]
+    assert min(late) < -0.014
+    assert all(abs(y) <= 0.0031 for t, y in zip(back.times, back.y) if t >= 0.4)
+    assert back.duration == pytest.approx(free.duration, abs=0.001)
+
+
 def test_a_correction_may_pass_the_goal_only_as_far_as_it_must():
     """The line from (4, 0) to the origin (along -x). 5 cm before the goal at 0.6 m/s
     toward it, with plans at 3 m/s^2 (braking at STOP_SHARE 0.9 of it, 2.7 m/s^2): it

@@ -18,6 +18,7 @@ from msg_defs.conversions import quaternion_to_yaw
 from ...analysis.bagio import read_delay_series, read_run
 from ...analysis.metrics import in_tolerance, run_metrics
 from ...core.delay_estimation import estimate_delay, excitation
+from ..harness.domains import held_domain
 from ..harness.goals import random_goal
 from ..harness.launcher import NODES, RobotGraph
 from ..harness.probe import Probe
@@ -282,8 +283,10 @@ WALL_KEYS = ('sim_speed', 'wall_startup_s', 'wall_stop_s', 'wall_s')
 
 
 def _execute_timed(spec: RunSpec, cfg: dict, out: str, domain: int) -> tuple[dict, float]:
+    """The run in ``domain``, or the next one no other run on this machine holds."""
     t0 = time.monotonic()
-    rec = execute(spec, cfg, out, domain)
+    with held_domain(domain) as held:
+        rec = execute(spec, cfg, out, held)
     rec['wall_s'] = time.monotonic() - t0
     return rec, rec['wall_s']
 
