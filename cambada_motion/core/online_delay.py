@@ -377,6 +377,8 @@ class OnlineDelayEstimator:
         t_end = self._poses[-1][0]
         poses = np.array([p for p in self._poses if p[0] >= t_end - self.config.window])
         cmds = np.array([c for c in self._cmds if c[0] >= t_end - self.config.window - 1.0])
+        if len(poses) < 20 or len(cmds) < 20:    # the commands end before the poses' window
+            return None
         cfg = self.config
         lo, hi = cfg.d_min, cfg.d_max
         if self.estimate is not None and not self._widen:

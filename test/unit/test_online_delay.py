@@ -93,6 +93,16 @@ def test_too_little_data_gives_no_snapshot():
     assert est.snapshot() is None
 
 
+def test_commands_that_end_before_the_poses_window_give_no_snapshot():
+    """Poses 60 s newer than every command (a clock that jumped; another graph's odom):
+    no window, not an error."""
+    est = OnlineDelayEstimator(CFG, initial_delay=0.165)
+    for k in range(30):
+        est.add_command(0.01 * k, 0.5, 0.0, 0.0)
+        est.add_pose(60.0 + 0.04 * k, 60.0 + 0.04 * k - 0.1, 0.0, 0.0, 0.0)
+    assert est.snapshot() is None
+
+
 def test_a_window_of_constant_commands_is_judged_without_the_estimate():
     from cambada_motion.core.online_delay import quick_verdict
     est = OnlineDelayEstimator(CFG, initial_delay=0.165)
