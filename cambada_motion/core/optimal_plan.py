@@ -368,10 +368,10 @@ class PlanRefiner:
     #: s: an answer must start at least this long after the cycle's t (the message's hop
     #: to HWcomm and HWcomm's next cycle come first)
     MIN_AHEAD = 0.02
-    #: m/s: a plan from off the line (the band as far off as the robot is) comes back
-    #: to within ``line_tolerance`` of it at this speed across (Job.funnel): a plan that
-    #: may use the whole band rides its far side, and a correction from there stays as
-    #: far off
+    #: m/s: by default a plan from off the line (the band as far off as the robot is)
+    #: comes back to within ``line_tolerance`` of it at this speed across (Job.funnel): a
+    #: plan that may use the whole band rides its far side, and a correction from there
+    #: stays as far off (the agent's ``plan_return_speed``)
     RETURN_SPEED = 0.04
     #: s after a taken answer starts until the deviation is judged against it (the
     #: executed commands the deviation is judged on lag by a hop and a cycle)
@@ -384,8 +384,9 @@ class PlanRefiner:
                  line_tolerance: float = 0.003, min_duration: float = 0.3,
                  max_failures: int = 3, slowest: Callable[[], float] = lambda: 0.0,
                  cycle: float = 0.04, overshoot_tolerance: float = 0.003,
-                 plan_accel: float | None = None):
+                 plan_accel: float | None = None, return_speed: float = RETURN_SPEED):
         self.submit, self.lead = submit, lead
+        self.return_speed = return_speed    # m/s (0: the band holds as it is)
         #: s between the agent's cycles: an answer is found up to one cycle after it came
         self.cycle = cycle
         #: s: the longest an answer has taken, at least ``slowest()`` (the warm-up's
@@ -480,7 +481,7 @@ class PlanRefiner:
         gth = plan.theta[-1] + wrap_angle(goal.theta - plan.theta[-1])
         line, tol, past = self._line_for(s)
         job = Job(t_s, s, (goal.x, goal.y, gth), line, tol, guess, self._tag, past,
-                  (self.line_tolerance, self.RETURN_SPEED))
+                  (self.line_tolerance, self.return_speed) if self.return_speed > 0.0 else None)
         self._pending = (self.submit(job, now), job)
         self.sent += 1
         return True

@@ -11,7 +11,7 @@ from ..core.lag_estimation import TAUS
 from ..core.online_delay import MODES as ONLINE_MODES
 from ..core.online_delay import DelayRanges
 from ..core.pose_filter import PoseFilterConfig
-from ..core.optimal_plan import OPTIMIZERS
+from ..core.optimal_plan import OPTIMIZERS, PlanRefiner
 from .lockstep import LOCKSTEP
 from .params import FRAME_PREFIX, MIDDLEWARE_PRIORITY, Param, robot_from, robot_params
 
@@ -97,6 +97,10 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'starts this long after the plan it refines (a solve takes some 20 ms, more on a busy '
           'machine), s',
           lo=0.05, hi=2.0),
+    Param('plan_return_speed', PlanRefiner.RETURN_SPEED, 'time_optimal, plan_optimizer '
+          'ipopt: a plan from off the goal\'s line comes back to within 3 mm of it at this '
+          'speed across, m/s (core/optimal_plan.py, Job.funnel); 0 = it may keep as far off '
+          'as the robot is', lo=0.0, hi=1.0),
     Param('plan_decel_fraction', DEFAULT_DECEL_FRACTION, 'time_optimal, plan_output cmd_vel: '
           'slow down at this fraction of max_linear_accel and of max_angular_accel (it '
           'speeds up at the whole of them): a margin, so that a late cycle does not '

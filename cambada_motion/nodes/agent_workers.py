@@ -106,9 +106,11 @@ class PlanOptimizerWorker:
         return self.refiner(OptimizerConfig(controller.plan_limits, tuple(r.wheel_angles),
                                             r.robot_radius, r.wheel_radius,
                                             frame=r.limiter_frame),
-                            values['plan_optimizer_lead'], values['control_period'])
+                            values['plan_optimizer_lead'], values['control_period'],
+                            values['plan_return_speed'])
 
-    def refiner(self, config: OptimizerConfig, lead: float, cycle: float) -> PlanRefiner:
+    def refiner(self, config: OptimizerConfig, lead: float, cycle: float,
+                return_speed: float = PlanRefiner.RETURN_SPEED) -> PlanRefiner:
         if self._pool is None or self._config != config:
             self.close()
             self._pool = _pool(_plan_worker_init, config, self.nice)
@@ -145,7 +147,7 @@ class PlanOptimizerWorker:
                 return 0.0
             return float(ready.result())
         return PlanRefiner(submit, lead=lead, slowest=slowest, cycle=cycle,
-                           plan_accel=config.limits.linear_accel)
+                           plan_accel=config.limits.linear_accel, return_speed=return_speed)
 
     def values(self, refiner: PlanRefiner | None) -> dict:
         """Its diagnostics."""
