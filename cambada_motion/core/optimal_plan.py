@@ -368,11 +368,12 @@ class PlanRefiner:
     #: s: an answer must start at least this long after the cycle's t (the message's hop
     #: to HWcomm and HWcomm's next cycle come first)
     MIN_AHEAD = 0.02
-    #: m/s: by default a plan from off the line (the band as far off as the robot is)
-    #: comes back to within ``line_tolerance`` of it at this speed across (Job.funnel): a
-    #: plan that may use the whole band rides its far side, and a correction from there
-    #: stays as far off (the agent's ``plan_return_speed``)
-    RETURN_SPEED = 0.04
+    #: m/s: a plan from off the line (the band as far off as the robot is) comes back to
+    #: within ``line_tolerance`` of it at this speed across (Job.funnel; the agent's
+    #: ``plan_return_speed``); 0, the default: the band holds as it is. A plan that may
+    #: use the whole band can ride its far side, but on a slippery floor with a lag the
+    #: funnel at 4 cm/s costs the optimum time (docs/robustness.md)
+    RETURN_SPEED = 0.0
     #: s after a taken answer starts until the deviation is judged against it (the
     #: executed commands the deviation is judged on lag by a hop and a cycle)
     SETTLE = 0.05

@@ -99,8 +99,9 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           lo=0.05, hi=2.0),
     Param('plan_return_speed', PlanRefiner.RETURN_SPEED, 'time_optimal, plan_optimizer '
           'ipopt: a plan from off the goal\'s line comes back to within 3 mm of it at this '
-          'speed across, m/s (core/optimal_plan.py, Job.funnel); 0 = it may keep as far off '
-          'as the robot is', lo=0.0, hi=1.0),
+          'speed across, m/s (core/optimal_plan.py, Job.funnel; 0.04 brings the noise runs '
+          'closer to the line and costs the combined condition time); 0 = it may keep as '
+          'far off as the robot is', lo=0.0, hi=1.0),
     Param('plan_decel_fraction', DEFAULT_DECEL_FRACTION, 'time_optimal, plan_output cmd_vel: '
           'slow down at this fraction of max_linear_accel and of max_angular_accel (it '
           'speeds up at the whole of them): a margin, so that a late cycle does not '

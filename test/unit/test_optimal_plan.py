@@ -332,7 +332,7 @@ def test_a_plan_from_off_the_line_comes_back_to_it_through_the_funnel():
     """3 m before the goal, 1.3 cm to the left of the line (the band from there: -1.5 to
     +0.3 cm), at 2.5 m/s with 33 deg of its 90 deg still to turn. The free optimum swings
     across the band and rides its far side (1.5 cm off, 0.8 s in); with the band closing
-    in at 4 cm/s (RETURN_SPEED) the path is within the 3 mm of the line from 0.4 s on, in
+    in at 4 cm/s (plan_return_speed 0.04) the path is within the 3 mm of the line from 0.4 s on, in
     the same time (within 1 ms)."""
     start, goal = Pose2D(3.0, -0.013, 1.0), Pose2D(0.0, 0.0, math.pi / 2)
     guess = plan_motion(start, (-2.5, 0.0, 0.0), goal, t0=0.0, limits=CONFIG.limits,
@@ -340,7 +340,7 @@ def test_a_plan_from_off_the_line_comes_back_to_it_through_the_funnel():
     job = Job(0.0, (3.0, -0.013, 1.0, -2.5, 0.0, 0.0), (0.0, 0.0, math.pi / 2),
               (0.0, 0.0, -1.0, 0.0), (-0.015, 0.003), guess)
     free = OPT.solve(job)
-    back = OPT.solve(replace(job, funnel=(0.003, PlanRefiner.RETURN_SPEED)))
+    back = OPT.solve(replace(job, funnel=(0.003, 0.04)))
     late = [y for t, y in zip(free.times, free.y) if t >= 0.4]
     assert min(late) < -0.014
     assert all(abs(y) <= 0.0031 for t, y in zip(back.times, back.y) if t >= 0.4)
