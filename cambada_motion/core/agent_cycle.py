@@ -43,7 +43,7 @@ from .controller import PoseController
 from .geometry import Pose2D, rotate, wrap_angle
 from .plan import MotionPlan, body_command
 from .optimal_plan import PlanRefiner
-from .pose_filter import PoseFilterConfig, fuse, jumped, kalman_step
+from .pose_filter import PoseFilterConfig, blend, jumped, kalman_step
 from .predictor import CommandHistory, ExecutedCommand, predict_pose, sensed_pose
 
 
@@ -218,8 +218,8 @@ class AgentCycle:
             self._frame_gaps.append(gap)
         k_xy, var_xy = kalman_step(var[0], f.model_error_xy, std_xy, frames)
         k_yaw, var_yaw = kalman_step(var[1], f.model_error_yaw, std_yaw, frames)
-        if k_xy < 1.0 or k_yaw < 1.0:
-            pose = fuse(prior, pose, k_xy, k_yaw, f)
+        if k_xy < 1.0 or k_yaw < 1.0:     # the gate was judged above (var: inf)
+            pose = blend(prior, pose, k_xy, k_yaw)
         self.sensed = pose
         self.t_sensed = t_sensed
         self._pose_var = (var_xy, var_yaw)

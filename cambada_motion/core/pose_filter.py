@@ -15,9 +15,10 @@ message's covariance), whose variance P goes from frame to frame as
 
     P_prior = P + n q^2,   K = P_prior / (P_prior + r^2),   P = K r^2
 
-(n: the frame intervals since the last frame, more than 1 after lost frames). The first frame (and the first after a gap, or a jump) is taken as it is (P = r^2), the
-next ones are averaged with it (K = 1/2, about 1/3, ...), and K settles to the steady
-state (:func:`steady_gain`)
+(n: the frame intervals since the last frame, more than 1 after lost frames). The first
+frame (and the first after a gap, or a jump) is taken as it is (P = r^2), the next ones
+are averaged with it (K = 1/2, about 1/3, ...), and K settles to the steady state
+(:func:`steady_gain`)
 
     K = (sqrt(q^4 + 4 q^2 r^2) - q^2) / (2 r^2)      (K = 1 for r = 0)
 
@@ -87,8 +88,12 @@ def fuse(prior: Pose2D, measured: Pose2D, gain_xy: float, gain_yaw: float,
          config: PoseFilterConfig = PoseFilterConfig()) -> Pose2D:
     """The filtered pose from the prediction ``prior`` and the camera's ``measured``,
     both for the same instant."""
-    if jumped(prior, measured, config):
-        return measured
+    return measured if jumped(prior, measured, config) else \
+        blend(prior, measured, gain_xy, gain_yaw)
+
+
+def blend(prior: Pose2D, measured: Pose2D, gain_xy: float, gain_yaw: float) -> Pose2D:
+    """p = prior + K (measured - prior), per axis and on the wrapped heading (no gate)."""
     dx, dy = measured.x - prior.x, measured.y - prior.y
     dth = wrap_angle(measured.theta - prior.theta)
     return Pose2D(prior.x + gain_xy * dx, prior.y + gain_xy * dy,

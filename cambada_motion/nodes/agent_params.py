@@ -9,7 +9,7 @@ from ..core.controller import (DEFAULT_DECEL_FRACTION, DEPRECATED_STRATEGIES, PL
                                STRATEGIES, ControllerConfig, PidGains)
 from ..core.lag_estimation import TAUS
 from ..core.online_delay import MODES as ONLINE_MODES
-from ..core.online_delay import DelayRanges
+from ..core.online_delay import DelayRanges, OnlineDelayConfig
 from ..core.pose_filter import PoseFilterConfig
 from ..core.optimal_plan import OPTIMIZERS, PlanRefiner
 from .lockstep import LOCKSTEP
@@ -62,11 +62,14 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'the delay, give hwcomm the lag to lead by and the traction as its acceleration '
           'limit (gradually, within their ranges)',
           choices=ONLINE_MODES),
-    Param('delay_window', 10.0, 'Seconds of odom and executed commands per estimate',
+    Param('delay_window', OnlineDelayConfig.window,
+          'Seconds of odom and executed commands per estimate',
           lo=2.0, hi=120.0, read_only=True),
-    Param('delay_adapt_rate', 0.005, 'adapt: the delay in use changes by at most this many '
+    Param('delay_adapt_rate', OnlineDelayConfig.adapt_rate,
+          'adapt: the delay in use changes by at most this many '
           'seconds per second', lo=0.0001, hi=0.1, read_only=True),
-    Param('delay_adapt_significance', 4.0, 'adapt: the robot description\'s delay stays in '
+    Param('delay_adapt_significance', OnlineDelayConfig.adapt_significance,
+          'adapt: the robot description\'s delay stays in '
           'use until a window\'s estimate differs from it by more than this many of the '
           'estimate\'s standard errors; from then on the estimates are followed; 0 = follow '
           'them from the first', lo=0.0, hi=100.0, read_only=True),
