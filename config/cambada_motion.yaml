@@ -46,6 +46,7 @@
     plan_optimizer: ipopt         # time_optimal + plan: refine each plan with IPOPT (casadi), or off
     plan_optimizer_lead: 0.25     # s: the optimum takes over this long after the plan it refines
     plan_return_speed: 0.0        # m/s: a plan from off the line comes back to it this fast across (0: off)
+    plan_line_weight: 1000.0      # s/m^2: the optimum's path nearest the line among those of about its time
     plan_decel_fraction: 0.8      # time_optimal + cmd_vel: slow down at 0.8 of the limits
     plan_terminal_gain: 8.0       # time_optimal + cmd_vel: 1/s, speed <= gain * distance
     plan_lookahead: 2.0           # time_optimal + cmd_vel: command the plan 2 cycles ahead

@@ -194,7 +194,8 @@ def rest_arrival(start, goal, robot: RobotDescription, line_tolerance: float = 0
     opt = TrajectoryOptimizer(OptimizerConfig(limits, tuple(robot.wheel_angles),
                                               robot.robot_radius, robot.wheel_radius,
                                               intervals=n, wheel_margin=1.0,
-                                              max_iterations=3000, frame=frame))
+                                              max_iterations=3000, frame=frame,
+                                              line_weight=0.0))   # T alone: a bound
     plan = opt.solve(Job(0.0, (s.x, s.y, s.theta, 0.0, 0.0, 0.0), (g.x, g.y, gth), line,
                          line_tolerance, guess), step=0.001)
     if plan is None:

@@ -17,7 +17,8 @@ the goal* (a plan a robot can drive), held within ``line_tolerance`` of the stra
   acceleration disc of HWcomm's limiter frame (:func:`accel_disc`: ``world`` over the
   floor; ``body`` of the base_link velocity, at both ends of each interval),
   ``|w| <= max_angular_speed``, ``|alpha| <= max_angular_accel``, and no node past the
-  goal along the line by more than the job's ``overshoot``; minimise T. A guess
+  goal along the line by more than the job's ``overshoot``; minimise T plus
+  ``line_weight`` times the mean of the nodes' squared distances from the line. A guess
   (the heuristic plan) selects the local optimum; the result is sampled at 10 ms as a
   :class:`MotionPlan`.
 * :class:`PlanRefiner` — when to ask for it and what to do with the answer. A solve takes
@@ -60,6 +61,12 @@ class OptimizerConfig:
     line_tolerance: float = 0.005  # m, from the straight line of the goal
     max_iterations: int = 300
     frame: str = 'world'          # the robot's limiter_frame: where the disc a_max holds
+    #: s/m^2: the objective is T + line_weight * mean(d_k^2), d_k node k's distance from
+    #: the line. Where a turn sets T the path has room in the band, and min T alone leaves
+    #: it anywhere there; this picks the path nearest the line: at 1000, 5 m / 90 deg from
+    #: rest is 0.5 ms slower and 1.4 mm off the line at most, against 3.3 mm (0: T alone,
+    #: as the bounds of analysis/optimum.py)
+    line_weight: float = 1000.0
 
     def kinematics(self) -> OmniKinematics:
         return OmniKinematics(self.wheel_angles, self.robot_radius, self.wheel_radius)
@@ -145,6 +152,7 @@ class TrajectoryOptimizer:
                 lo.append(-math.inf)
                 hi.append(a2)
         line_rows, along_rows = [], []
+        off_line = 0                            # sum of the nodes' squared distances
         for k in range(1, n + 1):     # node 0 is the given start (it may be at C itself)
             xk = X[:, k]
             cs, sn = ca.cos(xk[2]), ca.sin(xk[2])
@@ -155,13 +163,15 @@ class TrajectoryOptimizer:
                 hi.append(c)
             line_rows.append(len(lo))
             g.append((xk[0] - P[0]) * P[3] - (xk[1] - P[1]) * P[2])
+            off_line = off_line + g[-1] ** 2
             lo.append(0.0)
             hi.append(0.0)
             along_rows.append(len(lo))          # past the line's point, along it
             g.append((xk[0] - P[0]) * P[2] + (xk[1] - P[1]) * P[3])
             lo.append(-math.inf)
             hi.append(math.inf)
-        nlp = {'x': ca.vertcat(T, ca.vec(X), ca.vec(U)), 'p': P, 'f': T, 'g': ca.vertcat(*g)}
+        f = T + cfg.line_weight * off_line / n   # least time, then nearest the line
+        nlp = {'x': ca.vertcat(T, ca.vec(X), ca.vec(U)), 'p': P, 'f': f, 'g': ca.vertcat(*g)}
         opts = {'print_time': False,
                 'ipopt': {'print_level': 0, 'sb': 'yes', 'max_iter': cfg.max_iterations,
                           'tol': 1e-6, 'acceptable_tol': 1e-4}}

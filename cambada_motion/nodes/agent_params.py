@@ -11,7 +11,7 @@ from ..core.lag_estimation import TAUS
 from ..core.online_delay import MODES as ONLINE_MODES
 from ..core.online_delay import DelayRanges, OnlineDelayConfig
 from ..core.pose_filter import PoseFilterConfig
-from ..core.optimal_plan import OPTIMIZERS, PlanRefiner
+from ..core.optimal_plan import OPTIMIZERS, OptimizerConfig, PlanRefiner
 from .lockstep import LOCKSTEP
 from .params import FRAME_PREFIX, MIDDLEWARE_PRIORITY, Param, robot_from, robot_params
 
@@ -105,6 +105,12 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           'speed across, m/s (core/optimal_plan.py, Job.funnel; 0.04 brings the noise runs '
           'closer to the line and costs the combined condition time); 0 = it may keep as '
           'far off as the robot is', lo=0.0, hi=1.0),
+    Param('plan_line_weight', OptimizerConfig.line_weight, 'time_optimal, plan_optimizer '
+          'ipopt: the optimum minimises its time plus this times the mean squared distance '
+          'of its path from the goal\'s line, s/m^2 (core/optimal_plan.py, '
+          'OptimizerConfig.line_weight): of the paths of about the least time the one '
+          'nearest the line; 0 = the least time alone, anywhere in the band', lo=0.0,
+          hi=1.0e5),
     Param('plan_decel_fraction', DEFAULT_DECEL_FRACTION, 'time_optimal, plan_output cmd_vel: '
           'slow down at this fraction of max_linear_accel and of max_angular_accel (it '
           'speeds up at the whole of them): a margin, so that a late cycle does not '

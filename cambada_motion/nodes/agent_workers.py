@@ -105,7 +105,8 @@ class PlanOptimizerWorker:
         r = robot_from(values)
         return self.refiner(OptimizerConfig(controller.plan_limits, tuple(r.wheel_angles),
                                             r.robot_radius, r.wheel_radius,
-                                            frame=r.limiter_frame),
+                                            frame=r.limiter_frame,
+                                            line_weight=values['plan_line_weight']),
                             values['plan_optimizer_lead'], values['control_period'],
                             values['plan_return_speed'])
 

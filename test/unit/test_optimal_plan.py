@@ -78,6 +78,21 @@ def test_sideways_the_optimum_swings_the_heading_and_beats_the_heuristic_plan():
     assert max(abs(v) for v in plan.y) <= 0.006   # on the line: 5 mm at the nodes, a little more between
 
 
+@pytest.mark.parametrize('dist,turn_deg', [(5.0, 90.0), (4.0, 45.0), (3.0, 170.0)])
+def test_of_the_paths_of_about_the_least_time_the_optimum_is_the_one_nearest_the_line(
+        dist, turn_deg):
+    """Where the turn sets the time, min T alone leaves the path anywhere in the band (the
+    5 mm of the job: out to 5.2-5.8 mm); T + line_weight * mean(d^2) at the default
+    (1000 s/m^2) keeps it within 1.9 mm, at most 2 ms slower (measured: 1.5, 1.1 and 0.4 ms)."""
+    job = _job(Pose2D(dist, 0.0, 0.0), Pose2D(0.0, 0.0, math.radians(turn_deg)))
+    free = TrajectoryOptimizer(replace(CONFIG, line_weight=0.0)).solve(job)
+    near = OPT.solve(job)
+    assert CONFIG.line_weight == 1000.0
+    assert max(abs(y) for y in free.y) > 0.005
+    assert max(abs(y) for y in near.y) < 0.0019
+    assert 0.0 <= near.duration - free.duration < 0.002
+
+
 def test_the_warm_up_times_a_job_from_rest_and_one_from_a_moving_state(monkeypatch):
     """The warm-up, whose time tells the refiner how far ahead to ask, solves WARM_UP_MOVE
     from rest and from its plan's state ``lead`` into the move, as a goal's first job
@@ -328,23 +343,28 @@ def test_a_correction_keeps_to_the_side_of_the_line_it_is_on():
     assert back == pytest.approx((-0.003, 0.012))
 
 
-def test_a_plan_from_off_the_line_comes_back_to_it_through_the_funnel():
+def test_a_plan_from_off_the_line_comes_back_to_it_by_its_weight_or_through_the_funnel():
     """3 m before the goal, 1.3 cm to the left of the line (the band from there: -1.5 to
-    +0.3 cm), at 2.5 m/s with 33 deg of its 90 deg still to turn. The free optimum swings
-    across the band and rides its far side (1.5 cm off, 0.8 s in); with the band closing
-    in at 4 cm/s (plan_return_speed 0.04) the path is within the 3 mm of the line from 0.4 s on, in
-    the same time (within 1 ms)."""
+    +0.3 cm), at 2.5 m/s with 33 deg of its 90 deg still to turn. The least time alone
+    (line_weight 0) swings across the band and rides its far side (1.5 cm off, 0.4 s in
+    and later); with the band closing in at 4 cm/s (plan_return_speed 0.04) the path is
+    within the 3 mm of the line from 0.4 s on, in the same time (within 1 ms); with the
+    default line_weight it is within 2.2 mm from 0.2 s on, 1.2 ms later."""
     start, goal = Pose2D(3.0, -0.013, 1.0), Pose2D(0.0, 0.0, math.pi / 2)
     guess = plan_motion(start, (-2.5, 0.0, 0.0), goal, t0=0.0, limits=CONFIG.limits,
                         kinematics=KIN, frame=CONFIG.frame, vias=(None,))
     job = Job(0.0, (3.0, -0.013, 1.0, -2.5, 0.0, 0.0), (0.0, 0.0, math.pi / 2),
               (0.0, 0.0, -1.0, 0.0), (-0.015, 0.003), guess)
-    free = OPT.solve(job)
-    back = OPT.solve(replace(job, funnel=(0.003, 0.04)))
+    least_time = TrajectoryOptimizer(replace(CONFIG, line_weight=0.0))
+    free = least_time.solve(job)
+    back = least_time.solve(replace(job, funnel=(0.003, 0.04)))
+    near = OPT.solve(job)
     late = [y for t, y in zip(free.times, free.y) if t >= 0.4]
     assert min(late) < -0.014
     assert all(abs(y) <= 0.0031 for t, y in zip(back.times, back.y) if t >= 0.4)
     assert back.duration == pytest.approx(free.duration, abs=0.001)
+    assert all(abs(y) <= 0.0023 for t, y in zip(near.times, near.y) if t >= 0.2)
+    assert 0.0 <= near.duration - free.duration < 0.002
 
 
 def test_a_correction_may_pass_the_goal_only_as_far_as_it_must():
