@@ -64,8 +64,8 @@ class OptimizerConfig:
     #: s/m^2: the objective is T + line_weight * mean(d_k^2), d_k node k's distance from
     #: the line. Where a turn sets T the path has room in the band, and min T alone leaves
     #: it anywhere there; this picks the path nearest the line: at 1000, 5 m / 90 deg from
-    #: rest is 0.5 ms slower and 1.4 mm off the line at most, against 3.3 mm (0: T alone,
-    #: as the bounds of analysis/optimum.py)
+    #: rest in a 5 mm band is 1.5 ms slower and within 1.9 mm of the line, against 5.8 mm
+    #: (test_optimal_plan.py). 0: T alone, as the bounds of analysis/optimum.py
     line_weight: float = 1000.0
 
     def kinematics(self) -> OmniKinematics:
