@@ -144,7 +144,8 @@ def test_cancel_brakes_to_rest_through_the_limiter(graphs, tmp_path, domain_id):
 def test_a_newer_goal_preempts_the_running_one(graphs, tmp_path, domain_id):
     probe, client = _graph(graphs, tmp_path, domain_id)
     try:
-        first = _send(probe, client, _goal(3.0, 0.0, 0.0))
+        # 5 m: still moving after a send that rclpy made us repeat (2 s lost)
+        first = _send(probe, client, _goal(5.0, 0.0, 0.0))
         assert probe.wait_for(lambda: _speed(probe) > 0.5, 5.0)
         assert probe.send_goal(-1.0, 1.0, 0.0)             # on goal_pose
         res = _result(probe, first, 2.0)
