@@ -102,9 +102,8 @@ PARAMS = robot_params('wheel_angles', 'robot_radius', 'wheel_radius', 'max_wheel
           lo=0.05, hi=2.0),
     Param('plan_return_speed', PlanRefiner.RETURN_SPEED, 'time_optimal, plan_optimizer '
           'ipopt: a plan from off the goal\'s line comes back to within 3 mm of it at this '
-          'speed across, m/s (core/optimal_plan.py, Job.funnel; 0.04 brings the noise runs '
-          'closer to the line and costs the combined condition time); 0 = it may keep as '
-          'far off as the robot is', lo=0.0, hi=1.0),
+          'speed across, m/s (core/optimal_plan.py, Job.funnel; at 0.04 it costs the combined '
+          'condition time, docs/robustness.md); 0 = it may keep as far off as the robot is', lo=0.0, hi=1.0),
     Param('plan_line_weight', OptimizerConfig.line_weight, 'time_optimal, plan_optimizer '
           'ipopt: the optimum minimises its time plus this times the mean squared distance '
           'of its path from the goal\'s line, s/m^2 (core/optimal_plan.py, '
